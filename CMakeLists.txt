@@ -1,0 +1,74 @@
+cmake_minimum_required(VERSION 3.25)
+project(sharpct VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+message(STATUS "sharpct: build type ${CMAKE_BUILD_TYPE}")
+
+option(SHARPCT_WERROR "Treat warnings as errors" OFF)
+option(SHARPCT_BUILD_TESTS "Build the tests" ON)
+option(SHARPCT_ASSERTS "Enable internal invariant checks (SHARPCT_ASSERT)" OFF)
+set(SHARPCT_SANITIZE "" CACHE STRING "Sanitizer: address|thread|undefined (empty: none)")
+
+find_package(TBB REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Boost REQUIRED COMPONENTS program_options)
+find_package(ZLIB REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+
+set(SHARPCT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+if(SHARPCT_WERROR)
+  list(APPEND SHARPCT_WARNINGS -Werror)
+endif()
+if(SHARPCT_SANITIZE)
+  add_compile_options(-fsanitize=${SHARPCT_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${SHARPCT_SANITIZE})
+endif()
+
+# The library: every source under src/ except the command-line tool.
+file(GLOB_RECURSE SHARPCT_LIB_SOURCES CONFIGURE_DEPENDS src/*.cpp)
+list(FILTER SHARPCT_LIB_SOURCES EXCLUDE REGEX "/src/cli/")
+# Developer aid: build only the sources whose path matches this regex (parallel work on parts).
+set(SHARPCT_SOURCE_FILTER "" CACHE STRING "Regex: build only matching library sources and tests")
+if(SHARPCT_SOURCE_FILTER)
+  list(FILTER SHARPCT_LIB_SOURCES INCLUDE REGEX "${SHARPCT_SOURCE_FILTER}")
+endif()
+add_library(sharpct_lib ${SHARPCT_LIB_SOURCES})
+add_library(sharpct::sharpct ALIAS sharpct_lib)
+set_target_properties(sharpct_lib PROPERTIES OUTPUT_NAME sharpct)
+target_include_directories(sharpct_lib PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_include_directories(sharpct_lib SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+target_link_libraries(sharpct_lib
+  PUBLIC TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
+target_compile_options(sharpct_lib PRIVATE ${SHARPCT_WARNINGS})
+if(SHARPCT_ASSERTS)
+  target_compile_definitions(sharpct_lib PUBLIC SHARPCT_ENABLE_ASSERTS=1)
+endif()
+
+# The command-line tool: a thin layer over the library.
+option(SHARPCT_BUILD_CLI "Build the sharpct command-line tool" ON)
+if(SHARPCT_BUILD_CLI)
+  file(GLOB SHARPCT_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cpp)
+  add_executable(sharpct ${SHARPCT_CLI_SOURCES})
+  target_link_libraries(sharpct PRIVATE sharpct::sharpct Boost::program_options)
+  target_compile_options(sharpct PRIVATE ${SHARPCT_WARNINGS})
+endif()
+
+# The authors' small test volumes live beside the repository in shared/.
+set(SHARPCT_TESTDATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/sharpiso-testdata"
+    CACHE PATH "Folder of the sharpiso test volumes")
+
+if(SHARPCT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,21 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One gtest executable per test file; tests/ mirrors include/sharpct/.
+file(GLOB_RECURSE SHARPCT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(SHARPCT_SOURCE_FILTER)
+  list(FILTER SHARPCT_TEST_SOURCES INCLUDE REGEX "${SHARPCT_SOURCE_FILTER}")
+endif()
+foreach(src IN LISTS SHARPCT_TEST_SOURCES)
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    SHARPCT_TESTDATA_DIR="${SHARPCT_TESTDATA_DIR}"
+    SHARPCT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(TARGET sharpct)
+    target_compile_definitions(${name} PRIVATE SHARPCT_CLI="$<TARGET_FILE:sharpct>")
+    add_dependencies(${name} sharpct)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endforeach()
