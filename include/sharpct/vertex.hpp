@@ -6,6 +6,7 @@
 #include "sharpct/grid.hpp"
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -18,10 +19,35 @@ enum class VertexType : std::uint8_t { Smooth = 1, Edge = 2, Corner = 3 };
 struct IsoVertex {
     Index3 cube;                         ///< the active cube that produced it (min vertex)
     Vec3d positionMm{};                  ///< world position, millimetres
+    Vec3d positionGrid{};                ///< same point in grid units (vertex (i,j,k) at (i,j,k))
     std::array<float, 3> direction{};    ///< unit edge direction (u1 x u2) for edges, else 0
     VertexType type = VertexType::Smooth;
     std::uint8_t selectedCount = 0;      ///< gradients used (saturated at 255)
     bool fallback = false;               ///< no gradient, or solution too far: placed at q
 };
+
+/// A tangent plane h_i = {x : g_i . (x - p_i) + s_i = sigma} (Section 5).
+struct PlaneSample {
+    Vec3d pointMm;   ///< p_i, in the caller's frame (the solver is translation-invariant)
+    Vec3d gradient;  ///< g_i, physical units (non-zero)
+    double scalar;   ///< s_i
+};
+
+/// Result of the least-squares solve of Appendix B.
+struct VertexSolve {
+    Vec3d x{};               ///< solution, same frame as the samples and q
+    int largeValues = 0;     ///< singular values of A above eps * sigma_1 (0 when no samples)
+    Vec3d singularValues{};  ///< of A = M^T M, decreasing
+    Vec3d edgeDirection{};   ///< u1 x u2, unit, when largeValues == 2; else zero
+};
+
+/// Solve M x = b in the least-squares sense (Appendix B): rows g_i/|g_i|, right-hand sides
+/// (sigma - s_i + g_i . p_i)/|g_i| (derived from the plane definition; the paper's
+/// "equivalently" line has a sign slip), A = M^T M, b' = M^T b, singular values of A with
+/// sigma_i <= eps * sigma_1 dropped, x = q + V Sigma^+ U^T (b' - A q). So x is the corner for
+/// three large values, the point of the edge line nearest q for two, and the point of the plane
+/// nearest q for one. With no samples x = q and largeValues = 0. Cost: one 3x3 Jacobi SVD.
+VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
+                        const Vec3d& q, double eps);
 
 }  // namespace sharpct

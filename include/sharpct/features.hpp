@@ -1,0 +1,60 @@
+/// @file features.hpp
+/// @brief The feature stage: for every active cube of a box, select gradients (Section 4) and
+///        place its isosurface vertex (Section 5, Appendix B), classified smooth/edge/corner.
+///
+/// Fallbacks (both counted): a cube with no selected gradient, or whose solution lies more than
+/// `farLimitCubes` cube widths outside the cube (L-infinity, grid units), gets its vertex at q,
+/// the centroid of its bipolar-edge intersections, typed smooth.
+#pragma once
+
+#include "sharpct/brick.hpp"
+#include "sharpct/gradient.hpp"
+#include "sharpct/select.hpp"
+#include "sharpct/vertex.hpp"
+
+#include <cstdint>
+#include <vector>
+
+namespace sharpct {
+
+struct FeatureParams {
+    SelectParams select;
+    double eigenThreshold = 0.1;  ///< epsilon: singular values <= eps * sigma_1 are dropped
+    double farLimitCubes = 1.0;   ///< solutions farther than this outside the cube fall back
+};
+
+struct FeatureCounts {
+    Index activeCubes = 0;
+    Index smooth = 0, edge = 0, corner = 0;
+    Index fallbackNoGradient = 0, fallbackFar = 0;
+
+    FeatureCounts& operator+=(const FeatureCounts& o) {
+        activeCubes += o.activeCubes;
+        smooth += o.smooth;
+        edge += o.edge;
+        corner += o.corner;
+        fallbackNoGradient += o.fallbackNoGradient;
+        fallbackFar += o.fallbackFar;
+        return *this;
+    }
+};
+
+/// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
+/// `scalars`, `gradients` and `reliable` must cover the cubes' selection regions: cubeBox grown
+/// by regionRadius+1 on the low side and regionRadius+2 on the high side, clipped to the grid.
+template <class T>
+std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
+                                          const GradientField& gradients,
+                                          const BoxArray<std::uint8_t>& reliable,
+                                          const GridGeometry& geom, const Box& cubeBox,
+                                          double isovalue, const FeatureParams& params,
+                                          FeatureCounts& counts);
+
+/// Type-dispatching entry for an in-memory volume.
+class Volume;
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
+                                          const BoxArray<std::uint8_t>& reliable,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts);
+
+}  // namespace sharpct

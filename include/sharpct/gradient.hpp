@@ -1,0 +1,68 @@
+/// @file gradient.hpp
+/// @brief Central-difference gradients (eq. 1, Section 3.2) in physical units, their unit
+///        directions, and the per-vertex flags later stages need.
+///
+/// A vertex has a gradient only if it has both neighbours on every axis (grid-boundary vertices
+/// never do) and the gradient magnitude is at least `minMagnitude`; otherwise it is undefined:
+/// never reliable, never selected. Cost: one pass, 6 reads per vertex.
+#pragma once
+
+#include "sharpct/brick.hpp"
+#include "sharpct/grid.hpp"
+#include "sharpct/volume.hpp"
+
+#include <array>
+#include <cstdint>
+
+namespace sharpct {
+
+using Vec3f = std::array<float, 3>;
+
+/// Per-vertex flag bits of GradientField::flags.
+enum VertexFlag : std::uint8_t {
+    kGradientDefined = 1,  ///< central difference exists and |g| >= minMagnitude
+    kNearIsosurface = 2,   ///< endpoint of a bipolar grid edge (one end < sigma, other >= sigma)
+    kBelowIsovalue = 4,    ///< s_v < sigma
+};
+
+/// Result of the gradient stage on a box.
+struct GradientField {
+    BoxArray<Vec3f> gradient;     ///< physical units (value per mm); zero where no central difference
+    BoxArray<Vec3f> normal;       ///< unit direction of gradient; zero where undefined
+    BoxArray<std::uint8_t> flags; ///< VertexFlag bits
+
+    const Box& box() const { return flags.box(); }
+    bool defined(const Index3& p) const { return flags(p) & kGradientDefined; }
+};
+
+/// Central difference at vertex p (must have both neighbours on each axis), physical units.
+template <class T>
+inline Vec3d centralDifference(const BoxView<T>& s, const GridGeometry& geom, const Index3& p) {
+    Vec3d g{};
+    for (int d = 0; d < 3; ++d) {
+        Index3 a = p, b = p;
+        a[d] += 1;
+        b[d] -= 1;
+        g[d] = (static_cast<double>(s(a)) - static_cast<double>(s(b))) / (2.0 * geom.spacingMm[d]);
+    }
+    return g;
+}
+
+/// Compute the gradient stage on `outBox` (global vertex indices, inside the grid).
+/// `scalars` must cover outBox grown by one voxel, clipped to the grid.
+/// Supported T: uint8, int8, uint16, int16, uint32, int32, float, double.
+template <class T>
+GradientField computeGradients(const BoxView<T>& scalars, const GridGeometry& geom,
+                               const Box& outBox, double isovalue, double minMagnitude);
+
+/// Type-dispatching entry for an in-memory volume (one brick covering the grid).
+GradientField computeGradients(const Volume& volume, const Box& outBox, double isovalue,
+                               double minMagnitude);
+
+/// Default minimum gradient magnitude: 1e-3 of a full-range step over one (largest) voxel
+/// spacing, (max - min) / max(spacing) * 1e-3. It rejects flat or clamped regions
+/// whatever the data's units (unit-scale synthetic fields, uint16 CT), while any real
+/// material boundary, even one blurred over several voxels, is far above it.
+double defaultMinGradient(double minValue, double maxValue, const GridGeometry& geom);
+
+}  // namespace sharpct

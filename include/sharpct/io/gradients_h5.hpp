@@ -1,0 +1,82 @@
+/// @file io/gradients_h5.hpp
+/// @brief gradients.h5: the per-vertex gradient field and reliability flags of a run, written
+///        box by box (so a streaming engine can write brick by brick), and a reader.
+///
+/// Layout (HDF5 1.10 file format, C order, so the last axis is the fastest):
+/// - `/gradient`  float32, shape (nz, ny, nx, 3): gradient (gx, gy, gz) of vertex (i, j, k) at
+///   [k][j][i][0..2]; units as the caller computed them (sharpct: value units per mm).
+/// - `/reliable`  uint8, shape (nz, ny, nx): 1 where the gradient is reliable, else 0.
+/// - root attributes `dims` int64[3], `spacing` float64[3] (mm), `origin` float64[3] (mm),
+///   all in x, y, z order.
+///
+/// Both datasets are chunked (up to 32 x 32 x 32 vertices per chunk, bounded by dims), not
+/// compressed, and have all their chunks allocated when the file is created, in chunk order.
+/// That early allocation is what makes the file bytes independent of how the grid was cut
+/// into boxes: with the default late allocation HDF5 places each chunk where the file ends
+/// when the chunk is first flushed, so the chunk addresses (and the chunk index) would record
+/// the write order. With object time stamps off as well, two files with the same content are
+/// byte for byte identical whatever boxes, in whatever order, wrote them (tested). A chunk
+/// that no box touches reads back as zeros. Compression is not offered: compressed chunks vary
+/// in size and would again be placed in write order.
+///
+/// HDF5 (a serial build) is not thread-safe: call every function here from one thread at a
+/// time, and not while another thread uses HDF5. sharpct turns off HDF5's automatic error
+/// printing for the process the first time one of these functions runs; errors come back as
+/// exceptions that name the file and the dataset.
+#pragma once
+
+#include "sharpct/grid.hpp"
+
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+namespace sharpct::io {
+
+class GradientH5Writer {
+public:
+    /// Creates (truncates) the file at path for a grid of geometry.dims vertices and writes
+    /// the attributes. Cost: the file is sized up front (dims * 13 bytes, sparse where the
+    /// file system allows). Throws ValueError for non-positive dims, IoError if the file or a
+    /// dataset cannot be created.
+    GradientH5Writer(const std::filesystem::path& path, const GridGeometry& geometry);
+    /// Closes the file if close() was not called, swallowing errors.
+    ~GradientH5Writer();
+
+    GradientH5Writer(GradientH5Writer&&) noexcept;
+    GradientH5Writer& operator=(GradientH5Writer&&) noexcept;
+    GradientH5Writer(const GradientH5Writer&) = delete;
+    GradientH5Writer& operator=(const GradientH5Writer&) = delete;
+
+    /// Writes the vertices of box (global vertex indices, half-open, inside dims):
+    /// gradientXYZ holds box.count() * 3 floats, x fastest and the component fastest of all
+    /// (gx, gy, gz of vertex lo, then of lo + (1,0,0), ...); reliable holds box.count() bytes
+    /// in the same order. An empty box writes nothing. Boxes may overlap (the last write
+    /// wins) and come in any order. Throws ValueError for a box outside the grid, IoError on
+    /// a write failure or after close().
+    void writeBox(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
+    /// Flushes and closes the file. Throws IoError on failure. A second call does nothing.
+    void close();
+
+    const GridGeometry& geometry() const;
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
+/// Contents of a gradients.h5 file.
+struct GradientH5Contents {
+    GridGeometry geom;
+    std::vector<float> gradient;         ///< vertexCount() * 3, x fastest, component fastest
+    std::vector<std::uint8_t> reliable;  ///< vertexCount(), x fastest
+};
+
+/// Reads a whole gradients.h5 into memory (13 bytes per vertex). Throws IoError if the file
+/// does not exist or cannot be read, FormatError (naming the file and the dataset or
+/// attribute) if it is not HDF5, lacks a dataset or attribute, or a shape does not match
+/// `dims`.
+GradientH5Contents readGradientH5(const std::filesystem::path& path);
+
+}  // namespace sharpct::io

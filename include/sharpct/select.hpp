@@ -1,0 +1,89 @@
+/// @file select.hpp
+/// @brief Gradient selection around an active cube (Section 4).
+///
+/// For cube c (min vertex c), a vertex w is selected when all hold:
+/// 1. w is within L-infinity distance 4 of a vertex of c (the 9x9x9-cube region, vertices
+///    c-4 .. c+5 per axis) and has a reliable gradient;
+/// 2. w is an endpoint of a bipolar grid edge (kNearIsosurface);
+/// 3. the tangent plane at w meets c scaled 1.5x about its centre;
+/// 4. w is a vertex of c, or on the boundary of G': the component containing c's vertices of
+///    the graph on {unreliable region vertices} + {vertices of c} with grid edges.
+/// Cost: a breadth-first search over at most 1000 region vertices; when c's neighbourhood is
+/// reliable (the common case) it stops after the cube's 8 vertices and their neighbours.
+#pragma once
+
+#include "sharpct/brick.hpp"
+#include "sharpct/gradient.hpp"
+
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+namespace sharpct {
+
+/// Parameters of the selection. Defaults are the paper's.
+struct SelectParams {
+    int regionRadius = 4;    ///< vertices within this L-inf distance of the cube's vertices
+    double cubeScale = 1.5;  ///< tangent planes must meet the cube scaled by this factor
+};
+
+/// True if cube c has a bipolar edge (some vertex < sigma and some >= sigma).
+bool isActiveCube(const GradientField& g, const Index3& cube);
+
+/// Selects gradients for one cube at a time; owns its scratch space (one per thread).
+/// Inputs must cover the cube's region (cube grown by regionRadius on the low side and
+/// regionRadius+1 on the high side), clipped to the grid.
+class GradientSelector {
+public:
+    GradientSelector(const GradientField& gradients, const BoxArray<std::uint8_t>& reliable,
+                     const GridGeometry& geom, const SelectParams& params);
+
+    /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
+    /// vertex's value minus the isovalue via `offsetAt`.
+    template <class OffsetFn>
+    void select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out);
+
+private:
+    std::size_t local(const Index3& p) const {
+        return static_cast<std::size_t>((p.x - mRegion.lo.x) +
+                                        mRegionSize.x * ((p.y - mRegion.lo.y) +
+                                                         mRegionSize.y * (p.z - mRegion.lo.z)));
+    }
+    void searchComponent(const Index3& cube);
+
+    const GradientField& mGradients;
+    const BoxArray<std::uint8_t>& mReliable;
+    const GridGeometry& mGeom;
+    SelectParams mParams;
+    Box mRegion;
+    Index3 mRegionSize;
+    std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
+    std::uint32_t mStamp = 0;
+    std::vector<Index3> mQueue;
+};
+
+template <class OffsetFn>
+void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out) {
+    searchComponent(cube);
+    const Vec3d& s = mGeom.spacingMm;
+    const double halfWidth = 0.5 * mParams.cubeScale;
+    forEach(mRegion, [&](const Index3& w) {
+        const std::size_t i = local(w);
+        const bool inCube = w.x - cube.x >= 0 && w.x - cube.x <= 1 && w.y - cube.y >= 0 &&
+                            w.y - cube.y <= 1 && w.z - cube.z >= 0 && w.z - cube.z <= 1;
+        if (!(inCube || mOnBoundary[i] == mStamp)) return;
+        if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) return;
+        // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at the
+        // centre is within the plane's support half-width over the box.
+        const Vec3f& g = mGradients.gradient(w);
+        double atCentre = offsetAt(w), support = 0.0;
+        for (int d = 0; d < 3; ++d) {
+            const double toCentreMm = (static_cast<double>(cube[d] - w[d]) + 0.5) * s[d];
+            atCentre += static_cast<double>(g[d]) * toCentreMm;
+            support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
+        }
+        if (std::fabs(atCentre) <= support) out.push_back(w);
+    });
+}
+
+}  // namespace sharpct

@@ -1,0 +1,59 @@
+/// @file stats.hpp
+/// @brief Volume statistics: value range, histogram and the ISO-50 threshold that CT metrology
+///        software uses as the default isovalue (halfway between background and material).
+///
+/// ISO-50 rule, as implemented by computeStats:
+/// 1. Histogram the samples over [min, max] (see VolumeStats for the binning).
+/// 2. Smooth it with a centred moving average of 2r+1 bins, r = max(1, bins/128), so that
+///    noise wiggles are not mistaken for peaks (r = 2 for the default 256 bins).
+/// 3. The first peak is the global maximum of the smoothed histogram.
+/// 4. The second peak is the highest local maximum P of the smoothed histogram that
+///    - lies at least max(2r+1, bins/32) bins away from the first peak,
+///    - is at least 1/1000 as high as the first peak (a few stray voxels are not material),
+///    - is separated from the first peak by a clear valley: the lowest smoothed count between
+///      the two is at most half of the lower peak.
+/// 5. iso50 = (low peak + high peak) / 2, peaks taken at their bin centres; bimodal = true.
+///    Without a second peak: iso50 = (min + max) / 2, bimodal = false.
+#pragma once
+
+#include "sharpct/volume.hpp"
+
+#include <cstdint>
+#include <vector>
+
+namespace sharpct {
+
+struct VolumeStats {
+    double minValue = 0.0;
+    double maxValue = 0.0;
+    double meanValue = 0.0;
+    std::uint64_t sampleCount = 0;
+    /// Counts per bin; bin b covers [binLow + b*binWidth, binLow + (b+1)*binWidth). For float
+    /// samples there are exactly `bins` bins over [min, max] (max falls in the last bin). For
+    /// integer samples each bin holds a whole number of sample values (binWidth =
+    /// ceil((max-min+1)/bins), binLow = min - 0.5) so no bin is starved by the integer grid;
+    /// the histogram then has ceil((max-min+1)/binWidth) <= bins bins. A constant volume has
+    /// one bin of width 0 for float samples (of width 1 for integer samples).
+    std::vector<std::uint64_t> histogram;
+    double binLow = 0.0;
+    double binWidth = 0.0;
+    /// The main peaks at their bin centres: low then high when bimodal, else just the highest.
+    std::vector<double> peaks;
+    /// The ISO-50 threshold (see the file comment); in sample units.
+    double iso50 = 0.0;
+    /// Whether a second peak behind a clear valley was found.
+    bool bimodal = false;
+
+    /// Centre of bin b in sample units.
+    double binCentre(std::size_t b) const {
+        return binLow + (static_cast<double>(b) + 0.5) * binWidth;
+    }
+};
+
+/// Range, mean, histogram and ISO-50 threshold of a scalar volume (components() == 1).
+/// `bins` (default 256) must be at least 2. Throws ValueError for an empty volume, a vector
+/// volume, bins < 2, or float samples that are NaN or infinite. Cost: two parallel passes over
+/// the samples (range, then histogram), in the native sample type.
+VolumeStats computeStats(const Volume& volume, int bins = 256);
+
+}  // namespace sharpct

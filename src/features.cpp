@@ -1,0 +1,140 @@
+#include "sharpct/features.hpp"
+
+#include "sharpct/volume.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace sharpct {
+
+namespace {
+
+// The 12 edges of a cube as pairs of corner offsets (bit 0 = x, bit 1 = y, bit 2 = z).
+constexpr int kCubeEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
+                                   {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
+
+inline Index3 corner(const Index3& c, int bits) {
+    return {c.x + (bits & 1), c.y + ((bits >> 1) & 1), c.z + ((bits >> 2) & 1)};
+}
+
+}  // namespace
+
+template <class T>
+std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
+                                          const GradientField& gradients,
+                                          const BoxArray<std::uint8_t>& reliable,
+                                          const GridGeometry& geom, const Box& cubeBox,
+                                          double isovalue, const FeatureParams& params,
+                                          FeatureCounts& counts) {
+    std::vector<IsoVertex> vertices;
+    GradientSelector selector(gradients, reliable, geom, params.select);
+    std::vector<Index3> selected;
+    std::vector<PlaneSample> planes;
+    const Vec3d& sp = geom.spacingMm;
+    auto offsetAt = [&](const Index3& p) { return static_cast<double>(scalars(p)) - isovalue; };
+
+    forEach(cubeBox, [&](const Index3& c) {
+        if (!isActiveCube(gradients, c)) return;
+        ++counts.activeCubes;
+
+        // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
+        // cube centre (a local frame keeps the solve accurate far from the origin).
+        Vec3d q{0.0, 0.0, 0.0};
+        int crossings = 0;
+        double value[8];
+        for (int b = 0; b < 8; ++b) value[b] = static_cast<double>(scalars(corner(c, b)));
+        for (const auto& e : kCubeEdges) {
+            const double s0 = value[e[0]], s1 = value[e[1]];
+            if ((s0 < isovalue) == (s1 < isovalue)) continue;
+            const double t = (isovalue - s0) / (s1 - s0);
+            for (int d = 0; d < 3; ++d) {
+                const double g0 = (e[0] >> d) & 1, g1 = (e[1] >> d) & 1;
+                q[d] += ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
+            }
+            ++crossings;
+        }
+        for (int d = 0; d < 3; ++d) q[d] /= crossings;
+
+        selected.clear();
+        selector.select(c, offsetAt, selected);
+        planes.clear();
+        for (const Index3& w : selected) {
+            const Vec3f& g = gradients.gradient(w);
+            planes.push_back(
+                {{(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
+                  (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
+                  (static_cast<double>(w.z - c.z) - 0.5) * sp[2]},
+                 {g[0], g[1], g[2]},
+                 static_cast<double>(scalars(w))});
+        }
+        const VertexSolve solve =
+            solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold);
+
+        IsoVertex v;
+        v.cube = c;
+        v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
+        Vec3d x = solve.x;
+        int type = solve.largeValues;
+        if (planes.empty()) {
+            ++counts.fallbackNoGradient;
+            v.fallback = true;
+            x = q;
+            type = 1;
+        } else {
+            bool far = false;
+            for (int d = 0; d < 3; ++d) {
+                const double u = x[d] / sp[d] + 0.5;  // grid units from the cube's min corner
+                far = far || u < -params.farLimitCubes || u > 1.0 + params.farLimitCubes;
+            }
+            if (far) {
+                ++counts.fallbackFar;
+                v.fallback = true;
+                x = q;
+                type = 1;
+            }
+        }
+        v.type = static_cast<VertexType>(std::clamp(type, 1, 3));
+        if (v.type == VertexType::Edge)
+            v.direction = {static_cast<float>(solve.edgeDirection[0]),
+                           static_cast<float>(solve.edgeDirection[1]),
+                           static_cast<float>(solve.edgeDirection[2])};
+        for (int d = 0; d < 3; ++d)
+            v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + x[d] / sp[d];
+        v.positionMm = geom.worldFromGrid(v.positionGrid);
+        switch (v.type) {
+            case VertexType::Smooth: ++counts.smooth; break;
+            case VertexType::Edge: ++counts.edge; break;
+            case VertexType::Corner: ++counts.corner; break;
+        }
+        vertices.push_back(v);
+    });
+    return vertices;
+}
+
+#define SHARPCT_INSTANTIATE(T)                                                               \
+    template std::vector<IsoVertex> computeIsoVertices<T>(                                   \
+        const BoxView<T>&, const GradientField&, const BoxArray<std::uint8_t>&,              \
+        const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&);
+SHARPCT_INSTANTIATE(std::uint8_t)
+SHARPCT_INSTANTIATE(std::int8_t)
+SHARPCT_INSTANTIATE(std::uint16_t)
+SHARPCT_INSTANTIATE(std::int16_t)
+SHARPCT_INSTANTIATE(std::uint32_t)
+SHARPCT_INSTANTIATE(std::int32_t)
+SHARPCT_INSTANTIATE(float)
+SHARPCT_INSTANTIATE(double)
+#undef SHARPCT_INSTANTIATE
+
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
+                                          const BoxArray<std::uint8_t>& reliable,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts) {
+    return visitScalarType(volume.scalarType(), [&](auto tag) {
+        using T = decltype(tag);
+        const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
+        return computeIsoVertices(view, gradients, reliable, volume.geometry(), cubeBox,
+                                  isovalue, params, counts);
+    });
+}
+
+}  // namespace sharpct

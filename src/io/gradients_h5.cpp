@@ -1,0 +1,366 @@
+#include "sharpct/io/gradients_h5.hpp"
+
+#include "sharpct/error.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <array>
+#include <string>
+#include <system_error>
+#include <utility>
+
+namespace sharpct::io {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kGradient = "/gradient";
+constexpr const char* kReliable = "/reliable";
+constexpr hsize_t kChunkEdge = 32;
+// Chunk cache per dataset: holds a few hundred gradient chunks (384 KiB each), so bricks that
+// straddle chunk boundaries usually complete a chunk before it is evicted. w0 = 1 evicts fully
+// written chunks first.
+constexpr std::size_t kChunkCacheBytes = std::size_t{64} << 20;
+constexpr std::size_t kChunkCacheSlots = 12421;  // prime, ~75x the chunks that fit
+
+// HDF5 prints its error stack to stderr by default; sharpct reports errors as exceptions.
+void silenceHdf5() {
+    static const bool done = [] {
+        H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+        return true;
+    }();
+    (void)done;
+}
+
+// The innermost message of HDF5's error stack (the most specific one, e.g. "unable to open
+// file: ... errno = 2, ... 'No such file or directory'"); clears the stack.
+std::string hdf5Detail() {
+    std::string detail;
+    H5Ewalk2(
+        H5E_DEFAULT, H5E_WALK_DOWNWARD,
+        [](unsigned, const H5E_error2_t* e, void* out) -> herr_t {
+            if (e && e->desc && *e->desc) *static_cast<std::string*>(out) = e->desc;
+            return 0;
+        },
+        &detail);
+    H5Eclear2(H5E_DEFAULT);
+    return detail.empty() ? std::string() : " (HDF5: " + detail + ")";
+}
+
+/// Owns one HDF5 identifier and closes it with the matching H5?close.
+class Handle {
+public:
+    using Closer = herr_t (*)(hid_t);
+    Handle() = default;
+    Handle(hid_t id, Closer closer) : mId(id), mCloser(closer) {}
+    ~Handle() { reset(); }
+    Handle(Handle&& o) noexcept : mId(std::exchange(o.mId, H5I_INVALID_HID)), mCloser(o.mCloser) {}
+    Handle& operator=(Handle&& o) noexcept {
+        if (this != &o) {
+            reset();
+            mId = std::exchange(o.mId, H5I_INVALID_HID);
+            mCloser = o.mCloser;
+        }
+        return *this;
+    }
+    Handle(const Handle&) = delete;
+    Handle& operator=(const Handle&) = delete;
+
+    hid_t get() const { return mId; }
+    bool valid() const { return mId >= 0; }
+    /// Closes now; returns false if HDF5 reported an error.
+    bool close() {
+        if (mId < 0) return true;
+        const herr_t rc = mCloser(std::exchange(mId, H5I_INVALID_HID));
+        return rc >= 0;
+    }
+    void reset() noexcept { (void)close(); }
+
+private:
+    hid_t mId = H5I_INVALID_HID;
+    Closer mCloser = nullptr;
+};
+
+[[noreturn]] void ioFail(const fs::path& file, const std::string& what) {
+    throw IoError("gradients file '" + file.string() + "': " + what + hdf5Detail());
+}
+[[noreturn]] void formatFail(const fs::path& file, const std::string& what) {
+    throw FormatError("gradients file '" + file.string() + "': " + what + hdf5Detail());
+}
+
+Handle check(hid_t id, Handle::Closer closer, const fs::path& file, const std::string& what) {
+    if (id < 0) ioFail(file, what);
+    return Handle(id, closer);
+}
+
+void writeAttribute(hid_t file, const fs::path& path, const char* name, hid_t fileType,
+                    hid_t memType, const void* data) {
+    const hsize_t n = 3;
+    Handle space = check(H5Screate_simple(1, &n, nullptr), H5Sclose, path,
+                         std::string("cannot create attribute '") + name + "'");
+    Handle attr = check(H5Acreate2(file, name, fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                        H5Aclose, path, std::string("cannot create attribute '") + name + "'");
+    if (H5Awrite(attr.get(), memType, data) < 0)
+        ioFail(path, std::string("cannot write attribute '") + name + "'");
+}
+
+Handle createDataset(hid_t file, const fs::path& path, const char* name, hid_t fileType,
+                     const std::vector<hsize_t>& shape) {
+    const int rank = static_cast<int>(shape.size());
+    Handle space = check(H5Screate_simple(rank, shape.data(), nullptr), H5Sclose, path,
+                         std::string("cannot create the dataspace of '") + name + "'");
+    Handle dcpl = check(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, path,
+                        std::string("cannot create dataset properties for '") + name + "'");
+    std::vector<hsize_t> chunk(shape.size());
+    for (std::size_t d = 0; d < shape.size(); ++d) chunk[d] = std::min(shape[d], kChunkEdge);
+    // Early allocation fixes every chunk's file address at creation, in chunk order, so the
+    // file does not depend on the order boxes arrive in; with no fill written, creation costs
+    // no I/O and untouched chunks read back as the zeros of a fresh file.
+    if (H5Pset_chunk(dcpl.get(), rank, chunk.data()) < 0 ||
+        H5Pset_alloc_time(dcpl.get(), H5D_ALLOC_TIME_EARLY) < 0 ||
+        H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER) < 0 ||
+        H5Pset_obj_track_times(dcpl.get(), false) < 0)
+        ioFail(path, std::string("cannot set the layout of '") + name + "'");
+    Handle dapl = check(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose, path,
+                        std::string("cannot create dataset access properties for '") + name + "'");
+    if (H5Pset_chunk_cache(dapl.get(), kChunkCacheSlots, kChunkCacheBytes, 1.0) < 0)
+        ioFail(path, std::string("cannot set the chunk cache of '") + name + "'");
+    return check(H5Dcreate2(file, name, fileType, space.get(), H5P_DEFAULT, dcpl.get(),
+                            dapl.get()),
+                 H5Dclose, path, std::string("cannot create dataset '") + name + "'");
+}
+
+// Writes box of a dataset whose leading axes are (nz, ny, nx) and whose optional last axis
+// has `components` entries; data is the box in C order (x fastest, component fastest).
+void writeHyperslab(hid_t dataset, const fs::path& path, const char* name, const Box& box,
+                    int components, hid_t memType, const void* data) {
+    const Index3 size = box.size();
+    std::vector<hsize_t> start = {static_cast<hsize_t>(box.lo.z), static_cast<hsize_t>(box.lo.y),
+                                  static_cast<hsize_t>(box.lo.x)};
+    std::vector<hsize_t> count = {static_cast<hsize_t>(size.z), static_cast<hsize_t>(size.y),
+                                  static_cast<hsize_t>(size.x)};
+    if (components > 1) {
+        start.push_back(0);
+        count.push_back(static_cast<hsize_t>(components));
+    }
+    const int rank = static_cast<int>(count.size());
+    Handle fileSpace = check(H5Dget_space(dataset), H5Sclose, path,
+                             std::string("cannot get the dataspace of '") + name + "'");
+    Handle memSpace = check(H5Screate_simple(rank, count.data(), nullptr), H5Sclose, path,
+                            std::string("cannot create a memory dataspace for '") + name + "'");
+    if (H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                            nullptr) < 0)
+        ioFail(path, std::string("cannot select a box of '") + name + "'");
+    if (H5Dwrite(dataset, memType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, data) < 0)
+        ioFail(path, std::string("cannot write to dataset '") + name + "'");
+}
+
+std::string boxText(const Box& b) {
+    const auto v = [](const Index3& p) {
+        return "(" + std::to_string(p.x) + "," + std::to_string(p.y) + "," + std::to_string(p.z) +
+               ")";
+    };
+    return "[" + v(b.lo) + ", " + v(b.hi) + ")";
+}
+
+}  // namespace
+
+struct GradientH5Writer::Impl {
+    fs::path path;
+    GridGeometry geometry;
+    Handle file, gradient, reliable;
+};
+
+GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geometry)
+    : mImpl(std::make_unique<Impl>()) {
+    silenceHdf5();
+    const Index3 d = geometry.dims;
+    if (d.x <= 0 || d.y <= 0 || d.z <= 0)
+        throw ValueError("gradients file '" + path.string() + "': grid dimensions " +
+                         std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
+                         std::to_string(d.z) + " must be positive");
+    mImpl->path = path;
+    mImpl->geometry = geometry;
+
+    Handle fcpl = check(H5Pcreate(H5P_FILE_CREATE), H5Pclose, path,
+                        "cannot create file properties");
+    Handle fapl = check(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, path,
+                        "cannot create file access properties");
+    // No time stamps (the root group included: a file creation list is a group creation
+    // list) and a pinned format, so identical content gives identical bytes and any
+    // HDF5 >= 1.8 can read the file.
+    if (H5Pset_obj_track_times(fcpl.get(), false) < 0 ||
+        H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V18) < 0)
+        ioFail(path, "cannot set file properties");
+    mImpl->file = Handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose);
+    if (!mImpl->file.valid()) ioFail(path, "cannot create the file");
+
+    const hid_t file = mImpl->file.get();
+    const std::array<std::int64_t, 3> dims = {d.x, d.y, d.z};
+    writeAttribute(file, path, "dims", H5T_STD_I64LE, H5T_NATIVE_INT64, dims.data());
+    writeAttribute(file, path, "spacing", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                   geometry.spacingMm.data());
+    writeAttribute(file, path, "origin", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                   geometry.originMm.data());
+
+    const auto nz = static_cast<hsize_t>(d.z), ny = static_cast<hsize_t>(d.y),
+               nx = static_cast<hsize_t>(d.x);
+    mImpl->gradient = createDataset(file, path, kGradient, H5T_IEEE_F32LE, {nz, ny, nx, 3});
+    mImpl->reliable = createDataset(file, path, kReliable, H5T_STD_U8LE, {nz, ny, nx});
+}
+
+GradientH5Writer::~GradientH5Writer() {
+    if (!mImpl) return;
+    try {
+        close();
+    } catch (...) {
+        // Destructors must not throw; a caller that cares about the result calls close().
+    }
+}
+
+GradientH5Writer::GradientH5Writer(GradientH5Writer&&) noexcept = default;
+GradientH5Writer& GradientH5Writer::operator=(GradientH5Writer&& other) noexcept {
+    if (this != &other) {
+        if (mImpl) {
+            try {
+                close();
+            } catch (...) {
+            }
+        }
+        mImpl = std::move(other.mImpl);
+    }
+    return *this;
+}
+
+const GridGeometry& GradientH5Writer::geometry() const { return mImpl->geometry; }
+
+void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
+                                const std::uint8_t* reliable) {
+    if (!mImpl || !mImpl->file.valid())
+        throw IoError("gradients file '" + (mImpl ? mImpl->path.string() : std::string()) +
+                      "': writeBox after close()");
+    if (box.empty()) return;
+    if (!mImpl->geometry.vertexBox().contains(box))
+        throw ValueError("gradients file '" + mImpl->path.string() + "': box " + boxText(box) +
+                         " is outside the grid " + boxText(mImpl->geometry.vertexBox()));
+    if (!gradientXYZ || !reliable)
+        throw ValueError("gradients file '" + mImpl->path.string() + "': null data for box " +
+                         boxText(box));
+    writeHyperslab(mImpl->gradient.get(), mImpl->path, kGradient, box, 3, H5T_NATIVE_FLOAT,
+                   gradientXYZ);
+    writeHyperslab(mImpl->reliable.get(), mImpl->path, kReliable, box, 1, H5T_NATIVE_UINT8,
+                   reliable);
+}
+
+void GradientH5Writer::close() {
+    if (!mImpl || !mImpl->file.valid()) return;
+    // Close everything even after a failure, then report the first one.
+    const bool gradientOk = mImpl->gradient.close();
+    const bool reliableOk = mImpl->reliable.close();
+    const bool fileOk = mImpl->file.close();
+    if (!gradientOk) ioFail(mImpl->path, std::string("cannot flush dataset '") + kGradient + "'");
+    if (!reliableOk) ioFail(mImpl->path, std::string("cannot flush dataset '") + kReliable + "'");
+    if (!fileOk) ioFail(mImpl->path, "cannot close the file");
+}
+
+// ------------------------------------------------------------------------------------------
+// Reader
+
+namespace {
+
+std::vector<hsize_t> shapeOf(hid_t obj, bool isAttribute, const fs::path& path,
+                             const std::string& what) {
+    Handle space = check(isAttribute ? H5Aget_space(obj) : H5Dget_space(obj), H5Sclose, path,
+                         "cannot get the dataspace of " + what);
+    const int rank = H5Sget_simple_extent_ndims(space.get());
+    if (rank < 0) formatFail(path, what + " has no simple dataspace");
+    std::vector<hsize_t> shape(static_cast<std::size_t>(rank));
+    if (rank > 0 && H5Sget_simple_extent_dims(space.get(), shape.data(), nullptr) < 0)
+        formatFail(path, "cannot read the shape of " + what);
+    return shape;
+}
+
+std::string shapeText(const std::vector<hsize_t>& s) {
+    std::string t = "(";
+    for (std::size_t i = 0; i < s.size(); ++i) t += (i ? ", " : "") + std::to_string(s[i]);
+    return t + (s.size() == 1 ? ",)" : ")");
+}
+
+void readAttribute3(hid_t file, const fs::path& path, const char* name, hid_t memType,
+                    void* out) {
+    const std::string what = std::string("attribute '") + name + "'";
+    const htri_t exists = H5Aexists(file, name);
+    if (exists < 0) ioFail(path, "cannot look up " + what);
+    if (exists == 0) formatFail(path, "has no root " + what);
+    Handle attr = check(H5Aopen(file, name, H5P_DEFAULT), H5Aclose, path, "cannot open " + what);
+    const std::vector<hsize_t> shape = shapeOf(attr.get(), true, path, what);
+    if (shape != std::vector<hsize_t>{3})
+        formatFail(path, what + " has shape " + shapeText(shape) + ", expected (3,)");
+    if (H5Aread(attr.get(), memType, out) < 0)
+        formatFail(path, "cannot read " + what + " as numbers");
+}
+
+void readDataset(hid_t file, const fs::path& path, const char* name,
+                 const std::vector<hsize_t>& expected, H5T_class_t expectedClass, hid_t memType,
+                 void* out) {
+    const std::string what = std::string("dataset '") + name + "'";
+    const htri_t exists = H5Lexists(file, name, H5P_DEFAULT);
+    if (exists < 0) ioFail(path, "cannot look up " + what);
+    if (exists == 0) formatFail(path, "has no " + what);
+    Handle ds = check(H5Dopen2(file, name, H5P_DEFAULT), H5Dclose, path, "cannot open " + what);
+    const std::vector<hsize_t> shape = shapeOf(ds.get(), false, path, what);
+    if (shape != expected)
+        formatFail(path, what + " has shape " + shapeText(shape) + ", expected " +
+                             shapeText(expected) + " from attribute 'dims'");
+    // HDF5 would convert any numeric type on read; an integer gradient or a float flag means
+    // the file is not ours, so say so instead of converting.
+    Handle type = check(H5Dget_type(ds.get()), H5Tclose, path, "cannot get the type of " + what);
+    if (H5Tget_class(type.get()) != expectedClass)
+        formatFail(path, what + " has " +
+                             (expectedClass == H5T_FLOAT ? "a non-float type, expected float32"
+                                                         : "a non-integer type, expected uint8"));
+    if (H5Dread(ds.get(), memType, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0)
+        ioFail(path, "cannot read " + what);
+}
+
+}  // namespace
+
+GradientH5Contents readGradientH5(const fs::path& path) {
+    silenceHdf5();
+    std::error_code ec;
+    if (!fs::is_regular_file(path, ec))
+        throw IoError("gradients file '" + path.string() + "' " +
+                      (fs::exists(path, ec) ? "is not a regular file" : "does not exist"));
+    const htri_t isHdf5 = H5Fis_hdf5(path.c_str());
+    if (isHdf5 < 0) ioFail(path, "cannot be read");
+    if (isHdf5 == 0) formatFail(path, "is not an HDF5 file");
+    Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!file.valid()) ioFail(path, "cannot open the file");
+
+    GradientH5Contents out;
+    std::array<std::int64_t, 3> dims{};
+    readAttribute3(file.get(), path, "dims", H5T_NATIVE_INT64, dims.data());
+    readAttribute3(file.get(), path, "spacing", H5T_NATIVE_DOUBLE, out.geom.spacingMm.data());
+    readAttribute3(file.get(), path, "origin", H5T_NATIVE_DOUBLE, out.geom.originMm.data());
+    if (dims[0] <= 0 || dims[1] <= 0 || dims[2] <= 0)
+        formatFail(path, "attribute 'dims' is (" + std::to_string(dims[0]) + ", " +
+                             std::to_string(dims[1]) + ", " + std::to_string(dims[2]) +
+                             "), expected positive sizes");
+    out.geom.dims = {dims[0], dims[1], dims[2]};
+
+    const auto nz = static_cast<hsize_t>(dims[2]), ny = static_cast<hsize_t>(dims[1]),
+               nx = static_cast<hsize_t>(dims[0]);
+    const auto n = static_cast<std::size_t>(out.geom.vertexCount());
+    out.gradient.resize(n * 3);
+    out.reliable.resize(n);
+    readDataset(file.get(), path, kGradient, {nz, ny, nx, 3}, H5T_FLOAT, H5T_NATIVE_FLOAT,
+                out.gradient.data());
+    readDataset(file.get(), path, kReliable, {nz, ny, nx}, H5T_INTEGER, H5T_NATIVE_UINT8,
+                out.reliable.data());
+    if (!file.close()) ioFail(path, "cannot close the file");
+    return out;
+}
+
+}  // namespace sharpct::io

@@ -1,0 +1,1264 @@
+#include "sharpct/io/nrrd.hpp"
+
+#include "sharpct/detail/assert.hpp"
+#include "sharpct/error.hpp"
+
+#include <zlib.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <charconv>
+#include <climits>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <new>
+#include <string_view>
+#include <system_error>
+#include <utility>
+
+namespace fs = std::filesystem;
+
+namespace sharpct::io {
+
+namespace {
+
+// A header line longer than this is not a header line: it is binary data after a header that
+// lacks its blank line, or not a NRRD file at all. Bounding it keeps a broken file from being
+// slurped into one std::string.
+constexpr std::size_t kMaxHeaderLineBytes = std::size_t{1} << 20;
+constexpr std::size_t kMaxHeaderBytes = std::size_t{64} << 20;
+// Chunk sizes for streaming: large enough to amortise calls, small enough to stay in cache.
+constexpr std::size_t kStreamChunkBytes = std::size_t{1} << 18;
+// zlib counts in uInt; feed it at most this much output at once.
+constexpr std::uint64_t kMaxIoChunk = std::uint64_t{1} << 30;
+
+// ---------------------------------------------------------------------------------------------
+// Small helpers
+
+[[noreturn]] void formatError(const fs::path& file, const std::string& what) {
+    throw FormatError(file.string() + ": " + what);
+}
+
+[[noreturn]] void ioError(const fs::path& file, const std::string& what) {
+    throw IoError(file.string() + ": " + what);
+}
+
+std::string errnoText(int err) { return std::generic_category().message(err); }
+
+std::string trim(std::string_view s) {
+    std::size_t b = 0, e = s.size();
+    while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+    while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
+    return std::string(s.substr(b, e - b));
+}
+
+std::string toLower(std::string s) {
+    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return s;
+}
+
+std::vector<std::string> splitWhitespace(std::string_view s) {
+    std::vector<std::string> out;
+    std::size_t i = 0;
+    while (i < s.size()) {
+        while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+        const std::size_t b = i;
+        while (i < s.size() && !std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+        if (i > b) out.emplace_back(s.substr(b, i - b));
+    }
+    return out;
+}
+
+// Field identifiers come in spelled-out and squeezed forms ("data file" / "datafile",
+// "byte skip" / "byteskip"); comparing lowercase without blanks accepts both.
+std::string normalizeFieldName(std::string_view s) {
+    std::string out;
+    for (char c : s)
+        if (!std::isspace(static_cast<unsigned char>(c)))
+            out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return out;
+}
+
+// Type names may be spelled with several blanks ("unsigned  char"); squeeze them.
+std::string normalizeWords(std::string_view s) {
+    std::string out;
+    for (const std::string& w : splitWhitespace(s)) {
+        if (!out.empty()) out += ' ';
+        out += toLower(w);
+    }
+    return out;
+}
+
+// Quote a piece of a file for a message, with anything unprintable shown as '?', so binary
+// junk found where a header was expected cannot garble the terminal.
+std::string quoted(std::string_view s, std::size_t maxLen = 60) {
+    std::string out = "'";
+    for (std::size_t i = 0; i < s.size() && i < maxLen; ++i) {
+        const unsigned char c = static_cast<unsigned char>(s[i]);
+        out += (c >= 32 && c < 127) ? static_cast<char>(c) : '?';
+    }
+    if (s.size() > maxLen) out += "...";
+    return out + "'";
+}
+
+// Locale-independent number parsing (strtod would follow the global C locale).
+bool parseDouble(std::string_view s, double& out) {
+    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+    if (s.empty()) return false;
+    const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+    return r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
+
+bool parseInt64(std::string_view s, std::int64_t& out) {
+    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+    if (s.empty()) return false;
+    const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+    return r.ec == std::errc() && r.ptr == s.data() + s.size();
+}
+
+std::string formatDouble(double v) {
+    char buf[40];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return buf;
+}
+
+bool hostIsLittleEndian() {
+    const std::uint16_t one = 1;
+    unsigned char first = 0;
+    std::memcpy(&first, &one, 1);
+    return first == 1;
+}
+
+// Reverse the bytes of each of `count` samples of `size` bytes, in place. The shift-based
+// forms compile to bswap instructions; memcpy keeps them free of alignment assumptions.
+void swapBytes(std::byte* p, std::size_t count, std::size_t size) {
+    switch (size) {
+        case 1: return;
+        case 2:
+            for (std::size_t i = 0; i < count; ++i, p += 2) {
+                std::uint16_t v;
+                std::memcpy(&v, p, 2);
+                v = static_cast<std::uint16_t>((v >> 8) | (v << 8));
+                std::memcpy(p, &v, 2);
+            }
+            return;
+        case 4:
+            for (std::size_t i = 0; i < count; ++i, p += 4) {
+                std::uint32_t v;
+                std::memcpy(&v, p, 4);
+                v = (v >> 24) | ((v >> 8) & 0x0000ff00u) | ((v << 8) & 0x00ff0000u) | (v << 24);
+                std::memcpy(p, &v, 4);
+            }
+            return;
+        case 8:
+            for (std::size_t i = 0; i < count; ++i, p += 8) {
+                std::uint64_t v;
+                std::memcpy(&v, p, 8);
+                v = ((v & 0x00000000000000ffull) << 56) | ((v & 0x000000000000ff00ull) << 40) |
+                    ((v & 0x0000000000ff0000ull) << 24) | ((v & 0x00000000ff000000ull) << 8) |
+                    ((v & 0x000000ff00000000ull) >> 8) | ((v & 0x0000ff0000000000ull) >> 24) |
+                    ((v & 0x00ff000000000000ull) >> 40) | ((v & 0xff00000000000000ull) >> 56);
+                std::memcpy(p, &v, 8);
+            }
+            return;
+        default:
+            for (std::size_t i = 0; i < count; ++i, p += size) std::reverse(p, p + size);
+    }
+}
+
+std::ifstream openForReading(const fs::path& file) {
+    std::error_code ec;
+    const fs::file_status st = fs::status(file, ec);
+    if (ec || !fs::exists(st)) ioError(file, "cannot open: no such file");
+    if (fs::is_directory(st)) ioError(file, "cannot open: is a directory, expected a file");
+    std::ifstream in(file, std::ios::binary);
+    if (!in) ioError(file, "cannot open: " + errnoText(errno));
+    return in;
+}
+
+std::uint64_t fileSize(const fs::path& file) {
+    std::error_code ec;
+    const std::uintmax_t n = fs::file_size(file, ec);
+    if (ec) ioError(file, "cannot determine the file size: " + ec.message());
+    return static_cast<std::uint64_t>(n);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Header text
+
+struct HeaderLine {
+    int lineNo;
+    std::string text;
+};
+
+struct RawHeader {
+    std::string magic;
+    std::vector<HeaderLine> lines;  // without comments and the terminating blank line
+    std::uint64_t headerBytes = 0;  // up to and including the blank line (or EOF)
+    bool endedWithBlankLine = false;
+};
+
+// Read one line ('\n'-terminated, a trailing '\r' dropped) of at most maxLen bytes. Returns false
+// at end of file with nothing read; `tooLong` is set if the limit was hit before the newline.
+bool readLine(std::streambuf& sb, std::string& line, std::size_t maxLen, std::uint64_t& consumed,
+              bool& tooLong) {
+    line.clear();
+    tooLong = false;
+    bool any = false;
+    for (;;) {
+        const int c = sb.sbumpc();
+        if (c == std::char_traits<char>::eof()) break;
+        any = true;
+        ++consumed;
+        if (c == '\n') break;
+        if (line.size() >= maxLen) {
+            tooLong = true;
+            break;
+        }
+        line += static_cast<char>(c);
+    }
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    return any;
+}
+
+RawHeader readRawHeader(const fs::path& file, std::istream& in) {
+    RawHeader h;
+    std::streambuf& sb = *in.rdbuf();
+    std::string line;
+    bool tooLong = false;
+    if (!readLine(sb, line, 64, h.headerBytes, tooLong))
+        formatError(file, "not a NRRD file: expected magic 'NRRD000X' at the start, found an "
+                          "empty file");
+    if (line.compare(0, 4, "NRRD") != 0 || tooLong)
+        formatError(file, "not a NRRD file: expected magic 'NRRD000X' at the start, found " +
+                              quoted(line, 16));
+    static const char* const kMagics[] = {"NRRD0001", "NRRD0002", "NRRD0003",
+                                          "NRRD0004", "NRRD0005", "NRRD00.01"};
+    if (std::find(std::begin(kMagics), std::end(kMagics), trim(line)) == std::end(kMagics))
+        formatError(file, "unsupported NRRD version: expected magic NRRD0001 to NRRD0005, "
+                          "found " + quoted(line, 16));
+    h.magic = trim(line);
+
+    int lineNo = 1;
+    while (readLine(sb, line, kMaxHeaderLineBytes, h.headerBytes, tooLong)) {
+        ++lineNo;
+        if (tooLong)
+            formatError(file, "header line " + std::to_string(lineNo) + " is longer than " +
+                                  std::to_string(kMaxHeaderLineBytes) +
+                                  " bytes (is the blank line that ends the header missing?)");
+        if (h.headerBytes > kMaxHeaderBytes)
+            formatError(file, "header is longer than " + std::to_string(kMaxHeaderBytes) +
+                                  " bytes (is the blank line that ends the header missing?)");
+        if (line.empty()) {
+            h.endedWithBlankLine = true;
+            break;
+        }
+        if (line.front() == '#') continue;
+        h.lines.push_back({lineNo, line});
+    }
+    if (in.bad()) ioError(file, "read error in the header: " + errnoText(errno));
+    return h;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Header interpretation
+
+struct FieldEntry {
+    int lineNo;
+    std::string name;   // as written
+    std::string value;  // trimmed description
+};
+
+// NRRD escapes exactly two things in keys and values: backslash and newline.
+std::string unescapeKeyValue(std::string_view s) {
+    std::string out;
+    for (std::size_t i = 0; i < s.size(); ++i) {
+        if (s[i] == '\\' && i + 1 < s.size() && (s[i + 1] == 'n' || s[i + 1] == '\\')) {
+            out += s[i + 1] == 'n' ? '\n' : '\\';
+            ++i;
+        } else {
+            out += s[i];
+        }
+    }
+    return out;
+}
+
+std::string escapeKeyValue(std::string_view s) {
+    std::string out;
+    for (char c : s) {
+        if (c == '\\') out += "\\\\";
+        else if (c == '\n') out += "\\n";
+        else out += c;
+    }
+    return out;
+}
+
+struct TypeInfo {
+    bool supported;
+    ScalarType type;
+};
+
+// Every spelling the NRRD specification allows (Section 5, "type").
+bool lookupType(const std::string& name, TypeInfo& info) {
+    struct Entry {
+        const char* name;
+        bool supported;
+        ScalarType type;
+    };
+    static const Entry kTypes[] = {
+        {"signed char", true, ScalarType::Int8},
+        {"int8", true, ScalarType::Int8},
+        {"int8_t", true, ScalarType::Int8},
+        {"uchar", true, ScalarType::UInt8},
+        {"unsigned char", true, ScalarType::UInt8},
+        {"uint8", true, ScalarType::UInt8},
+        {"uint8_t", true, ScalarType::UInt8},
+        {"short", true, ScalarType::Int16},
+        {"short int", true, ScalarType::Int16},
+        {"signed short", true, ScalarType::Int16},
+        {"signed short int", true, ScalarType::Int16},
+        {"int16", true, ScalarType::Int16},
+        {"int16_t", true, ScalarType::Int16},
+        {"ushort", true, ScalarType::UInt16},
+        {"unsigned short", true, ScalarType::UInt16},
+        {"unsigned short int", true, ScalarType::UInt16},
+        {"uint16", true, ScalarType::UInt16},
+        {"uint16_t", true, ScalarType::UInt16},
+        {"int", true, ScalarType::Int32},
+        {"signed int", true, ScalarType::Int32},
+        {"int32", true, ScalarType::Int32},
+        {"int32_t", true, ScalarType::Int32},
+        {"uint", true, ScalarType::UInt32},
+        {"unsigned int", true, ScalarType::UInt32},
+        {"uint32", true, ScalarType::UInt32},
+        {"uint32_t", true, ScalarType::UInt32},
+        {"float", true, ScalarType::Float32},
+        {"double", true, ScalarType::Float64},
+        {"longlong", false, ScalarType::Float64},
+        {"long long", false, ScalarType::Float64},
+        {"long long int", false, ScalarType::Float64},
+        {"signed long long", false, ScalarType::Float64},
+        {"signed long long int", false, ScalarType::Float64},
+        {"int64", false, ScalarType::Float64},
+        {"int64_t", false, ScalarType::Float64},
+        {"ulonglong", false, ScalarType::Float64},
+        {"unsigned long long", false, ScalarType::Float64},
+        {"unsigned long long int", false, ScalarType::Float64},
+        {"uint64", false, ScalarType::Float64},
+        {"uint64_t", false, ScalarType::Float64},
+        {"block", false, ScalarType::Float64},
+    };
+    for (const Entry& e : kTypes) {
+        if (name == e.name) {
+            info = {e.supported, e.type};
+            return true;
+        }
+    }
+    return false;
+}
+
+const char* nrrdTypeName(ScalarType t) {
+    switch (t) {
+        case ScalarType::UInt8: return "unsigned char";
+        case ScalarType::Int8: return "signed char";
+        case ScalarType::UInt16: return "unsigned short";
+        case ScalarType::Int16: return "short";
+        case ScalarType::UInt32: return "unsigned int";
+        case ScalarType::Int32: return "int";
+        case ScalarType::Float32: return "float";
+        case ScalarType::Float64: return "double";
+    }
+    return "unknown";
+}
+
+int spaceDimensionOf(const std::string& space) {
+    static const char* const k3[] = {"right-anterior-superior", "ras", "left-anterior-superior",
+                                     "las", "left-posterior-superior", "lps", "scanner-xyz",
+                                     "3d-right-handed", "3d-left-handed"};
+    static const char* const k4[] = {"right-anterior-superior-time", "rast",
+                                     "left-anterior-superior-time", "last",
+                                     "left-posterior-superior-time", "lpst", "scanner-xyz-time",
+                                     "3d-right-handed-time", "3d-left-handed-time"};
+    for (const char* s : k3)
+        if (space == s) return 3;
+    for (const char* s : k4)
+        if (space == s) return 4;
+    return 0;
+}
+
+class HeaderParser {
+public:
+    HeaderParser(const fs::path& file, const WarningSink& warn) : mFile(file), mWarn(warn) {}
+
+    void collect(const RawHeader& raw, NrrdHeader& h) {
+        for (const HeaderLine& line : raw.lines) {
+            const std::size_t kv = line.text.find(":=");
+            std::size_t colon = line.text.find(": ");
+            if (colon == std::string::npos && !line.text.empty() && line.text.back() == ':')
+                colon = line.text.size() - 1;
+            if (kv != std::string::npos && (colon == std::string::npos || kv < colon)) {
+                const std::string key = unescapeKeyValue(line.text.substr(0, kv));
+                if (key.empty())
+                    formatError(mFile, "header line " + std::to_string(line.lineNo) +
+                                           ": empty key before ':='");
+                h.keyValues[key] = unescapeKeyValue(line.text.substr(kv + 2));
+                continue;
+            }
+            if (colon == std::string::npos || colon == 0)
+                formatError(mFile, "header line " + std::to_string(line.lineNo) +
+                                       ": expected 'field: description' or 'key:=value', "
+                                       "found " + quoted(line.text));
+            FieldEntry entry{line.lineNo, trim(line.text.substr(0, colon)),
+                             trim(line.text.substr(colon + 1))};
+            const std::string norm = normalizeFieldName(entry.name);
+            const auto it = mFields.find(norm);
+            if (it != mFields.end())
+                formatError(mFile, "field '" + entry.name + "' is given twice (header lines " +
+                                       std::to_string(it->second.lineNo) + " and " +
+                                       std::to_string(entry.lineNo) + ")");
+            h.fields[entry.name] = entry.value;
+            mFields.emplace(norm, std::move(entry));
+        }
+    }
+
+    void interpret(NrrdHeader& h) {
+        warnUnknownFields();
+        parseType(h);
+        parseDimensionAndSizes(h);
+        parseEncodingAndEndian(h);
+        parseSkips(h);
+        parseDataFile(h);
+        parseGeometryFields(h);
+        deriveGeometry(h);
+        checkDataSize(h);
+    }
+
+private:
+    const FieldEntry* find(const char* normName) const {
+        const auto it = mFields.find(normName);
+        return it == mFields.end() ? nullptr : &it->second;
+    }
+
+    const FieldEntry& require(const char* normName, const char* shownName) const {
+        const FieldEntry* f = find(normName);
+        if (!f) formatError(mFile, std::string("missing required field '") + shownName + "'");
+        return *f;
+    }
+
+    [[noreturn]] void fieldError(const FieldEntry& f, const std::string& what) const {
+        formatError(mFile, "field '" + f.name + "' (header line " + std::to_string(f.lineNo) +
+                               "): " + what);
+    }
+
+    void warnUnknownFields() const {
+        // Fields of the specification that sharpct does not need; they are kept in
+        // NrrdHeader::fields and otherwise ignored without a warning.
+        static const char* const kKnown[] = {
+            "type", "dimension", "sizes", "encoding", "endian", "datafile", "lineskip",
+            "byteskip", "spacings", "space", "spacedimension", "spacedirections",
+            "spaceorigin", "spaceunits", "measurementframe", "axismins", "axismaxs", "centers",
+            "centerings", "kinds", "labels", "units", "thicknesses", "content", "min", "max",
+            "oldmin", "oldmax", "blocksize", "number", "sampleunits"};
+        for (const auto& [norm, f] : mFields) {
+            if (std::find(std::begin(kKnown), std::end(kKnown), norm) == std::end(kKnown))
+                mWarn(mFile.string() + ": unknown field '" + f.name + "' (header line " +
+                      std::to_string(f.lineNo) + ") ignored");
+        }
+    }
+
+    void parseType(NrrdHeader& h) const {
+        const FieldEntry& f = require("type", "type");
+        h.typeName = f.value;
+        TypeInfo info{};
+        if (!lookupType(normalizeWords(f.value), info))
+            fieldError(f, "unknown type " + quoted(f.value) +
+                              " (expected a NRRD type such as uchar, short, ushort, int, uint, "
+                              "float, double)");
+        if (!info.supported)
+            fieldError(f, "unsupported type " + quoted(f.value) +
+                              " (sharpct reads 8/16/32-bit integers, float and double)");
+        h.type = info.type;
+    }
+
+    void parseDimensionAndSizes(NrrdHeader& h) const {
+        const FieldEntry& fd = require("dimension", "dimension");
+        std::int64_t dim = 0;
+        if (!parseInt64(fd.value, dim) || dim <= 0 || dim > 16)
+            fieldError(fd, "expected a positive integer (at most 16), found " + quoted(fd.value));
+        h.dimension = static_cast<int>(dim);
+
+        const FieldEntry& fSizes = require("sizes", "sizes");
+        const std::vector<std::string> tokens = splitWhitespace(fSizes.value);
+        if (static_cast<int>(tokens.size()) != h.dimension)
+            fieldError(fSizes, "expected " + std::to_string(h.dimension) + " sizes (dimension " +
+                               std::to_string(h.dimension) + "), found " +
+                               std::to_string(tokens.size()) + ": " + quoted(fSizes.value));
+        for (const std::string& t : tokens) {
+            std::int64_t n = 0;
+            if (!parseInt64(t, n) || n <= 0)
+                fieldError(fSizes, "sizes must be positive integers, found " + quoted(t));
+            h.sizes.push_back(n);
+        }
+
+        const bool scalar = h.dimension == 3;
+        const bool vector = h.dimension == 4 && h.sizes[0] == 3;
+        if (!scalar && !vector)
+            formatError(mFile, "unsupported dimension: expected 3 (scalar volume) or 4 with sizes "
+                               "'3 nx ny nz' (vector volume), found dimension " +
+                                   std::to_string(h.dimension) + " with sizes " +
+                                   quoted(fSizes.value));
+        h.components = vector ? 3 : 1;
+    }
+
+    void parseEncodingAndEndian(NrrdHeader& h) const {
+        const FieldEntry& fe = require("encoding", "encoding");
+        h.encodingName = fe.value;
+        const std::string enc = toLower(fe.value);
+        if (enc == "raw") {
+            h.encoding = NrrdEncoding::Raw;
+        } else if (enc == "gzip" || enc == "gz") {
+            h.encoding = NrrdEncoding::Gzip;
+        } else if (enc == "ascii" || enc == "text" || enc == "txt" || enc == "hex" ||
+                   enc == "bzip2" || enc == "bz2") {
+            fieldError(fe, "unsupported encoding " + quoted(fe.value) +
+                               " (sharpct reads raw and gzip; convert with 'unu save -e raw')");
+        } else {
+            fieldError(fe, "unknown encoding " + quoted(fe.value) +
+                               " (expected raw, gzip, gz, ascii, text, txt, hex, bzip2 or bz2)");
+        }
+
+        if (const FieldEntry* f = find("endian")) {
+            const std::string e = toLower(f->value);
+            if (e == "little") h.endian = Endian::Little;
+            else if (e == "big") h.endian = Endian::Big;
+            else fieldError(*f, "expected 'little' or 'big', found " + quoted(f->value));
+        } else if (scalarSize(h.type) > 1) {
+            formatError(mFile, "missing required field 'endian' (needed for " +
+                                   std::to_string(scalarSize(h.type)) + "-byte samples of type " +
+                                   quoted(h.typeName) + ")");
+        }
+    }
+
+    void parseSkips(NrrdHeader& h) const {
+        if (const FieldEntry* f = find("lineskip")) {
+            if (!parseInt64(f->value, h.lineSkip) || h.lineSkip < 0)
+                fieldError(*f, "expected a non-negative integer, found " + quoted(f->value));
+        }
+        if (const FieldEntry* f = find("byteskip")) {
+            if (!parseInt64(f->value, h.byteSkip) || h.byteSkip < -1)
+                fieldError(*f, "expected a non-negative integer or -1, found " + quoted(f->value));
+            if (h.byteSkip == -1 && h.encoding != NrrdEncoding::Raw)
+                fieldError(*f, "byte skip -1 (data at the end of the file) is only allowed with "
+                               "raw encoding, found encoding " + quoted(h.encodingName));
+        }
+    }
+
+    void parseDataFile(NrrdHeader& h) const {
+        h.dataPath = h.headerPath;
+        const FieldEntry* f = find("datafile");
+        if (!f) return;
+        const std::vector<std::string> tokens = splitWhitespace(f->value);
+        if (tokens.empty()) fieldError(*f, "expected a file name, found nothing");
+        // The multi-file forms: "LIST [<subdim>]" (names follow the header) and
+        // "<printf pattern> <min> <max> <step> [<subdim>]".
+        if (tokens[0] == "LIST" ||
+            (tokens.size() >= 4 && tokens[0].find('%') != std::string::npos))
+            fieldError(*f, "multi-file data " + quoted(f->value) +
+                               " is not supported (expected a single data file)");
+        fs::path data(f->value);
+        if (data.is_relative()) data = h.headerPath.parent_path() / data;
+        h.dataPath = data.lexically_normal();
+        h.detached = true;
+    }
+
+    std::vector<double> parseDoubles(const FieldEntry& f, std::size_t expected,
+                                     const char* what) const {
+        const std::vector<std::string> tokens = splitWhitespace(f.value);
+        if (tokens.size() != expected)
+            fieldError(f, "expected " + std::to_string(expected) + " " + what + ", found " +
+                              std::to_string(tokens.size()) + ": " + quoted(f.value));
+        std::vector<double> out;
+        for (const std::string& t : tokens) {
+            double v = 0;
+            if (!parseDouble(t, v)) fieldError(f, "expected a number, found " + quoted(t));
+            out.push_back(v);
+        }
+        return out;
+    }
+
+    // Parse "(a,b,c)" vectors and "none" from a description; returns one entry per item
+    // (empty for "none").
+    std::vector<std::vector<double>> parseVectors(const FieldEntry& f) const {
+        std::vector<std::vector<double>> out;
+        const std::string& s = f.value;
+        std::size_t i = 0;
+        for (;;) {
+            while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+            if (i >= s.size()) break;
+            if (s[i] == '(') {
+                const std::size_t close = s.find(')', i);
+                if (close == std::string::npos)
+                    fieldError(f, "unbalanced '(' in " + quoted(s));
+                std::vector<double> v;
+                std::string_view inner(s.data() + i + 1, close - i - 1);
+                std::size_t b = 0;
+                for (;;) {
+                    const std::size_t comma = inner.find(',', b);
+                    const std::string tok = trim(inner.substr(
+                        b, comma == std::string_view::npos ? std::string_view::npos : comma - b));
+                    double x = 0;
+                    if (!parseDouble(tok, x))
+                        fieldError(f, "expected a number in a vector, found " + quoted(tok));
+                    v.push_back(x);
+                    if (comma == std::string_view::npos) break;
+                    b = comma + 1;
+                }
+                out.push_back(std::move(v));
+                i = close + 1;
+            } else {
+                std::size_t e = i;
+                while (e < s.size() && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
+                const std::string tok = s.substr(i, e - i);
+                if (toLower(tok) != "none")
+                    fieldError(f, "expected '(x,y,z)' vectors or 'none', found " + quoted(tok));
+                out.emplace_back();
+                i = e;
+            }
+        }
+        return out;
+    }
+
+    void parseGeometryFields(NrrdHeader& h) const {
+        const std::size_t dim = static_cast<std::size_t>(h.dimension);
+        const FieldEntry* fSpacings = find("spacings");
+        const FieldEntry* fDirections = find("spacedirections");
+        if (fSpacings && fDirections)
+            formatError(mFile, "both 'spacings' (header line " +
+                                   std::to_string(fSpacings->lineNo) +
+                                   ") and 'space directions' (header line " +
+                                   std::to_string(fDirections->lineNo) +
+                                   ") are given; the NRRD format allows only one");
+        if (fSpacings) h.spacings = parseDoubles(*fSpacings, dim, "spacings");
+
+        if (const FieldEntry* f = find("space")) {
+            h.spaceDimension = spaceDimensionOf(toLower(f->value));
+            if (h.spaceDimension == 0)
+                fieldError(*f, "unknown space " + quoted(f->value) +
+                                   " (expected e.g. left-posterior-superior, RAS, "
+                                   "scanner-xyz, 3D-right-handed)");
+        }
+        if (const FieldEntry* f = find("spacedimension")) {
+            std::int64_t n = 0;
+            if (!parseInt64(f->value, n) || n <= 0 || n > 16)
+                fieldError(*f, "expected a positive integer, found " + quoted(f->value));
+            if (h.spaceDimension != 0 && h.spaceDimension != n)
+                fieldError(*f, "space dimension " + std::to_string(n) +
+                                   " contradicts field 'space', which implies " +
+                                   std::to_string(h.spaceDimension));
+            h.spaceDimension = static_cast<int>(n);
+        }
+
+        const FieldEntry* fOrigin = find("spaceorigin");
+        if ((fDirections || fOrigin) && h.spaceDimension == 0) {
+            // The specification wants 'space' or 'space dimension' first; files written by
+            // hand often forget it, and the vectors themselves say how long they are.
+            const FieldEntry& f = fDirections ? *fDirections : *fOrigin;
+            for (const std::vector<double>& v : parseVectors(f))
+                if (!v.empty()) {
+                    h.spaceDimension = static_cast<int>(v.size());
+                    break;
+                }
+        }
+        const std::size_t sdim = static_cast<std::size_t>(h.spaceDimension);
+        if (fDirections) {
+            h.spaceDirections = parseVectors(*fDirections);
+            if (h.spaceDirections.size() != dim)
+                fieldError(*fDirections, "expected " + std::to_string(dim) +
+                                             " entries (one per axis), found " +
+                                             std::to_string(h.spaceDirections.size()));
+            for (const std::vector<double>& v : h.spaceDirections)
+                if (!v.empty() && v.size() != sdim)
+                    fieldError(*fDirections, "expected vectors of " + std::to_string(sdim) +
+                                                 " components (space dimension), found one "
+                                                 "with " + std::to_string(v.size()));
+        }
+        if (fOrigin) {
+            const std::vector<std::vector<double>> v = parseVectors(*fOrigin);
+            if (v.size() != 1 || v[0].size() != sdim)
+                fieldError(*fOrigin, "expected one vector of " + std::to_string(sdim) +
+                                         " components, found " + quoted(fOrigin->value));
+            h.spaceOrigin = v[0];
+        }
+        if (const FieldEntry* f = find("axismins")) h.axisMins = parseDoubles(*f, dim, "values");
+        const FieldEntry* fCenters = find("centers");
+        if (!fCenters) fCenters = find("centerings");
+        if (fCenters) {
+            h.centers = splitWhitespace(fCenters->value);
+            if (h.centers.size() != dim)
+                fieldError(*fCenters, "expected " + std::to_string(dim) + " entries, found " +
+                                          std::to_string(h.centers.size()));
+        }
+        if (const FieldEntry* f = find("kinds")) {
+            h.kinds = splitWhitespace(f->value);
+            if (h.kinds.size() != dim)
+                fieldError(*f, "expected " + std::to_string(dim) + " entries, found " +
+                                   std::to_string(h.kinds.size()));
+        }
+    }
+
+    void deriveGeometry(NrrdHeader& h) const {
+        const int first = h.dimension - 3;  // first spatial axis: 0, or 1 after the vector axis
+        GridGeometry& g = h.geometry;
+        g.dims = {h.sizes[first], h.sizes[first + 1], h.sizes[first + 2]};
+        const std::string file = mFile.string();
+
+        bool orientationDropped = false;
+        if (h.spaceDirections.empty() && h.spacings.empty())
+            mWarn(file + ": no spacing given, using 1");
+        for (int d = 0; d < 3; ++d) {
+            const int axis = first + d;
+            const std::string axisName = "axis " + std::to_string(axis);
+            double s = 1.0;
+            if (!h.spaceDirections.empty()) {
+                const std::vector<double>& v = h.spaceDirections[axis];
+                double norm2 = 0.0;
+                bool finite = !v.empty();
+                for (double x : v) {
+                    finite = finite && std::isfinite(x);
+                    norm2 += x * x;
+                }
+                if (!finite) {
+                    mWarn(file + ": space direction of " + axisName +
+                          (v.empty() ? " is 'none'" : " is not finite") + ", using spacing 1");
+                } else {
+                    s = std::sqrt(norm2);
+                    if (!(s > 0.0))
+                        formatError(file, "space direction of " + axisName +
+                                              " has zero length (expected a positive spacing)");
+                    // Axis-aligned and pointing along +x/+y/+z is what GridGeometry can hold;
+                    // anything else loses its orientation.
+                    for (std::size_t c = 0; c < v.size(); ++c) {
+                        const bool own = static_cast<int>(c) == d;
+                        if ((own && !(v[c] > 0.0)) || (!own && std::abs(v[c]) > 1e-9 * s))
+                            orientationDropped = true;
+                    }
+                    if (v.size() < 3) orientationDropped = true;
+                }
+            } else if (!h.spacings.empty()) {
+                const double x = h.spacings[axis];
+                if (std::isnan(x)) {
+                    mWarn(file + ": spacing of " + axisName + " is nan, using 1");
+                } else if (!std::isfinite(x) || x <= 0.0) {
+                    formatError(file, "spacing of " + axisName +
+                                          " must be positive and finite, found " +
+                                          formatDouble(x));
+                } else {
+                    s = x;
+                }
+            }
+            g.spacingMm[d] = s;
+        }
+        if (orientationDropped)
+            mWarn(file + ": space directions are not along +x, +y, +z; sharpct keeps their "
+                         "lengths as the spacing and drops the orientation");
+
+        g.originMm = {0.0, 0.0, 0.0};
+        if (!h.spaceOrigin.empty()) {
+            for (double x : h.spaceOrigin)
+                if (!std::isfinite(x))
+                    formatError(file, "space origin must be finite, found a component " +
+                                          formatDouble(x));
+            for (std::size_t d = 0; d < 3 && d < h.spaceOrigin.size(); ++d)
+                g.originMm[d] = h.spaceOrigin[d];
+        } else if (!h.axisMins.empty()) {
+            for (int d = 0; d < 3; ++d) {
+                const int axis = first + d;
+                const double m = h.axisMins[axis];
+                if (!std::isfinite(m)) continue;
+                // Axis mins is the edge of the first cell for cell-centred axes, while
+                // GridGeometry's origin is the first sample.
+                const bool cell = !h.centers.empty() && toLower(h.centers[axis]) == "cell";
+                g.originMm[d] = m + (cell ? 0.5 * g.spacingMm[d] : 0.0);
+            }
+        }
+    }
+
+    void checkDataSize(const NrrdHeader& h) const {
+        std::uint64_t n = scalarSize(h.type);
+        for (Index s : h.sizes) {
+            const auto u = static_cast<std::uint64_t>(s);
+            if (n > std::numeric_limits<std::uint64_t>::max() / u ||
+                n * u > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max()))
+                formatError(mFile, "sizes describe more data than can be addressed");
+            n *= u;
+        }
+    }
+
+    const fs::path& mFile;
+    const WarningSink& mWarn;
+    std::map<std::string, FieldEntry> mFields;  // by normalised name
+};
+
+WarningSink effectiveSink(const NrrdReadOptions& options) {
+    if (options.warn) return options.warn;
+    return [](const std::string& msg) { std::cerr << "warning: " << msg << '\n'; };
+}
+
+NrrdHeader parseHeader(const fs::path& path, std::istream& in, const WarningSink& warn) {
+    const RawHeader raw = readRawHeader(path, in);
+    NrrdHeader h;
+    h.headerPath = path;
+    h.magic = raw.magic;
+    HeaderParser parser(path, warn);
+    parser.collect(raw, h);
+    parser.interpret(h);
+    if (!h.detached && !raw.endedWithBlankLine)
+        formatError(path, "header does not end with a blank line and names no 'data file' "
+                          "(expected the data after a blank line)");
+    h.dataOffset = h.detached ? 0 : raw.headerBytes;
+    return h;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Data
+
+std::string bytesText(std::uint64_t n) { return std::to_string(n) + " bytes"; }
+
+// Skip `lines` newline-terminated lines at the current position; returns the bytes skipped.
+std::uint64_t skipLines(const fs::path& file, std::istream& in, std::int64_t lines) {
+    std::uint64_t skipped = 0;
+    std::streambuf& sb = *in.rdbuf();
+    for (std::int64_t l = 0; l < lines; ++l) {
+        for (;;) {
+            const int c = sb.sbumpc();
+            if (c == std::char_traits<char>::eof())
+                formatError(file, "line skip " + std::to_string(lines) + ": the data file ends "
+                                  "after " + std::to_string(l) + " lines");
+            ++skipped;
+            if (c == '\n') break;
+        }
+    }
+    return skipped;
+}
+
+void readRaw(const NrrdHeader& h, std::ifstream& in, std::uint64_t pos, std::byte* dst) {
+    const fs::path& file = h.dataPath;
+    const std::uint64_t expected = h.dataBytes();
+    const std::uint64_t size = fileSize(file);
+    std::uint64_t start = 0;
+    if (h.byteSkip == -1) {
+        const std::uint64_t avail = size > pos ? size - pos : 0;
+        if (avail < expected)
+            formatError(file, "truncated data: header says " + bytesText(expected) +
+                                  " of data, file has " + bytesText(avail));
+        start = size - expected;
+    } else {
+        start = pos + static_cast<std::uint64_t>(h.byteSkip);
+        const std::uint64_t avail = size > start ? size - start : 0;
+        if (avail < expected)
+            formatError(file, "truncated data: header says " + bytesText(expected) +
+                                  " of data, file has " + bytesText(avail) +
+                                  (h.byteSkip > 0 ? " after skipping " +
+                                                        std::to_string(h.byteSkip) + " bytes"
+                                                  : std::string()));
+        if (avail > expected)
+            formatError(file, "header says " + bytesText(expected) + " of data, file has " +
+                                  bytesText(avail) +
+                                  " (do the sizes or type in the header match the data?)");
+    }
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(start));
+    std::uint64_t done = 0;
+    while (done < expected) {
+        const std::uint64_t n = std::min<std::uint64_t>(expected - done, kMaxIoChunk);
+        in.read(reinterpret_cast<char*>(dst + done), static_cast<std::streamsize>(n));
+        const auto got = static_cast<std::uint64_t>(in.gcount());
+        done += got;
+        if (got < n)
+            ioError(file, "read failed after " + bytesText(done) + " of " + bytesText(expected) +
+                              ": " + errnoText(errno));
+    }
+}
+
+// Inflates a gzip stream (possibly several concatenated members) from `in`, straight into
+// the caller's buffers.
+class GzipReader {
+public:
+    GzipReader(const fs::path& file, std::istream& in, std::uint64_t expected)
+        : mFile(file), mIn(in), mExpected(expected), mInBuf(kStreamChunkBytes) {
+        std::memset(&mZs, 0, sizeof mZs);
+        // 16 + MAX_WBITS: expect a gzip wrapper (header, CRC-32 and length trailer).
+        if (inflateInit2(&mZs, 16 + MAX_WBITS) != Z_OK)
+            throw std::bad_alloc();
+    }
+    ~GzipReader() { inflateEnd(&mZs); }
+    GzipReader(const GzipReader&) = delete;
+    GzipReader& operator=(const GzipReader&) = delete;
+
+    /// Fill dst with n bytes; returns fewer only where the stream ended.
+    std::uint64_t read(std::byte* dst, std::uint64_t n) {
+        std::uint64_t produced = 0;
+        while (produced < n && !mEnded) {
+            if (mZs.avail_in == 0 && !refill()) {
+                formatError(mFile, "gzip stream ends early (truncated file?): header says " +
+                                       bytesText(mExpected) + " of data, stream holds " +
+                                       bytesText(mTotalOut + produced) +
+                                       " before the file ends");
+            }
+            const std::uint64_t chunk = std::min(n - produced, kMaxIoChunk);
+            mZs.next_out = reinterpret_cast<Bytef*>(dst + produced);
+            mZs.avail_out = static_cast<uInt>(chunk);
+            const int ret = inflate(&mZs, Z_NO_FLUSH);
+            produced += chunk - mZs.avail_out;
+            if (ret == Z_STREAM_END) {
+                // A member ended (its CRC and length checked). Continue with the next member
+                // if more input follows; trailing junk then shows up as a corrupt header.
+                if (mZs.avail_in == 0 && !refill()) {
+                    mEnded = true;
+                } else if (inflateReset(&mZs) != Z_OK) {
+                    corrupt();
+                }
+            } else if (ret == Z_BUF_ERROR) {
+                if (mZs.avail_in != 0) corrupt();  // no progress with input and output: broken
+            } else if (ret != Z_OK) {
+                if (ret == Z_MEM_ERROR) throw std::bad_alloc();
+                corrupt();
+            }
+        }
+        mTotalOut += produced;
+        return produced;
+    }
+
+    std::uint64_t totalOut() const { return mTotalOut; }
+
+private:
+    bool refill() {
+        if (mInputEof) return false;
+        mIn.read(reinterpret_cast<char*>(mInBuf.data()),
+                 static_cast<std::streamsize>(mInBuf.size()));
+        const auto got = static_cast<std::size_t>(mIn.gcount());
+        if (mIn.bad()) ioError(mFile, "read failed: " + errnoText(errno));
+        if (got == 0) {
+            mInputEof = true;
+            return false;
+        }
+        mZs.next_in = mInBuf.data();
+        mZs.avail_in = static_cast<uInt>(got);
+        return true;
+    }
+
+    [[noreturn]] void corrupt() const {
+        formatError(mFile, std::string("corrupt gzip data: ") +
+                               (mZs.msg ? mZs.msg : "invalid stream") + " (after " +
+                               bytesText(mTotalOut) + " of " + bytesText(mExpected) +
+                               " decompressed)");
+    }
+
+    const fs::path& mFile;
+    std::istream& mIn;
+    std::uint64_t mExpected;
+    std::vector<Bytef> mInBuf;
+    z_stream mZs;
+    std::uint64_t mTotalOut = 0;
+    bool mEnded = false;
+    bool mInputEof = false;
+};
+
+void readGzip(const NrrdHeader& h, std::ifstream& in, std::uint64_t pos, std::byte* dst) {
+    const fs::path& file = h.dataPath;
+    const std::uint64_t expected = h.dataBytes();
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(pos));
+    const auto skip = static_cast<std::uint64_t>(h.byteSkip);
+    GzipReader gz(file, in, skip + expected);
+    std::vector<std::byte> scratch(kStreamChunkBytes);
+
+    // For compressed data, byte skip counts decompressed bytes (as in teem).
+    std::uint64_t skipped = 0;
+    while (skipped < skip) {
+        const std::uint64_t n = std::min<std::uint64_t>(skip - skipped, scratch.size());
+        const std::uint64_t got = gz.read(scratch.data(), n);
+        skipped += got;
+        if (got < n)
+            formatError(file, "gzip stream ends early: byte skip " + std::to_string(skip) +
+                                  " but the stream holds only " + bytesText(skipped));
+    }
+    const std::uint64_t got = gz.read(dst, expected);
+    if (got < expected)
+        formatError(file, "gzip stream ends early: header says " + bytesText(expected) +
+                              " of data, stream holds " + bytesText(got) +
+                              (skip ? " after the byte skip" : ""));
+    // Drain to the end: this is what verifies the CRC, and it catches headers that announce
+    // less data than the stream holds.
+    std::uint64_t extra = 0;
+    for (;;) {
+        const std::uint64_t n = gz.read(scratch.data(), scratch.size());
+        extra += n;
+        if (n < scratch.size()) break;
+    }
+    if (extra > 0)
+        formatError(file, "header says " + bytesText(expected) + " of data, gzip stream holds " +
+                              bytesText(expected + extra) +
+                              " (do the sizes or type in the header match the data?)");
+}
+
+template <class T>
+void checkFiniteSamples(const Volume& v, const fs::path& file) {
+    if constexpr (std::is_floating_point_v<T>) {
+        const T* p = v.data<T>();
+        const std::size_t n = v.byteCount() / sizeof(T);
+        for (std::size_t e = 0; e < n; ++e) {
+            if (std::isfinite(p[e])) continue;
+            const auto comps = static_cast<std::size_t>(v.components());
+            const std::size_t voxel = e / comps;
+            const auto nx = static_cast<std::size_t>(v.dims().x);
+            const auto ny = static_cast<std::size_t>(v.dims().y);
+            std::string where = "voxel (" + std::to_string(voxel % nx) + "," +
+                                std::to_string((voxel / nx) % ny) + "," +
+                                std::to_string(voxel / (nx * ny)) + ")";
+            if (comps > 1) where += " component " + std::to_string(e % comps);
+            formatError(file, "sample at " + where + " is " +
+                                  (std::isnan(p[e]) ? "NaN" : "infinite") +
+                                  " (expected finite " + scalarTypeName(v.scalarType()) +
+                                  " samples)");
+        }
+    }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Public API
+
+std::uint64_t NrrdHeader::dataBytes() const {
+    std::uint64_t n = scalarSize(type);
+    for (Index s : sizes) n *= static_cast<std::uint64_t>(s);
+    return n;
+}
+
+NrrdHeader readNrrdHeader(const fs::path& path, const NrrdReadOptions& options) {
+    std::ifstream in = openForReading(path);
+    return parseHeader(path, in, effectiveSink(options));
+}
+
+Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
+    const WarningSink warn = effectiveSink(options);
+    std::ifstream headerIn = openForReading(path);
+    const NrrdHeader h = parseHeader(path, headerIn, warn);
+
+    std::ifstream detachedIn;
+    std::ifstream* in = &headerIn;
+    if (h.detached) {
+        headerIn.close();
+        detachedIn = openForReading(h.dataPath);
+        in = &detachedIn;
+    }
+    in->clear();
+    in->seekg(static_cast<std::streamoff>(h.dataOffset));
+    const std::uint64_t pos = h.dataOffset + skipLines(h.dataPath, *in, h.lineSkip);
+
+    // A raw header that lies about its sizes is caught by readRaw before this allocation;
+    // a gzip header cannot be checked first, so a failed allocation becomes a message.
+    Volume volume;
+    try {
+        volume = Volume(h.geometry, h.type, h.components);
+    } catch (const std::bad_alloc&) {
+        ioError(path, "cannot allocate " + bytesText(h.dataBytes()) + " for the volume");
+    }
+    SHARPCT_ASSERT(volume.byteCount() == h.dataBytes());
+
+    if (h.encoding == NrrdEncoding::Raw) readRaw(h, *in, pos, volume.bytes());
+    else readGzip(h, *in, pos, volume.bytes());
+
+    const std::size_t size = scalarSize(h.type);
+    const Endian fileEndian = h.endian.value_or(Endian::Little);
+    const Endian host = hostIsLittleEndian() ? Endian::Little : Endian::Big;
+    if (size > 1 && fileEndian != host) swapBytes(volume.bytes(), volume.byteCount() / size, size);
+
+    if (options.rejectNonFinite)
+        visitScalarType(h.type, [&](auto tag) {
+            checkFiniteSamples<decltype(tag)>(volume, h.dataPath);
+            return 0;
+        });
+
+    volume.sourcePath = path.string();
+    volume.keyValues = h.keyValues;
+    if (const auto it = h.keyValues.find("isovalue"); it != h.keyValues.end()) {
+        double iso = 0;
+        const std::string text = trim(it->second);
+        if (!parseDouble(text, iso) || !std::isfinite(iso))
+            formatError(path, "key 'isovalue': expected a finite number, found " +
+                                  quoted(it->second));
+        volume.isovalueHint = iso;
+    }
+    return volume;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writing
+
+namespace {
+
+void checkKeyValue(const std::string& key, const std::string& value) {
+    if (key.empty()) throw ValueError("NRRD key/value: empty key");
+    if (key.front() == '#')
+        throw ValueError("NRRD key '" + key + "' starts with '#' (it would read as a comment)");
+    if (key.find(":=") != std::string::npos)
+        throw ValueError("NRRD key '" + key + "' contains ':=', which the format forbids");
+    if (key.find('\r') != std::string::npos || value.find('\r') != std::string::npos)
+        throw ValueError("NRRD key/value '" + key + "' contains a carriage return");
+}
+
+class DataWriter {
+public:
+    DataWriter(const fs::path& file, std::ofstream& out, const NrrdWriteOptions& options)
+        : mFile(file), mOut(out), mGzip(options.encoding == NrrdEncoding::Gzip) {
+        if (mGzip) {
+            // 16 + MAX_WBITS: write a gzip wrapper, which is what NRRD's "gzip" means.
+            if (deflateInit2(&mZs, options.gzipLevel, Z_DEFLATED, 16 + MAX_WBITS, 8,
+                             Z_DEFAULT_STRATEGY) != Z_OK)
+                throw std::bad_alloc();
+            mOutBuf.resize(kStreamChunkBytes);
+        }
+    }
+    ~DataWriter() {
+        if (mGzip) deflateEnd(&mZs);
+    }
+    DataWriter(const DataWriter&) = delete;
+    DataWriter& operator=(const DataWriter&) = delete;
+
+    void write(const std::byte* p, std::size_t n) {
+        if (!mGzip) {
+            mOut.write(reinterpret_cast<const char*>(p), static_cast<std::streamsize>(n));
+            checkStream();
+            return;
+        }
+        while (n > 0) {
+            const std::size_t chunk = std::min<std::size_t>(n, kMaxIoChunk);
+            // zlib's next_in is not const in older headers; deflate never writes through it.
+            mZs.next_in = reinterpret_cast<Bytef*>(const_cast<std::byte*>(p));
+            mZs.avail_in = static_cast<uInt>(chunk);
+            deflateLoop(Z_NO_FLUSH);
+            p += chunk;
+            n -= chunk;
+        }
+    }
+
+    void finish() {
+        if (mGzip) {
+            mZs.next_in = nullptr;
+            mZs.avail_in = 0;
+            deflateLoop(Z_FINISH);
+        }
+        mOut.flush();
+        checkStream();
+    }
+
+private:
+    void deflateLoop(int flush) {
+        for (;;) {
+            mZs.next_out = mOutBuf.data();
+            mZs.avail_out = static_cast<uInt>(mOutBuf.size());
+            const int ret = deflate(&mZs, flush);
+            if (ret == Z_STREAM_ERROR) throw IoError(mFile.string() + ": gzip compression failed");
+            const std::size_t have = mOutBuf.size() - mZs.avail_out;
+            mOut.write(reinterpret_cast<const char*>(mOutBuf.data()),
+                       static_cast<std::streamsize>(have));
+            checkStream();
+            if (flush == Z_FINISH ? ret == Z_STREAM_END : mZs.avail_out != 0) break;
+        }
+    }
+
+    void checkStream() {
+        if (!mOut) ioError(mFile, "write failed: " + errnoText(errno));
+    }
+
+    const fs::path& mFile;
+    std::ofstream& mOut;
+    bool mGzip;
+    z_stream mZs{};
+    std::vector<Bytef> mOutBuf;
+};
+
+}  // namespace
+
+void writeNrrd(const fs::path& path, const Volume& volume, const NrrdWriteOptions& options) {
+    const std::string file = path.string();
+    if (volume.empty()) throw ValueError("writeNrrd " + file + ": the volume is empty");
+    if (volume.components() != 1 && volume.components() != 3)
+        throw ValueError("writeNrrd " + file + ": expected 1 or 3 components per voxel, found " +
+                         std::to_string(volume.components()));
+    if (options.gzipLevel < 0 || options.gzipLevel > 9)
+        throw ValueError("writeNrrd " + file + ": gzip level must be 0 to 9, found " +
+                         std::to_string(options.gzipLevel));
+    const GridGeometry& g = volume.geometry();
+    for (int d = 0; d < 3; ++d) {
+        if (!std::isfinite(g.spacingMm[d]) || !(g.spacingMm[d] > 0.0))
+            throw ValueError("writeNrrd " + file + ": spacing must be positive and finite, found " +
+                             formatDouble(g.spacingMm[d]) + " on axis " + std::to_string(d));
+        if (!std::isfinite(g.originMm[d]))
+            throw ValueError("writeNrrd " + file + ": origin must be finite");
+    }
+    if (volume.isovalueHint && !std::isfinite(*volume.isovalueHint))
+        throw ValueError("writeNrrd " + file + ": isovalue hint must be finite");
+    for (const auto& [key, value] : volume.keyValues) checkKeyValue(key, value);
+
+    const bool vector = volume.components() == 3;
+    const std::size_t size = scalarSize(volume.scalarType());
+    std::string hdr = "NRRD0004\n";
+    hdr += "# Complete NRRD file format specification at:\n";
+    hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
+    hdr += std::string("type: ") + nrrdTypeName(volume.scalarType()) + "\n";
+    hdr += vector ? "dimension: 4\n" : "dimension: 3\n";
+    hdr += "space dimension: 3\n";
+    hdr += "sizes:";
+    if (vector) hdr += " 3";
+    for (int d = 0; d < 3; ++d) hdr += " " + std::to_string(g.dims[d]);
+    hdr += "\nspace directions:";
+    if (vector) hdr += " none";
+    hdr += " (" + formatDouble(g.spacingMm[0]) + ",0,0)";
+    hdr += " (0," + formatDouble(g.spacingMm[1]) + ",0)";
+    hdr += " (0,0," + formatDouble(g.spacingMm[2]) + ")\n";
+    hdr += vector ? "kinds: vector domain domain domain\n" : "kinds: domain domain domain\n";
+    if (size > 1) hdr += "endian: little\n";
+    hdr += options.encoding == NrrdEncoding::Gzip ? "encoding: gzip\n" : "encoding: raw\n";
+    hdr += "space origin: (" + formatDouble(g.originMm[0]) + "," + formatDouble(g.originMm[1]) +
+           "," + formatDouble(g.originMm[2]) + ")\n";
+    for (const auto& [key, value] : volume.keyValues) {
+        if (key == "isovalue" && volume.isovalueHint) continue;
+        hdr += escapeKeyValue(key) + ":=" + escapeKeyValue(value) + "\n";
+    }
+    if (volume.isovalueHint) hdr += "isovalue:=" + formatDouble(*volume.isovalueHint) + "\n";
+    hdr += "\n";
+
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    if (!out) ioError(path, "cannot create: " + errnoText(errno));
+    out.write(hdr.data(), static_cast<std::streamsize>(hdr.size()));
+    if (!out) ioError(path, "write failed: " + errnoText(errno));
+
+    DataWriter writer(path, out, options);
+    const std::byte* data = volume.bytes();
+    const std::size_t total = volume.byteCount();
+    if (size == 1 || hostIsLittleEndian()) {
+        writer.write(data, total);
+    } else {
+        // Big-endian host: swap through a small buffer instead of a second full copy.
+        std::vector<std::byte> buf(kStreamChunkBytes - kStreamChunkBytes % size);
+        for (std::size_t done = 0; done < total; done += buf.size()) {
+            const std::size_t n = std::min(buf.size(), total - done);
+            std::memcpy(buf.data(), data + done, n);
+            swapBytes(buf.data(), n / size, size);
+            writer.write(buf.data(), n);
+        }
+    }
+    writer.finish();
+    out.close();
+    if (!out) ioError(path, "write failed on close: " + errnoText(errno));
+}
+
+}  // namespace sharpct::io

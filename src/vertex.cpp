@@ -1,0 +1,55 @@
+#include "sharpct/vertex.hpp"
+
+#include <Eigen/Geometry>
+#include <Eigen/SVD>
+
+#include <cmath>
+
+namespace sharpct {
+
+VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
+                        const Vec3d& q, double eps) {
+    VertexSolve out;
+    const Eigen::Vector3d qv(q[0], q[1], q[2]);
+    out.x = q;
+    if (count == 0) return out;
+
+    Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d bp = Eigen::Vector3d::Zero();
+    for (std::size_t i = 0; i < count; ++i) {
+        const PlaneSample& s = samples[i];
+        const Eigen::Vector3d g(s.gradient[0], s.gradient[1], s.gradient[2]);
+        const Eigen::Vector3d p(s.pointMm[0], s.pointMm[1], s.pointMm[2]);
+        const double len = g.norm();
+        const Eigen::Vector3d row = g / len;
+        // g.(x - p) + s = sigma  <=>  (g/|g|).x = (sigma - s + g.p)/|g|
+        const double b = (isovalue - s.scalar + g.dot(p)) / len;
+        a.noalias() += row * row.transpose();
+        bp.noalias() += row * b;
+    }
+
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(a, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    const Eigen::Vector3d sv = svd.singularValues();
+    Eigen::Vector3d inv = Eigen::Vector3d::Zero();
+    for (int i = 0; i < 3; ++i) {
+        out.singularValues[i] = sv[i];
+        if (sv[0] > 0.0 && sv[i] / sv[0] > eps) {
+            inv[i] = 1.0 / sv[i];
+            ++out.largeValues;
+        }
+    }
+    const Eigen::Vector3d x =
+        qv + svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose() * (bp - a * qv);
+    out.x = {x[0], x[1], x[2]};
+    if (out.largeValues == 2) {
+        Eigen::Vector3d dir = svd.matrixU().col(0).cross(svd.matrixU().col(1)).normalized();
+        // A line has no sign; fix one so equal inputs give equal outputs whatever U's signs.
+        Eigen::Index largest = 0;
+        dir.cwiseAbs().maxCoeff(&largest);
+        if (dir[largest] < 0) dir = -dir;
+        out.edgeDirection = {dir[0], dir[1], dir[2]};
+    }
+    return out;
+}
+
+}  // namespace sharpct

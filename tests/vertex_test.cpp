@@ -1,0 +1,100 @@
+// Tests of vertex.hpp: the Appendix B solve and its classification.
+#include "sharpct/vertex.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+using namespace sharpct;
+
+namespace {
+
+// A sample of the plane {x : n.(x - c) = 0} seen as the level set sigma of the linear field
+// f(x) = sigma + k n.(x - c), sampled at p (so s = f(p), g = k n).
+PlaneSample sampleOfPlane(const Vec3d& n, const Vec3d& c, const Vec3d& p, double k,
+                          double sigma) {
+    double dist = 0;
+    for (int d = 0; d < 3; ++d) dist += n[d] * (p[d] - c[d]);
+    return {p, {k * n[0], k * n[1], k * n[2]}, sigma + k * dist};
+}
+
+Vec3d unit(Vec3d v) {
+    const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    return {v[0] / l, v[1] / l, v[2] / l};
+}
+
+}  // namespace
+
+TEST(Vertex, RecoversTheCornerOfThreePlanes) {
+    const double sigma = 7.5;
+    const Vec3d corner{0.31, -0.12, 0.27};
+    const Vec3d n1 = unit({1, 0.2, -0.1}), n2 = unit({-0.3, 1, 0.25}), n3 = unit({0.1, -0.2, 1});
+    // Several samples per plane at different points and gradient magnitudes.
+    std::vector<PlaneSample> s;
+    s.push_back(sampleOfPlane(n1, corner, {1.0, 0.5, 0.3}, 2.0, sigma));
+    s.push_back(sampleOfPlane(n1, corner, {1.2, -0.5, -0.3}, 0.5, sigma));
+    s.push_back(sampleOfPlane(n2, corner, {0.2, 1.3, 0.1}, 3.0, sigma));
+    s.push_back(sampleOfPlane(n2, corner, {-0.4, 0.9, 0.6}, 1.0, sigma));
+    s.push_back(sampleOfPlane(n3, corner, {0.1, 0.2, 1.4}, 1.5, sigma));
+    const VertexSolve r = solveVertex(s.data(), s.size(), sigma, {0, 0, 0}, 0.1);
+    EXPECT_EQ(r.largeValues, 3);
+    for (int d = 0; d < 3; ++d) EXPECT_NEAR(r.x[d], corner[d], 1e-6);
+    EXPECT_GE(r.singularValues[0], r.singularValues[1]);
+    EXPECT_GE(r.singularValues[1], r.singularValues[2]);
+}
+
+TEST(Vertex, TwoPlanesGiveThePointOfTheirLineNearestQ) {
+    const double sigma = -2.0;
+    const Vec3d c{0.1, 0.2, -0.3};
+    const Vec3d n1 = unit({1, 0, 0.3}), n2 = unit({0, 1, -0.2});
+    std::vector<PlaneSample> s{sampleOfPlane(n1, c, {1, 0, 0}, 1.0, sigma),
+                               sampleOfPlane(n1, c, {1, 1, 1}, 2.0, sigma),
+                               sampleOfPlane(n2, c, {0, 1, 0}, 4.0, sigma)};
+    const Vec3d q{0.4, -0.25, 0.35};
+    const VertexSolve r = solveVertex(s.data(), s.size(), sigma, q, 0.1);
+    EXPECT_EQ(r.largeValues, 2);
+    // Expected: line point = c + t e, e = n1 x n2, nearest q: t = e.(q - c) / e.e.
+    const Vec3d e{n1[1] * n2[2] - n1[2] * n2[1], n1[2] * n2[0] - n1[0] * n2[2],
+                  n1[0] * n2[1] - n1[1] * n2[0]};
+    double t = 0, ee = 0;
+    for (int d = 0; d < 3; ++d) {
+        t += e[d] * (q[d] - c[d]);
+        ee += e[d] * e[d];
+    }
+    t /= ee;
+    for (int d = 0; d < 3; ++d) EXPECT_NEAR(r.x[d], c[d] + t * e[d], 1e-6);
+    // The reported edge direction is the line's (up to sign, fixed: largest component > 0).
+    const Vec3d eu = unit(e);
+    const double cosine = std::fabs(r.edgeDirection[0] * eu[0] + r.edgeDirection[1] * eu[1] +
+                                    r.edgeDirection[2] * eu[2]);
+    EXPECT_NEAR(cosine, 1.0, 1e-9);
+}
+
+TEST(Vertex, OnePlaneGivesTheNearestPointOnIt) {
+    const Vec3d n = unit({0.2, 0.3, 1.0}), c{0, 0, 0.5};
+    std::vector<PlaneSample> s{sampleOfPlane(n, c, {0, 0, 0}, 1.0, 1.0),
+                               sampleOfPlane(n, c, {1, 0, 0}, 1.0, 1.0)};
+    const Vec3d q{0.1, 0.1, 0.1};
+    const VertexSolve r = solveVertex(s.data(), s.size(), 1.0, q, 0.1);
+    EXPECT_EQ(r.largeValues, 1);
+    double dist = 0;
+    for (int d = 0; d < 3; ++d) dist += n[d] * (q[d] - c[d]);
+    for (int d = 0; d < 3; ++d) EXPECT_NEAR(r.x[d], q[d] - dist * n[d], 1e-9);
+}
+
+TEST(Vertex, NearlyParallelPlanesCountAsOneUnderTheThreshold) {
+    // Two planes 3 degrees apart: sigma_2 / sigma_1 = tan^2-ish small (< 0.1), so smooth.
+    const double a = 3.0 * M_PI / 180.0;
+    const Vec3d n1{0, 0, 1}, n2{std::sin(a), 0, std::cos(a)};
+    std::vector<PlaneSample> s{sampleOfPlane(n1, {0, 0, 0}, {0, 0, 1}, 1, 0),
+                               sampleOfPlane(n2, {0, 0, 0}, {1, 0, 1}, 1, 0)};
+    EXPECT_EQ(solveVertex(s.data(), s.size(), 0.0, {0, 0, 0}, 0.1).largeValues, 1);
+    EXPECT_EQ(solveVertex(s.data(), s.size(), 0.0, {0, 0, 0}, 1e-4).largeValues, 2);
+}
+
+TEST(Vertex, NoSamplesReturnsQ) {
+    const VertexSolve r = solveVertex(nullptr, 0, 0.0, {0.25, 0.5, 0.75}, 0.1);
+    EXPECT_EQ(r.largeValues, 0);
+    EXPECT_EQ(r.x, (Vec3d{0.25, 0.5, 0.75}));
+}
