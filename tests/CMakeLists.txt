@@ -1,6 +1,11 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Tests hold to the library's warnings except -Wconversion (test arithmetic mixes index and
+# floating types freely, on purpose).
+set(SHARPCT_TEST_WARNINGS ${SHARPCT_WARNINGS})
+list(REMOVE_ITEM SHARPCT_TEST_WARNINGS -Wconversion -Wno-sign-conversion)
+
 # One gtest executable per test file; tests/ mirrors include/sharpct/.
 file(GLOB_RECURSE SHARPCT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(SHARPCT_SOURCE_FILTER)
@@ -9,7 +14,8 @@ endif()
 foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gmock GTest::gtest_main)
+  target_compile_options(${name} PRIVATE ${SHARPCT_TEST_WARNINGS})
   target_compile_definitions(${name} PRIVATE
     SHARPCT_TESTDATA_DIR="${SHARPCT_TESTDATA_DIR}"
     SHARPCT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

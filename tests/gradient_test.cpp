@@ -63,7 +63,9 @@ TEST(Gradient, BoundaryVerticesHaveNoGradient) {
     forEach(g.vertexBox(), [&](const Index3& p) {
         const bool boundary = p.x == 0 || p.y == 0 || p.z == 0 || p.x == 4 || p.y == 5 || p.z == 6;
         EXPECT_EQ(f.defined(p), !boundary) << p.x << "," << p.y << "," << p.z;
-        if (boundary) EXPECT_EQ(f.gradient(p), (Vec3f{0, 0, 0}));
+        if (boundary) {
+            EXPECT_EQ(f.gradient(p), (Vec3f{0, 0, 0}));
+        }
     });
 }
 

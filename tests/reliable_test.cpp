@@ -194,7 +194,9 @@ TEST(ExtendReliable, OnlyAddsAndDoesNotDependOnTheBrick) {
     const ReligradResult whole = religrad(f.gradients, g, params);
     Index before = 0, after = 0;
     forEach(g.vertexBox(), [&](const Index3& p) {
-        if (whole.findReliable(p)) EXPECT_TRUE(whole.reliable(p));
+        if (whole.findReliable(p)) {
+            EXPECT_TRUE(whole.reliable(p));
+        }
         before += whole.findReliable(p);
         after += whole.reliable(p);
     });

@@ -9,11 +9,19 @@
 /// 3. The first peak is the global maximum of the smoothed histogram.
 /// 4. The second peak is the highest local maximum P of the smoothed histogram that
 ///    - lies at least max(2r+1, bins/32) bins away from the first peak,
-///    - is at least 1/1000 as high as the first peak (a few stray voxels are not material),
 ///    - is separated from the first peak by a clear valley: the lowest smoothed count between
-///      the two is at most half of the lower peak.
+///      the two is at most half of the lower peak, and P stands at least 4 Poisson sigmas
+///      (sqrt(height / (2r+1))) above that valley,
+///    - holds at least max(0.2% of the samples, 64 samples), counted as the raw counts of the
+///      contiguous bins around P whose smoothed count lies between half P's height and P's
+///      height, not past the valley.
+///    The last two tests keep a handful of stray voxels in a sparse tail (or the noise of a
+///    small volume) from being taken for material.
 /// 5. iso50 = (low peak + high peak) / 2, peaks taken at their bin centres; bimodal = true.
 ///    Without a second peak: iso50 = (min + max) / 2, bimodal = false.
+///
+/// Peaks are modes at bin resolution: on large CT volumes they sit within half a bin of the
+/// true mode; on small volumes (a few 10^4 voxels) histogram noise moves them by a few bins.
 #pragma once
 
 #include "sharpct/volume.hpp"

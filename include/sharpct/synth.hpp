@@ -21,13 +21,13 @@
 ///
 /// | name      | f (mm)                                                               |
 /// |-----------|----------------------------------------------------------------------|
-/// | cube      | Linf(q) - a, a = S/sqrt(3) (edge 2a)                                 |
-/// | twocube   | min(Linf(q + d), Linf(q - d)) - a, d = (a/2)(1,1,1) local, a = S/(1.5 sqrt 3) |
+/// | cube      | Linf(q) - a, a = 0.55S (edge 2a)                                     |
+/// | twocube   | min(Linf(q + d), Linf(q - d)) - a, d = (a/2)(1,1,1) local, a = 0.38S |
 /// | annulus   | max(abs(r - 0.6S) - 0.25S, abs(h) - 0.3S)                            |
 /// | flange    | min(annulus pipe: r in [0.2S, 0.45S], abs(h) <= 0.75S;               |
 /// |           |     annulus disk: r in [0.325S, 0.85S], abs(h) <= 0.15S)             |
 /// | cone      | max(dcone(q), h - S/2) - 0.1S, apex at h = -S/2, half-angle 30 deg   |
-/// | cannon    | min(max(dcone, eta1 - eta, eta - etaT), abs(q - C) - 0.5 etaC)       |
+/// | cannon    | max(dcone, eta1 - eta, abs(q - C) - R), R = (2/3) etaE               |
 /// | planeedge | max(n1.q, n2.q), n1,2 = cos(b) u +- sin(b) v, b = 90 - angle/2       |
 /// | corner    | max(n0.q, n1.q, n2.q), n_k 54.74 deg from w, 120 deg apart: octant   |
 ///
@@ -35,27 +35,31 @@
 /// +w (distance to the apex point behind the apex, so f is C1 outside the cone and the cone's
 /// offset surface gets a spherical tip). Cone: the tip is a sphere of radius 0.1S (smooth, no
 /// corner); the only sharp edge is the base circle, dihedral 60 deg. Cannon (eta = h - hApex,
-/// etaC = 1.55S, hApex = -0.9 etaC): frustum between the muzzle plane eta1 = 0.3 etaC and
-/// etaT = 0.75 etaC, closed by the ball of radius 0.5 etaC about C = apex + etaC w, which touches
-/// the cone tangentially along the circle eta = etaT (a smooth join); the only sharp edge is the
-/// muzzle circle, dihedral 120 deg. planeedge and corner are unbounded test fields (their
+/// distance from the apex along w; etaE = 1.6S, hApex = -0.8667 etaE): the cone cut by the
+/// muzzle plane eta1 = 0.4 etaE and closed by the ball about C = apex + (2/3) etaE w of radius
+/// R = (2/3) etaE, which meets the cone along the circle eta = etaE. Both circular edges have
+/// the paper's obtuse dihedral of 120 deg (outward normals 60 deg apart). A max of distances
+/// has creases only through the isosurface's own edges; a min with a tangent ball (an earlier
+/// design) hid a crease just outside the surface, where exact and sampled gradients disagree. planeedge and corner are unbounded test fields (their
 /// surface runs out of the grid); their edge line / corner passes through c.
 ///
 /// Sample types. Float32: sample = f + noise (mm), isovalue 0. UInt16 (CT-like):
 ///     sample = round(25000 - (15000 / w) * clamp(f, -w, w) + noise), w = 10 * max spacing,
 /// i.e. background 10000, material 40000, a linear ramp of half-width w (>= 10 voxels) around
 /// the surface, and isovalue 25000. Since f is 1-Lipschitz, the plateaus start at least w from
-/// the surface, so gradients near the isosurface are exact.
+/// the surface, so gradients near the isosurface are exact. As in real CT, rounding puts a
+/// few samples within 1/(2B) mm of the surface (B = 15000 / w per mm) exactly on the isovalue;
+/// float samples of the default fields never sit exactly on it.
 #pragma once
-
-#include "sharpct/grid.hpp"
-#include "sharpct/volume.hpp"
 
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
 #include <vector>
+
+#include "sharpct/grid.hpp"
+#include "sharpct/volume.hpp"
 
 namespace sharpct {
 
@@ -68,14 +72,14 @@ inline constexpr double kSynthMarginVoxels = 8.0;
 
 /// What to synthesise. Use defaultSynthSpec for a Table 1 row and adjust fields as needed.
 struct SynthSpec {
-    std::string name;                 ///< one of synthNames()
-    Index3 dims;                      ///< vertex counts
-    Vec3d spacingMm{1.0, 1.0, 1.0};   ///< grid spacing, millimetres
-    Vec3d axis{0.0, 0.0, 1.0};        ///< rotation axis (normalised internally); any non-zero
-    double noise = 0.0;               ///< uniform noise in [-noise, noise), stored units
-    std::uint64_t seed = 1;           ///< noise seed; samples depend only on (seed, voxel)
+    std::string name;                       ///< one of synthNames()
+    Index3 dims;                            ///< vertex counts
+    Vec3d spacingMm{1.0, 1.0, 1.0};         ///< grid spacing, millimetres
+    Vec3d axis{0.0, 0.0, 1.0};              ///< rotation axis (normalised internally); any non-zero
+    double noise = 0.0;                     ///< uniform noise in [-noise, noise), stored units
+    std::uint64_t seed = 1;                 ///< noise seed; samples depend only on (seed, voxel)
     ScalarType type = ScalarType::Float32;  ///< Float32 or UInt16
-    double edgeAngleDeg = 90.0;       ///< planeedge only: dihedral angle, in (0, 180)
+    double edgeAngleDeg = 90.0;             ///< planeedge only: dihedral angle, in (0, 180)
 };
 
 /// Names of all fields: the Table 1 fields, then planeedge and corner.
@@ -85,14 +89,15 @@ std::vector<std::string> synthNames();
 /// spacing 1 mm, axis (1,2,3). Throws ValueError for an unknown name (message lists all names).
 SynthSpec defaultSynthSpec(const std::string& name);
 
-/// Throws ValueError unless `spec` can be synthesised (known name, dims large enough for the
-/// margin, positive finite spacing, non-zero axis, noise >= 0, Float32/UInt16, angle range).
+/// Throws ValueError unless `spec` can be synthesised: known name, dims >= 24 per axis, positive
+/// finite spacing, finite non-zero axis, finite noise >= 0, Float32 or UInt16, and (planeedge)
+/// an edge angle in (0, 180).
 void validateSynthSpec(const SynthSpec& spec);
 
 /// The noise-free analytic field of a spec, evaluated anywhere (world millimetres). Cheap to
 /// copy; thread-safe. Slow path (one type-erased call per point): for tests and probes.
 class SynthFunction {
-public:
+  public:
     explicit SynthFunction(const SynthSpec& spec);  ///< validates the spec
 
     /// The distance-like field f (mm): negative inside, zero on the surface.
@@ -108,7 +113,7 @@ public:
 
     struct Impl;
 
-private:
+  private:
     std::shared_ptr<const Impl> mImpl;
 };
 

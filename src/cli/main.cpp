@@ -1,1 +1,272 @@
-int main(){return 0;}
+// sharpct command-line tool: parses options, calls the library, and turns every error into one
+// message on stderr and exit code 2 (1 for an internal error).
+#include "options.hpp"
+
+#include "sharpct/eval.hpp"
+#include "sharpct/io/gradients_h5.hpp"
+#include "sharpct/io/nrrd.hpp"
+#include "sharpct/job.hpp"
+#include "sharpct/stats.hpp"
+#include "sharpct/synth.hpp"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <sstream>
+
+namespace sharpct::cli {
+namespace {
+
+constexpr const char* kUsage =
+    "usage: sharpct <command> [options]\n"
+    "commands:\n"
+    "  run [INPUT]   sharp edges and corners of an isosurface (built-in demo volume if no INPUT)\n"
+    "  synth NAME    write one of the paper's synthetic fields with its exact gradients\n"
+    "  eval          the paper's Table 2/3 metrics against exact gradients\n"
+    "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
+    "Run 'sharpct <command> --help' for its options.\n";
+
+void printHelp(const std::string& usage, const po::options_description& d) {
+    std::cout << usage << "\n" << d << "\n";
+}
+
+int runCommand(const std::vector<std::string>& args) {
+    po::options_description general("sharpct run options");
+    general.add_options()
+        ("help,h", "show this help")
+        ("input", po::value<std::string>(), "input volume (.nrrd, .nhdr); none: built-in demo")
+        ("output,o", po::value<std::string>()->default_value("sharpct-out"), "output folder")
+        ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
+        ("config", po::value<std::string>(), "INI file of options (command line wins)")
+        ("write", po::value<std::string>()->default_value("features"),
+         "comma list of outputs: features (always), vertices, gradients")
+        ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
+        ("quiet,q", "print nothing but errors");
+    po::options_description all;
+    all.add(general).add(algorithmOptions());
+    po::positional_options_description pos;
+    pos.add("input", 1);
+    const po::variables_map vm = parse(args, all, pos);
+    if (vm.count("help")) {
+        printHelp("usage: sharpct run [INPUT] [-o DIR] [options]", all);
+        return 0;
+    }
+    JobOptions job;
+    if (vm.count("input")) job.input = vm["input"].as<std::string>();
+    job.outputDir = vm["output"].as<std::string>();
+    if (vm.count("isovalue")) job.isovalue = vm["isovalue"].as<double>();
+    if (vm.count("min-gradient")) job.minGradient = vm["min-gradient"].as<double>();
+    readAlgorithmOptions(vm, job.params);
+    job.params.threads = vm["threads"].as<int>();
+    std::istringstream list(vm["write"].as<std::string>());
+    for (std::string item; std::getline(list, item, ',');) {
+        if (item == "features") continue;
+        if (item == "vertices") job.writeVertices = true;
+        else if (item == "gradients") job.writeGradients = true;
+        else throw ValueError("--write: unknown output '" + item + "' (features, vertices, gradients)");
+    }
+    const bool quiet = vm.count("quiet") > 0;
+    if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
+    const JobReport report = runJob(job);
+    if (!quiet) {
+        const auto& c = report.summary["counts"];
+        std::cerr << "sharpct: " << c["active_cubes"] << " active cubes, " << c["vertices_edge"]
+                  << " edge and " << c["vertices_corner"] << " corner vertices, "
+                  << c["features"] << " features kept (" << c["features_edge"] << " edge, "
+                  << c["features_corner"] << " corner) -> " << job.outputDir.string() << "\n";
+    }
+    return 0;
+}
+
+int synthCommand(const std::vector<std::string>& args) {
+    po::options_description d("sharpct synth options");
+    d.add_options()
+        ("help,h", "show this help")
+        ("name", po::value<std::string>(), "field name")
+        ("output,o", po::value<std::string>(), "output NRRD file (gradients go to <stem>.grad.nrrd)")
+        ("dims", po::value<std::string>(), "X,Y,Z vertex counts (default: the paper's Table 1)")
+        ("spacing", po::value<std::string>(), "sx,sy,sz in mm")
+        ("axis", po::value<std::string>(), "ax,ay,az rotation axis")
+        ("noise", po::value<double>()->default_value(0.0), "uniform noise +-U, stored units")
+        ("seed", po::value<std::uint64_t>()->default_value(1), "noise seed")
+        ("dtype", po::value<std::string>()->default_value("float"), "float or uint16")
+        ("edge-angle", po::value<double>(), "planeedge only: dihedral angle in degrees");
+    po::positional_options_description pos;
+    pos.add("name", 1);
+    const po::variables_map vm = parse(args, d, pos);
+    if (vm.count("help") || !vm.count("name")) {
+        std::ostringstream names;
+        for (const auto& n : synthNames()) names << " " << n;
+        printHelp("usage: sharpct synth NAME -o FILE [options]\nnames:" + names.str(), d);
+        return vm.count("help") ? 0 : 2;
+    }
+    if (!vm.count("output")) throw ValueError("synth needs -o FILE");
+    SynthSpec spec = defaultSynthSpec(vm["name"].as<std::string>());
+    if (vm.count("dims")) spec.dims = parseIndexTriple(vm["dims"].as<std::string>(), "--dims");
+    if (vm.count("spacing")) spec.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
+    if (vm.count("axis")) spec.axis = parseTriple(vm["axis"].as<std::string>(), "--axis");
+    if (vm.count("edge-angle")) spec.edgeAngleDeg = vm["edge-angle"].as<double>();
+    spec.noise = vm["noise"].as<double>();
+    spec.seed = vm["seed"].as<std::uint64_t>();
+    spec.type = scalarTypeFromName(vm["dtype"].as<std::string>());
+    validateSynthSpec(spec);
+    const SynthField field = synthesize(spec);
+
+    const std::filesystem::path out = vm["output"].as<std::string>();
+    std::filesystem::path grad = out;
+    grad.replace_extension();
+    grad += ".grad.nrrd";
+    // Temporary names first, renamed once both files are complete.
+    const std::filesystem::path tmpOut = out.string() + ".tmp", tmpGrad = grad.string() + ".tmp";
+    try {
+        io::writeNrrd(tmpOut, field.scalar);
+        io::writeNrrd(tmpGrad, field.gradient);
+        std::filesystem::rename(tmpOut, out);
+        std::filesystem::rename(tmpGrad, grad);
+    } catch (...) {
+        std::error_code ec;
+        std::filesystem::remove(tmpOut, ec);
+        std::filesystem::remove(tmpGrad, ec);
+        throw;
+    }
+    std::cout.precision(17);
+    std::cout << "isovalue " << field.isovalue << "\n";
+    std::cerr << "sharpct: wrote " << out.string() << " and " << grad.string() << "\n";
+    return 0;
+}
+
+nlohmann::json metricsJson(const MethodMetrics& m) {
+    nlohmann::json j = {{"marked", m.marked},
+                        {"marked_fraction", m.markedFraction},
+                        {"compared", m.compared},
+                        {"max_angle_deg", m.maxAngleDeg},
+                        {"p50_angle_deg", m.p50AngleDeg},
+                        {"p90_angle_deg", m.p90AngleDeg},
+                        {"p99_angle_deg", m.p99AngleDeg}};
+    if (m.maxL1Distance >= 0) j["max_l1_distance"] = m.maxL1Distance;
+    return j;
+}
+
+int evalCommand(const std::vector<std::string>& args) {
+    po::options_description general("sharpct eval options");
+    general.add_options()
+        ("help,h", "show this help")
+        ("input", po::value<std::string>(), "scalar volume")
+        ("exact", po::value<std::string>(), "exact gradients (4-D NRRD, 3 x nx x ny x nz)")
+        ("gradients", po::value<std::string>(), "gradients.h5 of a run (its /reliable marks)")
+        ("isovalue", po::value<double>(), "isovalue (default: header hint, else ISO-50)")
+        ("config", po::value<std::string>(), "INI file of options");
+    po::options_description all;
+    all.add(general).add(algorithmOptions());
+    const po::variables_map vm = parse(args, all, {});
+    if (vm.count("help")) {
+        printHelp("usage: sharpct eval --input FILE --exact FILE.grad.nrrd [--gradients H5] [--isovalue V]", all);
+        return 0;
+    }
+    if (!vm.count("input") || !vm.count("exact")) throw ValueError("eval needs --input and --exact");
+    const Volume scalar = loadVolume(vm["input"].as<std::string>());
+    const Volume exact = io::readNrrd(vm["exact"].as<std::string>());
+    if (exact.components() != 3 || exact.dims() != scalar.dims())
+        throw FormatError(exact.sourcePath + ": expected a 3 x nx x ny x nz gradient field matching " +
+                          scalar.sourcePath);
+    Parameters params;
+    readAlgorithmOptions(vm, params);
+    const VolumeStats stats = computeStats(scalar);
+    std::optional<double> isoOption;
+    if (vm.count("isovalue")) isoOption = vm["isovalue"].as<double>();
+    const IsovalueChoice iso = chooseIsovalue(scalar, isoOption, stats.minValue, stats.maxValue, stats.iso50);
+    const double minGradient = vm.count("min-gradient")
+                                   ? vm["min-gradient"].as<double>()
+                                   : defaultMinGradient(stats.minValue, stats.maxValue, scalar.geometry());
+    const EvalReport report = evaluateAll(scalar, exact, iso.value, minGradient, params.reliable);
+
+    nlohmann::json j;
+    j["input"] = scalar.sourcePath;
+    j["exact"] = exact.sourcePath;
+    j["isovalue"] = iso.value;
+    j["isovalue_source"] = iso.source;
+    j["evaluated_vertices"] = report.evaluatedVertices;
+    for (const MethodMetrics& m : report.methods) j["methods"][m.name] = metricsJson(m);
+    if (vm.count("gradients")) {
+        const std::string path = vm["gradients"].as<std::string>();
+        const io::GradientH5Contents h5 = io::readGradientH5(path);
+        if (h5.geom.dims != scalar.dims())
+            throw FormatError(path + ": dims do not match " + scalar.sourcePath);
+        const GridGeometry& geom = scalar.geometry();
+        GradientField g = computeGradients(scalar, geom.vertexBox(), iso.value, minGradient);
+        BoxArray<std::uint8_t> marks(geom.vertexBox());
+        std::copy(h5.reliable.begin(), h5.reliable.end(), marks.data());
+        // Directions from the file's gradients (what the run wrote), marks from /reliable.
+        for (std::size_t i = 0; i < marks.size(); ++i) {
+            const float* v = &h5.gradient[3 * i];
+            const double l = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+            g.normal.data()[i] = l > 0 ? Vec3f{float(v[0] / l), float(v[1] / l), float(v[2] / l)} : Vec3f{};
+        }
+        const BoxArray<std::uint8_t> evaluated = activeCubeVertices(g, geom);
+        j["methods"]["gradients_file"] = metricsJson(evaluateMarks("gradients_file", g, marks, exact, evaluated, true));
+        j["gradients"] = path;
+    }
+    std::cout << j.dump(2) << "\n";
+    return 0;
+}
+
+int infoCommand(const std::vector<std::string>& args) {
+    po::options_description d("sharpct info options");
+    d.add_options()("help,h", "show this help")("input", po::value<std::string>(), "volume");
+    po::positional_options_description pos;
+    pos.add("input", 1);
+    const po::variables_map vm = parse(args, d, pos);
+    if (vm.count("help") || !vm.count("input")) {
+        printHelp("usage: sharpct info INPUT", d);
+        return vm.count("help") ? 0 : 2;
+    }
+    const Volume v = loadVolume(vm["input"].as<std::string>());
+    const VolumeStats s = computeStats(v);
+    const GridGeometry& g = v.geometry();
+    nlohmann::json j;
+    j["input"] = v.sourcePath;
+    j["dims"] = {g.dims.x, g.dims.y, g.dims.z};
+    j["spacing"] = {g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]};
+    j["origin"] = {g.originMm[0], g.originMm[1], g.originMm[2]};
+    j["dtype"] = scalarTypeName(v.scalarType());
+    j["value_range"] = {s.minValue, s.maxValue};
+    j["histogram_peaks"] = s.peaks;
+    j["bimodal"] = s.bimodal;
+    j["iso50"] = s.iso50;
+    if (v.isovalueHint) j["isovalue_hint"] = *v.isovalueHint;
+    j["suggested_isovalue"] = v.isovalueHint ? *v.isovalueHint : s.iso50;
+    std::cout << j.dump(2) << "\n";
+    return 0;
+}
+
+}  // namespace
+}  // namespace sharpct::cli
+
+int main(int argc, char** argv) {
+    using namespace sharpct::cli;
+    if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+        std::cout << kUsage;
+        return argc < 2 ? 2 : 0;
+    }
+    const std::string command = argv[1];
+    const std::vector<std::string> args(argv + 2, argv + argc);
+    try {
+        if (command == "run") return runCommand(args);
+        if (command == "synth") return synthCommand(args);
+        if (command == "eval") return evalCommand(args);
+        if (command == "info") return infoCommand(args);
+        std::cerr << "sharpct: unknown command '" << command << "'\n" << kUsage;
+        return 2;
+    } catch (const sharpct::Error& e) {
+        std::cerr << "sharpct: error: " << e.what() << "\n";
+        return 2;
+    } catch (const po::error& e) {
+        std::cerr << "sharpct " << command << ": " << e.what() << "\n";
+        return 2;
+    } catch (const std::exception& e) {
+        std::cerr << "sharpct: internal error: " << e.what() << "\n";
+        return 1;
+    }
+}

@@ -23,15 +23,17 @@ constexpr hsize_t kChunkEdge = 32;
 // straddle chunk boundaries usually complete a chunk before it is evicted. w0 = 1 evicts fully
 // written chunks first.
 constexpr std::size_t kChunkCacheBytes = std::size_t{64} << 20;
-constexpr std::size_t kChunkCacheSlots = 12421;  // prime, ~75x the chunks that fit
+constexpr std::size_t kChunkCacheSlots = 12421;  // prime, well above the chunks that fit
 
 // HDF5 prints its error stack to stderr by default; sharpct reports errors as exceptions.
+// In a thread-safe HDF5 build (Debian's is one) the setting belongs to the calling thread,
+// and a streaming engine may call from any worker, so every entry point calls this.
 void silenceHdf5() {
-    static const bool done = [] {
+    thread_local bool done = false;
+    if (!done) {
         H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-        return true;
-    }();
-    (void)done;
+        done = true;
+    }
 }
 
 // The innermost message of HDF5's error stack (the most specific one, e.g. "unable to open
@@ -238,6 +240,7 @@ const GridGeometry& GradientH5Writer::geometry() const { return mImpl->geometry;
 
 void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
                                 const std::uint8_t* reliable) {
+    silenceHdf5();
     if (!mImpl || !mImpl->file.valid())
         throw IoError("gradients file '" + (mImpl ? mImpl->path.string() : std::string()) +
                       "': writeBox after close()");
@@ -256,6 +259,7 @@ void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
 
 void GradientH5Writer::close() {
     if (!mImpl || !mImpl->file.valid()) return;
+    silenceHdf5();
     // Close everything even after a failure, then report the first one.
     const bool gradientOk = mImpl->gradient.close();
     const bool reliableOk = mImpl->reliable.close();

@@ -27,6 +27,8 @@ namespace sharpct::io {
 
 namespace {
 
+using Warn = std::function<void(const std::string&)>;
+
 // A header line longer than this is not a header line: it is binary data after a header that
 // lacks its blank line, or not a NRRD file at all. Bounding it keeps a broken file from being
 // slurped into one std::string.
@@ -96,7 +98,7 @@ std::string normalizeWords(std::string_view s) {
 
 // Quote a piece of a file for a message, with anything unprintable shown as '?', so binary
 // junk found where a header was expected cannot garble the terminal.
-std::string quoted(std::string_view s, std::size_t maxLen = 60) {
+std::string excerpt(std::string_view s, std::size_t maxLen = 60) {
     std::string out = "'";
     for (std::size_t i = 0; i < s.size() && i < maxLen; ++i) {
         const unsigned char c = static_cast<unsigned char>(s[i]);
@@ -236,12 +238,12 @@ RawHeader readRawHeader(const fs::path& file, std::istream& in) {
                           "empty file");
     if (line.compare(0, 4, "NRRD") != 0 || tooLong)
         formatError(file, "not a NRRD file: expected magic 'NRRD000X' at the start, found " +
-                              quoted(line, 16));
+                              excerpt(line, 16));
     static const char* const kMagics[] = {"NRRD0001", "NRRD0002", "NRRD0003",
                                           "NRRD0004", "NRRD0005", "NRRD00.01"};
     if (std::find(std::begin(kMagics), std::end(kMagics), trim(line)) == std::end(kMagics))
         formatError(file, "unsupported NRRD version: expected magic NRRD0001 to NRRD0005, "
-                          "found " + quoted(line, 16));
+                          "found " + excerpt(line, 16));
     h.magic = trim(line);
 
     int lineNo = 1;
@@ -393,7 +395,7 @@ int spaceDimensionOf(const std::string& space) {
 
 class HeaderParser {
 public:
-    HeaderParser(const fs::path& file, const WarningSink& warn) : mFile(file), mWarn(warn) {}
+    HeaderParser(const fs::path& file, const Warn& warn) : mFile(file), mWarn(warn) {}
 
     void collect(const RawHeader& raw, NrrdHeader& h) {
         for (const HeaderLine& line : raw.lines) {
@@ -412,7 +414,7 @@ public:
             if (colon == std::string::npos || colon == 0)
                 formatError(mFile, "header line " + std::to_string(line.lineNo) +
                                        ": expected 'field: description' or 'key:=value', "
-                                       "found " + quoted(line.text));
+                                       "found " + excerpt(line.text));
             FieldEntry entry{line.lineNo, trim(line.text.substr(0, colon)),
                              trim(line.text.substr(colon + 1))};
             const std::string norm = normalizeFieldName(entry.name);
@@ -436,6 +438,7 @@ public:
         parseGeometryFields(h);
         deriveGeometry(h);
         checkDataSize(h);
+        parseIsovalue(h);
     }
 
 private:
@@ -476,11 +479,11 @@ private:
         h.typeName = f.value;
         TypeInfo info{};
         if (!lookupType(normalizeWords(f.value), info))
-            fieldError(f, "unknown type " + quoted(f.value) +
+            fieldError(f, "unknown type " + excerpt(f.value) +
                               " (expected a NRRD type such as uchar, short, ushort, int, uint, "
                               "float, double)");
         if (!info.supported)
-            fieldError(f, "unsupported type " + quoted(f.value) +
+            fieldError(f, "unsupported type " + excerpt(f.value) +
                               " (sharpct reads 8/16/32-bit integers, float and double)");
         h.type = info.type;
     }
@@ -489,7 +492,7 @@ private:
         const FieldEntry& fd = require("dimension", "dimension");
         std::int64_t dim = 0;
         if (!parseInt64(fd.value, dim) || dim <= 0 || dim > 16)
-            fieldError(fd, "expected a positive integer (at most 16), found " + quoted(fd.value));
+            fieldError(fd, "expected a positive integer (at most 16), found " + excerpt(fd.value));
         h.dimension = static_cast<int>(dim);
 
         const FieldEntry& fSizes = require("sizes", "sizes");
@@ -497,11 +500,11 @@ private:
         if (static_cast<int>(tokens.size()) != h.dimension)
             fieldError(fSizes, "expected " + std::to_string(h.dimension) + " sizes (dimension " +
                                std::to_string(h.dimension) + "), found " +
-                               std::to_string(tokens.size()) + ": " + quoted(fSizes.value));
+                               std::to_string(tokens.size()) + ": " + excerpt(fSizes.value));
         for (const std::string& t : tokens) {
             std::int64_t n = 0;
             if (!parseInt64(t, n) || n <= 0)
-                fieldError(fSizes, "sizes must be positive integers, found " + quoted(t));
+                fieldError(fSizes, "sizes must be positive integers, found " + excerpt(t));
             h.sizes.push_back(n);
         }
 
@@ -511,7 +514,7 @@ private:
             formatError(mFile, "unsupported dimension: expected 3 (scalar volume) or 4 with sizes "
                                "'3 nx ny nz' (vector volume), found dimension " +
                                    std::to_string(h.dimension) + " with sizes " +
-                                   quoted(fSizes.value));
+                                   excerpt(fSizes.value));
         h.components = vector ? 3 : 1;
     }
 
@@ -525,36 +528,36 @@ private:
             h.encoding = NrrdEncoding::Gzip;
         } else if (enc == "ascii" || enc == "text" || enc == "txt" || enc == "hex" ||
                    enc == "bzip2" || enc == "bz2") {
-            fieldError(fe, "unsupported encoding " + quoted(fe.value) +
+            fieldError(fe, "unsupported encoding " + excerpt(fe.value) +
                                " (sharpct reads raw and gzip; convert with 'unu save -e raw')");
         } else {
-            fieldError(fe, "unknown encoding " + quoted(fe.value) +
+            fieldError(fe, "unknown encoding " + excerpt(fe.value) +
                                " (expected raw, gzip, gz, ascii, text, txt, hex, bzip2 or bz2)");
         }
 
         if (const FieldEntry* f = find("endian")) {
             const std::string e = toLower(f->value);
-            if (e == "little") h.endian = Endian::Little;
-            else if (e == "big") h.endian = Endian::Big;
-            else fieldError(*f, "expected 'little' or 'big', found " + quoted(f->value));
+            if (e == "little") h.endian = NrrdEndian::Little;
+            else if (e == "big") h.endian = NrrdEndian::Big;
+            else fieldError(*f, "expected 'little' or 'big', found " + excerpt(f->value));
         } else if (scalarSize(h.type) > 1) {
             formatError(mFile, "missing required field 'endian' (needed for " +
                                    std::to_string(scalarSize(h.type)) + "-byte samples of type " +
-                                   quoted(h.typeName) + ")");
+                                   excerpt(h.typeName) + ")");
         }
     }
 
     void parseSkips(NrrdHeader& h) const {
         if (const FieldEntry* f = find("lineskip")) {
             if (!parseInt64(f->value, h.lineSkip) || h.lineSkip < 0)
-                fieldError(*f, "expected a non-negative integer, found " + quoted(f->value));
+                fieldError(*f, "expected a non-negative integer, found " + excerpt(f->value));
         }
         if (const FieldEntry* f = find("byteskip")) {
             if (!parseInt64(f->value, h.byteSkip) || h.byteSkip < -1)
-                fieldError(*f, "expected a non-negative integer or -1, found " + quoted(f->value));
+                fieldError(*f, "expected a non-negative integer or -1, found " + excerpt(f->value));
             if (h.byteSkip == -1 && h.encoding != NrrdEncoding::Raw)
                 fieldError(*f, "byte skip -1 (data at the end of the file) is only allowed with "
-                               "raw encoding, found encoding " + quoted(h.encodingName));
+                               "raw encoding, found encoding " + excerpt(h.encodingName));
         }
     }
 
@@ -568,7 +571,7 @@ private:
         // "<printf pattern> <min> <max> <step> [<subdim>]".
         if (tokens[0] == "LIST" ||
             (tokens.size() >= 4 && tokens[0].find('%') != std::string::npos))
-            fieldError(*f, "multi-file data " + quoted(f->value) +
+            fieldError(*f, "multi-file data " + excerpt(f->value) +
                                " is not supported (expected a single data file)");
         fs::path data(f->value);
         if (data.is_relative()) data = h.headerPath.parent_path() / data;
@@ -581,11 +584,11 @@ private:
         const std::vector<std::string> tokens = splitWhitespace(f.value);
         if (tokens.size() != expected)
             fieldError(f, "expected " + std::to_string(expected) + " " + what + ", found " +
-                              std::to_string(tokens.size()) + ": " + quoted(f.value));
+                              std::to_string(tokens.size()) + ": " + excerpt(f.value));
         std::vector<double> out;
         for (const std::string& t : tokens) {
             double v = 0;
-            if (!parseDouble(t, v)) fieldError(f, "expected a number, found " + quoted(t));
+            if (!parseDouble(t, v)) fieldError(f, "expected a number, found " + excerpt(t));
             out.push_back(v);
         }
         return out;
@@ -603,7 +606,7 @@ private:
             if (s[i] == '(') {
                 const std::size_t close = s.find(')', i);
                 if (close == std::string::npos)
-                    fieldError(f, "unbalanced '(' in " + quoted(s));
+                    fieldError(f, "unbalanced '(' in " + excerpt(s));
                 std::vector<double> v;
                 std::string_view inner(s.data() + i + 1, close - i - 1);
                 std::size_t b = 0;
@@ -613,7 +616,7 @@ private:
                         b, comma == std::string_view::npos ? std::string_view::npos : comma - b));
                     double x = 0;
                     if (!parseDouble(tok, x))
-                        fieldError(f, "expected a number in a vector, found " + quoted(tok));
+                        fieldError(f, "expected a number in a vector, found " + excerpt(tok));
                     v.push_back(x);
                     if (comma == std::string_view::npos) break;
                     b = comma + 1;
@@ -625,7 +628,7 @@ private:
                 while (e < s.size() && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
                 const std::string tok = s.substr(i, e - i);
                 if (toLower(tok) != "none")
-                    fieldError(f, "expected '(x,y,z)' vectors or 'none', found " + quoted(tok));
+                    fieldError(f, "expected '(x,y,z)' vectors or 'none', found " + excerpt(tok));
                 out.emplace_back();
                 i = e;
             }
@@ -648,14 +651,14 @@ private:
         if (const FieldEntry* f = find("space")) {
             h.spaceDimension = spaceDimensionOf(toLower(f->value));
             if (h.spaceDimension == 0)
-                fieldError(*f, "unknown space " + quoted(f->value) +
+                fieldError(*f, "unknown space " + excerpt(f->value) +
                                    " (expected e.g. left-posterior-superior, RAS, "
                                    "scanner-xyz, 3D-right-handed)");
         }
         if (const FieldEntry* f = find("spacedimension")) {
             std::int64_t n = 0;
             if (!parseInt64(f->value, n) || n <= 0 || n > 16)
-                fieldError(*f, "expected a positive integer, found " + quoted(f->value));
+                fieldError(*f, "expected a positive integer, found " + excerpt(f->value));
             if (h.spaceDimension != 0 && h.spaceDimension != n)
                 fieldError(*f, "space dimension " + std::to_string(n) +
                                    " contradicts field 'space', which implies " +
@@ -691,7 +694,7 @@ private:
             const std::vector<std::vector<double>> v = parseVectors(*fOrigin);
             if (v.size() != 1 || v[0].size() != sdim)
                 fieldError(*fOrigin, "expected one vector of " + std::to_string(sdim) +
-                                         " components, found " + quoted(fOrigin->value));
+                                         " components, found " + excerpt(fOrigin->value));
             h.spaceOrigin = v[0];
         }
         if (const FieldEntry* f = find("axismins")) h.axisMins = parseDoubles(*f, dim, "values");
@@ -788,6 +791,16 @@ private:
         }
     }
 
+    void parseIsovalue(NrrdHeader& h) const {
+        const auto it = h.keyValues.find("isovalue");
+        if (it == h.keyValues.end()) return;
+        double iso = 0;
+        if (!parseDouble(trim(it->second), iso) || !std::isfinite(iso))
+            formatError(mFile, "key 'isovalue': expected a finite number, found " +
+                                   excerpt(it->second));
+        h.isovalue = iso;
+    }
+
     void checkDataSize(const NrrdHeader& h) const {
         std::uint64_t n = scalarSize(h.type);
         for (Index s : h.sizes) {
@@ -800,16 +813,16 @@ private:
     }
 
     const fs::path& mFile;
-    const WarningSink& mWarn;
+    const Warn& mWarn;
     std::map<std::string, FieldEntry> mFields;  // by normalised name
 };
 
-WarningSink effectiveSink(const NrrdReadOptions& options) {
+Warn effectiveSink(const NrrdReadOptions& options) {
     if (options.warn) return options.warn;
     return [](const std::string& msg) { std::cerr << "warning: " << msg << '\n'; };
 }
 
-NrrdHeader parseHeader(const fs::path& path, std::istream& in, const WarningSink& warn) {
+NrrdHeader parseHeader(const fs::path& path, std::istream& in, const Warn& warn) {
     const RawHeader raw = readRawHeader(path, in);
     NrrdHeader h;
     h.headerPath = path;
@@ -846,31 +859,37 @@ std::uint64_t skipLines(const fs::path& file, std::istream& in, std::int64_t lin
     return skipped;
 }
 
-void readRaw(const NrrdHeader& h, std::ifstream& in, std::uint64_t pos, std::byte* dst) {
+// Where the raw data start, after checking that the file holds exactly the announced amount
+// (at least that much for byte skip -1). Runs before the volume is allocated, so a header
+// that lies about huge sizes fails here instead of exhausting memory.
+std::uint64_t rawDataStart(const NrrdHeader& h, std::uint64_t pos) {
     const fs::path& file = h.dataPath;
     const std::uint64_t expected = h.dataBytes();
     const std::uint64_t size = fileSize(file);
-    std::uint64_t start = 0;
     if (h.byteSkip == -1) {
         const std::uint64_t avail = size > pos ? size - pos : 0;
         if (avail < expected)
             formatError(file, "truncated data: header says " + bytesText(expected) +
                                   " of data, file has " + bytesText(avail));
-        start = size - expected;
-    } else {
-        start = pos + static_cast<std::uint64_t>(h.byteSkip);
-        const std::uint64_t avail = size > start ? size - start : 0;
-        if (avail < expected)
-            formatError(file, "truncated data: header says " + bytesText(expected) +
-                                  " of data, file has " + bytesText(avail) +
-                                  (h.byteSkip > 0 ? " after skipping " +
-                                                        std::to_string(h.byteSkip) + " bytes"
-                                                  : std::string()));
-        if (avail > expected)
-            formatError(file, "header says " + bytesText(expected) + " of data, file has " +
-                                  bytesText(avail) +
-                                  " (do the sizes or type in the header match the data?)");
+        return size - expected;
     }
+    const std::uint64_t start = pos + static_cast<std::uint64_t>(h.byteSkip);
+    const std::uint64_t avail = size > start ? size - start : 0;
+    if (avail < expected)
+        formatError(file, "truncated data: header says " + bytesText(expected) +
+                              " of data, file has " + bytesText(avail) +
+                              (h.byteSkip > 0
+                                   ? " after skipping " + std::to_string(h.byteSkip) + " bytes"
+                                   : std::string()));
+    if (avail > expected)
+        formatError(file, "header says " + bytesText(expected) + " of data, file has " +
+                              bytesText(avail) +
+                              " (do the sizes or type in the header match the data?)");
+    return start;
+}
+
+void readRaw(const NrrdHeader& h, std::ifstream& in, std::uint64_t start, std::byte* dst) {
+    const std::uint64_t expected = h.dataBytes();
     in.clear();
     in.seekg(static_cast<std::streamoff>(start));
     std::uint64_t done = 0;
@@ -880,8 +899,8 @@ void readRaw(const NrrdHeader& h, std::ifstream& in, std::uint64_t pos, std::byt
         const auto got = static_cast<std::uint64_t>(in.gcount());
         done += got;
         if (got < n)
-            ioError(file, "read failed after " + bytesText(done) + " of " + bytesText(expected) +
-                              ": " + errnoText(errno));
+            ioError(h.dataPath, "read failed after " + bytesText(done) + " of " +
+                                    bytesText(expected) + ": " + errnoText(errno));
     }
 }
 
@@ -916,9 +935,10 @@ public:
             const int ret = inflate(&mZs, Z_NO_FLUSH);
             produced += chunk - mZs.avail_out;
             if (ret == Z_STREAM_END) {
-                // A member ended (its CRC and length checked). Continue with the next member
-                // if more input follows; trailing junk then shows up as a corrupt header.
-                if (mZs.avail_in == 0 && !refill()) {
+                // A member ended, its CRC and length checked. Another member may follow
+                // (concatenated .gz files are one stream); anything else after the stream is
+                // ignored, as teem does.
+                if ((mZs.avail_in == 0 && !refill()) || mZs.next_in[0] != 0x1f) {
                     mEnded = true;
                 } else if (inflateReset(&mZs) != Z_OK) {
                     corrupt();
@@ -1047,7 +1067,7 @@ NrrdHeader readNrrdHeader(const fs::path& path, const NrrdReadOptions& options) 
 }
 
 Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
-    const WarningSink warn = effectiveSink(options);
+    const Warn warn = effectiveSink(options);
     std::ifstream headerIn = openForReading(path);
     const NrrdHeader h = parseHeader(path, headerIn, warn);
 
@@ -1062,8 +1082,9 @@ Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
     in->seekg(static_cast<std::streamoff>(h.dataOffset));
     const std::uint64_t pos = h.dataOffset + skipLines(h.dataPath, *in, h.lineSkip);
 
-    // A raw header that lies about its sizes is caught by readRaw before this allocation;
-    // a gzip header cannot be checked first, so a failed allocation becomes a message.
+    // A raw header that lies about its sizes is caught before this allocation; a gzip header
+    // cannot be checked first, so a failed allocation becomes a message.
+    const std::uint64_t rawStart = h.encoding == NrrdEncoding::Raw ? rawDataStart(h, pos) : 0;
     Volume volume;
     try {
         volume = Volume(h.geometry, h.type, h.components);
@@ -1072,13 +1093,14 @@ Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
     }
     SHARPCT_ASSERT(volume.byteCount() == h.dataBytes());
 
-    if (h.encoding == NrrdEncoding::Raw) readRaw(h, *in, pos, volume.bytes());
+    if (h.encoding == NrrdEncoding::Raw) readRaw(h, *in, rawStart, volume.bytes());
     else readGzip(h, *in, pos, volume.bytes());
 
     const std::size_t size = scalarSize(h.type);
-    const Endian fileEndian = h.endian.value_or(Endian::Little);
-    const Endian host = hostIsLittleEndian() ? Endian::Little : Endian::Big;
-    if (size > 1 && fileEndian != host) swapBytes(volume.bytes(), volume.byteCount() / size, size);
+    const NrrdEndian fileOrder = h.endian.value_or(NrrdEndian::Little);
+    const NrrdEndian hostOrder = hostIsLittleEndian() ? NrrdEndian::Little : NrrdEndian::Big;
+    if (size > 1 && fileOrder != hostOrder)
+        swapBytes(volume.bytes(), volume.byteCount() / size, size);
 
     if (options.rejectNonFinite)
         visitScalarType(h.type, [&](auto tag) {
@@ -1088,14 +1110,7 @@ Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
 
     volume.sourcePath = path.string();
     volume.keyValues = h.keyValues;
-    if (const auto it = h.keyValues.find("isovalue"); it != h.keyValues.end()) {
-        double iso = 0;
-        const std::string text = trim(it->second);
-        if (!parseDouble(text, iso) || !std::isfinite(iso))
-            formatError(path, "key 'isovalue': expected a finite number, found " +
-                                  quoted(it->second));
-        volume.isovalueHint = iso;
-    }
+    volume.isovalueHint = h.isovalue;
     return volume;
 }
 

@@ -460,9 +460,12 @@ private:
             const auto at = [&](std::size_t n) { return values[column[n]]; };
             v.positionMm = {at(0), at(1), at(2)};
             const double type = at(3);
-            if (type != 1.0 && type != 2.0 && type != 3.0)
-                fail("has vertex " + std::to_string(r) + " of type " + std::to_string(type) +
+            if (type != 1.0 && type != 2.0 && type != 3.0) {
+                std::ostringstream t;
+                t << type;
+                fail("has vertex " + std::to_string(r) + " of type " + t.str() +
                      ", expected 1 (smooth), 2 (edge) or 3 (corner)");
+            }
             v.type = static_cast<VertexType>(static_cast<std::uint8_t>(type));
             v.direction = {static_cast<float>(at(4)), static_cast<float>(at(5)),
                            static_cast<float>(at(6))};

@@ -19,10 +19,12 @@
 /// that no box touches reads back as zeros. Compression is not offered: compressed chunks vary
 /// in size and would again be placed in write order.
 ///
-/// HDF5 (a serial build) is not thread-safe: call every function here from one thread at a
-/// time, and not while another thread uses HDF5. sharpct turns off HDF5's automatic error
-/// printing for the process the first time one of these functions runs; errors come back as
-/// exceptions that name the file and the dataset.
+/// Threads: call one writer from one thread at a time (a serial I/O node); which thread may
+/// change between calls. With a thread-safe HDF5 build (Debian's libhdf5 is one) HDF5 holds
+/// a global lock, so HDF5 calls elsewhere in the process are safe but never run in parallel
+/// with these; with a build that is not thread-safe no other thread may use HDF5 meanwhile.
+/// These functions turn off HDF5's automatic error printing to stderr for the calling thread;
+/// errors come back as exceptions that name the file and the dataset.
 #pragma once
 
 #include "sharpct/grid.hpp"
@@ -37,9 +39,10 @@ namespace sharpct::io {
 class GradientH5Writer {
 public:
     /// Creates (truncates) the file at path for a grid of geometry.dims vertices and writes
-    /// the attributes. Cost: the file is sized up front (dims * 13 bytes, sparse where the
-    /// file system allows). Throws ValueError for non-positive dims, IoError if the file or a
-    /// dataset cannot be created.
+    /// the attributes. Cost: no data I/O, but the file gets its full size at once: 13 bytes
+    /// per vertex of dims rounded up to whole chunks (e.g. 257 -> 288 along an axis), sparse
+    /// until written on file systems that allow it. Throws ValueError for non-positive dims,
+    /// IoError if the file or a dataset cannot be created.
     GradientH5Writer(const std::filesystem::path& path, const GridGeometry& geometry);
     /// Closes the file if close() was not called, swallowing errors.
     ~GradientH5Writer();

@@ -34,16 +34,14 @@
 namespace sharpct::io {
 
 enum class NrrdEncoding { Raw, Gzip };
-enum class Endian { Little, Big };
-
-/// Receives one human-readable warning (already naming the file, without a "warning:" prefix).
-using WarningSink = std::function<void(const std::string&)>;
+enum class NrrdEndian { Little, Big };
 
 /// Options for readNrrdHeader / readNrrd.
 struct NrrdReadOptions {
-    /// Where warnings go (missing spacing, orientation dropped, ...). Empty (the default):
-    /// print "warning: <message>" to stderr.
-    WarningSink warn;
+    /// Where warnings go (missing spacing, orientation dropped, ...), one human-readable
+    /// message each, already naming the file and without a "warning:" prefix. Empty (the
+    /// default): print "warning: <message>" to stderr.
+    std::function<void(const std::string&)> warn;
     /// Reject float/double data holding NaN or Inf (FormatError naming the first bad voxel).
     /// Default on: every kernel downstream assumes finite samples. Costs one pass over the data.
     bool rejectNonFinite = true;
@@ -70,7 +68,7 @@ struct NrrdHeader {
     std::vector<double> axisMins;       ///< `axis mins:` (NaN for "nan"); empty if absent
     std::vector<std::string> centers;   ///< `centers:` ("cell", "node", "???"); may be empty
     std::vector<std::string> kinds;     ///< `kinds:`; may be empty
-    std::optional<Endian> endian;       ///< absent is allowed only for 1-byte types
+    std::optional<NrrdEndian> endian;   ///< absent is allowed only for 1-byte types
     NrrdEncoding encoding = NrrdEncoding::Raw;
     std::string encodingName;           ///< the encoding as spelled in the file
     std::int64_t lineSkip = 0;          ///< lines of the data file to skip before the data
@@ -85,6 +83,8 @@ struct NrrdHeader {
     std::map<std::string, std::string> fields;
     /// Every `key:=value` line, unescaped ("\n" and "\\").
     std::map<std::string, std::string> keyValues;
+    /// The key "isovalue" as a number (a FormatError if it is not a finite number).
+    std::optional<double> isovalue;
 
     /// Derived: 1 for dimension 3, 3 for the 4-D vector layout.
     int components = 1;
@@ -111,7 +111,8 @@ NrrdHeader readNrrdHeader(const std::filesystem::path& path, const NrrdReadOptio
 /// `keyValues` from the header's `key:=value` lines, `isovalueHint` from the key "isovalue" and
 /// `sourcePath` set to `path`. For raw data with byte skip >= 0 the data section must be
 /// exactly the announced size (a longer file means the header lies about the sizes); a gzip
-/// stream must decompress to exactly that size and pass its CRC check.
+/// stream must decompress to exactly that size and pass its CRC check (bytes after the end of
+/// the gzip stream are ignored, as teem does; concatenated gzip members are one stream).
 ///
 /// Throws IoError (missing or unreadable file) or FormatError (bad contents, truncated or
 /// over-long data, corrupt gzip, NaN/Inf samples when options.rejectNonFinite). Cost: one

@@ -1,0 +1,53 @@
+/// @file job.hpp
+/// @brief One `sharpct run`: load (or build) a volume, resolve the isovalue, run the pipeline
+///        and write the requested outputs all-or-nothing (temporary names, renamed at the end).
+#pragma once
+
+#include "sharpct/pipeline.hpp"
+#include "sharpct/volume.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <functional>
+#include <optional>
+#include <string>
+
+namespace sharpct {
+
+/// The synthetic volume `sharpct run` uses when no input is given.
+constexpr const char* kDemoVolume = "twocube";
+
+struct JobOptions {
+    std::filesystem::path input;        ///< empty: the built-in demo volume
+    std::filesystem::path outputDir = "sharpct-out";
+    std::optional<double> isovalue;     ///< empty: header hint, else ISO-50
+    std::optional<double> minGradient;  ///< empty: defaultMinGradient
+    Parameters params;                  ///< isovalue and minGradient are filled in by runJob
+    bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
+    std::function<void(const std::string&)> log;          ///< progress lines; may be empty
+};
+
+struct JobReport {
+    nlohmann::json summary;  ///< what summary.json holds
+};
+
+/// Load a scalar volume by file extension (.nrrd, .nhdr). Throws IoError / FormatError.
+Volume loadVolume(const std::filesystem::path& path);
+
+/// Isovalue for a volume: the option if given, else the header's hint, else ISO-50 (the
+/// midpoint of the two main histogram peaks). Throws ValueError if it is outside the data
+/// range (min, max], where no grid edge could be bipolar.
+IsovalueChoice chooseIsovalue(const Volume& volume, std::optional<double> option, double minValue,
+                              double maxValue, double iso50);
+
+/// Check parameter ranges before any work; throws ValueError naming the parameter.
+void validateParameters(const Parameters& params);
+
+/// Run the whole job. On any error no output file is left behind.
+JobReport runJob(const JobOptions& options);
+
+/// Peak resident set size of this process in bytes (getrusage).
+std::uint64_t peakRssBytes();
+
+}  // namespace sharpct

@@ -1,0 +1,103 @@
+#include "options.hpp"
+
+#include "sharpct/error.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+namespace sharpct::cli {
+
+po::options_description algorithmOptions() {
+    po::options_description d("Algorithm parameters (also as INI keys in --config)");
+    const Parameters p;
+    d.add_options()
+        ("alpha1", po::value<double>()->default_value(p.reliable.alpha1Deg),
+         "angle bound (deg) for two gradients to agree (DOESORTHMATCHA/B)")
+        ("alpha2", po::value<double>()->default_value(p.reliable.alpha2Deg),
+         "angle bound (deg) on predicted gradients (phi, phi2 tests, EXTENDRELIABLE)")
+        ("tangent-angle", po::value<double>()->default_value(p.reliable.tangentAngleDeg),
+         "angle (deg) splitting tangent and orthogonal neighbours")
+        ("extend-iterations", po::value<int>()->default_value(p.reliable.extendIterations),
+         "EXTENDRELIABLE iterations (numIter)")
+        ("min-gradient", po::value<double>(),
+         "gradients below this magnitude (value/mm) are undefined; default: "
+         "1e-3 * (max - min) / max(spacing)")
+        ("region-radius", po::value<int>()->default_value(p.features.select.regionRadius),
+         "selection region: vertices within this L-inf distance of the cube (9x9x9 cubes)")
+        ("cube-scale", po::value<double>()->default_value(p.features.select.cubeScale),
+         "tangent planes must meet the cube scaled by this factor")
+        ("eigen-threshold", po::value<double>()->default_value(p.features.eigenThreshold),
+         "singular values <= this fraction of the largest are dropped")
+        ("far-limit", po::value<double>()->default_value(p.features.farLimitCubes),
+         "solutions farther than this many cube widths outside their cube fall back to q")
+        ("sparsify-order", po::value<std::string>()->default_value("corners-first"),
+         "corners-first, or distance (the paper's plain order)");
+    return d;
+}
+
+void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
+    p.reliable.alpha1Deg = vm["alpha1"].as<double>();
+    p.reliable.alpha2Deg = vm["alpha2"].as<double>();
+    p.reliable.tangentAngleDeg = vm["tangent-angle"].as<double>();
+    p.reliable.extendIterations = vm["extend-iterations"].as<int>();
+    p.features.select.regionRadius = vm["region-radius"].as<int>();
+    p.features.select.cubeScale = vm["cube-scale"].as<double>();
+    p.features.eigenThreshold = vm["eigen-threshold"].as<double>();
+    p.features.farLimitCubes = vm["far-limit"].as<double>();
+    const std::string order = vm["sparsify-order"].as<std::string>();
+    if (order == "corners-first") p.sparsify.cornersFirst = true;
+    else if (order == "distance") p.sparsify.cornersFirst = false;
+    else throw ValueError("--sparsify-order must be corners-first or distance, got '" + order + "'");
+}
+
+po::variables_map parse(const std::vector<std::string>& args, const po::options_description& visible,
+                        const po::positional_options_description& positional) {
+    po::variables_map vm;
+    po::store(po::command_line_parser(args).options(visible).positional(positional).run(), vm);
+    if (vm.count("config")) {
+        const std::string path = vm["config"].as<std::string>();
+        std::ifstream in(path);
+        if (!in) throw IoError(path + ": cannot open config file");
+        try {
+            po::store(po::parse_config_file(in, visible, false), vm);
+        } catch (const po::error& e) {
+            throw ValueError(path + ": " + e.what());
+        }
+    }
+    po::notify(vm);
+    return vm;
+}
+
+Vec3d parseTriple(const std::string& text, const std::string& option) {
+    Vec3d v{};
+    std::istringstream in(text);
+    for (int d = 0; d < 3; ++d) {
+        std::string item;
+        if (!std::getline(in, item, ',')) throw ValueError(option + " needs three numbers x,y,z, got '" + text + "'");
+        std::size_t used = 0;
+        try {
+            v[d] = std::stod(item, &used);
+        } catch (const std::exception&) {
+            used = 0;
+        }
+        if (used != item.size() || item.empty() || !std::isfinite(v[d]))
+            throw ValueError(option + ": '" + item + "' is not a number");
+    }
+    std::string rest;
+    if (std::getline(in, rest)) throw ValueError(option + " needs exactly three numbers, got '" + text + "'");
+    return v;
+}
+
+Index3 parseIndexTriple(const std::string& text, const std::string& option) {
+    const Vec3d v = parseTriple(text, option);
+    Index3 r;
+    for (int d = 0; d < 3; ++d) {
+        if (v[d] != std::floor(v[d]) || v[d] < 1 || v[d] > 1e6)
+            throw ValueError(option + " needs positive whole numbers, got '" + text + "'");
+        r[d] = static_cast<Index>(v[d]);
+    }
+    return r;
+}
+
+}  // namespace sharpct::cli

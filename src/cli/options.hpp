@@ -1,0 +1,34 @@
+/// @file cli/options.hpp
+/// @brief Option parsing shared by the sharpct subcommands (Boost.Program_options): the
+///        algorithm parameters, INI config files and "x,y,z" triples.
+#pragma once
+
+#include "sharpct/grid.hpp"
+#include "sharpct/pipeline.hpp"
+
+#include <boost/program_options.hpp>
+
+#include <string>
+#include <vector>
+
+namespace sharpct::cli {
+
+namespace po = boost::program_options;
+
+/// Options of every algorithm parameter, with the paper's defaults. Names are the CLI's and
+/// the INI keys (`alpha2 = 30` in a config file equals `--alpha2 30`).
+po::options_description algorithmOptions();
+
+/// Fill `params` from parsed options (after notify).
+void readAlgorithmOptions(const po::variables_map& vm, Parameters& params);
+
+/// Parse command line + optional `--config FILE` (INI, same keys as the long options;
+/// command-line values win). Throws ValueError/IoError with the config file's name.
+po::variables_map parse(const std::vector<std::string>& args, const po::options_description& visible,
+                        const po::positional_options_description& positional);
+
+/// "x,y,z" -> three numbers; throws ValueError naming the option.
+Vec3d parseTriple(const std::string& text, const std::string& option);
+Index3 parseIndexTriple(const std::string& text, const std::string& option);
+
+}  // namespace sharpct::cli

@@ -1,0 +1,229 @@
+#include "sharpct/stats.hpp"
+
+#include "sharpct/error.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <type_traits>
+
+namespace sharpct {
+
+namespace {
+
+// Samples per task: large enough that the per-task histogram (a few KiB) is noise.
+constexpr std::size_t kGrainSamples = std::size_t{1} << 16;
+// Peak rule constants; see the file comment of stats.hpp.
+constexpr double kValleyFraction = 0.5;
+constexpr double kMinPeakMassFraction = 2e-3;
+constexpr double kMinPeakMassSamples = 64.0;
+constexpr double kPeakSignificance = 4.0;
+
+struct Range {
+    double lo = std::numeric_limits<double>::infinity();
+    double hi = -std::numeric_limits<double>::infinity();
+    double sum = 0.0;
+    bool nonFinite = false;
+};
+
+template <class T>
+Range valueRange(const T* p, std::size_t n) {
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kGrainSamples), Range{},
+        [p](const tbb::blocked_range<std::size_t>& r, Range acc) {
+            // Keep min/max in T: comparisons in the native type vectorise; the sum needs double.
+            T lo = p[r.begin()], hi = p[r.begin()];
+            double sum = 0.0;
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                const T v = p[i];
+                if constexpr (std::is_floating_point_v<T>) {
+                    if (!std::isfinite(v)) {
+                        acc.nonFinite = true;
+                        continue;
+                    }
+                }
+                lo = std::min(lo, v);
+                hi = std::max(hi, v);
+                sum += static_cast<double>(v);
+            }
+            if constexpr (std::is_floating_point_v<T>) {
+                if (acc.nonFinite) return acc;  // the caller rejects the volume anyway
+            }
+            acc.lo = std::min(acc.lo, static_cast<double>(lo));
+            acc.hi = std::max(acc.hi, static_cast<double>(hi));
+            acc.sum += sum;
+            return acc;
+        },
+        [](Range a, const Range& b) {
+            a.lo = std::min(a.lo, b.lo);
+            a.hi = std::max(a.hi, b.hi);
+            a.sum += b.sum;
+            a.nonFinite = a.nonFinite || b.nonFinite;
+            return a;
+        });
+}
+
+using Histogram = std::vector<std::uint64_t>;
+
+// binOf maps a sample to its bin; it is a small functor so that the loop stays in T.
+template <class T, class BinOf>
+Histogram histogram(const T* p, std::size_t n, std::size_t bins, BinOf binOf) {
+    return tbb::parallel_reduce(
+        tbb::blocked_range<std::size_t>(0, n, kGrainSamples), Histogram(bins, 0),
+        [&](const tbb::blocked_range<std::size_t>& r, Histogram h) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) ++h[binOf(p[i])];
+            return h;
+        },
+        [](Histogram a, const Histogram& b) {
+            for (std::size_t i = 0; i < a.size(); ++i) a[i] += b[i];
+            return a;
+        });
+}
+
+// Centred moving average, truncated (not zero-padded) at the ends so that a peak sitting on
+// the first or last bin keeps its height.
+std::vector<double> smooth(const Histogram& h, std::size_t radius) {
+    const std::size_t n = h.size();
+    std::vector<double> s(n, 0.0);
+    for (std::size_t i = 0; i < n; ++i) {
+        const std::size_t lo = i >= radius ? i - radius : 0;
+        const std::size_t hi = std::min(n - 1, i + radius);
+        double sum = 0.0;
+        for (std::size_t j = lo; j <= hi; ++j) sum += static_cast<double>(h[j]);
+        s[i] = sum / static_cast<double>(hi - lo + 1);
+    }
+    return s;
+}
+
+// Samples under the peak at bin p: the raw counts of the contiguous bins around p where the
+// smoothed histogram stays between half the peak's height and the peak's height, never past
+// the valley bin v that separates p from the main peak. Counting mass rather than height is
+// what tells a real (if low and wide) material peak from a bump of a handful of voxels in a
+// sparse tail, whose smoothed height can pass the valley test; the bounds keep the count from
+// climbing the flank of a neighbouring, higher peak.
+double peakMass(const Histogram& h, const std::vector<double>& s, std::size_t p, std::size_t v) {
+    const double half = 0.5 * s[p];
+    const auto inside = [&](std::size_t i) { return s[i] >= half && s[i] <= s[p]; };
+    const std::size_t loBound = v < p ? v : 0;
+    const std::size_t hiBound = v > p ? v : s.size() - 1;
+    std::size_t lo = p, hi = p;
+    while (lo > loBound && inside(lo - 1)) --lo;
+    while (hi < hiBound && inside(hi + 1)) ++hi;
+    double mass = 0.0;
+    for (std::size_t i = lo; i <= hi; ++i) mass += static_cast<double>(h[i]);
+    return mass;
+}
+
+void findPeaks(VolumeStats& st) {
+    const std::size_t n = st.histogram.size();
+    const std::size_t radius = std::max<std::size_t>(1, n / 128);
+    const std::vector<double> s = smooth(st.histogram, radius);
+
+    const std::size_t first =
+        static_cast<std::size_t>(std::max_element(s.begin(), s.end()) - s.begin());
+    const std::size_t minSeparation = std::max<std::size_t>(2 * radius + 1, n / 32);
+    const double minMass =
+        std::max(kMinPeakMassFraction * static_cast<double>(st.sampleCount), kMinPeakMassSamples);
+
+    std::size_t second = n;  // none yet
+    for (std::size_t i = 0; i < n; ++i) {
+        // Local maximum; on a flat top only the leftmost bin counts.
+        const bool risesFromLeft = i == 0 || s[i] > s[i - 1];
+        const bool notBelowRight = i + 1 == n || s[i] >= s[i + 1];
+        if (!risesFromLeft || !notBelowRight || i == first) continue;
+        const std::size_t dist = i > first ? i - first : first - i;
+        if (dist < minSeparation) continue;
+        const std::size_t a = std::min(i, first), b = std::max(i, first);
+        const auto valleyAt = std::min_element(s.begin() + static_cast<std::ptrdiff_t>(a),
+                                               s.begin() + static_cast<std::ptrdiff_t>(b) + 1);
+        if (*valleyAt > kValleyFraction * std::min(s[i], s[first])) continue;
+        // Poisson noise of a (2r+1)-bin average of counts near s[i] is sqrt(s[i] / (2r+1)):
+        // the peak must stand that many sigmas above its valley to count.
+        const double noise = std::sqrt(s[i] / static_cast<double>(2 * radius + 1));
+        if (s[i] - *valleyAt < kPeakSignificance * noise) continue;
+        const auto valley = static_cast<std::size_t>(valleyAt - s.begin());
+        if (peakMass(st.histogram, s, i, valley) < minMass) continue;
+        if (second == n || s[i] > s[second]) second = i;
+    }
+
+    if (second == n) {
+        st.peaks = {st.binCentre(first)};
+        st.iso50 = 0.5 * (st.minValue + st.maxValue);
+        st.bimodal = false;
+        return;
+    }
+    const double p1 = st.binCentre(std::min(first, second));
+    const double p2 = st.binCentre(std::max(first, second));
+    st.peaks = {p1, p2};
+    st.iso50 = 0.5 * (p1 + p2);
+    st.bimodal = true;
+}
+
+template <class T>
+VolumeStats statsKernel(const Volume& volume, std::size_t bins) {
+    const T* p = volume.data<T>();
+    const std::size_t n = volume.byteCount() / sizeof(T);
+    const Range r = valueRange(p, n);
+    if (r.nonFinite)
+        throw ValueError("computeStats: volume '" + volume.sourcePath +
+                         "' holds NaN or infinite samples");
+
+    VolumeStats st;
+    st.minValue = r.lo;
+    st.maxValue = r.hi;
+    st.sampleCount = n;
+    st.meanValue = r.sum / static_cast<double>(n);
+
+    if constexpr (std::is_integral_v<T>) {
+        // Integer samples: whole sample values per bin, so a bin never catches one value more
+        // than its neighbour (which would put a comb on the histogram and fake peaks).
+        const auto lo = static_cast<std::int64_t>(r.lo);
+        const auto range = static_cast<std::uint64_t>(static_cast<std::int64_t>(r.hi) - lo + 1);
+        const std::uint64_t width = (range + bins - 1) / bins;
+        const std::size_t nBins = static_cast<std::size_t>((range + width - 1) / width);
+        st.binWidth = static_cast<double>(width);
+        st.binLow = r.lo - 0.5;
+        st.histogram = histogram(p, n, nBins, [lo, width](T v) {
+            return static_cast<std::size_t>(
+                static_cast<std::uint64_t>(static_cast<std::int64_t>(v) - lo) / width);
+        });
+    } else if (r.hi > r.lo) {
+        double width = (r.hi - r.lo) / static_cast<double>(bins);
+        if (!std::isfinite(width))  // range overflows: split before subtracting
+            width = r.hi / static_cast<double>(bins) - r.lo / static_cast<double>(bins);
+        st.binWidth = width;
+        st.binLow = r.lo;
+        const double lo = r.lo, inv = 1.0 / width;
+        const std::size_t last = bins - 1;
+        st.histogram = histogram(p, n, bins, [lo, inv, last](T v) {
+            const double b = (static_cast<double>(v) - lo) * inv;
+            return std::min(static_cast<std::size_t>(b), last);
+        });
+    } else {
+        st.binLow = r.lo;
+        st.binWidth = 0.0;
+        st.histogram = {n};
+    }
+    findPeaks(st);
+    return st;
+}
+
+}  // namespace
+
+VolumeStats computeStats(const Volume& volume, int bins) {
+    if (volume.empty()) throw ValueError("computeStats: the volume is empty");
+    if (volume.components() != 1)
+        throw ValueError("computeStats: expected a scalar volume (1 component), found " +
+                         std::to_string(volume.components()) + " components");
+    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
+                                   std::to_string(bins));
+    return visitScalarType(volume.scalarType(), [&](auto tag) {
+        return statsKernel<decltype(tag)>(volume, static_cast<std::size_t>(bins));
+    });
+}
+
+}  // namespace sharpct

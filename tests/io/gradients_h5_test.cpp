@@ -1,0 +1,267 @@
+#include "sharpct/io/gradients_h5.hpp"
+
+#include "sharpct/error.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace fs = std::filesystem;
+using sharpct::Box;
+using sharpct::FormatError;
+using sharpct::GridGeometry;
+using sharpct::Index;
+using sharpct::Index3;
+using sharpct::IoError;
+using sharpct::ValueError;
+using sharpct::io::GradientH5Writer;
+using sharpct::io::readGradientH5;
+
+namespace {
+
+class GradientH5Test : public ::testing::Test {
+protected:
+    void SetUp() override {
+        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+        mDir = fs::temp_directory_path() /
+               ("sharpct-gradients-h5-" + std::to_string(::getpid()) + "-" + info->name());
+        fs::remove_all(mDir);
+        fs::create_directories(mDir);
+    }
+    void TearDown() override { fs::remove_all(mDir); }
+
+    fs::path mDir;
+};
+
+// Dims not a multiple of the 32-vertex chunk edge, so there are partial edge chunks, and more
+// than one chunk along every axis.
+GridGeometry testGeometry() {
+    GridGeometry g;
+    g.dims = {37, 34, 41};
+    g.spacingMm = {0.5, 0.25, 1.5};
+    g.originMm = {-10.0, 3.5, 100.25};
+    return g;
+}
+
+// A distinct value per vertex and component, so a misplaced box or axis shows up.
+float gradientValue(const Index3& p, int c) {
+    return static_cast<float>(p.x) + 0.001f * static_cast<float>(p.y) +
+           1000.0f * static_cast<float>(p.z) + 0.25f * static_cast<float>(c) + 0.125f;
+}
+std::uint8_t reliableValue(const Index3& p) { return (p.x + 2 * p.y + 3 * p.z) % 3 == 0; }
+
+void writeBoxOfField(GradientH5Writer& w, const Box& b) {
+    std::vector<float> g;
+    std::vector<std::uint8_t> r;
+    sharpct::forEach(b, [&](const Index3& p) {
+        for (int c = 0; c < 3; ++c) g.push_back(gradientValue(p, c));
+        r.push_back(reliableValue(p));
+    });
+    w.writeBox(b, g.data(), r.data());
+}
+
+std::string readBytes(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void expectField(const fs::path& path, const GridGeometry& g) {
+    const auto got = readGradientH5(path);
+    EXPECT_EQ(got.geom.dims, g.dims);
+    EXPECT_EQ(got.geom.spacingMm, g.spacingMm);
+    EXPECT_EQ(got.geom.originMm, g.originMm);
+    ASSERT_EQ(got.gradient.size(), static_cast<std::size_t>(g.vertexCount()) * 3);
+    ASSERT_EQ(got.reliable.size(), static_cast<std::size_t>(g.vertexCount()));
+    int failures = 0;
+    sharpct::forEach(g.vertexBox(), [&](const Index3& p) {
+        const auto i = static_cast<std::size_t>(g.linearVertex(p));
+        for (int c = 0; c < 3; ++c) {
+            if (got.gradient[3 * i + c] != gradientValue(p, c) && failures++ < 5)
+                ADD_FAILURE() << "gradient at (" << p.x << "," << p.y << "," << p.z << ")[" << c
+                              << "] = " << got.gradient[3 * i + c];
+        }
+        if (got.reliable[i] != reliableValue(p) && failures++ < 5)
+            ADD_FAILURE() << "reliable at (" << p.x << "," << p.y << "," << p.z << ")";
+    });
+}
+
+// Splits the grid at (sx, sy, sz) into 8 boxes of odd, unequal sizes.
+std::vector<Box> eightBoxes(const GridGeometry& g, Index3 s) {
+    std::vector<Box> boxes;
+    const Index3 n = g.dims;
+    for (int k = 0; k < 2; ++k)
+        for (int j = 0; j < 2; ++j)
+            for (int i = 0; i < 2; ++i)
+                boxes.push_back({{i ? s.x : 0, j ? s.y : 0, k ? s.z : 0},
+                                 {i ? n.x : s.x, j ? n.y : s.y, k ? n.z : s.z}});
+    return boxes;
+}
+
+template <class F>
+void expectMessage(F&& f, const std::string& part1, const std::string& part2) {
+    try {
+        f();
+        FAIL() << "expected an exception mentioning '" << part2 << "'";
+    } catch (const sharpct::Error& e) {
+        const std::string msg = e.what();
+        EXPECT_NE(msg.find(part1), std::string::npos) << msg;
+        EXPECT_NE(msg.find(part2), std::string::npos) << msg;
+    }
+}
+
+bool havePythonH5py() {
+    return std::system("/usr/bin/python3 -c 'import h5py, numpy' >/dev/null 2>&1") == 0;
+}
+
+}  // namespace
+
+TEST_F(GradientH5Test, RoundTripOneBox) {
+    const GridGeometry g = testGeometry();
+    const fs::path p = mDir / "one.h5";
+    GradientH5Writer w(p, g);
+    writeBoxOfField(w, g.vertexBox());
+    w.close();
+    expectField(p, g);
+}
+
+TEST_F(GradientH5Test, BytesDoNotDependOnTheBoxDecomposition) {
+    const GridGeometry g = testGeometry();
+    const fs::path one = mDir / "one.h5", eight = mDir / "eight.h5", slabs = mDir / "slabs.h5";
+    {
+        GradientH5Writer w(one, g);
+        writeBoxOfField(w, g.vertexBox());
+        w.close();
+    }
+    // Object time stamps have a resolution of one second; make sure one would differ.
+    std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+    {
+        GradientH5Writer w(eight, g);
+        std::vector<Box> boxes = eightBoxes(g, {13, 17, 21});
+        // Sizes 13/24, 17/17, 21/20: odd and unequal, none aligned to the 32 chunks. Written
+        // in a scrambled order.
+        for (int i : {5, 2, 7, 0, 3, 6, 1, 4}) writeBoxOfField(w, boxes[i]);
+        w.close();
+    }
+    {
+        GradientH5Writer w(slabs, g);
+        for (Index z = g.dims.z; z > 0; z -= 3)  // z slabs of 3, top down
+            writeBoxOfField(w, {{0, 0, std::max<Index>(z - 3, 0)}, {g.dims.x, g.dims.y, z}});
+        w.close();
+    }
+    expectField(eight, g);
+    const std::string a = readBytes(one);
+    EXPECT_FALSE(a.empty());
+    EXPECT_TRUE(a == readBytes(eight)) << "one box vs 8 boxes: files differ";
+    EXPECT_TRUE(a == readBytes(slabs)) << "one box vs z slabs: files differ";
+}
+
+TEST_F(GradientH5Test, UntouchedVerticesReadAsZero) {
+    GridGeometry g;
+    g.dims = {5, 4, 3};
+    const fs::path p = mDir / "partial.h5";
+    {
+        GradientH5Writer w(p, g);
+        writeBoxOfField(w, {{1, 1, 1}, {3, 2, 2}});
+        writeBoxOfField(w, Box{{2, 2, 2}, {2, 3, 3}});  // empty: writes nothing
+    }  // the destructor closes
+    const auto got = readGradientH5(p);
+    sharpct::forEach(g.vertexBox(), [&](const Index3& q) {
+        const auto i = static_cast<std::size_t>(g.linearVertex(q));
+        const bool inside = Box{{1, 1, 1}, {3, 2, 2}}.contains(q);
+        EXPECT_EQ(got.gradient[3 * i + 1], inside ? gradientValue(q, 1) : 0.0f);
+        EXPECT_EQ(got.reliable[i], inside ? reliableValue(q) : 0);
+    });
+}
+
+TEST_F(GradientH5Test, ChunksAreBoundedBySmallDims) {
+    // One vertex thick along z: the chunk must shrink to the grid, not fail.
+    GridGeometry g;
+    g.dims = {40, 3, 1};
+    const fs::path p = mDir / "thin.h5";
+    {
+        GradientH5Writer w(p, g);
+        writeBoxOfField(w, g.vertexBox());
+        w.close();
+    }
+    expectField(p, g);
+}
+
+TEST_F(GradientH5Test, WriterRejectsBadInput) {
+    GridGeometry g;
+    g.dims = {4, 4, 4};
+    const fs::path p = mDir / "bad.h5";
+    GradientH5Writer w(p, g);
+    std::vector<float> grad(3 * 64);
+    std::vector<std::uint8_t> rel(64);
+    expectMessage([&] { w.writeBox({{0, 0, 0}, {5, 4, 4}}, grad.data(), rel.data()); }, p.string(),
+                  "outside the grid");
+    EXPECT_THROW(w.writeBox({{-1, 0, 0}, {2, 2, 2}}, grad.data(), rel.data()), ValueError);
+    EXPECT_THROW(w.writeBox({{0, 0, 0}, {2, 2, 2}}, nullptr, rel.data()), ValueError);
+    w.close();
+    w.close();  // a second call does nothing
+    expectMessage([&] { w.writeBox({{0, 0, 0}, {1, 1, 1}}, grad.data(), rel.data()); },
+                  p.string(), "after close()");
+
+    GridGeometry empty;
+    empty.dims = {0, 4, 4};
+    EXPECT_THROW(GradientH5Writer(mDir / "empty.h5", empty), ValueError);
+    const fs::path nowhere = mDir / "no" / "such" / "dir.h5";
+    expectMessage([&] { GradientH5Writer x(nowhere, g); }, nowhere.string(), "cannot create");
+    EXPECT_THROW(GradientH5Writer(nowhere, g), IoError);
+}
+
+TEST_F(GradientH5Test, ReaderErrorsNameTheFileAndDataset) {
+    const fs::path missing = mDir / "missing.h5";
+    expectMessage([&] { readGradientH5(missing); }, missing.string(), "does not exist");
+    EXPECT_THROW(readGradientH5(missing), IoError);
+
+    const fs::path text = mDir / "text.h5";
+    {
+        std::ofstream out(text);
+        out << "not hdf5\n";
+    }
+    expectMessage([&] { readGradientH5(text); }, text.string(), "not an HDF5 file");
+    EXPECT_THROW(readGradientH5(text), FormatError);
+}
+
+TEST_F(GradientH5Test, ReaderRejectsMissingDatasetsAndWrongShapes) {
+    // sharpct's own writer cannot make broken files; h5py can. The tests link HDF5 only
+    // through the library, so they cannot call the C API themselves.
+    if (!havePythonH5py()) GTEST_SKIP() << "/usr/bin/python3 with h5py and numpy not found";
+    const fs::path noReliable = mDir / "noreliable.h5", shape = mDir / "shape.h5",
+                   noDims = mDir / "nodims.h5", intGrad = mDir / "intgrad.h5";
+    const std::string script =
+        "import h5py, numpy as np\n"
+        "def make(path, grad_shape=(3,4,5,3), reliable=True, dims=True, gtype='f4'):\n"
+        "    with h5py.File(path, 'w') as f:\n"
+        "        if dims: f.attrs['dims'] = np.array([5,4,3], dtype='i8')\n"
+        "        f.attrs['spacing'] = np.ones(3)\n"
+        "        f.attrs['origin'] = np.zeros(3)\n"
+        "        f['gradient'] = np.zeros(grad_shape, dtype=gtype)\n"
+        "        if reliable: f['reliable'] = np.zeros((3,4,5), dtype='u1')\n"
+        "make('" + noReliable.string() + "', reliable=False)\n"
+        "make('" + shape.string() + "', grad_shape=(3,5,4,3))\n"
+        "make('" + noDims.string() + "', dims=False)\n"
+        "make('" + intGrad.string() + "', gtype='i4')\n";
+    const fs::path scriptPath = mDir / "make.py";
+    {
+        std::ofstream out(scriptPath);
+        out << script;
+    }
+    ASSERT_EQ(std::system(("/usr/bin/python3 " + scriptPath.string()).c_str()), 0);
+
+    expectMessage([&] { readGradientH5(noReliable); }, noReliable.string(),
+                  "no dataset '/reliable'");
+    EXPECT_THROW(readGradientH5(noReliable), FormatError);
+    expectMessage([&] { readGradientH5(shape); }, shape.string(),
+                  "dataset '/gradient' has shape (3, 5, 4, 3), expected (3, 4, 5, 3)");
+    expectMessage([&] { readGradientH5(noDims); }, noDims.string(), "attribute 'dims'");
+    expectMessage([&] { readGradientH5(intGrad); }, intGrad.string(), "expected float32");
+}

@@ -1,0 +1,215 @@
+// Checks sharpct's PLY and gradients.h5 files with readers that share no code with sharpct:
+// tests/io/check_outputs.py reads them with VTK's vtkPLYReader, with numpy from the PLY
+// header text, and with h5py, and compares them to expectations written here as JSON.
+
+#include "sharpct/io/gradients_h5.hpp"
+#include "sharpct/io/output_set.hpp"
+#include "sharpct/io/ply.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <string>
+#include <vector>
+
+namespace fs = std::filesystem;
+using sharpct::Box;
+using sharpct::GridGeometry;
+using sharpct::Index3;
+using sharpct::IsoVertex;
+using sharpct::VertexType;
+
+namespace {
+
+const std::string kPython = "/usr/bin/python3";
+const std::string kChecker = std::string(SHARPCT_SOURCE_DIR) + "/tests/io/check_outputs.py";
+
+class IndependentReaderTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        if (std::system((kPython + " -c 'import vtk, h5py, numpy' >/dev/null 2>&1").c_str()) != 0)
+            GTEST_SKIP() << kPython << " with vtk, h5py and numpy not found";
+        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+        mDir = fs::temp_directory_path() /
+               ("sharpct-independent-" + std::to_string(::getpid()) + "-" + info->name());
+        fs::remove_all(mDir);
+        fs::create_directories(mDir);
+    }
+    void TearDown() override {
+        if (!mDir.empty()) fs::remove_all(mDir);
+    }
+
+    /// Runs the checker with args; returns its exit status, its JSON report in report.
+    int runChecker(const std::string& args, nlohmann::json* report = nullptr) {
+        const fs::path out = mDir / "report.json";
+        const std::string cmd = kPython + " " + kChecker + " " + args + " > " + out.string();
+        const int status = std::system(cmd.c_str());
+        std::ifstream in(out);
+        const std::string text((std::istreambuf_iterator<char>(in)),
+                               std::istreambuf_iterator<char>());
+        if (report) *report = nlohmann::json::parse(text, nullptr, false);
+        if (status != 0) std::cerr << cmd << "\n" << text << "\n";
+        return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    }
+
+    fs::path mDir;
+};
+
+// 19 vertices: the count field 0000000019 holds a 9, which a reader that took the leading
+// zeros for octal would misread (and fail on).
+std::vector<IsoVertex> knownVertices() {
+    std::vector<IsoVertex> out;
+    for (int n = 0; n < 19; ++n) {
+        IsoVertex v;
+        v.cube = {n, 2 * n, 3 * n + 1};
+        v.positionMm = {0.1 * n + 0.05, -12.375 + 0.7 * n, 250.0 + 0.013 * n};
+        v.type = static_cast<VertexType>(1 + n % 3);
+        if (v.type == VertexType::Edge) v.direction = {0.0f, 0.6f, 0.8f};
+        v.selectedCount = static_cast<std::uint8_t>(n * 13 % 256);
+        out.push_back(v);
+    }
+    return out;
+}
+
+nlohmann::json plyExpectation(const std::vector<IsoVertex>& vertices,
+                              const std::vector<std::string>& comments) {
+    nlohmann::json list = nlohmann::json::array();
+    for (const IsoVertex& v : vertices) {
+        list.push_back({{"position", {v.positionMm[0], v.positionMm[1], v.positionMm[2]}},
+                        {"type", static_cast<int>(v.type)},
+                        {"direction", {v.direction[0], v.direction[1], v.direction[2]}},
+                        {"cube", {v.cube.x, v.cube.y, v.cube.z}},
+                        {"gradients", v.selectedCount}});
+    }
+    return {{"comments", comments}, {"vertices", list}};
+}
+
+GridGeometry smallGeometry() {
+    GridGeometry g;
+    g.dims = {5, 4, 3};
+    g.spacingMm = {0.5, 0.75, 2.0};
+    g.originMm = {1.0, -2.0, 30.5};
+    return g;
+}
+
+float gradientValue(const Index3& p, int c) {
+    return static_cast<float>(p.x) - 0.5f * static_cast<float>(p.y) +
+           10.0f * static_cast<float>(p.z) + 0.1f * static_cast<float>(c);
+}
+std::uint8_t reliableValue(const Index3& p) {
+    return static_cast<std::uint8_t>((p.x + p.y + p.z) % 2);
+}
+
+// Writes the field in two boxes and returns its expectation.
+nlohmann::json writeGradients(const fs::path& path, const GridGeometry& g) {
+    sharpct::io::GradientH5Writer w(path, g);
+    for (const Box& b : {Box{{0, 0, 0}, {5, 4, 2}}, Box{{0, 0, 2}, {5, 4, 3}}}) {
+        std::vector<float> grad;
+        std::vector<std::uint8_t> rel;
+        sharpct::forEach(b, [&](const Index3& p) {
+            for (int c = 0; c < 3; ++c) grad.push_back(gradientValue(p, c));
+            rel.push_back(reliableValue(p));
+        });
+        w.writeBox(b, grad.data(), rel.data());
+    }
+    w.close();
+    std::vector<double> grad;
+    std::vector<int> rel;
+    sharpct::forEach(g.vertexBox(), [&](const Index3& p) {
+        for (int c = 0; c < 3; ++c) grad.push_back(gradientValue(p, c));
+        rel.push_back(reliableValue(p));
+    });
+    return {{"dims", {g.dims.x, g.dims.y, g.dims.z}},
+            {"spacing", g.spacingMm},
+            {"origin", g.originMm},
+            {"gradient", grad},
+            {"reliable", rel}};
+}
+
+void writePly(const fs::path& path, const std::vector<IsoVertex>& vertices,
+              const std::string& comment) {
+    sharpct::io::PlyPointWriter w(path, comment);
+    w.write(vertices.data(), vertices.size());
+    w.close();
+}
+
+void writeJson(const fs::path& path, const nlohmann::json& j) {
+    std::ofstream out(path);
+    out << j.dump(1);
+}
+
+}  // namespace
+
+TEST_F(IndependentReaderTest, VtkNumpyAndH5pyReadWhatWeWrote) {
+    const auto vertices = knownVertices();
+    const fs::path ply = mDir / "features.ply", h5 = mDir / "gradients.h5",
+                   expect = mDir / "expect.json";
+    writePly(ply, vertices, "sharpct test\nsecond line");
+    nlohmann::json e;
+    e["tolerance"] = 1e-6;
+    e["ply"] = plyExpectation(vertices, {"sharpct test", "second line"});
+    e["h5"] = writeGradients(h5, smallGeometry());
+    writeJson(expect, e);
+
+    nlohmann::json report;
+    ASSERT_EQ(runChecker("--ply " + ply.string() + " --h5 " + h5.string() + " --expect-json " +
+                             expect.string(),
+                         &report),
+              0);
+    EXPECT_EQ(report["ply"][0]["vertices"], 19);
+    EXPECT_EQ(report["ply"][0]["edge"], 6);
+    EXPECT_EQ(report["h5"]["vertices"], 60);
+}
+
+TEST_F(IndependentReaderTest, CheckerCatchesAWrongExpectation) {
+    // The checker must be able to fail: a value off by far more than the tolerance.
+    const auto vertices = knownVertices();
+    const fs::path ply = mDir / "features.ply", h5 = mDir / "gradients.h5",
+                   expect = mDir / "expect.json";
+    writePly(ply, vertices, "");
+    nlohmann::json e;
+    e["ply"] = plyExpectation(vertices, {});
+    e["ply"]["vertices"][4]["position"][1] = vertices[4].positionMm[1] + 1e-3;
+    e["h5"] = writeGradients(h5, smallGeometry());
+    e["h5"]["reliable"][7] = 1 - e["h5"]["reliable"][7].get<int>();
+    writeJson(expect, e);
+    nlohmann::json report;
+    EXPECT_EQ(runChecker("--ply " + ply.string() + " --h5 " + h5.string() + " --expect-json " +
+                             expect.string() + " 2>/dev/null",
+                         &report),
+              1);
+    EXPECT_EQ(report["problems"].size(), 2u) << report.dump(1);
+}
+
+TEST_F(IndependentReaderTest, DirModeChecksACommittedOutputFolder) {
+    const fs::path out = mDir / "run";
+    {
+        sharpct::io::OutputSet outputs(out);
+        auto vertices = knownVertices();
+        writePly(outputs.add("vertices.ply"), vertices, "all vertices");
+        IsoVertex feature = vertices[1];
+        feature.cube = {3, 2, 1};  // the last cube of the 5x4x3 grid
+        const std::vector<IsoVertex> features = {feature};
+        writePly(outputs.add("features.ply"), features, "features");
+        writeGradients(outputs.add("gradients.h5"), smallGeometry());
+        // vertices.ply has cubes outside this small grid; the checker must notice that.
+        outputs.commit();
+    }
+    nlohmann::json report;
+    EXPECT_EQ(runChecker("--dir " + out.string(), &report), 1);
+    ASSERT_EQ(report["problems"].size(), 1u) << report.dump(1);
+    EXPECT_NE(report["problems"][0].get<std::string>().find("vertices.ply"), std::string::npos);
+
+    fs::remove(out / "vertices.ply");
+    ASSERT_EQ(runChecker("--dir " + out.string(), &report), 0);
+    EXPECT_EQ(report["dir"]["features.ply"]["vertices"], 1);
+    EXPECT_EQ(report["dir"]["gradients.h5"]["dims"], (std::vector<int>{5, 4, 3}));
+
+    // A leftover temporary means a run did not finish cleanly.
+    std::ofstream(out / ".features.ply.tmp-1-0") << "x";
+    EXPECT_EQ(runChecker("--dir " + out.string(), &report), 1);
+}

@@ -1,0 +1,200 @@
+#include "sharpct/io/output_set.hpp"
+
+#include "sharpct/error.hpp"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <iterator>
+#include <set>
+#include <stdexcept>
+#include <string>
+
+namespace fs = std::filesystem;
+using sharpct::IoError;
+using sharpct::ValueError;
+using sharpct::io::OutputSet;
+
+namespace {
+
+// A fresh folder per test, removed afterwards.
+class OutputSetTest : public ::testing::Test {
+protected:
+    void SetUp() override {
+        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+        mRoot = fs::temp_directory_path() /
+                ("sharpct-output-set-" + std::to_string(::getpid()) + "-" + info->name());
+        fs::remove_all(mRoot);
+        fs::create_directories(mRoot);
+    }
+    void TearDown() override { fs::remove_all(mRoot); }
+
+    fs::path mRoot;
+};
+
+void writeText(const fs::path& p, const std::string& text) {
+    std::ofstream out(p, std::ios::binary);
+    out << text;
+    ASSERT_TRUE(out.good()) << p;
+}
+
+std::string readText(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+std::set<std::string> listDir(const fs::path& dir) {
+    std::set<std::string> names;
+    for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+    return names;
+}
+
+}  // namespace
+
+TEST_F(OutputSetTest, TempNameIsHiddenInTheOutputFolderAndFolderIsCreatedOnFirstAdd) {
+    const fs::path dir = mRoot / "a" / "b";
+    OutputSet outputs(dir);
+    EXPECT_FALSE(fs::exists(dir)) << "nothing is created before the first add()";
+    const fs::path temp = outputs.add("features.ply");
+    EXPECT_TRUE(fs::is_directory(dir));
+    EXPECT_EQ(temp.parent_path(), dir);
+    const std::string prefix = ".features.ply.tmp-" + std::to_string(::getpid()) + "-";
+    EXPECT_EQ(temp.filename().string().rfind(prefix, 0), 0u) << temp;
+    EXPECT_FALSE(fs::exists(temp)) << "add() only names the file";
+    EXPECT_EQ(outputs.finalPath("features.ply"), dir / "features.ply");
+}
+
+TEST_F(OutputSetTest, CommitRenamesEveryTempAndLeavesNoStrays) {
+    {
+        OutputSet outputs(mRoot);
+        writeText(outputs.add("features.ply"), "ply-data");
+        writeText(outputs.add("gradients.h5"), "h5-data");
+        writeText(outputs.add("summary.json"), "{}");
+        outputs.commit();
+        EXPECT_TRUE(outputs.committed());
+    }
+    EXPECT_EQ(listDir(mRoot), (std::set<std::string>{"features.ply", "gradients.h5",
+                                                     "summary.json"}));
+    EXPECT_EQ(readText(mRoot / "features.ply"), "ply-data");
+    EXPECT_EQ(readText(mRoot / "gradients.h5"), "h5-data");
+}
+
+TEST_F(OutputSetTest, CommitReplacesExistingFinalFiles) {
+    writeText(mRoot / "features.ply", "old run");
+    {
+        OutputSet outputs(mRoot);
+        writeText(outputs.add("features.ply"), "new run");
+        outputs.commit();
+    }
+    EXPECT_EQ(readText(mRoot / "features.ply"), "new run");
+    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
+}
+
+TEST_F(OutputSetTest, ExceptionMidRunRemovesTempsAndKeepsThePreviousRun) {
+    writeText(mRoot / "features.ply", "previous run");
+    fs::path firstTemp;
+    try {
+        OutputSet outputs(mRoot);
+        firstTemp = outputs.add("features.ply");
+        writeText(firstTemp, "half of this run");
+        writeText(outputs.add("vertices.ply"), "more of this run");
+        ASSERT_TRUE(fs::exists(firstTemp));
+        throw std::runtime_error("simulated failure before commit");
+    } catch (const std::runtime_error&) {
+    }
+    EXPECT_FALSE(fs::exists(firstTemp));
+    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
+    EXPECT_EQ(readText(mRoot / "features.ply"), "previous run");
+}
+
+TEST_F(OutputSetTest, AbandonRemovesTempsNowAndClosesTheSet) {
+    OutputSet outputs(mRoot);
+    const fs::path temp = outputs.add("features.ply");
+    writeText(temp, "x");
+    outputs.abandon();
+    EXPECT_FALSE(fs::exists(temp));
+    EXPECT_TRUE(listDir(mRoot).empty());
+    EXPECT_THROW(outputs.add("other.ply"), std::logic_error);
+    EXPECT_THROW(outputs.commit(), std::logic_error);
+    outputs.abandon();  // a second call is harmless
+}
+
+TEST_F(OutputSetTest, AddAfterCommitIsALogicError) {
+    OutputSet outputs(mRoot);
+    writeText(outputs.add("a.txt"), "a");
+    outputs.commit();
+    EXPECT_THROW(outputs.add("b.txt"), std::logic_error);
+    EXPECT_THROW(outputs.commit(), std::logic_error);
+}
+
+TEST_F(OutputSetTest, MissingTempFailsBeforeAnyRename) {
+    writeText(mRoot / "features.ply", "previous run");
+    {
+        OutputSet outputs(mRoot);
+        writeText(outputs.add("features.ply"), "this run");
+        outputs.add("gradients.h5");  // never written
+        try {
+            outputs.commit();
+            FAIL() << "commit() must fail";
+        } catch (const IoError& e) {
+            const std::string msg = e.what();
+            EXPECT_NE(msg.find((mRoot / "gradients.h5").string()), std::string::npos) << msg;
+            EXPECT_NE(msg.find("never written"), std::string::npos) << msg;
+        }
+        EXPECT_FALSE(outputs.committed());
+    }
+    EXPECT_EQ(readText(mRoot / "features.ply"), "previous run");
+    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
+}
+
+TEST_F(OutputSetTest, FailedRenameNamesTheFileAndCleansUp) {
+    // A non-empty folder where the final file should go: rename(2) cannot replace it.
+    fs::create_directories(mRoot / "gradients.h5" / "blocker");
+    {
+        OutputSet outputs(mRoot);
+        writeText(outputs.add("gradients.h5"), "data");
+        try {
+            outputs.commit();
+            FAIL() << "commit() must fail";
+        } catch (const IoError& e) {
+            const std::string msg = e.what();
+            EXPECT_NE(msg.find((mRoot / "gradients.h5").string()), std::string::npos) << msg;
+            EXPECT_NE(msg.find("cannot rename"), std::string::npos) << msg;
+        }
+    }
+    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"gradients.h5"});
+    EXPECT_TRUE(fs::is_directory(mRoot / "gradients.h5"));
+}
+
+TEST_F(OutputSetTest, RejectsNamesWithFoldersAndDuplicates) {
+    OutputSet outputs(mRoot);
+    EXPECT_THROW(outputs.add("sub/features.ply"), ValueError);
+    EXPECT_THROW(outputs.add(""), ValueError);
+    EXPECT_THROW(outputs.add(".."), ValueError);
+    outputs.add("features.ply");
+    try {
+        outputs.add("features.ply");
+        FAIL() << "duplicate must be rejected";
+    } catch (const ValueError& e) {
+        EXPECT_NE(std::string(e.what()).find("added twice"), std::string::npos) << e.what();
+    }
+}
+
+TEST_F(OutputSetTest, UncreatableFolderIsAnIoErrorNamingIt) {
+    writeText(mRoot / "file", "not a folder");
+    OutputSet outputs(mRoot / "file" / "out");
+    try {
+        outputs.add("features.ply");
+        FAIL() << "add() must fail";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find((mRoot / "file" / "out").string()),
+                  std::string::npos)
+            << e.what();
+    }
+}
+
+TEST_F(OutputSetTest, TwoSetsOnOneFolderGetDistinctTemps) {
+    OutputSet a(mRoot), b(mRoot);
+    EXPECT_NE(a.add("features.ply"), b.add("features.ply"));
+}
