@@ -5,6 +5,7 @@ include(GoogleTest)
 # floating types freely, on purpose).
 set(SHARPCT_TEST_WARNINGS ${SHARPCT_WARNINGS})
 list(REMOVE_ITEM SHARPCT_TEST_WARNINGS -Wconversion -Wno-sign-conversion)
+list(APPEND SHARPCT_TEST_WARNINGS -Wno-dangling-else)  # gtest macros in unbraced ifs
 
 # One gtest executable per test file; tests/ mirrors include/sharpct/.
 file(GLOB_RECURSE SHARPCT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)

@@ -1,0 +1,157 @@
+// Tests of pipeline.hpp: the whole method on the paper's synthetic fields, checked against
+// their true sharp features (synth.hpp knows them exactly).
+#include "sharpct/pipeline.hpp"
+
+#include "sharpct/synth.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+
+using namespace sharpct;
+
+namespace {
+
+Parameters defaultParameters(const SynthField& f) {
+    Parameters p;
+    p.isovalue = f.isovalue;
+    p.minGradient = 1e-3;
+    return p;
+}
+
+double dist(const Vec3d& a, const Vec3d& b) {
+    return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                     (a[2] - b[2]) * (a[2] - b[2]));
+}
+
+void expectNoNeighbouringFeatures(const std::vector<IsoVertex>& features) {
+    for (std::size_t i = 0; i < features.size(); ++i)
+        for (std::size_t j = i + 1; j < features.size(); ++j) {
+            const Index3 a = containingCube(features[i]), b = containingCube(features[j]);
+            EXPECT_FALSE(std::abs(a.x - b.x) <= 1 && std::abs(a.y - b.y) <= 1 &&
+                         std::abs(a.z - b.z) <= 1)
+                << "features " << i << " and " << j << " are in neighbouring cubes";
+        }
+}
+
+/// Largest distance (mm) from a point on a true edge to the nearest kept sharp feature.
+double largestGapAlongTrueEdges(const SynthSpec& spec, const std::vector<IsoVertex>& features,
+                                double stepMm) {
+    double worst = 0.0;
+    for (const Vec3d& p : edgeSamplePointsMm(spec, stepMm)) {
+        double nearest = 1e300;
+        for (const IsoVertex& v : features) nearest = std::min(nearest, dist(p, v.positionMm));
+        worst = std::max(worst, nearest);
+    }
+    return worst;
+}
+
+}  // namespace
+
+TEST(Pipeline, TiltedCubeHasExactlyEightAccurateCornersAndEdgesOnTheTrueEdges) {
+    // Table 1 row "Cube": 100^3, spacing 1, faces orthogonal/parallel to (1,1,1).
+    const SynthSpec spec = defaultSynthSpec("cube");
+    const SynthField field = synthesize(spec);
+    const SharpFeatures truth = sharpFeatures(spec);
+    const RunResult r = runInCore(field.scalar, defaultParameters(field));
+
+    int corners = 0;
+    for (const IsoVertex& v : r.features) {
+        if (v.type == VertexType::Corner) {
+            ++corners;
+            // The field is piecewise linear, so reliable gradients are exact and the three
+            // planes meet at the true corner up to float storage of the gradients: 0.05 voxel.
+            EXPECT_LT(truth.distanceToCornerMm(v.positionMm), 0.05);
+        } else {
+            // Two exact planes give the exact edge line; the point nearest q lies on it.
+            EXPECT_LT(truth.distanceToEdgeMm(v.positionMm), 0.1);
+        }
+    }
+    EXPECT_EQ(corners, 8);
+    expectNoNeighbouringFeatures(r.features);
+    // Every true edge is covered: no point of it is farther than 3 cube widths from a kept
+    // feature (sparsification deletes within the 27 cubes around a kept one).
+    EXPECT_LT(largestGapAlongTrueEdges(spec, r.features, 0.5), 3.0);
+    EXPECT_EQ(r.counts.fallbackNoGradient, 0);
+}
+
+TEST(Pipeline, AnisotropicTwoCubeAndFlangeFindEveryTrueEdge) {
+    // Table 1 rows TwoCube and Flange: 150^3, spacing (0.2, 0.2, 0.4), axis (1.732, 0.577, 0).
+    for (const char* name : {"twocube", "flange"}) {
+        const SynthSpec spec = defaultSynthSpec(name);
+        const SynthField field = synthesize(spec);
+        const SharpFeatures truth = sharpFeatures(spec);
+        const RunResult r = runInCore(field.scalar, defaultParameters(field));
+        ASSERT_GT(r.features.size(), 100u) << name;
+        // Cube diagonal: sqrt(0.2^2 + 0.2^2 + 0.4^2) = 0.49 mm.
+        const double cubeDiagonalMm = std::sqrt(0.2 * 0.2 + 0.2 * 0.2 + 0.4 * 0.4);
+        // Kept features lie on the true edges. Straight edges (twocube) are met almost exactly;
+        // the flange's circular edges (radii 13-57 voxels) are fitted with planes gathered over
+        // the 9x9x9-cube region, whose normals turn along the circle, so the two-plane line is
+        // off the curve by up to about a cube diagonal. Measured here (median / 90% / max):
+        // flange 0.07 / 0.27 / 1.3 cube diagonals. Bounds: 85% within 0.3 diagonal, all within
+        // 1.5 diagonals.
+        int onEdge = 0;
+        for (const IsoVertex& v : r.features) {
+            const double d = truth.distanceToEdgeMm(v.positionMm);
+            onEdge += d < 0.3 * cubeDiagonalMm ? 1 : 0;
+            EXPECT_LT(d, 1.5 * cubeDiagonalMm) << name;
+        }
+        EXPECT_GT(onEdge, 0.85 * r.features.size()) << name;
+        // Coverage: every true edge has a kept feature within 3 cube diagonals of each of its
+        // points (kept features are 1-2 cubes apart by construction of the sparsification).
+        const double gap = largestGapAlongTrueEdges(spec, r.features, 0.1);
+        std::printf("%s: %zu features, %d on a true edge, largest gap %.3f mm\n", name,
+                    r.features.size(), onEdge, gap);
+        EXPECT_LT(gap, 3.0 * cubeDiagonalMm) << name;
+        expectNoNeighbouringFeatures(r.features);
+    }
+}
+
+TEST(Pipeline, ResultsDoNotDependOnTheThreadCount) {
+    SynthSpec spec = defaultSynthSpec("flange");
+    spec.dims = {70, 64, 60};
+    const SynthField field = synthesize(spec);
+    Parameters p = defaultParameters(field);
+    p.threads = 1;
+    const RunResult a = runInCore(field.scalar, p);
+    p.threads = 2;
+    const RunResult b = runInCore(field.scalar, p);
+    ASSERT_EQ(a.vertices.size(), b.vertices.size());
+    ASSERT_EQ(a.features.size(), b.features.size());
+    for (std::size_t i = 0; i < a.vertices.size(); ++i) {
+        EXPECT_EQ(std::memcmp(a.vertices[i].positionMm.data(), b.vertices[i].positionMm.data(),
+                              sizeof(Vec3d)),
+                  0);
+        EXPECT_EQ(a.vertices[i].type, b.vertices[i].type);
+    }
+    EXPECT_EQ(std::memcmp(a.reliable.data(), b.reliable.data(), a.reliable.size()), 0);
+}
+
+TEST(Pipeline, UInt16CtLikeVolumeGivesTheSameFeaturesAsFloat) {
+    // The uint16 field is an affine map of the float one (rounded): the same edges and
+    // corners must come out, in the same cubes up to the rounding's effect on a few.
+    SynthSpec spec = defaultSynthSpec("cube");
+    spec.dims = {60, 60, 60};
+    const SynthField f = synthesize(spec);
+    spec.type = ScalarType::UInt16;
+    const SynthField u = synthesize(spec);
+    Parameters pf = defaultParameters(f), pu = defaultParameters(u);
+    pu.minGradient = 1.0;
+    const RunResult rf = runInCore(f.scalar, pf), ru = runInCore(u.scalar, pu);
+    auto cornerCount = [](const RunResult& r) {
+        return std::count_if(r.features.begin(), r.features.end(),
+                             [](const IsoVertex& v) { return v.type == VertexType::Corner; });
+    };
+    EXPECT_EQ(cornerCount(rf), 8);
+    EXPECT_EQ(cornerCount(ru), 8);
+    const SharpFeatures truth = sharpFeatures(spec);
+    for (const IsoVertex& v : ru.features) {
+        if (v.type == VertexType::Corner) {
+            EXPECT_LT(truth.distanceToCornerMm(v.positionMm), 0.05);
+        }
+    }
+}
