@@ -1,0 +1,260 @@
+// End-to-end tests of the sharpct tool: outputs, determinism, and every kind of bad input
+// (clear message naming the file, exit code 2, no output left behind).
+#include "sharpct/io/nrrd.hpp"
+#include "sharpct/synth.hpp"
+
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <sstream>
+#include <string>
+
+using namespace sharpct;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+    int exitCode;
+    std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+class Cli : public ::testing::Test {
+protected:
+    void SetUp() override {
+        mDir = fs::temp_directory_path() /
+               ("sharpct-cli-" + std::to_string(::getpid()) + "-" +
+                ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::remove_all(mDir);
+        fs::create_directories(mDir);
+    }
+    void TearDown() override { fs::remove_all(mDir); }
+
+    Result run(const std::string& args) {
+        const fs::path out = mDir / "stdout.txt", err = mDir / "stderr.txt";
+        const std::string cmd = std::string(SHARPCT_CLI) + " " + args + " >" + out.string() +
+                                " 2>" + err.string();
+        const int status = std::system(cmd.c_str());
+        Result r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
+        fs::remove(out);
+        fs::remove(err);
+        return r;
+    }
+
+    /// A small volume with a sharp cube inside, as float NRRD.
+    fs::path smallCube(const std::string& name = "cube.nrrd") {
+        SynthSpec spec = defaultSynthSpec("cube");
+        spec.dims = {40, 40, 40};
+        const fs::path p = mDir / name;
+        io::writeNrrd(p, synthesize(spec).scalar);
+        return p;
+    }
+
+    /// Write a NRRD header + raw bytes by hand.
+    fs::path writeRaw(const std::string& name, const std::string& header, const std::string& body) {
+        const fs::path p = mDir / name;
+        std::ofstream f(p, std::ios::binary);
+        f << header << "\n" << body;
+        return p;
+    }
+
+    bool emptyOrMissing(const fs::path& dir) { return !fs::exists(dir) || fs::is_empty(dir); }
+
+    fs::path mDir;
+};
+
+std::string floatBytes(const std::vector<float>& v) {
+    return std::string(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(float));
+}
+
+}  // namespace
+
+TEST_F(Cli, RunWritesEveryOutputAndAnIndependentReaderAcceptsThem) {
+    const fs::path in = smallCube();
+    const Result r = run("run " + in.string() + " -o " + (mDir / "out").string() +
+                         " --write features,vertices,gradients --quiet");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_TRUE(r.err.empty()) << r.err;  // --quiet
+    for (const char* f : {"features.ply", "vertices.ply", "gradients.h5", "summary.json"})
+        EXPECT_TRUE(fs::exists(mDir / "out" / f)) << f;
+    // No temporary file is left next to the outputs.
+    for (const auto& e : fs::directory_iterator(mDir / "out"))
+        EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+    // VTK's PLY reader and h5py read them (tests/io/check_outputs.py --dir).
+    const std::string check = "/usr/bin/python3 " + std::string(SHARPCT_SOURCE_DIR) +
+                              "/tests/io/check_outputs.py --dir " + (mDir / "out").string() +
+                              " > " + (mDir / "check.json").string();
+    EXPECT_EQ(std::system(check.c_str()), 0) << slurp(mDir / "check.json");
+    const std::string summary = slurp(mDir / "out" / "summary.json");
+    EXPECT_NE(summary.find("\"isovalue_source\": \"header\""), std::string::npos) << summary;
+    EXPECT_NE(summary.find("\"features_corner\": 8"), std::string::npos) << summary;
+}
+
+TEST_F(Cli, OutputsAreByteIdenticalAcrossRunsAndThreadCounts) {
+    const fs::path in = smallCube();
+    const std::string common = "run " + in.string() + " --write features,vertices,gradients -q -o ";
+    ASSERT_EQ(run(common + (mDir / "a").string() + " --threads 1").exitCode, 0);
+    ASSERT_EQ(run(common + (mDir / "b").string() + " --threads 2").exitCode, 0);
+    ASSERT_EQ(run(common + (mDir / "c").string() + " --threads 2").exitCode, 0);
+    for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"}) {
+        const std::string a = slurp(mDir / "a" / f);
+        EXPECT_FALSE(a.empty());
+        EXPECT_EQ(a, slurp(mDir / "b" / f)) << f;
+        EXPECT_EQ(a, slurp(mDir / "c" / f)) << f;
+    }
+}
+
+TEST_F(Cli, DemoRunsWithoutInputAndIsovalueFallsBackToIso50) {
+    const Result demo = run("run -q -o " + (mDir / "demo").string());
+    ASSERT_EQ(demo.exitCode, 0) << demo.err;
+    EXPECT_NE(slurp(mDir / "demo" / "summary.json").find("builtin:"), std::string::npos);
+
+    // No header hint: ISO-50 between the histogram peaks, reported as such.
+    std::string text = slurp(smallCube());
+    const std::size_t hint = text.find("isovalue:=");
+    ASSERT_NE(hint, std::string::npos);
+    text.replace(hint, 2, "x_");  // rename the key so it is no hint any more
+    const fs::path noHint = mDir / "nohint.nrrd";
+    std::ofstream(noHint, std::ios::binary) << text;
+    const Result r = run("run " + noHint.string() + " -o " + (mDir / "o").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_NE(r.err.find("(iso50)"), std::string::npos) << r.err;
+    EXPECT_NE(slurp(mDir / "o" / "summary.json").find("\"isovalue_source\": \"iso50\""),
+              std::string::npos);
+}
+
+TEST_F(Cli, ConfigFileSetsParametersAndCommandLineWins) {
+    const fs::path in = smallCube();
+    std::ofstream(mDir / "my.ini") << "alpha2 = 30\nextend-iterations = 1\n";
+    const Result r = run("run " + in.string() + " -q -o " + (mDir / "o").string() +
+                         " --config " + (mDir / "my.ini").string() + " --extend-iterations 3");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const std::string s = slurp(mDir / "o" / "summary.json");
+    EXPECT_NE(s.find("\"alpha2_deg\": 30.0"), std::string::npos) << s;
+    EXPECT_NE(s.find("\"extend_iterations\": 3"), std::string::npos) << s;
+    // The shipped configs parse.
+    for (const char* cfg : {"default.ini", "noisy-ct.ini"}) {
+        const Result c = run("run " + in.string() + " -q -o " + (mDir / cfg).string() +
+                             " --config " + std::string(SHARPCT_SOURCE_DIR) + "/configs/" + cfg);
+        EXPECT_EQ(c.exitCode, 0) << cfg << ": " << c.err;
+    }
+}
+
+TEST_F(Cli, SynthWritesTheFieldAndItsExactGradients) {
+    const fs::path out = mDir / "flange.nrrd";
+    const Result r = run("synth flange -o " + out.string() + " --dims 40,40,30 --dtype uint16 --noise 20");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_NE(r.out.find("isovalue 25000"), std::string::npos) << r.out;
+    const Volume v = io::readNrrd(out);
+    EXPECT_EQ(v.scalarType(), ScalarType::UInt16);
+    EXPECT_EQ(v.dims(), (Index3{40, 40, 30}));
+    EXPECT_EQ(io::readNrrd(mDir / "flange.grad.nrrd").components(), 3);
+    const Result e = run("eval --input " + out.string() + " --exact " + (mDir / "flange.grad.nrrd").string());
+    ASSERT_EQ(e.exitCode, 0) << e.err;
+    EXPECT_NE(e.out.find("\"religrad\""), std::string::npos);
+    const Result info = run("info " + out.string());
+    ASSERT_EQ(info.exitCode, 0) << info.err;
+    EXPECT_NE(info.out.find("\"suggested_isovalue\": 25000"), std::string::npos) << info.out;
+}
+
+// ---- Bad input: message names the file and the problem, exit 2, no output files. ----
+
+struct BadCase {
+    std::string label, header, body, expect;
+};
+
+TEST_F(Cli, BadInputsFailCleanlyWithoutOutputs) {
+    const std::vector<float> okBody(27, 1.0f);
+    std::vector<float> nanBody(64, 1.0f);
+    nanBody[5] = std::numeric_limits<float>::quiet_NaN();
+    std::vector<float> infBody(64, 1.0f);
+    infBody[9] = std::numeric_limits<float>::infinity();
+    const std::string hdr3 = "NRRD0004\ntype: float\ndimension: 3\nsizes: 3 3 3\nendian: little\nencoding: raw\n";
+    const std::string hdr4 = "NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nendian: little\nencoding: raw\n";
+    const std::vector<BadCase> cases = {
+        {"truncated", hdr4, floatBytes(okBody), "bytes"},
+        {"lying", hdr3, floatBytes(std::vector<float>(40, 1.0f)), "header says"},
+        {"badtype", "NRRD0004\ntype: int64\ndimension: 3\nsizes: 3 3 3\nendian: little\nencoding: raw\n",
+         std::string(27 * 8, '\0'), "type"},
+        {"baddim", "NRRD0004\ntype: float\ndimension: 2\nsizes: 3 9\nendian: little\nencoding: raw\n",
+         floatBytes(okBody), "dimension"},
+        {"nan", hdr4, floatBytes(nanBody), "NaN"},
+        {"inf", hdr4, floatBytes(infBody), "infinite"},
+        {"notnrrd", "P5 3 3 255", std::string(9, 'a'), "NRRD"},
+        {"encoding", "NRRD0004\ntype: float\ndimension: 3\nsizes: 3 3 3\nendian: little\nencoding: bzip2\n",
+         floatBytes(okBody), "bzip2"},
+    };
+    for (const BadCase& c : cases) {
+        const fs::path in = writeRaw(c.label + ".nrrd", c.header, c.body);
+        const fs::path out = mDir / ("out-" + c.label);
+        const Result r = run("run " + in.string() + " -o " + out.string());
+        EXPECT_EQ(r.exitCode, 2) << c.label << ": " << r.err;
+        EXPECT_NE(r.err.find(in.string()), std::string::npos) << c.label << ": " << r.err;
+        EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.label << ": " << r.err;
+        EXPECT_TRUE(emptyOrMissing(out)) << c.label;
+        // One error line (a warning about the missing spacing may precede it).
+        std::istringstream lines(r.err);
+        int errors = 0;
+        for (std::string line; std::getline(lines, line);) errors += line.rfind("sharpct: error: ", 0) == 0;
+        EXPECT_EQ(errors, 1) << c.label << ": " << r.err;
+    }
+}
+
+TEST_F(Cli, MissingFileUnsupportedFormatAndBadIsovalueFailCleanly) {
+    const fs::path out = mDir / "out";
+    Result r = run("run " + (mDir / "nope.nrrd").string() + " -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find((mDir / "nope.nrrd").string()), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(out));
+
+    std::ofstream(mDir / "scan.xyz") << "hello";
+    r = run("run " + (mDir / "scan.xyz").string() + " -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("unsupported input format"), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(out));
+
+    const fs::path in = smallCube();
+    for (const char* iso : {"1e6", "-1e6"}) {
+        r = run("run " + in.string() + " --isovalue " + iso + " -o " + out.string());
+        EXPECT_EQ(r.exitCode, 2) << iso;
+        EXPECT_NE(r.err.find("outside the data range"), std::string::npos) << r.err;
+        EXPECT_NE(r.err.find(in.string()), std::string::npos) << r.err;
+        EXPECT_TRUE(emptyOrMissing(out));
+    }
+
+    r = run("run " + in.string() + " --alpha2 95 -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("--alpha2"), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(out));
+
+    std::ofstream(mDir / "bad.ini") << "alpha9 = 3\n";
+    r = run("run " + in.string() + " --config " + (mDir / "bad.ini").string() + " -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("bad.ini"), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(out));
+
+    r = run("run " + in.string() + " --write features,meshes -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("meshes"), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(out));
+}
+
+TEST_F(Cli, MissingSpacingDefaultsToOneWithAWarning) {
+    const fs::path data = SHARPCT_TESTDATA_DIR;
+    const Result r = run("info " + (data / "cube3D.A10x.unoiseB.nrrd").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
+    EXPECT_NE(r.out.find("\"spacing\": [\n    1.0,\n    1.0,\n    1.0"), std::string::npos) << r.out;
+}
