@@ -1,0 +1,119 @@
+// Tests of features.hpp: per-cube vertices, classification and the documented fallbacks.
+#include "sharpct/features.hpp"
+
+#include "sharpct/reliable.hpp"
+#include "sharpct/synth.hpp"
+
+#include <gtest/gtest.h>
+
+using namespace sharpct;
+
+namespace {
+
+struct Field {
+    SynthField synth;
+    GradientField gradients;
+    BoxArray<std::uint8_t> reliable;
+};
+
+Field make(const char* name, Index n) {
+    SynthSpec spec = defaultSynthSpec(name);
+    spec.dims = {n, n, n};
+    Field f{synthesize(spec), {}, {}};
+    const GridGeometry& g = f.synth.scalar.geometry();
+    f.gradients = computeGradients(f.synth.scalar, g.vertexBox(), f.synth.isovalue, 1e-3);
+    f.reliable = religrad(f.gradients, g, ReliableParams{}).reliable;
+    return f;
+}
+
+}  // namespace
+
+TEST(Features, NoReliableGradientFallsBackToQAsSmooth) {
+    Field f = make("corner", 32);
+    const BoxArray<std::uint8_t> none(f.synth.scalar.geometry().vertexBox(), 0);
+    FeatureCounts counts;
+    const auto v = computeIsoVertices(f.synth.scalar, f.gradients, none,
+                                      f.synth.scalar.geometry().cubeBox(), f.synth.isovalue,
+                                      FeatureParams{}, counts);
+    ASSERT_GT(counts.activeCubes, 100);
+    EXPECT_EQ(counts.fallbackNoGradient, counts.activeCubes);
+    EXPECT_EQ(counts.smooth, counts.activeCubes);
+    for (const IsoVertex& x : v) {
+        EXPECT_TRUE(x.fallback);
+        EXPECT_EQ(x.type, VertexType::Smooth);
+        EXPECT_EQ(x.selectedCount, 0);
+        // q is an average of edge points of the cube: inside it.
+        for (int d = 0; d < 3; ++d) {
+            EXPECT_GE(x.positionGrid[d], double(x.cube[d]));
+            EXPECT_LE(x.positionGrid[d], double(x.cube[d] + 1));
+        }
+    }
+}
+
+TEST(Features, FarSolutionsFallBackAndTheLimitIsAnOption) {
+    // Near a sharp corner, cubes that see all three faces solve to the corner, which for the
+    // cubes around it lies outside them. With a zero limit those fall back; with the default
+    // one-cube limit (L-inf, grid units) the cubes next to the corner keep the corner.
+    Field f = make("corner", 32);
+    const Box cubes = f.synth.scalar.geometry().cubeBox();
+    FeatureParams strict;
+    strict.farLimitCubes = 0.0;
+    FeatureCounts cs, cd;
+    const auto vs = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, cubes,
+                                       f.synth.isovalue, strict, cs);
+    const auto vd = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, cubes,
+                                       f.synth.isovalue, FeatureParams{}, cd);
+    EXPECT_GT(cs.fallbackFar, cd.fallbackFar);
+    EXPECT_GT(cd.corner, cs.corner);
+    for (const IsoVertex& x : vs) {
+        if (!x.fallback) {
+            for (int d = 0; d < 3; ++d) {
+                EXPECT_GE(x.positionGrid[d], double(x.cube[d]) - 1e-9);
+                EXPECT_LE(x.positionGrid[d], double(x.cube[d] + 1) + 1e-9);
+            }
+        }
+    }
+    for (const IsoVertex& x : vd) {
+        if (!x.fallback) {
+            for (int d = 0; d < 3; ++d) {
+                EXPECT_GE(x.positionGrid[d], double(x.cube[d]) - 1.0 - 1e-9);
+                EXPECT_LE(x.positionGrid[d], double(x.cube[d] + 2) + 1e-9);
+            }
+        }
+    }
+}
+
+TEST(Features, EdgesCarryTheirDirectionAndBricksMatchTheWhole) {
+    Field f = make("planeedge", 40);
+    const GridGeometry& g = f.synth.scalar.geometry();
+    FeatureCounts c1, c2;
+    const auto whole = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, g.cubeBox(),
+                                          f.synth.isovalue, FeatureParams{}, c1);
+    int edges = 0;
+    const Vec3d axis = [] {
+        Vec3d a = defaultSynthSpec("planeedge").axis;
+        const double l = std::sqrt(dot(a, a));
+        return Vec3d{a[0] / l, a[1] / l, a[2] / l};
+    }();
+    for (const IsoVertex& v : whole) {
+        if (v.type != VertexType::Edge) continue;
+        ++edges;
+        const Vec3d d{v.direction[0], v.direction[1], v.direction[2]};
+        EXPECT_NEAR(std::fabs(dot(d, axis)), 1.0, 1e-4);  // the edge line runs along the axis
+    }
+    EXPECT_GT(edges, 20);
+    // A sub-box of cubes gives exactly the whole run's vertices for those cubes.
+    const Box part{{5, 7, 9}, {30, 25, 33}};
+    const auto sub = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, part,
+                                        f.synth.isovalue, FeatureParams{}, c2);
+    std::size_t k = 0;
+    for (const IsoVertex& v : whole) {
+        if (!part.contains(v.cube)) continue;
+        ASSERT_LT(k, sub.size());
+        EXPECT_EQ(sub[k].cube, v.cube);
+        EXPECT_EQ(sub[k].positionMm, v.positionMm);
+        EXPECT_EQ(sub[k].type, v.type);
+        ++k;
+    }
+    EXPECT_EQ(k, sub.size());
+}
