@@ -21,6 +21,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Boost REQUIRED COMPONENTS program_options)
 find_package(ZLIB REQUIRED)
+find_package(TIFF REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
 
@@ -49,7 +50,7 @@ target_include_directories(sharpct_lib PUBLIC
 target_include_directories(sharpct_lib SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
 target_link_libraries(sharpct_lib
   PUBLIC TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
+  PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB TIFF::TIFF)
 target_compile_options(sharpct_lib PRIVATE ${SHARPCT_WARNINGS})
 if(SHARPCT_ASSERTS)
   target_compile_definitions(sharpct_lib PUBLIC SHARPCT_ENABLE_ASSERTS=1)

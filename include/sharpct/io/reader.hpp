@@ -1,0 +1,74 @@
+/// @file io/reader.hpp
+/// @brief Brick-level access to volumes on disk: one interface, one implementation per format.
+///        A reader answers "give me the samples of this box" without reading the whole file.
+///
+/// The streaming engine asks for boxes in increasing z order (z-slabs, possibly overlapping
+/// the previous request by a few planes), always from one thread at a time. Formats that can
+/// only be read forward (gzip-compressed data) support exactly that pattern: a request may
+/// start at most `kMaxBackPlanes` planes before the end of the previous one.
+#pragma once
+
+#include "sharpct/grid.hpp"
+#include "sharpct/volume.hpp"
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+
+namespace sharpct::io {
+
+/// What a reader knows about its volume before reading samples.
+struct VolumeInfo {
+    GridGeometry geometry;
+    ScalarType type = ScalarType::Float32;
+    std::string sourcePath;                        ///< for messages and summaries
+    std::string format;                            ///< "nrrd", "nrrd-gzip", "raw", "mha", "hdf5", "tiff", "vgi"
+    std::optional<double> isovalueHint;            ///< header hint, if the format has one
+    std::map<std::string, std::string> keyValues;  ///< header metadata kept for round trips
+};
+
+/// How far back a forward-only reader can go: the engine never asks for more.
+constexpr Index kMaxBackPlanes = 16;
+
+class VolumeReader {
+public:
+    virtual ~VolumeReader() = default;
+    const VolumeInfo& info() const { return mInfo; }
+
+    /// Copy the samples of `box` (inside the grid) into `out`: box.count() samples of
+    /// info().type, x fastest, native byte order. Throws IoError / FormatError naming the file
+    /// (truncated data, corrupt stream, NaN/Inf in float data: FormatError naming the voxel).
+    virtual void readBox(const Box& box, void* out) = 0;
+
+    /// Bytes read from storage so far (compressed bytes for compressed formats).
+    std::uint64_t bytesRead() const { return mBytesRead; }
+
+protected:
+    VolumeInfo mInfo;
+    std::uint64_t mBytesRead = 0;
+};
+
+/// Options for headerless raw input (`--raw-dims X,Y,Z --raw-type uint16 ...`).
+struct RawOptions {
+    Index3 dims{0, 0, 0};  ///< all zero: not a raw input
+    ScalarType type = ScalarType::UInt16;
+    Vec3d spacingMm{1.0, 1.0, 1.0};
+    Vec3d originMm{0.0, 0.0, 0.0};
+    std::uint64_t offsetBytes = 0;
+    bool bigEndian = false;
+    bool given() const { return dims.x > 0; }
+};
+
+/// Open a volume for brick-level reading, choosing the format from the path:
+/// `.nrrd`/`.nhdr`, `.mhd`/`.mha`, `.h5`/`.hdf5` (optionally `file.h5:/path/to/dataset`),
+/// `.vgi`, a folder or glob of `.tif`/`.tiff` slices, or any file when `raw.given()`.
+/// Validates the header and the file size up front; throws IoError / FormatError.
+std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw = {});
+
+/// Read a whole volume through a reader (the in-memory path).
+Volume readWholeVolume(VolumeReader& reader);
+
+}  // namespace sharpct::io

@@ -1,0 +1,43 @@
+/// @file io/writer.hpp
+/// @brief Slab-by-slab volume writers (NRRD, raw, MetaImage, HDF5, TIFF stacks), so huge
+///        volumes can be generated or converted without holding them in memory, and
+///        `convertVolume` built on the readers of reader.hpp.
+#pragma once
+
+#include "sharpct/io/reader.hpp"
+
+#include <memory>
+#include <string>
+
+namespace sharpct::io {
+
+enum class VolumeFormat { Nrrd, NrrdGzip, Raw, MetaImage, Hdf5, Tiff };
+
+/// Format from an output path: .nrrd (raw encoding; gzip only by name), .raw, .mha/.mhd,
+/// .h5/.hdf5, .tif/.tiff (a stack of slices, see the TIFF writer). Throws ValueError otherwise.
+VolumeFormat formatFromPath(const std::string& path);
+/// "nrrd", "nrrd-gzip", "raw", "mha", "hdf5", "tiff"; throws ValueError otherwise.
+VolumeFormat formatFromName(const std::string& name);
+
+/// Writes z-planes in increasing order. The file is complete only after close(); a writer
+/// destroyed without close() leaves a partial file that the caller removes (callers write to a
+/// temporary name and rename it when close() returned).
+class VolumeWriter {
+public:
+    virtual ~VolumeWriter() = default;
+    /// Planes [z0, z1) of the volume: (z1-z0)*nx*ny samples of info.type, x fastest. z0 must be
+    /// the end of the previous slab (0 at first).
+    virtual void writeSlab(Index z0, Index z1, const void* data) = 0;
+    virtual void close() = 0;
+};
+
+/// Create a writer for a volume described by `info` (geometry, type, isovalue hint, keys).
+std::unique_ptr<VolumeWriter> createVolumeWriter(const std::string& path, const VolumeInfo& info,
+                                                 VolumeFormat format);
+
+/// Convert between formats slab by slab (bounded memory), writing under a temporary name and
+/// renaming when complete.
+void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
+                   const RawOptions& raw = {});
+
+}  // namespace sharpct::io
