@@ -5,11 +5,24 @@
 
 namespace sharpct {
 
+GradientField makeGradientField(const Box& box, Index ringPlanes) {
+    if (ringPlanes <= 0)
+        return {BoxArray<Vec3f>(box), BoxArray<Vec3f>(box), BoxArray<std::uint8_t>(box)};
+    return {BoxArray<Vec3f>(box, ringPlanes, Vec3f{}), BoxArray<Vec3f>(box, ringPlanes, Vec3f{}),
+            BoxArray<std::uint8_t>(box, ringPlanes, 0)};
+}
+
 template <class T>
 GradientField computeGradients(const BoxView<T>& s, const GridGeometry& geom, const Box& outBox,
                                double isovalue, double minMagnitude) {
-    GradientField out{BoxArray<Vec3f>(outBox), BoxArray<Vec3f>(outBox),
-                      BoxArray<std::uint8_t>(outBox)};
+    GradientField out = makeGradientField(outBox);
+    computeGradientsInto(s, geom, outBox, isovalue, minMagnitude, out);
+    return out;
+}
+
+template <class T>
+void computeGradientsInto(const BoxView<T>& s, const GridGeometry& geom, const Box& outBox,
+                          double isovalue, double minMagnitude, GradientField& out) {
     const Index3 n = geom.dims;
     const double minMag2 = minMagnitude * minMagnitude;
     for (Index z = outBox.lo.z; z < outBox.hi.z; ++z) {
@@ -32,6 +45,9 @@ GradientField computeGradients(const BoxView<T>& s, const GridGeometry& geom, co
                         }
                     }
                 }
+                // Ring slots are reused: every output value is written, defined or not.
+                out.gradient(p) = Vec3f{};
+                out.normal(p) = Vec3f{};
                 if (rowInterior && x > 0 && x < n.x - 1) {
                     const Vec3d g = centralDifference(s, geom, p);
                     const double mag2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
@@ -49,12 +65,13 @@ GradientField computeGradients(const BoxView<T>& s, const GridGeometry& geom, co
             }
         }
     }
-    return out;
 }
 
 #define SHARPCT_INSTANTIATE(T)                                                              \
     template GradientField computeGradients<T>(const BoxView<T>&, const GridGeometry&,      \
-                                               const Box&, double, double);
+                                               const Box&, double, double);                 \
+    template void computeGradientsInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
+                                          double, double, GradientField&);
 SHARPCT_INSTANTIATE(std::uint8_t)
 SHARPCT_INSTANTIATE(std::int8_t)
 SHARPCT_INSTANTIATE(std::uint16_t)

@@ -131,11 +131,19 @@ double angleDeg(const Vec3d& a, const Vec3d& b) {
 BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGeometry& geom,
                                     const Box& outBox, const ReliableParams& params,
                                     ReliabilityTest test) {
-    SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     BoxArray<std::uint8_t> marks(outBox, 0);
+    findReliableInto(gradients, geom, outBox, params, test, marks);
+    return marks;
+}
+
+void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
+                      const ReliableParams& params, ReliabilityTest test,
+                      BoxArray<std::uint8_t>& marks) {
+    SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     const SequenceReader reader(gradients, geom);
     const Thresholds t(params);
     forEach(outBox, [&](const Index3& v) {
+        marks(v) = 0;
         if (!gradients.defined(v)) return;
         const Vec3d n = toVec3d(gradients.normal(v));
         bool ok = false;
@@ -146,15 +154,21 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
         }
         marks(v) = ok ? 1 : 0;
     });
-    return marks;
 }
 
 BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& previous,
                                           const GridGeometry& geom, const Box& outBox,
                                           const ReliableParams& params) {
-    SHARPCT_ASSERT(previous.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     BoxArray<std::uint8_t> marks(outBox, 0);
+    extendReliableOnceInto(gradients, previous, geom, outBox, params, marks);
+    return marks;
+}
+
+void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
+                            const GridGeometry& geom, const Box& outBox,
+                            const ReliableParams& params, BoxArray<std::uint8_t>& marks) {
+    SHARPCT_ASSERT(previous.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     const SequenceReader reader(gradients, geom);
     const Thresholds t(params);
     auto reliableAt = [&](const Index3& v, int d, int step, Index k) {
@@ -163,10 +177,8 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
         return reader.insideGrid(v, d, step, k) && previous(q) != 0;
     };
     forEach(outBox, [&](const Index3& v) {
-        if (previous(v)) {
-            marks(v) = 1;
-            return;
-        }
+        marks(v) = previous(v) ? 1 : 0;
+        if (marks(v)) return;
         if (!gradients.defined(v)) return;
         const Vec3d n = toVec3d(gradients.normal(v));
         for (int d = 0; d < 3; ++d) {
@@ -188,7 +200,6 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
             }
         }
     });
-    return marks;
 }
 
 ReligradResult religrad(const GradientField& gradients, const GridGeometry& geom,

@@ -163,14 +163,23 @@ void findPeaks(VolumeStats& st) {
     st.bimodal = true;
 }
 
-template <class T>
-VolumeStats statsKernel(const Volume& volume, std::size_t bins) {
-    const T* p = volume.data<T>();
-    const std::size_t n = volume.byteCount() / sizeof(T);
-    const Range r = valueRange(p, n);
+/// Statistics of samples delivered slab by slab: forEachSlab(f) calls f(const T*, n) for each
+/// slab, in the same order each time. Two passes (range, then histogram); every result is a
+/// min, max or integer count, so the slab sizes never change it.
+template <class T, class ForEachSlab>
+VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source) {
+    Range r;
+    std::uint64_t n = 0;
+    forEachSlab([&](const T* p, std::size_t count) {
+        const Range part = valueRange(p, count);
+        r.lo = std::min(r.lo, part.lo);
+        r.hi = std::max(r.hi, part.hi);
+        r.sum += part.sum;
+        r.nonFinite = r.nonFinite || part.nonFinite;
+        n += count;
+    });
     if (r.nonFinite)
-        throw ValueError("computeStats: volume '" + volume.sourcePath +
-                         "' holds NaN or infinite samples");
+        throw ValueError("computeStats: volume '" + source + "' holds NaN or infinite samples");
 
     VolumeStats st;
     st.minValue = r.lo;
@@ -178,6 +187,14 @@ VolumeStats statsKernel(const Volume& volume, std::size_t bins) {
     st.sampleCount = n;
     st.meanValue = r.sum / static_cast<double>(n);
 
+    auto accumulate = [&](std::size_t nBins, auto binOf) {
+        Histogram total(nBins, 0);
+        forEachSlab([&](const T* p, std::size_t count) {
+            const Histogram part = histogram(p, count, nBins, binOf);
+            for (std::size_t i = 0; i < nBins; ++i) total[i] += part[i];
+        });
+        return total;
+    };
     if constexpr (std::is_integral_v<T>) {
         // Integer samples: whole sample values per bin, so a bin never catches one value more
         // than its neighbour (which would put a comb on the histogram and fake peaks).
@@ -187,7 +204,7 @@ VolumeStats statsKernel(const Volume& volume, std::size_t bins) {
         const std::size_t nBins = static_cast<std::size_t>((range + width - 1) / width);
         st.binWidth = static_cast<double>(width);
         st.binLow = r.lo - 0.5;
-        st.histogram = histogram(p, n, nBins, [lo, width](T v) {
+        st.histogram = accumulate(nBins, [lo, width](T v) {
             return static_cast<std::size_t>(
                 static_cast<std::uint64_t>(static_cast<std::int64_t>(v) - lo) / width);
         });
@@ -199,7 +216,7 @@ VolumeStats statsKernel(const Volume& volume, std::size_t bins) {
         st.binLow = r.lo;
         const double lo = r.lo, inv = 1.0 / width;
         const std::size_t last = bins - 1;
-        st.histogram = histogram(p, n, bins, [lo, inv, last](T v) {
+        st.histogram = accumulate(bins, [lo, inv, last](T v) {
             const double b = (static_cast<double>(v) - lo) * inv;
             return std::min(static_cast<std::size_t>(b), last);
         });
@@ -222,7 +239,30 @@ VolumeStats computeStats(const Volume& volume, int bins) {
     if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
                                    std::to_string(bins));
     return visitScalarType(volume.scalarType(), [&](auto tag) {
-        return statsKernel<decltype(tag)>(volume, static_cast<std::size_t>(bins));
+        using T = decltype(tag);
+        auto wholeVolume = [&](auto&& f) { f(volume.data<T>(), volume.byteCount() / sizeof(T)); };
+        return statsKernel<T>(wholeVolume, static_cast<std::size_t>(bins), volume.sourcePath);
+    });
+}
+
+VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins) {
+    const io::VolumeInfo& info = reader.info();
+    if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
+    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
+                                   std::to_string(bins));
+    const Index3 n = info.geometry.dims;
+    slabPlanes = std::max<Index>(1, std::min(slabPlanes, n.z));
+    return visitScalarType(info.type, [&](auto tag) {
+        using T = decltype(tag);
+        std::vector<T> buffer(static_cast<std::size_t>(n.x * n.y * slabPlanes));
+        auto slabs = [&](auto&& f) {
+            for (Index z = 0; z < n.z; z += slabPlanes) {
+                const Box box{{0, 0, z}, {n.x, n.y, std::min(z + slabPlanes, n.z)}};
+                reader.readBox(box, buffer.data());
+                f(buffer.data(), static_cast<std::size_t>(box.count()));
+            }
+        };
+        return statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath);
     });
 }
 

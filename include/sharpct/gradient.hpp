@@ -48,12 +48,20 @@ inline Vec3d centralDifference(const BoxView<T>& s, const GridGeometry& geom, co
     return g;
 }
 
-/// Compute the gradient stage on `outBox` (global vertex indices, inside the grid).
-/// `scalars` must cover outBox grown by one voxel, clipped to the grid.
-/// Supported T: uint8, int8, uint16, int16, uint32, int32, float, double.
+/// Compute the gradient stage on `outBox` (global vertex indices, inside the grid) into `out`,
+/// whose arrays must cover outBox. `scalars` must cover outBox grown by one voxel, clipped to
+/// the grid. Supported T: uint8, int8, uint16, int16, uint32, int32, float, double.
+template <class T>
+void computeGradientsInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& outBox,
+                          double isovalue, double minMagnitude, GradientField& out);
+
+/// As computeGradientsInto, returning a field that covers exactly outBox.
 template <class T>
 GradientField computeGradients(const BoxView<T>& scalars, const GridGeometry& geom,
                                const Box& outBox, double isovalue, double minMagnitude);
+
+/// A gradient field over `box`; with ringPlanes > 0, a z-ring of that many planes.
+GradientField makeGradientField(const Box& box, Index ringPlanes = 0);
 
 /// Type-dispatching entry for an in-memory volume (one brick covering the grid).
 GradientField computeGradients(const Volume& volume, const Box& outBox, double isovalue,

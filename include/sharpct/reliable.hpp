@@ -60,12 +60,22 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
                                     const Box& outBox, const ReliableParams& params,
                                     ReliabilityTest test = ReliabilityTest::FindReliable);
 
+/// As findReliable, writing into `out` (which must cover outBox; may be a z-ring).
+void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
+                      const ReliableParams& params, ReliabilityTest test,
+                      BoxArray<std::uint8_t>& out);
+
 /// One iteration of EXTENDRELIABLE on `outBox`: reads only `previous` marks (covering outBox
 /// grown by 3, clipped to the grid), so the result does not depend on visiting order.
 BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& previous,
                                           const GridGeometry& geom, const Box& outBox,
                                           const ReliableParams& params);
+
+/// As extendReliableOnce, writing into `out` (covering outBox; never the same array as previous).
+void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
+                            const GridGeometry& geom, const Box& outBox,
+                            const ReliableParams& params, BoxArray<std::uint8_t>& out);
 
 /// RELIGRAD (Algorithm 7) on a gradient field covering the whole grid.
 struct ReligradResult {

@@ -24,6 +24,7 @@
 /// true mode; on small volumes (a few 10^4 voxels) histogram noise moves them by a few bins.
 #pragma once
 
+#include "sharpct/io/reader.hpp"
 #include "sharpct/volume.hpp"
 
 #include <cstdint>
@@ -63,5 +64,10 @@ struct VolumeStats {
 /// volume, bins < 2, or float samples that are NaN or infinite. Cost: two parallel passes over
 /// the samples (range, then histogram), in the native sample type.
 VolumeStats computeStats(const Volume& volume, int bins = 256);
+
+/// The same statistics read slab by slab (z-slabs of `slabPlanes` planes) through a reader, in
+/// two passes over the data, with memory bounded by one slab. Equal to computeStats of the whole
+/// volume in every field except meanValue's last bits (summation order).
+VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins = 256);
 
 }  // namespace sharpct

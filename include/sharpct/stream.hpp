@@ -1,0 +1,73 @@
+/// @file stream.hpp
+/// @brief The streaming engine: the same stage kernels as the in-memory path, run over z-chunks
+///        of bricks through a oneTBB flow graph with bounded memory, producing byte-identical
+///        results.
+///
+/// Model. The volume is cut along z into chunks of `brick.z` planes and across x,y into tiles
+/// of brick.x x brick.y (the bricks). Every stage keeps its results in a z-ring (brick.hpp)
+/// spanning the whole x,y extent, so a brick reads its halo straight from the neighbouring
+/// bricks' results of the previous stage (the wavefront), with no copies and no recomputation.
+/// Chunk k of stage s covers planes [k*bz - O_s, (k+1)*bz - O_s): each stage's chunks are
+/// shifted back by the cumulative halo O_s of the stages before it (gradient 1, FINDRELIABLE 3,
+/// each EXTENDRELIABLE iteration 3, feature regionRadius+1), so chunk k of a stage depends on
+/// exactly chunk k of its predecessor and the graph is a plain chain. A limiter_node admits at
+/// most `kChunksInFlight` chunks past the reader; the rings hold
+///     R = nextPow2(kChunksInFlight * bz + O_feature + regionRadius)
+/// planes, so resident memory is about R * nx * ny * (sample + 28) bytes whatever nz is.
+/// Memory grows with the x,y cross-section, not with the length of the scan.
+///
+/// Results: vertices are delivered chunk by chunk in global cube order (z, y, x), gradient
+/// chunks in z order; the sharp candidates are kept and sparsified globally at the end with the
+/// same greedy pass as the in-memory path, so the feature set is exactly the same.
+#pragma once
+
+#include "sharpct/io/reader.hpp"
+#include "sharpct/pipeline.hpp"
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace sharpct {
+
+constexpr Index kChunksInFlight = 2;
+
+struct StreamOptions {
+    Index3 brick{64, 64, 0};             ///< tile x,y and chunk thickness z (0: from memory)
+    std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
+    bool progress = false;               ///< progress line on stderr
+    Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
+};
+
+/// Where results go as chunks complete (called from one thread at a time, in order).
+struct StreamSinks {
+    /// A chunk's isosurface vertices, in global cube order.
+    std::function<void(const std::vector<IsoVertex>&)> vertices;
+    /// Central-difference gradients (box.count()*3 floats) and RELIGRAD marks of a z-slab box.
+    std::function<void(const Box&, const float*, const std::uint8_t*)> gradients;
+};
+
+struct StreamResult {
+    std::vector<IsoVertex> features;
+    FeatureCounts counts;
+    Index gradientsDefined = 0, findReliableCount = 0, reliableCount = 0;
+    std::map<std::string, double> stageSeconds;  ///< summed busy time per node
+    Index3 brick;                                ///< the brick used (z = chunk thickness)
+    Index chunks = 0, bricks = 0, ringPlanes = 0;
+    std::uint64_t estimatedBytes = 0;            ///< resident estimate the limit was checked on
+};
+
+/// Bytes the engine keeps resident for a chunk thickness (see the file comment).
+std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
+                                 const Parameters& params);
+
+/// Half of physical memory: the default --memory-limit.
+std::uint64_t defaultMemoryLimit();
+
+/// Run the method on the volume behind `reader` (read once, in z order).
+StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
+                          const StreamOptions& options, const StreamSinks& sinks);
+
+}  // namespace sharpct

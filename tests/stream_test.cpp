@@ -1,0 +1,180 @@
+// Tests of stream.hpp: the streaming engine equals the in-memory path bit for bit, for every
+// brick size (dividing the dims or not, thin last bricks) and thread count.
+#include "sharpct/stream.hpp"
+
+#include "sharpct/io/memory_reader.hpp"
+#include "sharpct/synth.hpp"
+
+#include <oneapi/tbb/task_arena.h>
+
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+using namespace sharpct;
+
+namespace {
+
+Parameters parametersFor(const SynthField& f) {
+    Parameters p;
+    p.isovalue = f.isovalue;
+    p.minGradient = 1e-3;
+    return p;
+}
+
+bool sameVertex(const IsoVertex& a, const IsoVertex& b) {
+    return a.cube == b.cube && a.type == b.type && a.selectedCount == b.selectedCount &&
+           a.fallback == b.fallback &&
+           std::memcmp(a.positionMm.data(), b.positionMm.data(), sizeof(Vec3d)) == 0 &&
+           std::memcmp(a.direction.data(), b.direction.data(), sizeof(a.direction)) == 0;
+}
+
+struct Streamed {
+    StreamResult result;
+    std::vector<IsoVertex> vertices;
+    std::vector<float> gradient;
+    std::vector<std::uint8_t> reliable;
+};
+
+Streamed stream(const Volume& v, const Parameters& p, Index3 brick, int threads) {
+    io::MemoryReader reader(v);
+    Streamed s;
+    const GridGeometry& g = v.geometry();
+    s.gradient.assign(static_cast<std::size_t>(g.vertexCount()) * 3, -1.0f);
+    s.reliable.assign(static_cast<std::size_t>(g.vertexCount()), 7);
+    Index nextZ = 0;
+    StreamSinks sinks;
+    sinks.vertices = [&](const std::vector<IsoVertex>& c) {
+        s.vertices.insert(s.vertices.end(), c.begin(), c.end());
+    };
+    sinks.gradients = [&](const Box& b, const float* grad, const std::uint8_t* rel) {
+        EXPECT_EQ(b.lo.z, nextZ);  // z order, no gaps
+        EXPECT_EQ(b.size().x, g.dims.x);
+        nextZ = b.hi.z;
+        const std::size_t first = static_cast<std::size_t>(g.linearVertex(b.lo));
+        std::memcpy(s.gradient.data() + 3 * first, grad, sizeof(float) * 3 * b.count());
+        std::memcpy(s.reliable.data() + first, rel, b.count());
+    };
+    StreamOptions o;
+    o.brick = brick;
+    oneapi::tbb::task_arena arena(threads);
+    arena.execute([&] { s.result = runStreaming(reader, p, o, sinks); });
+    EXPECT_EQ(nextZ, g.dims.z);
+    return s;
+}
+
+void expectEqual(const RunResult& ref, const Streamed& s, const std::string& what) {
+    ASSERT_EQ(ref.vertices.size(), s.vertices.size()) << what;
+    for (std::size_t i = 0; i < ref.vertices.size(); ++i)
+        ASSERT_TRUE(sameVertex(ref.vertices[i], s.vertices[i])) << what << " vertex " << i;
+    ASSERT_EQ(ref.features.size(), s.result.features.size()) << what;
+    for (std::size_t i = 0; i < ref.features.size(); ++i)
+        ASSERT_TRUE(sameVertex(ref.features[i], s.result.features[i])) << what << " feature " << i;
+    EXPECT_EQ(std::memcmp(ref.gradients.gradient.data(), s.gradient.data(),
+                          s.gradient.size() * sizeof(float)),
+              0)
+        << what;
+    EXPECT_EQ(std::memcmp(ref.reliable.data(), s.reliable.data(), s.reliable.size()), 0) << what;
+    EXPECT_EQ(ref.counts.activeCubes, s.result.counts.activeCubes) << what;
+    EXPECT_EQ(ref.counts.edge, s.result.counts.edge) << what;
+    EXPECT_EQ(ref.counts.corner, s.result.counts.corner) << what;
+    EXPECT_EQ(ref.counts.fallbackFar, s.result.counts.fallbackFar) << what;
+    EXPECT_EQ(ref.counts.fallbackNoGradient, s.result.counts.fallbackNoGradient) << what;
+    EXPECT_EQ(ref.reliableCount, s.result.reliableCount) << what;
+    EXPECT_EQ(ref.findReliableCount, s.result.findReliableCount) << what;
+}
+
+}  // namespace
+
+TEST(Stream, EqualsInCoreForEveryBrickSizeAndThreadCount) {
+    // Reduced Table 1 fields (the full sizes run in the CLI brick-invariance test).
+    for (const char* name : {"cube", "twocube", "flange", "cone", "cannon", "annulus"}) {
+        SynthSpec spec = defaultSynthSpec(name);
+        spec.dims = {61, 53, 67};
+        const SynthField f = synthesize(spec);
+        const Parameters p = parametersFor(f);
+        const RunResult ref = runInCore(f.scalar, p);
+        ASSERT_GT(ref.vertices.size(), 100u) << name;
+        for (Index b : {8, 16, 23, 37, 64, 67}) {
+            for (int threads : {1, 2}) {
+                const Streamed s = stream(f.scalar, p, {b, b, b}, threads);
+                expectEqual(ref, s, std::string(name) + " brick " + std::to_string(b) +
+                                        " threads " + std::to_string(threads));
+            }
+        }
+    }
+}
+
+TEST(Stream, NonCubicBricksAndOtherParameters) {
+    SynthSpec spec = defaultSynthSpec("twocube");
+    spec.dims = {50, 41, 77};
+    spec.noise = 0.05;
+    const SynthField f = synthesize(spec);
+    Parameters p = parametersFor(f);
+    p.reliable.extendIterations = 3;
+    p.features.select.regionRadius = 3;
+    p.sparsify.cornersFirst = false;
+    const RunResult ref = runInCore(f.scalar, p);
+    for (Index3 b : {Index3{13, 50, 9}, Index3{50, 7, 31}, Index3{9, 11, 100}})
+        expectEqual(ref, stream(f.scalar, p, b, 2), "brick " + std::to_string(b.x) + "," +
+                                                         std::to_string(b.y) + "," +
+                                                         std::to_string(b.z));
+}
+
+TEST(Stream, UInt16Volume) {
+    SynthSpec spec = defaultSynthSpec("flange");
+    spec.dims = {48, 48, 40};
+    spec.type = ScalarType::UInt16;
+    spec.noise = 30;
+    const SynthField f = synthesize(spec);
+    Parameters p = parametersFor(f);
+    p.minGradient = 1.0;
+    expectEqual(runInCore(f.scalar, p), stream(f.scalar, p, {16, 16, 16}, 2), "uint16");
+}
+
+TEST(Stream, MemoryLimitTooSmallIsAClearError) {
+    SynthSpec spec = defaultSynthSpec("cube");
+    spec.dims = {200, 200, 30};
+    const SynthField f = synthesize(spec);
+    io::MemoryReader reader(f.scalar);
+    StreamOptions o;
+    o.memoryLimitBytes = 1 << 20;
+    try {
+        runStreaming(reader, parametersFor(f), o, {});
+        FAIL() << "expected ValueError";
+    } catch (const ValueError& e) {
+        EXPECT_NE(std::string(e.what()).find("--memory-limit 1 MiB is too small"), std::string::npos)
+            << e.what();
+    }
+    // The footprint model drives the automatic chunk thickness.
+    o.memoryLimitBytes = 64ull << 20;
+    const StreamResult r = runStreaming(reader, parametersFor(f), o, {});
+    EXPECT_LE(r.estimatedBytes, o.memoryLimitBytes);
+    EXPECT_GE(r.brick.z, 4);
+    EXPECT_GT(streamingFootprint(f.scalar.geometry(), f.scalar.scalarType(), r.brick.z + 1,
+                                 parametersFor(f)),
+              o.memoryLimitBytes);  // the thickest that fits
+}
+
+TEST(Stream, InjectedFailureNamesTheBrick) {
+    SynthSpec spec = defaultSynthSpec("cube");
+    spec.dims = {40, 40, 60};
+    const SynthField f = synthesize(spec);
+    io::MemoryReader reader(f.scalar);
+    StreamOptions o;
+    o.brick = {16, 16, 16};
+    o.injectFailureAtChunk = 2;
+    int delivered = 0;
+    StreamSinks sinks;
+    sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
+    try {
+        runStreaming(reader, parametersFor(f), o, sinks);
+        FAIL() << "expected IoError";
+    } catch (const IoError& e) {
+        EXPECT_NE(std::string(e.what()).find("feature stage, brick x[0,16) y[0,16) z["),
+                  std::string::npos)
+            << e.what();
+        EXPECT_NE(std::string(e.what()).find("injected failure"), std::string::npos);
+    }
+    EXPECT_LE(delivered, 2);  // nothing after the failing chunk
+}
