@@ -1,11 +1,13 @@
 #include "sharpct/job.hpp"
 
 #include "sharpct/io/gradients_h5.hpp"
-#include "sharpct/io/nrrd.hpp"
+#include "sharpct/io/memory_reader.hpp"
 #include "sharpct/io/output_set.hpp"
 #include "sharpct/io/ply.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
+
+#include <oneapi/tbb/task_arena.h>
 
 #include <sys/resource.h>
 
@@ -17,12 +19,6 @@
 namespace sharpct {
 
 namespace {
-
-std::string lowerExtension(const std::filesystem::path& p) {
-    std::string e = p.extension().string();
-    for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return e;
-}
 
 nlohmann::json toJson(const Vec3d& v) { return {v[0], v[1], v[2]}; }
 nlohmann::json toJson(const Index3& v) { return {v.x, v.y, v.z}; }
@@ -43,28 +39,26 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
 
 }  // namespace
 
-Volume loadVolume(const std::filesystem::path& path) {
-    const std::string ext = lowerExtension(path);
-    if (ext == ".nrrd" || ext == ".nhdr") return io::readNrrd(path);
-    if (!std::filesystem::exists(path)) throw IoError(path.string() + ": no such file");
-    throw FormatError(path.string() + ": unsupported input format '" + ext +
-                      "' (expected .nrrd or .nhdr)");
+Volume loadVolume(const std::string& spec, const io::RawOptions& raw) {
+    const std::unique_ptr<io::VolumeReader> reader = io::openVolume(spec, raw);
+    return io::readWholeVolume(*reader);
 }
 
-IsovalueChoice chooseIsovalue(const Volume& volume, std::optional<double> option, double minValue,
-                              double maxValue, double iso50) {
+IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
+                              std::optional<double> option, double minValue, double maxValue,
+                              double iso50) {
     IsovalueChoice c;
     if (option) {
         c = {*option, "option"};
-    } else if (volume.isovalueHint) {
-        c = {*volume.isovalueHint, "header"};
+    } else if (hint) {
+        c = {*hint, "header"};
     } else {
         c = {iso50, "iso50"};
     }
     if (!std::isfinite(c.value) || c.value <= minValue || c.value > maxValue) {
         std::ostringstream msg;
         msg.precision(17);
-        msg << volume.sourcePath << ": isovalue " << c.value << " (from " << c.source
+        msg << source << ": isovalue " << c.value << " (from " << c.source
             << ") is outside the data range (" << minValue << ", " << maxValue
             << "]: no grid edge can cross it";
         throw ValueError(msg.str());
@@ -100,91 +94,188 @@ std::uint64_t peakRssBytes() {
     return static_cast<std::uint64_t>(u.ru_maxrss) * 1024u;
 }
 
+namespace {
+
+/// Where the samples come from: a file (opened once per pass, so forward-only formats can be
+/// read again from the start) or the built-in demo volume in memory.
+class Source {
+public:
+    explicit Source(const JobOptions& o) : mOptions(o) {
+        if (o.input.empty()) {
+            mDemo = synthesize(defaultSynthSpec(kDemoVolume)).scalar;
+            mDemo.sourcePath = std::string("builtin:") + kDemoVolume;
+        }
+    }
+    std::unique_ptr<io::VolumeReader> open() const {
+        if (mOptions.input.empty()) return std::make_unique<io::MemoryReader>(mDemo);
+        return io::openVolume(mOptions.input, mOptions.raw);
+    }
+    std::string name() const {
+        return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
+    }
+
+private:
+    const JobOptions& mOptions;
+    Volume mDemo;
+};
+
+}  // namespace
+
+namespace {
+JobReport runJobInArena(const JobOptions& options, int threads);
+}
+
 JobReport runJob(const JobOptions& options) {
+    validateParameters(options.params);
+    const int threads = options.params.threads > 0 ? options.params.threads
+                                                   : oneapi::tbb::this_task_arena::max_concurrency();
+    oneapi::tbb::task_arena arena(threads);
+    JobReport report;
+    arena.execute([&] { report = runJobInArena(options, threads); });
+    return report;
+}
+
+namespace {
+
+JobReport runJobInArena(const JobOptions& options, int threads) {
     using Clock = std::chrono::steady_clock;
+    const auto jobStart = Clock::now();
     auto log = [&](const std::string& s) {
         if (options.log) options.log(s);
     };
-    validateParameters(options.params);
+    auto since = [](Clock::time_point t) {
+        return std::chrono::duration<double>(Clock::now() - t).count();
+    };
 
-    // Everything that can fail on bad input happens before the first output file exists.
-    auto t0 = Clock::now();
-    Volume volume;
-    std::string inputName;
-    if (options.input.empty()) {
-        volume = synthesize(defaultSynthSpec(kDemoVolume)).scalar;
-        inputName = std::string("builtin:") + kDemoVolume;
-        volume.sourcePath = inputName;
-    } else {
-        volume = loadVolume(options.input);
-        inputName = options.input.string();
-    }
-    const double readSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
-    const GridGeometry& geom = volume.geometry();
+    // Everything that can fail on bad input happens before the first output file exists:
+    // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
+    const Source source(options);
+    const std::string inputName = source.name();
+    std::unique_ptr<io::VolumeReader> reader = source.open();
+    const io::VolumeInfo info = reader->info();
+    const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
         throw FormatError(inputName + ": needs at least 2 samples per axis");
 
-    t0 = Clock::now();
-    const VolumeStats stats = computeStats(volume);
-    const IsovalueChoice iso =
-        chooseIsovalue(volume, options.isovalue, stats.minValue, stats.maxValue, stats.iso50);
+    auto t0 = Clock::now();
+    Volume volume;
+    VolumeStats stats;
+    double readSeconds = 0.0;
+    if (options.inCore) {
+        volume = io::readWholeVolume(*reader);
+        readSeconds = since(t0);
+        t0 = Clock::now();
+        stats = computeStats(volume);
+    } else {
+        stats = computeStats(*reader, 16);
+    }
+    const std::uint64_t statsBytes = reader->bytesRead();
+    const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,
+                                              stats.minValue, stats.maxValue, stats.iso50);
     Parameters params = options.params;
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient
                              : defaultMinGradient(stats.minValue, stats.maxValue, geom);
+    params.threads = threads;
     validateParameters(params);
-    const double statsSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    const double statsSeconds = since(t0);
     {
         std::ostringstream s;
         s.precision(10);
         s << "sharpct: " << inputName << ": " << geom.dims.x << "x" << geom.dims.y << "x"
-          << geom.dims.z << " " << scalarTypeName(volume.scalarType()) << ", isovalue "
-          << iso.value << " (" << iso.source << ")";
+          << geom.dims.z << " " << scalarTypeName(info.type) << ", isovalue " << iso.value << " ("
+          << iso.source << "), " << (options.inCore ? "in-core" : "streaming") << ", " << threads
+          << " threads";
         log(s.str());
     }
 
-    RunResult r = runInCore(volume, params);
-
-    t0 = Clock::now();
     io::OutputSet outputs(options.outputDir);
+    RunResult r;                // in-core results
+    StreamResult streamed;      // streaming results
+    Index gradientsDefined = 0;
+    std::uint64_t bytesRead = statsBytes;
+    double writeSeconds = 0.0;
+    std::map<std::string, double> stageSeconds;
+    if (options.inCore) {
+        r = runInCore(volume, params);
+        stageSeconds = r.stageSeconds;
+        t0 = Clock::now();
+        if (options.writeVertices) {
+            io::PlyPointWriter ply(outputs.add("vertices.ply"), "sharpct isosurface vertices");
+            ply.write(r.vertices.data(), r.vertices.size());
+            ply.close();
+        }
+        if (options.writeGradients) {
+            io::GradientH5Writer h5(outputs.add("gradients.h5"), geom);
+            h5.writeBox(geom.vertexBox(), r.gradients.gradient.data()->data(), r.reliable.data());
+            h5.close();
+        }
+        for (std::size_t i = 0; i < r.gradients.flags.size(); ++i)
+            gradientsDefined += (r.gradients.flags.data()[i] & kGradientDefined) ? 1 : 0;
+        writeSeconds = since(t0);
+    } else {
+        // A fresh reader for the main pass (forward-only formats restart from the top).
+        reader = source.open();
+        std::unique_ptr<io::PlyPointWriter> vertices;
+        std::unique_ptr<io::GradientH5Writer> gradients;
+        if (options.writeVertices)
+            vertices = std::make_unique<io::PlyPointWriter>(outputs.add("vertices.ply"),
+                                                            "sharpct isosurface vertices");
+        if (options.writeGradients)
+            gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"), geom);
+        StreamSinks sinks;
+        if (vertices)
+            sinks.vertices = [&](const std::vector<IsoVertex>& v) {
+                const auto w0 = Clock::now();
+                vertices->write(v.data(), v.size());
+                writeSeconds += since(w0);
+            };
+        if (gradients)
+            sinks.gradients = [&](const Box& b, const float* g, const std::uint8_t* m) {
+                const auto w0 = Clock::now();
+                gradients->writeBox(b, g, m);
+                writeSeconds += since(w0);
+            };
+        streamed = runStreaming(*reader, params, options.stream, sinks);
+        t0 = Clock::now();
+        if (vertices) vertices->close();
+        if (gradients) gradients->close();
+        writeSeconds += since(t0);
+        bytesRead += reader->bytesRead();
+        stageSeconds = streamed.stageSeconds;
+        r.features = std::move(streamed.features);
+        r.counts = streamed.counts;
+        r.findReliableCount = streamed.findReliableCount;
+        r.reliableCount = streamed.reliableCount;
+        gradientsDefined = streamed.gradientsDefined;
+    }
+    t0 = Clock::now();
     {
         io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
         ply.write(r.features.data(), r.features.size());
         ply.close();
     }
-    if (options.writeVertices) {
-        io::PlyPointWriter ply(outputs.add("vertices.ply"), "sharpct isosurface vertices");
-        ply.write(r.vertices.data(), r.vertices.size());
-        ply.close();
-    }
-    if (options.writeGradients) {
-        io::GradientH5Writer h5(outputs.add("gradients.h5"), geom);
-        h5.writeBox(geom.vertexBox(), r.gradients.gradient.data()->data(), r.reliable.data());
-        h5.close();
-    }
-    const double writeSeconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    writeSeconds += since(t0);
 
-    Index featureEdges = 0, featureCorners = 0, defined = 0;
+    Index featureEdges = 0, featureCorners = 0;
     for (const IsoVertex& v : r.features)
         (v.type == VertexType::Corner ? featureCorners : featureEdges) += 1;
-    for (std::size_t i = 0; i < r.gradients.flags.size(); ++i)
-        defined += (r.gradients.flags.data()[i] & kGradientDefined) ? 1 : 0;
 
     JobReport report;
     nlohmann::json& j = report.summary;
     j["input"] = inputName;
+    j["input_format"] = info.format;
     j["dims"] = toJson(geom.dims);
     j["spacing"] = toJson(geom.spacingMm);
     j["origin"] = toJson(geom.originMm);
-    j["dtype"] = scalarTypeName(volume.scalarType());
+    j["dtype"] = scalarTypeName(info.type);
     j["value_range"] = {stats.minValue, stats.maxValue};
     j["isovalue"] = iso.value;
     j["isovalue_source"] = iso.source;
     j["parameters"] = parametersJson(params, params.minGradient);
-    j["threads"] = params.threads;
     j["counts"] = {{"voxels", geom.vertexCount()},
-                   {"gradients_defined", defined},
+                   {"gradients_defined", gradientsDefined},
                    {"findreliable_vertices", r.findReliableCount},
                    {"reliable_vertices", r.reliableCount},
                    {"active_cubes", r.counts.activeCubes},
@@ -196,9 +287,25 @@ JobReport runJob(const JobOptions& options) {
                    {"features", static_cast<Index>(r.features.size())},
                    {"features_edge", featureEdges},
                    {"features_corner", featureCorners}};
+    nlohmann::json engine = {{"mode", options.inCore ? "in-core" : "streaming"},
+                             {"threads", threads}};
+    if (!options.inCore) {
+        engine["brick"] = toJson(streamed.brick);
+        engine["bricks"] = streamed.bricks;
+        engine["chunks"] = streamed.chunks;
+        engine["halo_voxels"] = 4;
+        engine["ring_planes"] = streamed.ringPlanes;
+        engine["memory_limit_bytes"] = options.stream.memoryLimitBytes
+                                           ? options.stream.memoryLimitBytes
+                                           : defaultMemoryLimit();
+        engine["estimated_resident_bytes"] = streamed.estimatedBytes;
+    }
+    j["engine"] = engine;
     nlohmann::json seconds = {{"read", readSeconds}, {"stats", statsSeconds}, {"write", writeSeconds}};
-    for (const auto& [stage, s] : r.stageSeconds) seconds[stage] = s;
+    for (const auto& [stage, sec] : stageSeconds) seconds[stage] = sec;
+    seconds["total"] = since(jobStart);
     j["seconds"] = seconds;
+    j["bytes_read"] = bytesRead;
     j["outputs"] = nlohmann::json::array({"features.ply"});
     if (options.writeVertices) j["outputs"].push_back("vertices.ply");
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
@@ -213,5 +320,7 @@ JobReport runJob(const JobOptions& options) {
     outputs.commit();
     return report;
 }
+
+}  // namespace
 
 }  // namespace sharpct

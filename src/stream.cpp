@@ -299,7 +299,7 @@ private:
         const BoxView<T> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
             located("feature", t[i], [&] {
-                if (k == mOptions.injectFailureAtChunk)
+                if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
                 parts[i] = computeIsoVertices(scalars, mGradients, mMarks.back(), mGeom, t[i],
                                               mParams.isovalue, mParams.features, counts[i]);

@@ -222,7 +222,7 @@ TEST_F(Cli, MissingFileUnsupportedFormatAndBadIsovalueFailCleanly) {
     std::ofstream(mDir / "scan.xyz") << "hello";
     r = run("run " + (mDir / "scan.xyz").string() + " -o " + out.string());
     EXPECT_EQ(r.exitCode, 2);
-    EXPECT_NE(r.err.find("unsupported input format"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("unknown volume format"), std::string::npos) << r.err;
     EXPECT_TRUE(emptyOrMissing(out));
 
     const fs::path in = smallCube();

@@ -3,7 +3,9 @@
 ///        and write the requested outputs all-or-nothing (temporary names, renamed at the end).
 #pragma once
 
+#include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
+#include "sharpct/stream.hpp"
 #include "sharpct/volume.hpp"
 
 #include <nlohmann/json.hpp>
@@ -19,7 +21,10 @@ namespace sharpct {
 constexpr const char* kDemoVolume = "twocube";
 
 struct JobOptions {
-    std::filesystem::path input;        ///< empty: the built-in demo volume
+    std::string input;                  ///< a path or reader spec (file.h5:/ds); empty: demo
+    io::RawOptions raw;                 ///< for headerless raw input
+    bool inCore = false;                ///< the in-memory reference path instead of streaming
+    StreamOptions stream;               ///< brick, memory limit, progress (streaming only)
     std::filesystem::path outputDir = "sharpct-out";
     std::optional<double> isovalue;     ///< empty: header hint, else ISO-50
     std::optional<double> minGradient;  ///< empty: defaultMinGradient
@@ -32,14 +37,15 @@ struct JobReport {
     nlohmann::json summary;  ///< what summary.json holds
 };
 
-/// Load a scalar volume by file extension (.nrrd, .nhdr). Throws IoError / FormatError.
-Volume loadVolume(const std::filesystem::path& path);
+/// Load a whole scalar volume through openVolume (any supported format).
+Volume loadVolume(const std::string& spec, const io::RawOptions& raw = {});
 
 /// Isovalue for a volume: the option if given, else the header's hint, else ISO-50 (the
 /// midpoint of the two main histogram peaks). Throws ValueError if it is outside the data
 /// range (min, max], where no grid edge could be bipolar.
-IsovalueChoice chooseIsovalue(const Volume& volume, std::optional<double> option, double minValue,
-                              double maxValue, double iso50);
+IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
+                              std::optional<double> option, double minValue, double maxValue,
+                              double iso50);
 
 /// Check parameter ranges before any work; throws ValueError naming the parameter.
 void validateParameters(const Parameters& params);

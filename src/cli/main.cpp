@@ -5,6 +5,7 @@
 #include "sharpct/eval.hpp"
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/nrrd.hpp"
+#include "sharpct/io/writer.hpp"
 #include "sharpct/job.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
@@ -26,6 +27,7 @@ constexpr const char* kUsage =
     "  synth NAME    write one of the paper's synthetic fields with its exact gradients\n"
     "  eval          the paper's Table 2/3 metrics against exact gradients\n"
     "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
+    "  convert IN OUT  convert a volume between formats, slab by slab\n"
     "Run 'sharpct <command> --help' for its options.\n";
 
 void printHelp(const std::string& usage, const po::options_description& d) {
@@ -36,25 +38,54 @@ int runCommand(const std::vector<std::string>& args) {
     po::options_description general("sharpct run options");
     general.add_options()
         ("help,h", "show this help")
-        ("input", po::value<std::string>(), "input volume (.nrrd, .nhdr); none: built-in demo")
+        ("input", po::value<std::string>(),
+         "input volume: .nrrd/.nhdr, .mha/.mhd, .h5[:/dataset], .vgi, a TIFF folder or glob, or "
+         "raw with --raw-dims; none: built-in demo")
         ("output,o", po::value<std::string>()->default_value("sharpct-out"), "output folder")
         ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
         ("config", po::value<std::string>(), "INI file of options (command line wins)")
         ("write", po::value<std::string>()->default_value("features"),
          "comma list of outputs: features (always), vertices, gradients")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
+        ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
+        ("brick", po::value<std::string>(),
+         "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default 64,64 and the thickest "
+         "chunk the memory limit allows)")
+        ("memory-limit", po::value<std::string>(),
+         "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
         ("quiet,q", "print nothing but errors");
+    po::options_description hidden;
+    hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk");
+    po::options_description visible;
+    visible.add(general).add(rawInputOptions()).add(algorithmOptions());
     po::options_description all;
-    all.add(general).add(algorithmOptions());
+    all.add(visible).add(hidden);
     po::positional_options_description pos;
     pos.add("input", 1);
     const po::variables_map vm = parse(args, all, pos);
     if (vm.count("help")) {
-        printHelp("usage: sharpct run [INPUT] [-o DIR] [options]", all);
+        printHelp("usage: sharpct run [INPUT] [-o DIR] [options]", visible);
         return 0;
     }
     JobOptions job;
     if (vm.count("input")) job.input = vm["input"].as<std::string>();
+    job.raw = readRawOptions(vm);
+    if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
+    job.inCore = vm.count("in-core") > 0;
+    if (vm.count("brick")) {
+        const std::string b = vm["brick"].as<std::string>();
+        if (b.find(',') == std::string::npos) {
+            const Index3 n = parseIndexTriple(b + "," + b + "," + b, "--brick");
+            job.stream.brick = n;
+        } else {
+            job.stream.brick = parseIndexTriple(b, "--brick");
+        }
+        for (int d = 0; d < 3; ++d)
+            if (job.stream.brick[d] < 4) throw ValueError("--brick sizes must be at least 4");
+    }
+    if (vm.count("memory-limit"))
+        job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
+    if (vm.count("inject-failure")) job.stream.injectFailureAtChunk = vm["inject-failure"].as<Index>();
     job.outputDir = vm["output"].as<std::string>();
     if (vm.count("isovalue")) job.isovalue = vm["isovalue"].as<double>();
     if (vm.count("min-gradient")) job.minGradient = vm["min-gradient"].as<double>();
@@ -69,6 +100,7 @@ int runCommand(const std::vector<std::string>& args) {
     }
     const bool quiet = vm.count("quiet") > 0;
     if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
+    job.stream.progress = !quiet;  // shown only when stderr is a terminal
     const JobReport report = runJob(job);
     if (!quiet) {
         const auto& c = report.summary["counts"];
@@ -92,7 +124,10 @@ int synthCommand(const std::vector<std::string>& args) {
         ("noise", po::value<double>()->default_value(0.0), "uniform noise +-U, stored units")
         ("seed", po::value<std::uint64_t>()->default_value(1), "noise seed")
         ("dtype", po::value<std::string>()->default_value("float"), "float or uint16")
-        ("edge-angle", po::value<double>(), "planeedge only: dihedral angle in degrees");
+        ("edge-angle", po::value<double>(), "planeedge only: dihedral angle in degrees")
+        ("format", po::value<std::string>(),
+         "nrrd, nrrd-gzip, raw, mha, hdf5, tiff (default: from the output's extension)")
+        ("no-exact", "do not write the exact gradients (<stem>.grad.nrrd)");
     po::positional_options_description pos;
     pos.add("name", 1);
     const po::variables_map vm = parse(args, d, pos);
@@ -112,28 +147,77 @@ int synthCommand(const std::vector<std::string>& args) {
     spec.seed = vm["seed"].as<std::uint64_t>();
     spec.type = scalarTypeFromName(vm["dtype"].as<std::string>());
     validateSynthSpec(spec);
-    const SynthField field = synthesize(spec);
+    const std::string out = vm["output"].as<std::string>();
+    const io::VolumeFormat format = vm.count("format")
+                                        ? io::formatFromName(vm["format"].as<std::string>())
+                                        : io::formatFromPath(out);
+    const bool exact = vm.count("no-exact") == 0;
+    const SynthFunction fn(spec);
 
-    const std::filesystem::path out = vm["output"].as<std::string>();
+    // Slab by slab: a volume of any size is written with a bounded buffer.
+    io::VolumeInfo info;
+    info.geometry = {spec.dims, spec.spacingMm, {0.0, 0.0, 0.0}};
+    info.type = spec.type;
+    info.isovalueHint = fn.isovalue();
+    info.keyValues = {{"synth", spec.name}};
+    const std::string tmp = out + ".tmp";
     std::filesystem::path grad = out;
     grad.replace_extension();
     grad += ".grad.nrrd";
-    // Temporary names first, renamed once both files are complete.
-    const std::filesystem::path tmpOut = out.string() + ".tmp", tmpGrad = grad.string() + ".tmp";
     try {
-        io::writeNrrd(tmpOut, field.scalar);
-        io::writeNrrd(tmpGrad, field.gradient);
-        std::filesystem::rename(tmpOut, out);
-        std::filesystem::rename(tmpGrad, grad);
+        std::unique_ptr<io::VolumeWriter> writer = io::createVolumeWriter(tmp, info, format);
+        const Index plane = spec.dims.x * spec.dims.y;
+        const Index slab = std::max<Index>(1, (Index(64) << 20) / (plane * Index(scalarSize(spec.type))));
+        std::vector<std::byte> buffer(static_cast<std::size_t>(plane * slab) * scalarSize(spec.type));
+        for (Index z = 0; z < spec.dims.z; z += slab) {
+            const Index z1 = std::min(spec.dims.z, z + slab);
+            synthesizeSlab(spec, z, z1, buffer.data(), nullptr);
+            writer->writeSlab(z, z1, buffer.data());
+        }
+        writer->close();
+        if (exact) {
+            if (spec.dims.volume() > (Index(1) << 28))
+                throw ValueError("the exact gradients of " + std::to_string(spec.dims.volume()) +
+                                 " voxels would take 12 bytes each; add --no-exact");
+            io::writeNrrd(grad.string() + ".tmp", synthesize(spec).gradient);
+            std::filesystem::rename(grad.string() + ".tmp", grad);
+        }
+        std::filesystem::rename(tmp, out);
     } catch (...) {
         std::error_code ec;
-        std::filesystem::remove(tmpOut, ec);
-        std::filesystem::remove(tmpGrad, ec);
+        std::filesystem::remove_all(tmp, ec);
+        std::filesystem::remove(grad.string() + ".tmp", ec);
         throw;
     }
     std::cout.precision(17);
-    std::cout << "isovalue " << field.isovalue << "\n";
-    std::cerr << "sharpct: wrote " << out.string() << " and " << grad.string() << "\n";
+    std::cout << "isovalue " << fn.isovalue() << "\n";
+    std::cerr << "sharpct: wrote " << out << (exact ? " and " + grad.string() : std::string()) << "\n";
+    return 0;
+}
+
+int convertCommand(const std::vector<std::string>& args) {
+    po::options_description general("sharpct convert options");
+    general.add_options()
+        ("help,h", "show this help")
+        ("input", po::value<std::string>(), "input volume (any supported format)")
+        ("output", po::value<std::string>(), "output volume")
+        ("format", po::value<std::string>(),
+         "nrrd, nrrd-gzip, raw, mha, hdf5, tiff (default: from the output's extension)");
+    po::options_description all;
+    all.add(general).add(rawInputOptions());
+    po::positional_options_description pos;
+    pos.add("input", 1).add("output", 1);
+    const po::variables_map vm = parse(args, all, pos);
+    if (vm.count("help") || !vm.count("input") || !vm.count("output")) {
+        printHelp("usage: sharpct convert IN OUT [--format NAME] [raw input options]", all);
+        return vm.count("help") ? 0 : 2;
+    }
+    const std::string out = vm["output"].as<std::string>();
+    const io::VolumeFormat format = vm.count("format")
+                                        ? io::formatFromName(vm["format"].as<std::string>())
+                                        : io::formatFromPath(out);
+    io::convertVolume(vm["input"].as<std::string>(), out, format, readRawOptions(vm));
+    std::cerr << "sharpct: wrote " << out << "\n";
     return 0;
 }
 
@@ -176,7 +260,8 @@ int evalCommand(const std::vector<std::string>& args) {
     const VolumeStats stats = computeStats(scalar);
     std::optional<double> isoOption;
     if (vm.count("isovalue")) isoOption = vm["isovalue"].as<double>();
-    const IsovalueChoice iso = chooseIsovalue(scalar, isoOption, stats.minValue, stats.maxValue, stats.iso50);
+    const IsovalueChoice iso = chooseIsovalue(scalar.sourcePath, scalar.isovalueHint, isoOption,
+                                              stats.minValue, stats.maxValue, stats.iso50);
     const double minGradient = vm.count("min-gradient")
                                    ? vm["min-gradient"].as<double>()
                                    : defaultMinGradient(stats.minValue, stats.maxValue, scalar.geometry());
@@ -215,6 +300,7 @@ int evalCommand(const std::vector<std::string>& args) {
 int infoCommand(const std::vector<std::string>& args) {
     po::options_description d("sharpct info options");
     d.add_options()("help,h", "show this help")("input", po::value<std::string>(), "volume");
+    d.add(rawInputOptions());
     po::positional_options_description pos;
     pos.add("input", 1);
     const po::variables_map vm = parse(args, d, pos);
@@ -222,15 +308,19 @@ int infoCommand(const std::vector<std::string>& args) {
         printHelp("usage: sharpct info INPUT", d);
         return vm.count("help") ? 0 : 2;
     }
-    const Volume v = loadVolume(vm["input"].as<std::string>());
-    const VolumeStats s = computeStats(v);
-    const GridGeometry& g = v.geometry();
+    // Read slab by slab: info works on volumes larger than memory.
+    const std::unique_ptr<io::VolumeReader> reader =
+        io::openVolume(vm["input"].as<std::string>(), readRawOptions(vm));
+    const io::VolumeInfo& v = reader->info();
+    const VolumeStats s = computeStats(*reader, 16);
+    const GridGeometry& g = v.geometry;
     nlohmann::json j;
     j["input"] = v.sourcePath;
+    j["format"] = v.format;
     j["dims"] = {g.dims.x, g.dims.y, g.dims.z};
     j["spacing"] = {g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]};
     j["origin"] = {g.originMm[0], g.originMm[1], g.originMm[2]};
-    j["dtype"] = scalarTypeName(v.scalarType());
+    j["dtype"] = scalarTypeName(v.type);
     j["value_range"] = {s.minValue, s.maxValue};
     j["histogram_peaks"] = s.peaks;
     j["bimodal"] = s.bimodal;
@@ -257,6 +347,7 @@ int main(int argc, char** argv) {
         if (command == "synth") return synthCommand(args);
         if (command == "eval") return evalCommand(args);
         if (command == "info") return infoCommand(args);
+        if (command == "convert") return convertCommand(args);
         std::cerr << "sharpct: unknown command '" << command << "'\n" << kUsage;
         return 2;
     } catch (const sharpct::Error& e) {

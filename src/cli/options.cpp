@@ -1,6 +1,7 @@
 #include "options.hpp"
 
 #include "sharpct/error.hpp"
+#include "sharpct/volume.hpp"
 
 #include <cmath>
 #include <fstream>
@@ -67,6 +68,61 @@ po::variables_map parse(const std::vector<std::string>& args, const po::options_
     }
     po::notify(vm);
     return vm;
+}
+
+po::options_description rawInputOptions() {
+    po::options_description d("Headerless raw input");
+    d.add_options()
+        ("raw-dims", po::value<std::string>(), "X,Y,Z sample counts of a raw input file")
+        ("raw-type", po::value<std::string>()->default_value("uint16"),
+         "sample type: uint8, int8, uint16, int16, uint32, int32, float, double")
+        ("raw-spacing", po::value<std::string>(), "sx,sy,sz in mm (default 1,1,1)")
+        ("raw-origin", po::value<std::string>(), "ox,oy,oz in mm (default 0,0,0)")
+        ("raw-offset", po::value<std::uint64_t>()->default_value(0), "bytes to skip at the start")
+        ("endian", po::value<std::string>()->default_value("little"), "little or big");
+    return d;
+}
+
+io::RawOptions readRawOptions(const po::variables_map& vm) {
+    io::RawOptions raw;
+    if (!vm.count("raw-dims")) return raw;
+    raw.dims = parseIndexTriple(vm["raw-dims"].as<std::string>(), "--raw-dims");
+    raw.type = scalarTypeFromName(vm["raw-type"].as<std::string>());
+    if (vm.count("raw-spacing")) {
+        raw.spacingMm = parseTriple(vm["raw-spacing"].as<std::string>(), "--raw-spacing");
+        for (double s : raw.spacingMm)
+            if (!(s > 0)) throw ValueError("--raw-spacing must be positive");
+    }
+    if (vm.count("raw-origin")) raw.originMm = parseTriple(vm["raw-origin"].as<std::string>(), "--raw-origin");
+    raw.offsetBytes = vm["raw-offset"].as<std::uint64_t>();
+    const std::string endian = vm["endian"].as<std::string>();
+    if (endian != "little" && endian != "big")
+        throw ValueError("--endian must be little or big, got '" + endian + "'");
+    raw.bigEndian = endian == "big";
+    return raw;
+}
+
+std::uint64_t parseByteSize(const std::string& text, const std::string& option) {
+    std::size_t used = 0;
+    double v = 0;
+    try {
+        v = std::stod(text, &used);
+    } catch (const std::exception&) {
+        used = 0;
+    }
+    std::string suffix = text.substr(used);
+    for (char& c : suffix) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+    if (!suffix.empty() && suffix.back() == 'B') suffix.pop_back();
+    if (!suffix.empty() && suffix.back() == 'I') suffix.pop_back();  // "MiB"
+    double scale = 1;
+    if (suffix == "K") scale = 1024.0;
+    else if (suffix == "M") scale = 1024.0 * 1024;
+    else if (suffix == "G") scale = 1024.0 * 1024 * 1024;
+    else if (suffix == "T") scale = 1024.0 * 1024 * 1024 * 1024;
+    else if (!suffix.empty()) used = 0;
+    if (used == 0 || !(v > 0) || !std::isfinite(v * scale))
+        throw ValueError(option + ": '" + text + "' is not a size (e.g. 256M, 2G)");
+    return static_cast<std::uint64_t>(v * scale);
 }
 
 Vec3d parseTriple(const std::string& text, const std::string& option) {

@@ -4,10 +4,12 @@
 #pragma once
 
 #include "sharpct/grid.hpp"
+#include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 
 #include <boost/program_options.hpp>
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,14 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& params);
 /// command-line values win). Throws ValueError/IoError with the config file's name.
 po::variables_map parse(const std::vector<std::string>& args, const po::options_description& visible,
                         const po::positional_options_description& positional);
+
+/// Options describing headerless raw input (--raw-dims, --raw-type, ...).
+po::options_description rawInputOptions();
+/// RawOptions from parsed options (dims all zero when --raw-dims is absent).
+io::RawOptions readRawOptions(const po::variables_map& vm);
+
+/// "256M", "2G", "512K" (binary multiples) or plain bytes; throws ValueError naming the option.
+std::uint64_t parseByteSize(const std::string& text, const std::string& option);
 
 /// "x,y,z" -> three numbers; throws ValueError naming the option.
 Vec3d parseTriple(const std::string& text, const std::string& option);

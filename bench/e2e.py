@@ -1,0 +1,73 @@
+#!/usr/bin/env python3
+"""End-to-end throughput driver: runs `sharpct run` on volumes, several times each, and prints
+one table of medians (seconds per stage, total, Mvoxel/s, peak RSS from /usr/bin/time -v).
+
+    /usr/bin/python3 bench/e2e.py --sharpct build/sharpct --runs 3 \
+        --case "flange:vol/flange.nrrd:" --case "flange-incore:vol/flange.nrrd:--in-core"
+
+A case is NAME:INPUT:EXTRA-ARGS (EXTRA-ARGS split on spaces). Only the Python standard library.
+"""
+import argparse
+import json
+import os
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+
+
+def run_once(sharpct, inp, extra, threads):
+    out = tempfile.mkdtemp(prefix="sharpct-bench-")
+    cmd = ["/usr/bin/time", "-v", sharpct, "run", inp, "-o", out, "-q", "--threads", str(threads)] + extra
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr}")
+    rss_kb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1))
+    wall = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (\S+)", p.stderr).group(1)
+    parts = [float(x) for x in wall.split(":")]
+    seconds = sum(v * 60 ** (len(parts) - 1 - i) for i, v in enumerate(parts))
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    shutil.rmtree(out)
+    return seconds, rss_kb * 1024, summary
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sharpct", default="build/sharpct")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--case", action="append", required=True)
+    ap.add_argument("--json", help="also write the rows as JSON here")
+    a = ap.parse_args()
+    rows = []
+    for case in a.case:
+        name, inp, extra = (case.split(":", 2) + ["", ""])[:3]
+        extra = extra.split() if extra else []
+        runs = [run_once(a.sharpct, inp, extra, a.threads) for _ in range(a.runs)]
+        s = runs[len(runs) // 2][2]
+        voxels = s["counts"]["voxels"]
+        wall = statistics.median(r[0] for r in runs)
+        rss = statistics.median(r[1] for r in runs)
+        stages = {k: statistics.median(r[2]["seconds"].get(k, 0.0) for r in runs)
+                  for k in s["seconds"]}
+        rows.append({"case": name, "dims": "x".join(map(str, s["dims"])), "dtype": s["dtype"],
+                     "engine": s["engine"]["mode"], "brick": s["engine"].get("brick"),
+                     "threads": s["engine"]["threads"], "wall_s": wall,
+                     "mvoxel_per_s": voxels / wall / 1e6, "peak_rss_mib": rss / 2**20,
+                     "stages_s": stages, "runs": a.runs})
+    print(f"{'case':<18} {'dims':<15} {'dtype':<7} {'engine':<9} {'brick':<12} {'thr':>3} "
+          f"{'wall s':>8} {'Mvox/s':>8} {'RSS MiB':>8}  stages (median s)")
+    for r in rows:
+        brick = ",".join(map(str, r["brick"])) if r["brick"] else "-"
+        st = " ".join(f"{k}={v:.2f}" for k, v in r["stages_s"].items() if k != "total")
+        print(f"{r['case']:<18} {r['dims']:<15} {r['dtype']:<7} {r['engine']:<9} {brick:<12} "
+              f"{r['threads']:>3} {r['wall_s']:>8.2f} {r['mvoxel_per_s']:>8.2f} "
+              f"{r['peak_rss_mib']:>8.1f}  {st}")
+    if a.json:
+        json.dump(rows, open(a.json, "w"), indent=2)
+
+
+if __name__ == "__main__":
+    main()
