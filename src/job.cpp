@@ -107,8 +107,11 @@ public:
         }
     }
     std::unique_ptr<io::VolumeReader> open() const {
-        if (mOptions.input.empty()) return std::make_unique<io::MemoryReader>(mDemo);
-        return io::openVolume(mOptions.input, mOptions.raw);
+        std::unique_ptr<io::VolumeReader> r;
+        if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
+        else r = io::openVolume(mOptions.input, mOptions.raw);
+        if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);
+        return r;
     }
     std::string name() const {
         return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
@@ -189,6 +192,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
           << " threads";
         log(s.str());
     }
+
+    if (!options.inCore) chooseBrick(info, params, options.stream);  // fails before any output
 
     io::OutputSet outputs(options.outputDir);
     RunResult r;                // in-core results

@@ -361,6 +361,33 @@ std::uint64_t defaultMemoryLimit() {
     return static_cast<std::uint64_t>(pages) * static_cast<std::uint64_t>(pageSize) / 2;
 }
 
+Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
+                   const StreamOptions& options) {
+    const GridGeometry& geom = info.geometry;
+    const StageLayout layout(params);
+    Index3 brick = options.brick;
+    brick.x = brick.x > 0 ? brick.x : 64;
+    brick.y = brick.y > 0 ? brick.y : 64;
+    const std::uint64_t total = options.memoryLimitBytes ? options.memoryLimitBytes : defaultMemoryLimit();
+    // The limit caps the whole process: keep room for code, libraries, I/O buffers and caches.
+    const std::uint64_t limit = total > kReservedBytes ? total - kReservedBytes : 0;
+    if (brick.z <= 0) {
+        // The thickest chunk (at most 128 planes) whose footprint fits the limit.
+        for (Index bz = 128; bz >= 4 && brick.z <= 0; --bz)
+            if (streamingFootprint(geom, info.type, bz, params) <= limit) brick.z = bz;
+        if (brick.z <= 0) brick.z = 4;  // too small: reported below
+    }
+    const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params);
+    if (need > limit) {
+        const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
+        throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
+                         std::to_string(geom.dims.x) + "x" + std::to_string(geom.dims.y) +
+                         " slices with " + std::to_string(brick.z) + "-plane chunks: streaming needs " +
+                         mib(need + kReservedBytes) + " MiB (memory grows with the slice size)");
+    }
+    return brick;
+}
+
 StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
                           const StreamOptions& options, const StreamSinks& sinks) {
     const io::VolumeInfo& info = reader.info();
@@ -369,25 +396,9 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
         throw FormatError(info.sourcePath + ": needs at least 2 samples per axis");
     const StageLayout layout(params);
     StreamResult result;
-    Index3 brick = options.brick;
-    brick.x = brick.x > 0 ? brick.x : 64;
-    brick.y = brick.y > 0 ? brick.y : 64;
-    const std::uint64_t limit = options.memoryLimitBytes ? options.memoryLimitBytes : defaultMemoryLimit();
-    if (brick.z <= 0) {
-        // The thickest chunk (at most 128 planes) whose footprint fits the limit.
-        for (Index bz = 128; bz >= 4 && brick.z <= 0; --bz)
-            if (streamingFootprint(geom, info.type, bz, params) <= limit) brick.z = bz;
-        if (brick.z <= 0) brick.z = 4;  // too small: reported below
-    }
+    const Index3 brick = chooseBrick(info, params, options);
     result.brick = brick;
     result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params);
-    if (result.estimatedBytes > limit) {
-        const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
-        throw ValueError(info.sourcePath + ": --memory-limit " + mib(limit) + " MiB is too small for " +
-                         std::to_string(geom.dims.x) + "x" + std::to_string(geom.dims.y) +
-                         " slices with " + std::to_string(brick.z) + "-plane chunks: streaming needs " +
-                         mib(result.estimatedBytes) + " MiB (memory grows with the slice size)");
-    }
     visitScalarType(info.type, [&](auto tag) {
         Engine<decltype(tag)>(reader, params, options, sinks, layout, brick, result).run();
         return 0;

@@ -138,22 +138,22 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
     const SynthField f = synthesize(spec);
     io::MemoryReader reader(f.scalar);
     StreamOptions o;
-    o.memoryLimitBytes = 1 << 20;
+    o.memoryLimitBytes = 41 << 20;  // 1 MiB above the reserve
     try {
         runStreaming(reader, parametersFor(f), o, {});
         FAIL() << "expected ValueError";
     } catch (const ValueError& e) {
-        EXPECT_NE(std::string(e.what()).find("--memory-limit 1 MiB is too small"), std::string::npos)
+        EXPECT_NE(std::string(e.what()).find("--memory-limit 41 MiB is too small"), std::string::npos)
             << e.what();
     }
     // The footprint model drives the automatic chunk thickness.
-    o.memoryLimitBytes = 64ull << 20;
+    o.memoryLimitBytes = 128ull << 20;
     const StreamResult r = runStreaming(reader, parametersFor(f), o, {});
-    EXPECT_LE(r.estimatedBytes, o.memoryLimitBytes);
+    EXPECT_LE(r.estimatedBytes + kReservedBytes, o.memoryLimitBytes);
     EXPECT_GE(r.brick.z, 4);
     EXPECT_GT(streamingFootprint(f.scalar.geometry(), f.scalar.scalarType(), r.brick.z + 1,
                                  parametersFor(f)),
-              o.memoryLimitBytes);  // the thickest that fits
+              o.memoryLimitBytes - kReservedBytes);  // the thickest that fits
 }
 
 TEST(Stream, InjectedFailureNamesTheBrick) {
@@ -177,4 +177,22 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
         EXPECT_NE(std::string(e.what()).find("injected failure"), std::string::npos);
     }
     EXPECT_LE(delivered, 2);  // nothing after the failing chunk
+}
+
+TEST(Stream, Table1FieldsAtFullSizeEqualInCore) {
+    // The six Table 1 fields at their paper sizes; bricks {8, 16, 23, 37, 64, whole} x threads
+    // {1, 2}. 23 and 37 divide none of the dims (thin last bricks everywhere).
+    for (const char* name : {"cube", "annulus", "twocube", "flange", "cone", "cannon"}) {
+        const SynthSpec spec = defaultSynthSpec(name);
+        const SynthField f = synthesize(spec);
+        const Parameters p = parametersFor(f);
+        const RunResult ref = runInCore(f.scalar, p);
+        for (Index b : {Index(8), Index(16), Index(23), Index(37), Index(64), spec.dims.x}) {
+            for (int threads : {1, 2}) {
+                expectEqual(ref, stream(f.scalar, p, {b, b, b}, threads),
+                            std::string(name) + " brick " + std::to_string(b) + " threads " +
+                                std::to_string(threads));
+            }
+        }
+    }
 }

@@ -23,6 +23,7 @@ constexpr const char* kDemoVolume = "twocube";
 struct JobOptions {
     std::string input;                  ///< a path or reader spec (file.h5:/ds); empty: demo
     io::RawOptions raw;                 ///< for headerless raw input
+    std::optional<Vec3d> spacingMm;     ///< overrides the file's spacing (e.g. TIFF stacks)
     bool inCore = false;                ///< the in-memory reference path instead of streaming
     StreamOptions stream;               ///< brick, memory limit, progress (streaming only)
     std::filesystem::path outputDir = "sharpct-out";

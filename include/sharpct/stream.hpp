@@ -34,6 +34,10 @@ namespace sharpct {
 
 constexpr Index kChunksInFlight = 2;
 
+/// Part of --memory-limit kept for everything but the rings: the program and its libraries
+/// (about 28 MiB measured), the HDF5 chunk cache, PLY and reader buffers, the candidate list.
+constexpr std::uint64_t kReservedBytes = 40ull << 20;
+
 struct StreamOptions {
     Index3 brick{64, 64, 0};             ///< tile x,y and chunk thickness z (0: from memory)
     std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
@@ -65,6 +69,11 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
 
 /// Half of physical memory: the default --memory-limit.
 std::uint64_t defaultMemoryLimit();
+
+/// The brick the engine will use: options.brick, with z (if 0) the thickest chunk whose
+/// footprint plus kReservedBytes fits the memory limit. Throws ValueError, naming the need,
+/// if even the thinnest does not fit. Cheap: callers check it before creating any output.
+Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options);
 
 /// Run the method on the volume behind `reader` (read once, in z order).
 StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,

@@ -47,6 +47,8 @@ int runCommand(const std::vector<std::string>& args) {
         ("write", po::value<std::string>()->default_value("features"),
          "comma list of outputs: features (always), vertices, gradients")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
+        ("spacing", po::value<std::string>(),
+         "sx,sy,sz in mm: overrides the file's spacing (TIFF stacks have none)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
         ("brick", po::value<std::string>(),
          "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default 64,64 and the thickest "
@@ -70,6 +72,11 @@ int runCommand(const std::vector<std::string>& args) {
     JobOptions job;
     if (vm.count("input")) job.input = vm["input"].as<std::string>();
     job.raw = readRawOptions(vm);
+    if (vm.count("spacing")) {
+        job.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
+        for (double v : *job.spacingMm)
+            if (!(v > 0)) throw ValueError("--spacing must be positive");
+    }
     if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;
     if (vm.count("brick")) {

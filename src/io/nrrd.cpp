@@ -1,9 +1,10 @@
 #include "sharpct/io/nrrd.hpp"
 
 #include "sharpct/detail/assert.hpp"
+#include "sharpct/detail/bytes.hpp"
+#include "sharpct/detail/nrrd_internal.hpp"
+#include "sharpct/detail/zstream.hpp"
 #include "sharpct/error.hpp"
-
-#include <zlib.h>
 
 #include <algorithm>
 #include <cctype>
@@ -16,6 +17,7 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <memory>
 #include <new>
 #include <string_view>
 #include <system_error>
@@ -36,7 +38,7 @@ constexpr std::size_t kMaxHeaderLineBytes = std::size_t{1} << 20;
 constexpr std::size_t kMaxHeaderBytes = std::size_t{64} << 20;
 // Chunk sizes for streaming: large enough to amortise calls, small enough to stay in cache.
 constexpr std::size_t kStreamChunkBytes = std::size_t{1} << 18;
-// zlib counts in uInt; feed it at most this much output at once.
+// Largest single read of raw data.
 constexpr std::uint64_t kMaxIoChunk = std::uint64_t{1} << 30;
 
 // ---------------------------------------------------------------------------------------------
@@ -129,49 +131,8 @@ std::string formatDouble(double v) {
     return buf;
 }
 
-bool hostIsLittleEndian() {
-    const std::uint16_t one = 1;
-    unsigned char first = 0;
-    std::memcpy(&first, &one, 1);
-    return first == 1;
-}
-
-// Reverse the bytes of each of `count` samples of `size` bytes, in place. The shift-based
-// forms compile to bswap instructions; memcpy keeps them free of alignment assumptions.
-void swapBytes(std::byte* p, std::size_t count, std::size_t size) {
-    switch (size) {
-        case 1: return;
-        case 2:
-            for (std::size_t i = 0; i < count; ++i, p += 2) {
-                std::uint16_t v;
-                std::memcpy(&v, p, 2);
-                v = static_cast<std::uint16_t>((v >> 8) | (v << 8));
-                std::memcpy(p, &v, 2);
-            }
-            return;
-        case 4:
-            for (std::size_t i = 0; i < count; ++i, p += 4) {
-                std::uint32_t v;
-                std::memcpy(&v, p, 4);
-                v = (v >> 24) | ((v >> 8) & 0x0000ff00u) | ((v << 8) & 0x00ff0000u) | (v << 24);
-                std::memcpy(p, &v, 4);
-            }
-            return;
-        case 8:
-            for (std::size_t i = 0; i < count; ++i, p += 8) {
-                std::uint64_t v;
-                std::memcpy(&v, p, 8);
-                v = ((v & 0x00000000000000ffull) << 56) | ((v & 0x000000000000ff00ull) << 40) |
-                    ((v & 0x0000000000ff0000ull) << 24) | ((v & 0x00000000ff000000ull) << 8) |
-                    ((v & 0x000000ff00000000ull) >> 8) | ((v & 0x0000ff0000000000ull) >> 24) |
-                    ((v & 0x00ff000000000000ull) >> 40) | ((v & 0xff00000000000000ull) >> 56);
-                std::memcpy(p, &v, 8);
-            }
-            return;
-        default:
-            for (std::size_t i = 0; i < count; ++i, p += size) std::reverse(p, p + size);
-    }
-}
+using detail::hostIsLittleEndian;
+using detail::swapBytes;
 
 std::ifstream openForReading(const fs::path& file) {
     std::error_code ec;
@@ -904,89 +865,27 @@ void readRaw(const NrrdHeader& h, std::ifstream& in, std::uint64_t start, std::b
     }
 }
 
-// Inflates a gzip stream (possibly several concatenated members) from `in`, straight into
-// the caller's buffers.
+// The gzip inflater of detail/zstream.hpp, with readNrrd's message for a truncated file.
 class GzipReader {
 public:
     GzipReader(const fs::path& file, std::istream& in, std::uint64_t expected)
-        : mFile(file), mIn(in), mExpected(expected), mInBuf(kStreamChunkBytes) {
-        std::memset(&mZs, 0, sizeof mZs);
-        // 16 + MAX_WBITS: expect a gzip wrapper (header, CRC-32 and length trailer).
-        if (inflateInit2(&mZs, 16 + MAX_WBITS) != Z_OK)
-            throw std::bad_alloc();
-    }
-    ~GzipReader() { inflateEnd(&mZs); }
-    GzipReader(const GzipReader&) = delete;
-    GzipReader& operator=(const GzipReader&) = delete;
+        : mFile(file), mExpected(expected),
+          mInflater(file.string(), in, detail::ZFormat::Gzip, expected) {}
 
     /// Fill dst with n bytes; returns fewer only where the stream ended.
     std::uint64_t read(std::byte* dst, std::uint64_t n) {
-        std::uint64_t produced = 0;
-        while (produced < n && !mEnded) {
-            if (mZs.avail_in == 0 && !refill()) {
-                formatError(mFile, "gzip stream ends early (truncated file?): header says " +
-                                       bytesText(mExpected) + " of data, stream holds " +
-                                       bytesText(mTotalOut + produced) +
-                                       " before the file ends");
-            }
-            const std::uint64_t chunk = std::min(n - produced, kMaxIoChunk);
-            mZs.next_out = reinterpret_cast<Bytef*>(dst + produced);
-            mZs.avail_out = static_cast<uInt>(chunk);
-            const int ret = inflate(&mZs, Z_NO_FLUSH);
-            produced += chunk - mZs.avail_out;
-            if (ret == Z_STREAM_END) {
-                // A member ended, its CRC and length checked. Another member may follow
-                // (concatenated .gz files are one stream); anything else after the stream is
-                // ignored, as teem does.
-                if ((mZs.avail_in == 0 && !refill()) || mZs.next_in[0] != 0x1f) {
-                    mEnded = true;
-                } else if (inflateReset(&mZs) != Z_OK) {
-                    corrupt();
-                }
-            } else if (ret == Z_BUF_ERROR) {
-                if (mZs.avail_in != 0) corrupt();  // no progress with input and output: broken
-            } else if (ret != Z_OK) {
-                if (ret == Z_MEM_ERROR) throw std::bad_alloc();
-                corrupt();
-            }
-        }
-        mTotalOut += produced;
-        return produced;
+        const std::uint64_t got = mInflater.read(dst, n);
+        if (mInflater.truncated())
+            formatError(mFile, "gzip stream ends early (truncated file?): header says " +
+                                   bytesText(mExpected) + " of data, stream holds " +
+                                   bytesText(mInflater.totalOut()) + " before the file ends");
+        return got;
     }
-
-    std::uint64_t totalOut() const { return mTotalOut; }
 
 private:
-    bool refill() {
-        if (mInputEof) return false;
-        mIn.read(reinterpret_cast<char*>(mInBuf.data()),
-                 static_cast<std::streamsize>(mInBuf.size()));
-        const auto got = static_cast<std::size_t>(mIn.gcount());
-        if (mIn.bad()) ioError(mFile, "read failed: " + errnoText(errno));
-        if (got == 0) {
-            mInputEof = true;
-            return false;
-        }
-        mZs.next_in = mInBuf.data();
-        mZs.avail_in = static_cast<uInt>(got);
-        return true;
-    }
-
-    [[noreturn]] void corrupt() const {
-        formatError(mFile, std::string("corrupt gzip data: ") +
-                               (mZs.msg ? mZs.msg : "invalid stream") + " (after " +
-                               bytesText(mTotalOut) + " of " + bytesText(mExpected) +
-                               " decompressed)");
-    }
-
     const fs::path& mFile;
-    std::istream& mIn;
     std::uint64_t mExpected;
-    std::vector<Bytef> mInBuf;
-    z_stream mZs;
-    std::uint64_t mTotalOut = 0;
-    bool mEnded = false;
-    bool mInputEof = false;
+    detail::Inflater mInflater;
 };
 
 void readGzip(const NrrdHeader& h, std::ifstream& in, std::uint64_t pos, std::byte* dst) {
@@ -1119,85 +1018,39 @@ Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
 
 namespace {
 
-void checkKeyValue(const std::string& key, const std::string& value) {
-    if (key.empty()) throw ValueError("NRRD key/value: empty key");
-    if (key.front() == '#')
-        throw ValueError("NRRD key '" + key + "' starts with '#' (it would read as a comment)");
-    if (key.find(":=") != std::string::npos)
-        throw ValueError("NRRD key '" + key + "' contains ':=', which the format forbids");
-    if (key.find('\r') != std::string::npos || value.find('\r') != std::string::npos)
-        throw ValueError("NRRD key/value '" + key + "' contains a carriage return");
-}
-
 class DataWriter {
 public:
     DataWriter(const fs::path& file, std::ofstream& out, const NrrdWriteOptions& options)
-        : mFile(file), mOut(out), mGzip(options.encoding == NrrdEncoding::Gzip) {
-        if (mGzip) {
-            // 16 + MAX_WBITS: write a gzip wrapper, which is what NRRD's "gzip" means.
-            if (deflateInit2(&mZs, options.gzipLevel, Z_DEFLATED, 16 + MAX_WBITS, 8,
-                             Z_DEFAULT_STRATEGY) != Z_OK)
-                throw std::bad_alloc();
-            mOutBuf.resize(kStreamChunkBytes);
-        }
+        : mFile(file), mOut(out) {
+        if (options.encoding == NrrdEncoding::Gzip)
+            mDeflater = std::make_unique<detail::Deflater>(file.string(), out,
+                                                           detail::ZFormat::Gzip,
+                                                           options.gzipLevel);
     }
-    ~DataWriter() {
-        if (mGzip) deflateEnd(&mZs);
-    }
-    DataWriter(const DataWriter&) = delete;
-    DataWriter& operator=(const DataWriter&) = delete;
 
     void write(const std::byte* p, std::size_t n) {
-        if (!mGzip) {
-            mOut.write(reinterpret_cast<const char*>(p), static_cast<std::streamsize>(n));
-            checkStream();
+        if (mDeflater) {
+            mDeflater->write(p, n);
             return;
         }
-        while (n > 0) {
-            const std::size_t chunk = std::min<std::size_t>(n, kMaxIoChunk);
-            // zlib's next_in is not const in older headers; deflate never writes through it.
-            mZs.next_in = reinterpret_cast<Bytef*>(const_cast<std::byte*>(p));
-            mZs.avail_in = static_cast<uInt>(chunk);
-            deflateLoop(Z_NO_FLUSH);
-            p += chunk;
-            n -= chunk;
-        }
+        mOut.write(reinterpret_cast<const char*>(p), static_cast<std::streamsize>(n));
+        checkStream();
     }
 
     void finish() {
-        if (mGzip) {
-            mZs.next_in = nullptr;
-            mZs.avail_in = 0;
-            deflateLoop(Z_FINISH);
-        }
+        if (mDeflater) mDeflater->finish();
         mOut.flush();
         checkStream();
     }
 
 private:
-    void deflateLoop(int flush) {
-        for (;;) {
-            mZs.next_out = mOutBuf.data();
-            mZs.avail_out = static_cast<uInt>(mOutBuf.size());
-            const int ret = deflate(&mZs, flush);
-            if (ret == Z_STREAM_ERROR) throw IoError(mFile.string() + ": gzip compression failed");
-            const std::size_t have = mOutBuf.size() - mZs.avail_out;
-            mOut.write(reinterpret_cast<const char*>(mOutBuf.data()),
-                       static_cast<std::streamsize>(have));
-            checkStream();
-            if (flush == Z_FINISH ? ret == Z_STREAM_END : mZs.avail_out != 0) break;
-        }
-    }
-
     void checkStream() {
         if (!mOut) ioError(mFile, "write failed: " + errnoText(errno));
     }
 
     const fs::path& mFile;
     std::ofstream& mOut;
-    bool mGzip;
-    z_stream mZs{};
-    std::vector<Bytef> mOutBuf;
+    std::unique_ptr<detail::Deflater> mDeflater;
 };
 
 }  // namespace
@@ -1221,35 +1074,17 @@ void writeNrrd(const fs::path& path, const Volume& volume, const NrrdWriteOption
     }
     if (volume.isovalueHint && !std::isfinite(*volume.isovalueHint))
         throw ValueError("writeNrrd " + file + ": isovalue hint must be finite");
-    for (const auto& [key, value] : volume.keyValues) checkKeyValue(key, value);
+    for (const auto& [key, value] : volume.keyValues) detail::checkNrrdKeyValue(key, value);
 
-    const bool vector = volume.components() == 3;
+    detail::NrrdHeaderSpec spec;
+    spec.geometry = g;
+    spec.type = volume.scalarType();
+    spec.components = volume.components();
+    spec.keyValues = volume.keyValues;
+    spec.isovalue = volume.isovalueHint;
+    spec.gzip = options.encoding == NrrdEncoding::Gzip;
+    const std::string hdr = detail::nrrdHeaderText(spec);
     const std::size_t size = scalarSize(volume.scalarType());
-    std::string hdr = "NRRD0004\n";
-    hdr += "# Complete NRRD file format specification at:\n";
-    hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
-    hdr += std::string("type: ") + nrrdTypeName(volume.scalarType()) + "\n";
-    hdr += vector ? "dimension: 4\n" : "dimension: 3\n";
-    hdr += "space dimension: 3\n";
-    hdr += "sizes:";
-    if (vector) hdr += " 3";
-    for (int d = 0; d < 3; ++d) hdr += " " + std::to_string(g.dims[d]);
-    hdr += "\nspace directions:";
-    if (vector) hdr += " none";
-    hdr += " (" + formatDouble(g.spacingMm[0]) + ",0,0)";
-    hdr += " (0," + formatDouble(g.spacingMm[1]) + ",0)";
-    hdr += " (0,0," + formatDouble(g.spacingMm[2]) + ")\n";
-    hdr += vector ? "kinds: vector domain domain domain\n" : "kinds: domain domain domain\n";
-    if (size > 1) hdr += "endian: little\n";
-    hdr += options.encoding == NrrdEncoding::Gzip ? "encoding: gzip\n" : "encoding: raw\n";
-    hdr += "space origin: (" + formatDouble(g.originMm[0]) + "," + formatDouble(g.originMm[1]) +
-           "," + formatDouble(g.originMm[2]) + ")\n";
-    for (const auto& [key, value] : volume.keyValues) {
-        if (key == "isovalue" && volume.isovalueHint) continue;
-        hdr += escapeKeyValue(key) + ":=" + escapeKeyValue(value) + "\n";
-    }
-    if (volume.isovalueHint) hdr += "isovalue:=" + formatDouble(*volume.isovalueHint) + "\n";
-    hdr += "\n";
 
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
     if (!out) ioError(path, "cannot create: " + errnoText(errno));
@@ -1277,3 +1112,62 @@ void writeNrrd(const fs::path& path, const Volume& volume, const NrrdWriteOption
 }
 
 }  // namespace sharpct::io
+
+// ---------------------------------------------------------------------------------------------
+// Internals shared with the brick reader and the slab writers (detail/nrrd_internal.hpp)
+
+namespace sharpct::detail {
+
+std::uint64_t nrrdSkipLines(const fs::path& file, std::istream& in, std::int64_t lines) {
+    return io::skipLines(file, in, lines);
+}
+
+std::uint64_t nrrdRawDataStart(const io::NrrdHeader& h, std::uint64_t pos) {
+    return io::rawDataStart(h, pos);
+}
+
+void checkNrrdKeyValue(const std::string& key, const std::string& value) {
+    if (key.empty()) throw ValueError("NRRD key/value: empty key");
+    if (key.front() == '#')
+        throw ValueError("NRRD key '" + key + "' starts with '#' (it would read as a comment)");
+    if (key.find(":=") != std::string::npos)
+        throw ValueError("NRRD key '" + key + "' contains ':=', which the format forbids");
+    if (key.find('\r') != std::string::npos || value.find('\r') != std::string::npos)
+        throw ValueError("NRRD key/value '" + key + "' contains a carriage return");
+}
+
+std::string nrrdHeaderText(const NrrdHeaderSpec& spec) {
+    using io::escapeKeyValue;
+    using io::formatDouble;
+    const GridGeometry& g = spec.geometry;
+    const bool vector = spec.components == 3;
+    std::string hdr = "NRRD0004\n";
+    hdr += "# Complete NRRD file format specification at:\n";
+    hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
+    hdr += std::string("type: ") + io::nrrdTypeName(spec.type) + "\n";
+    hdr += vector ? "dimension: 4\n" : "dimension: 3\n";
+    hdr += "space dimension: 3\n";
+    hdr += "sizes:";
+    if (vector) hdr += " 3";
+    for (int d = 0; d < 3; ++d) hdr += " " + std::to_string(g.dims[d]);
+    hdr += "\nspace directions:";
+    if (vector) hdr += " none";
+    hdr += " (" + formatDouble(g.spacingMm[0]) + ",0,0)";
+    hdr += " (0," + formatDouble(g.spacingMm[1]) + ",0)";
+    hdr += " (0,0," + formatDouble(g.spacingMm[2]) + ")\n";
+    hdr += vector ? "kinds: vector domain domain domain\n" : "kinds: domain domain domain\n";
+    if (scalarSize(spec.type) > 1) hdr += "endian: little\n";
+    hdr += spec.gzip ? "encoding: gzip\n" : "encoding: raw\n";
+    hdr += "space origin: (" + formatDouble(g.originMm[0]) + "," + formatDouble(g.originMm[1]) +
+           "," + formatDouble(g.originMm[2]) + ")\n";
+    if (!spec.dataFile.empty()) hdr += "data file: " + spec.dataFile + "\n";
+    for (const auto& [key, value] : spec.keyValues) {
+        if (key == "isovalue" && spec.isovalue) continue;
+        hdr += escapeKeyValue(key) + ":=" + escapeKeyValue(value) + "\n";
+    }
+    if (spec.isovalue) hdr += "isovalue:=" + formatDouble(*spec.isovalue) + "\n";
+    hdr += "\n";
+    return hdr;
+}
+
+}  // namespace sharpct::detail

@@ -4,8 +4,9 @@
 ///
 /// The streaming engine asks for boxes in increasing z order (z-slabs, possibly overlapping
 /// the previous request by a few planes), always from one thread at a time. Formats that can
-/// only be read forward (gzip-compressed data) support exactly that pattern: a request may
-/// start at most `kMaxBackPlanes` planes before the end of the previous one.
+/// only be read forward (gzip/zlib-compressed data) keep the last `kMaxBackPlanes` planes, so
+/// that pattern costs nothing extra; a request further back restarts the stream from the top
+/// (a second pass over the file, as the statistics pass makes).
 #pragma once
 
 #include "sharpct/grid.hpp"
@@ -45,6 +46,9 @@ public:
 
     /// Bytes read from storage so far (compressed bytes for compressed formats).
     std::uint64_t bytesRead() const { return mBytesRead; }
+
+    /// Replace the spacing the file gave (or did not give: TIFF stacks) by the user's.
+    void overrideSpacing(const Vec3d& spacingMm) { mInfo.geometry.spacingMm = spacingMm; }
 
 protected:
     VolumeInfo mInfo;

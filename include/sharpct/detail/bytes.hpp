@@ -1,0 +1,61 @@
+/// @file detail/bytes.hpp
+/// @brief Byte-order helpers shared by the volume readers and writers (NRRD, raw, MetaImage).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+
+namespace sharpct::detail {
+
+inline bool hostIsLittleEndian() {
+    const std::uint16_t one = 1;
+    unsigned char first = 0;
+    std::memcpy(&first, &one, 1);
+    return first == 1;
+}
+
+/// Reverse the bytes of each of `count` samples of `size` bytes, in place. The shift-based
+/// forms compile to bswap instructions; memcpy keeps them free of alignment assumptions.
+inline void swapBytes(std::byte* p, std::size_t count, std::size_t size) {
+    switch (size) {
+        case 1: return;
+        case 2:
+            for (std::size_t i = 0; i < count; ++i, p += 2) {
+                std::uint16_t v;
+                std::memcpy(&v, p, 2);
+                v = static_cast<std::uint16_t>((v >> 8) | (v << 8));
+                std::memcpy(p, &v, 2);
+            }
+            return;
+        case 4:
+            for (std::size_t i = 0; i < count; ++i, p += 4) {
+                std::uint32_t v;
+                std::memcpy(&v, p, 4);
+                v = (v >> 24) | ((v >> 8) & 0x0000ff00u) | ((v << 8) & 0x00ff0000u) | (v << 24);
+                std::memcpy(p, &v, 4);
+            }
+            return;
+        case 8:
+            for (std::size_t i = 0; i < count; ++i, p += 8) {
+                std::uint64_t v;
+                std::memcpy(&v, p, 8);
+                v = ((v & 0x00000000000000ffull) << 56) | ((v & 0x000000000000ff00ull) << 40) |
+                    ((v & 0x0000000000ff0000ull) << 24) | ((v & 0x00000000ff000000ull) << 8) |
+                    ((v & 0x000000ff00000000ull) >> 8) | ((v & 0x0000ff0000000000ull) >> 24) |
+                    ((v & 0x00ff000000000000ull) >> 40) | ((v & 0xff00000000000000ull) >> 56);
+                std::memcpy(p, &v, 8);
+            }
+            return;
+        default:
+            for (std::size_t i = 0; i < count; ++i, p += size) std::reverse(p, p + size);
+    }
+}
+
+/// Swap `count` samples of `size` bytes in place if the file's byte order is not the host's.
+inline void toHostOrder(std::byte* p, std::size_t count, std::size_t size, bool fileBigEndian) {
+    if (size > 1 && fileBigEndian == hostIsLittleEndian()) swapBytes(p, count, size);
+}
+
+}  // namespace sharpct::detail

@@ -1,0 +1,148 @@
+// End-to-end tests of the streaming engine through the tool: byte-identical outputs to
+// --in-core on the authors' test volumes for every brick size and thread count, in every input
+// format, and the cancel path.
+#include <gtest/gtest.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+    int exitCode;
+    std::string err;
+};
+
+std::string slurp(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+class StreamCli : public ::testing::Test {
+protected:
+    void SetUp() override {
+        mDir = fs::temp_directory_path() /
+               ("sharpct-scli-" + std::to_string(::getpid()) + "-" +
+                ::testing::UnitTest::GetInstance()->current_test_info()->name());
+        fs::remove_all(mDir);
+        fs::create_directories(mDir);
+    }
+    void TearDown() override { fs::remove_all(mDir); }
+
+    Result run(const std::string& args) {
+        const fs::path err = mDir / "stderr.txt";
+        const std::string cmd = std::string(SHARPCT_CLI) + " " + args + " >/dev/null 2>" + err.string();
+        const int status = std::system(cmd.c_str());
+        Result r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(err)};
+        fs::remove(err);
+        return r;
+    }
+
+    /// Outputs of a run, with summary.json reduced to its counts (timings differ).
+    std::vector<std::string> outputs(const fs::path& dir) {
+        std::vector<std::string> out;
+        for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"}) out.push_back(slurp(dir / f));
+        const std::string s = slurp(dir / "summary.json");
+        const std::size_t a = s.find("\"counts\""), b = s.find('}', a);
+        out.push_back(s.substr(a, b - a));
+        return out;
+    }
+
+    void expectSameOutputs(const fs::path& a, const fs::path& b, const std::string& what) {
+        const auto x = outputs(a), y = outputs(b);
+        ASSERT_FALSE(x[0].empty()) << what;
+        for (std::size_t i = 0; i < x.size(); ++i) EXPECT_TRUE(x[i] == y[i]) << what << " output " << i;
+    }
+
+    fs::path mDir;
+};
+
+const std::string kAll = " --write features,vertices,gradients -q";
+
+}  // namespace
+
+TEST_F(StreamCli, SharedVolumesAreByteIdenticalToInCoreForEveryBrickAndThreadCount) {
+    const fs::path data = SHARPCT_TESTDATA_DIR;
+    int files = 0;
+    for (const auto& e : fs::directory_iterator(data)) {
+        const std::string name = e.path().filename().string();
+        if (e.path().extension() != ".nrrd" || name.find(".grad.") != std::string::npos) continue;
+        const fs::path ref = mDir / (name + "-incore");
+        ASSERT_EQ(run("run " + e.path().string() + " --in-core -o " + ref.string() + kAll).exitCode, 0)
+            << name;
+        for (const char* brick : {"8", "16", "23", "37", "64", "10,10,10"}) {
+            for (const char* threads : {"1", "2"}) {
+                const fs::path out = mDir / (name + "-" + brick + "-" + threads);
+                const Result r = run("run " + e.path().string() + " --brick " + brick +
+                                     " --threads " + threads + " -o " + out.string() + kAll);
+                ASSERT_EQ(r.exitCode, 0) << name << ": " << r.err;
+                expectSameOutputs(ref, out, name + " brick " + brick + " threads " + threads);
+                fs::remove_all(out);
+            }
+        }
+        ++files;
+    }
+    EXPECT_GE(files, 19);
+}
+
+TEST_F(StreamCli, EveryInputFormatGivesTheSameOutputs) {
+    const fs::path src = mDir / "flange.nrrd";
+    ASSERT_EQ(run("synth flange -o " + src.string() + " --dims 48,44,40 --dtype uint16 --noise 40 --no-exact").exitCode, 0);
+    struct Format {
+        std::string name, convertTo, inputSpec;
+    };
+    const std::vector<Format> formats = {
+        {"nrrd-gzip", (mDir / "g.nrrd").string() + " --format nrrd-gzip", (mDir / "g.nrrd").string()},
+        {"raw", (mDir / "v.raw").string(),
+         (mDir / "v.raw").string() + " --raw-dims 48,44,40 --raw-type uint16 --raw-spacing 0.2,0.2,0.4 --isovalue 25000"},
+        {"raw-nhdr", (mDir / "w.raw").string(), (mDir / "w.nhdr").string()},
+        {"mha", (mDir / "v.mha").string(), (mDir / "v.mha").string()},
+        {"mhd", (mDir / "v.mhd").string(), (mDir / "v.mhd").string()},
+        {"hdf5", (mDir / "v.h5").string(), (mDir / "v.h5").string()},
+        {"hdf5-named", (mDir / "n.h5").string(), (mDir / "n.h5").string() + ":/volume"},
+        {"tiff", (mDir / "tiff").string() + " --format tiff",
+         (mDir / "tiff").string() + " --spacing 0.2,0.2,0.4 --isovalue 25000"},
+    };
+    const fs::path ref = mDir / "ref";
+    Result r = run("run " + src.string() + " --in-core -o " + ref.string() + kAll);
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    for (const Format& f : formats) {
+        r = run("convert " + src.string() + " " + f.convertTo);
+        ASSERT_EQ(r.exitCode, 0) << f.name << ": " << r.err;
+        const fs::path out = mDir / ("out-" + f.name);
+        r = run("run " + f.inputSpec + " --brick 16 -o " + out.string() + kAll);
+        ASSERT_EQ(r.exitCode, 0) << f.name << ": " << r.err;
+        // Geometry matters for the world positions: TIFF and headerless raw get their spacing
+        // (and the isovalue the NRRD header carried) from the options above.
+        expectSameOutputs(ref, out, f.name);
+    }
+}
+
+TEST_F(StreamCli, AFailureInAMiddleBrickLeavesNoOutputs) {
+    const fs::path src = mDir / "cube.nrrd";
+    ASSERT_EQ(run("synth cube -o " + src.string() + " --dims 40,40,80 --no-exact").exitCode, 0);
+    const fs::path out = mDir / "out";
+    const Result r = run("run " + src.string() + " --brick 16 --inject-failure 3 -o " + out.string() + kAll);
+    EXPECT_EQ(r.exitCode, 2) << r.err;
+    EXPECT_NE(r.err.find("sharpct: error: feature stage, brick x[0,16) y[0,16) z["), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("injected failure"), std::string::npos) << r.err;
+    EXPECT_TRUE(!fs::exists(out) || fs::is_empty(out)) << "partial outputs left in " << out;
+}
+
+TEST_F(StreamCli, TooSmallMemoryLimitFailsBeforeWritingAnything) {
+    const fs::path src = mDir / "wide.nrrd";
+    ASSERT_EQ(run("synth cube -o " + src.string() + " --dims 400,400,24 --no-exact").exitCode, 0);
+    const fs::path out = mDir / "out";
+    const Result r = run("run " + src.string() + " --memory-limit 48M -o " + out.string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("--memory-limit 48 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
+    EXPECT_TRUE(!fs::exists(out) || fs::is_empty(out));
+}
