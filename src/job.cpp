@@ -193,7 +193,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         log(s.str());
     }
 
-    if (!options.inCore) chooseBrick(info, params, options.stream);  // fails before any output
+    StreamOptions streamOptions = options.stream;
+    streamOptions.writesGradients = options.writeGradients;
+    if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
 
     io::OutputSet outputs(options.outputDir);
     RunResult r;                // in-core results
@@ -242,7 +244,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                 gradients->writeBox(b, g, m);
                 writeSeconds += since(w0);
             };
-        streamed = runStreaming(*reader, params, options.stream, sinks);
+        streamed = runStreaming(*reader, params, streamOptions, sinks);
         t0 = Clock::now();
         if (vertices) vertices->close();
         if (gradients) gradients->close();

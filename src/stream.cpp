@@ -344,15 +344,23 @@ private:
 }  // namespace
 
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params) {
+                                 const Parameters& params, bool writesGradients) {
     const StageLayout layout(params);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
     const std::uint64_t ring = static_cast<std::uint64_t>(layout.ringPlanes(chunkPlanes));
     const std::uint64_t perVoxel = scalarSize(type) + 2 * sizeof(Vec3f) + 1 +
                                    static_cast<std::uint64_t>(params.reliable.extendIterations + 1);
-    // Rings, plus one chunk of gradients and marks gathered for the gradients sink.
-    return ring * plane * perVoxel +
-           static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1);
+    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
+    // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
+    // 64 MiB each: see io/gradients_h5.cpp).
+    std::uint64_t bytes = ring * plane * perVoxel;
+    if (writesGradients) {
+        const std::uint64_t row = 32 * plane;
+        bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +
+                 std::min<std::uint64_t>(row * sizeof(Vec3f), 64ull << 20) +
+                 std::min<std::uint64_t>(row, 64ull << 20);
+    }
+    return bytes;
 }
 
 std::uint64_t defaultMemoryLimit() {
@@ -374,10 +382,12 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
     if (brick.z <= 0) {
         // The thickest chunk (at most 128 planes) whose footprint fits the limit.
         for (Index bz = 128; bz >= 4 && brick.z <= 0; --bz)
-            if (streamingFootprint(geom, info.type, bz, params) <= limit) brick.z = bz;
+            if (streamingFootprint(geom, info.type, bz, params, options.writesGradients) <= limit)
+                brick.z = bz;
         if (brick.z <= 0) brick.z = 4;  // too small: reported below
     }
-    const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params);
+    const std::uint64_t need =
+        streamingFootprint(geom, info.type, brick.z, params, options.writesGradients);
     if (need > limit) {
         const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
         throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
@@ -398,7 +408,8 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
     StreamResult result;
     const Index3 brick = chooseBrick(info, params, options);
     result.brick = brick;
-    result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params);
+    result.estimatedBytes =
+        streamingFootprint(geom, info.type, brick.z, params, options.writesGradients);
     visitScalarType(info.type, [&](auto tag) {
         Engine<decltype(tag)>(reader, params, options, sinks, layout, brick, result).run();
         return 0;

@@ -26,3 +26,10 @@ foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# Bounded memory: stream a volume 4x larger than --memory-limit (label "memory"; CI runs it).
+if(TARGET sharpct)
+  add_test(NAME memory.StreamingStaysUnderTheLimit
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/memory/streaming_memory.sh $<TARGET_FILE:sharpct>)
+  set_tests_properties(memory.StreamingStaysUnderTheLimit PROPERTIES LABELS memory TIMEOUT 900)
+endif()

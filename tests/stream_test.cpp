@@ -138,12 +138,12 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
     const SynthField f = synthesize(spec);
     io::MemoryReader reader(f.scalar);
     StreamOptions o;
-    o.memoryLimitBytes = 41 << 20;  // 1 MiB above the reserve
+    o.memoryLimitBytes = 25 << 20;  // 1 MiB above the reserve
     try {
         runStreaming(reader, parametersFor(f), o, {});
         FAIL() << "expected ValueError";
     } catch (const ValueError& e) {
-        EXPECT_NE(std::string(e.what()).find("--memory-limit 41 MiB is too small"), std::string::npos)
+        EXPECT_NE(std::string(e.what()).find("--memory-limit 25 MiB is too small"), std::string::npos)
             << e.what();
     }
     // The footprint model drives the automatic chunk thickness.

@@ -35,14 +35,16 @@ namespace sharpct {
 constexpr Index kChunksInFlight = 2;
 
 /// Part of --memory-limit kept for everything but the rings: the program and its libraries
-/// (about 28 MiB measured), the HDF5 chunk cache, PLY and reader buffers, the candidate list.
-constexpr std::uint64_t kReservedBytes = 40ull << 20;
+/// (14 MiB measured before any work), PLY and reader buffers, per-thread scratch, the sharp
+/// candidates of the global sparsification, heap slack.
+constexpr std::uint64_t kReservedBytes = 24ull << 20;
 
 struct StreamOptions {
     Index3 brick{64, 64, 0};             ///< tile x,y and chunk thickness z (0: from memory)
     std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
     bool progress = false;               ///< progress line on stderr
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
+    bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
 };
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
@@ -65,7 +67,7 @@ struct StreamResult {
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params);
+                                 const Parameters& params, bool writesGradients = false);
 
 /// Half of physical memory: the default --memory-limit.
 std::uint64_t defaultMemoryLimit();
