@@ -20,7 +20,9 @@ import tempfile
 
 def run_once(sharpct, inp, extra, threads):
     out = tempfile.mkdtemp(prefix="sharpct-bench-")
-    cmd = ["/usr/bin/time", "-v", sharpct, "run", inp, "-o", out, "-q", "--threads", str(threads)] + extra
+    cmd = ["/usr/bin/time", "-v", sharpct, "run", inp, "-o", out, "-q"] + extra
+    if "--threads" not in extra:
+        cmd += ["--threads", str(threads)]
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"failed: {' '.join(cmd)}\n{p.stderr}")

@@ -20,6 +20,8 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace flow = oneapi::tbb::flow;
 
+constexpr Index kMaxAutoRingPlanes = 64;
+
 Index nextPow2(Index v) {
     Index p = 1;
     while (p < v) p <<= 1;
@@ -191,25 +193,40 @@ public:
                     return k;
                 }));
         }
-        using Chunk = std::shared_ptr<std::vector<IsoVertex>>;
+        struct Chunk {
+            Index k = 0;
+            std::shared_ptr<std::vector<IsoVertex>> vertices;
+        };
         const std::size_t featureStage = mLayout.names.size() - 1;
         flow::function_node<Index, Chunk> feature(g, flow::serial, [&](Index k) {
-            Chunk c;
-            timed(featureStage, [&] { c = features(k); });
+            Chunk c{k, nullptr};
+            timed(featureStage, [&] { c.vertices = features(k); });
             return c;
         });
         Index collected = 0;
         flow::function_node<Chunk, flow::continue_msg> collect(g, flow::serial, [&](const Chunk& c) {
-            timed(featureStage + 1, [&] { this->collect(*c); });
+            timed(featureStage + 1, [&] { this->collect(*c.vertices); });
             progress.update(++collected);
             return flow::continue_msg();
         });
+        // A serial node runs one message at a time but may pass its results on out of order;
+        // a sequencer in front of every node restores chunk order, which the chained offsets
+        // (chunk k after chunk k-1 of the same stage) and the ordered outputs rely on.
+        std::vector<std::unique_ptr<flow::sequencer_node<Index>>> inOrder;
+        for (std::size_t s = 0; s <= stages.size(); ++s)
+            inOrder.push_back(
+                std::make_unique<flow::sequencer_node<Index>>(g, [](Index k) { return std::size_t(k); }));
+        flow::sequencer_node<Chunk> chunksInOrder(g, [](const Chunk& c) { return std::size_t(c.k); });
 
         flow::make_edge(source, limiter);
-        flow::make_edge(limiter, *stages.front());
-        for (std::size_t s = 0; s + 1 < stages.size(); ++s) flow::make_edge(*stages[s], *stages[s + 1]);
-        flow::make_edge(*stages.back(), feature);
-        flow::make_edge(feature, collect);
+        flow::make_edge(limiter, *inOrder[0]);
+        for (std::size_t s = 0; s < stages.size(); ++s) {
+            flow::make_edge(*inOrder[s], *stages[s]);
+            flow::make_edge(*stages[s], *inOrder[s + 1]);
+        }
+        flow::make_edge(*inOrder.back(), feature);
+        flow::make_edge(feature, chunksInOrder);
+        flow::make_edge(chunksInOrder, collect);
         flow::make_edge(collect, limiter.decrementer());
         source.activate();
         // An exception in any node cancels the graph and is rethrown here.
@@ -380,9 +397,12 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
     // The limit caps the whole process: keep room for code, libraries, I/O buffers and caches.
     const std::uint64_t limit = total > kReservedBytes ? total - kReservedBytes : 0;
     if (brick.z <= 0) {
-        // The thickest chunk (at most 128 planes) whose footprint fits the limit.
+        // The thickest chunk whose ring has at most kMaxAutoRingPlanes planes and whose
+        // footprint fits the limit. Thicker chunks buy little (per-chunk overhead is a few
+        // task spawns) and cost memory, so the default stays modest even with a large limit.
         for (Index bz = 128; bz >= 4 && brick.z <= 0; --bz)
-            if (streamingFootprint(geom, info.type, bz, params, options.writesGradients) <= limit)
+            if (layout.ringPlanes(bz) <= kMaxAutoRingPlanes &&
+                streamingFootprint(geom, info.type, bz, params, options.writesGradients) <= limit)
                 brick.z = bz;
         if (brick.z <= 0) brick.z = 4;  // too small: reported below
     }

@@ -40,8 +40,8 @@ struct FeatureCounts {
 };
 
 /// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
-/// `scalars`, `gradients` and `reliable` must cover the cubes' selection regions: cubeBox grown
-/// by regionRadius+1 on the low side and regionRadius+2 on the high side, clipped to the grid.
+/// `scalars`, `gradients` and `reliable` must cover the cubes' selection regions: vertices from
+/// cubeBox.lo - regionRadius to cubeBox.hi + regionRadius (inclusive), clipped to the grid.
 template <class T>
 std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const GradientField& gradients,

@@ -15,6 +15,8 @@
 #include "sharpct/error.hpp"
 #include "sharpct/io/formats.hpp"
 
+#include "hdf5_util.hpp"
+
 #include <hdf5.h>
 
 #include <algorithm>
@@ -63,63 +65,9 @@ bool isReservedAttribute(const std::string& name) {
     return false;
 }
 
-// HDF5 prints its error stack to stderr by default; sharpct reports errors as exceptions.
-// In a thread-safe HDF5 build (Debian's is one) the setting belongs to the calling thread,
-// and a streaming engine may call from any worker, so every entry point calls this.
-void silenceHdf5() {
-    thread_local bool done = false;
-    if (!done) {
-        H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-        done = true;
-    }
-}
-
-// The innermost message of HDF5's error stack (the most specific one); clears the stack.
-std::string hdf5Detail() {
-    std::string detail;
-    H5Ewalk2(
-        H5E_DEFAULT, H5E_WALK_DOWNWARD,
-        [](unsigned, const H5E_error2_t* e, void* out) -> herr_t {
-            if (e && e->desc && *e->desc) *static_cast<std::string*>(out) = e->desc;
-            return 0;
-        },
-        &detail);
-    H5Eclear2(H5E_DEFAULT);
-    return detail.empty() ? std::string() : " (HDF5: " + detail + ")";
-}
-
-/// Owns one HDF5 identifier and closes it with the matching H5?close.
-class Handle {
-public:
-    using Closer = herr_t (*)(hid_t);
-    Handle() = default;
-    Handle(hid_t id, Closer closer) : mId(id), mCloser(closer) {}
-    ~Handle() { reset(); }
-    Handle(Handle&& o) noexcept : mId(std::exchange(o.mId, H5I_INVALID_HID)), mCloser(o.mCloser) {}
-    Handle& operator=(Handle&& o) noexcept {
-        if (this != &o) {
-            reset();
-            mId = std::exchange(o.mId, H5I_INVALID_HID);
-            mCloser = o.mCloser;
-        }
-        return *this;
-    }
-    Handle(const Handle&) = delete;
-    Handle& operator=(const Handle&) = delete;
-
-    hid_t get() const { return mId; }
-    bool valid() const { return mId >= 0; }
-    /// Closes now; returns false if HDF5 reported an error.
-    bool close() {
-        if (mId < 0) return true;
-        return mCloser(std::exchange(mId, H5I_INVALID_HID)) >= 0;
-    }
-    void reset() noexcept { (void)close(); }
-
-private:
-    hid_t mId = H5I_INVALID_HID;
-    Closer mCloser = nullptr;
-};
+using detail::Handle;
+using detail::hdf5Detail;
+using detail::silenceHdf5;
 
 // "HDF5 file 'a.h5'" or "HDF5 file 'a.h5', dataset '/d'": the subject of every message.
 std::string subject(const std::string& path, const std::string& dataset = {}) {

@@ -2,6 +2,7 @@
 
 #include "sharpct/detail/assert.hpp"
 #include "sharpct/detail/bytes.hpp"
+#include "sharpct/detail/text.hpp"
 #include "sharpct/detail/nrrd_internal.hpp"
 #include "sharpct/detail/zstream.hpp"
 #include "sharpct/error.hpp"
@@ -54,29 +55,14 @@ constexpr std::uint64_t kMaxIoChunk = std::uint64_t{1} << 30;
 
 std::string errnoText(int err) { return std::generic_category().message(err); }
 
-std::string trim(std::string_view s) {
-    std::size_t b = 0, e = s.size();
-    while (b < e && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
-    while (e > b && std::isspace(static_cast<unsigned char>(s[e - 1]))) --e;
-    return std::string(s.substr(b, e - b));
-}
-
-std::string toLower(std::string s) {
-    for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    return s;
-}
-
-std::vector<std::string> splitWhitespace(std::string_view s) {
-    std::vector<std::string> out;
-    std::size_t i = 0;
-    while (i < s.size()) {
-        while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-        const std::size_t b = i;
-        while (i < s.size() && !std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-        if (i > b) out.emplace_back(s.substr(b, i - b));
-    }
-    return out;
-}
+using detail::excerpt;
+using detail::formatDouble;
+using detail::normalizeWords;
+using detail::parseDouble;
+using detail::parseInt64;
+using detail::splitWhitespace;
+using detail::toLower;
+using detail::trim;
 
 // Field identifiers come in spelled-out and squeezed forms ("data file" / "datafile",
 // "byte skip" / "byteskip"); comparing lowercase without blanks accepts both.
@@ -86,49 +72,6 @@ std::string normalizeFieldName(std::string_view s) {
         if (!std::isspace(static_cast<unsigned char>(c)))
             out += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     return out;
-}
-
-// Type names may be spelled with several blanks ("unsigned  char"); squeeze them.
-std::string normalizeWords(std::string_view s) {
-    std::string out;
-    for (const std::string& w : splitWhitespace(s)) {
-        if (!out.empty()) out += ' ';
-        out += toLower(w);
-    }
-    return out;
-}
-
-// Quote a piece of a file for a message, with anything unprintable shown as '?', so binary
-// junk found where a header was expected cannot garble the terminal.
-std::string excerpt(std::string_view s, std::size_t maxLen = 60) {
-    std::string out = "'";
-    for (std::size_t i = 0; i < s.size() && i < maxLen; ++i) {
-        const unsigned char c = static_cast<unsigned char>(s[i]);
-        out += (c >= 32 && c < 127) ? static_cast<char>(c) : '?';
-    }
-    if (s.size() > maxLen) out += "...";
-    return out + "'";
-}
-
-// Locale-independent number parsing (strtod would follow the global C locale).
-bool parseDouble(std::string_view s, double& out) {
-    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-    if (s.empty()) return false;
-    const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
-    return r.ec == std::errc() && r.ptr == s.data() + s.size();
-}
-
-bool parseInt64(std::string_view s, std::int64_t& out) {
-    if (!s.empty() && s.front() == '+') s.remove_prefix(1);
-    if (s.empty()) return false;
-    const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
-    return r.ec == std::errc() && r.ptr == s.data() + s.size();
-}
-
-std::string formatDouble(double v) {
-    char buf[40];
-    std::snprintf(buf, sizeof buf, "%.17g", v);
-    return buf;
 }
 
 using detail::hostIsLittleEndian;
