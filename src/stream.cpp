@@ -165,7 +165,8 @@ public:
         mScalars = BoxArray<T>(all, ring, T{});
         mGradients = makeGradientField(all, ring);
         mMarks.clear();
-        for (std::size_t i = 0; i + 2 < mLayout.names.size() - 1; ++i)
+        // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
+        for (int i = 0; i <= mParams.reliable.extendIterations; ++i)
             mMarks.emplace_back(all, ring, std::uint8_t{0});
         const Index chunks = (n.z - 1 + mLayout.featureOffset() + bz - 1) / bz;
         mResult.chunks = chunks;
