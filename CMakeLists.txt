@@ -73,3 +73,8 @@ if(SHARPCT_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+option(SHARPCT_BUILD_BENCH "Build the micro-benchmarks (bench/)" ON)
+if(SHARPCT_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,90 @@
+// Per-stage micro-benchmarks on a realistic brick: the paper's Flange at 0.2 x 0.2 x 0.4 mm, a
+// 128^3 float volume (the brick every stage sees in-core). Reported as voxels (or cubes) per
+// second through Google Benchmark's items/s counter.
+#include "sharpct/features.hpp"
+#include "sharpct/reliable.hpp"
+#include "sharpct/sparsify.hpp"
+#include "sharpct/synth.hpp"
+
+#include <benchmark/benchmark.h>
+
+using namespace sharpct;
+
+namespace {
+
+struct Brick {
+    SynthField field;
+    GradientField gradients;
+    ReligradResult marks;
+    std::vector<IsoVertex> vertices;
+
+    Brick() : field(synthesize([] {
+                  SynthSpec s = defaultSynthSpec("flange");
+                  s.dims = {128, 128, 128};
+                  return s;
+              }())) {
+        const GridGeometry& g = field.scalar.geometry();
+        gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, 1e-3);
+        marks = religrad(gradients, g, ReliableParams{});
+        FeatureCounts c;
+        vertices = computeIsoVertices(field.scalar, gradients, marks.reliable, g.cubeBox(),
+                                      field.isovalue, FeatureParams{}, c);
+    }
+    Index voxels() const { return field.scalar.geometry().vertexCount(); }
+};
+
+const Brick& brick() {
+    static const Brick b;
+    return b;
+}
+
+void BM_Gradient(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    for (auto _ : state)
+        benchmark::DoNotOptimize(computeGradients(b.field.scalar, g.vertexBox(), b.field.isovalue, 1e-3));
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+void BM_FindReliable(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    for (auto _ : state)
+        benchmark::DoNotOptimize(findReliable(b.gradients, g, g.vertexBox(), ReliableParams{}));
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+void BM_ExtendOnce(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    for (auto _ : state)
+        benchmark::DoNotOptimize(
+            extendReliableOnce(b.gradients, b.marks.findReliable, g, g.vertexBox(), ReliableParams{}));
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+void BM_Feature(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    for (auto _ : state) {
+        FeatureCounts c;
+        benchmark::DoNotOptimize(computeIsoVertices(b.field.scalar, b.gradients, b.marks.reliable,
+                                                    g.cubeBox(), b.field.isovalue, FeatureParams{}, c));
+    }
+    state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s
+}
+
+void BM_Sparsify(benchmark::State& state) {
+    const Brick& b = brick();
+    for (auto _ : state) benchmark::DoNotOptimize(sparsify(b.vertices));
+    state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));
+}
+
+}  // namespace
+
+BENCHMARK(BM_Gradient)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FindReliable)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ExtendOnce)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Sparsify)->Unit(benchmark::kMillisecond);
+BENCHMARK_MAIN();
