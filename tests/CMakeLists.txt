@@ -16,6 +16,7 @@ foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gmock GTest::gtest_main)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${SHARPCT_TEST_WARNINGS})
   target_compile_definitions(${name} PRIVATE
     SHARPCT_TESTDATA_DIR="${SHARPCT_TESTDATA_DIR}"

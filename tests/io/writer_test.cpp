@@ -10,6 +10,8 @@
 
 #include "sharpct/error.hpp"
 
+#include "support/expect_throw.hpp"
+
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -31,27 +33,6 @@ namespace {
 
 const fs::path kTestData = SHARPCT_TESTDATA_DIR;
 
-template <class E, class F>
-void expectThrowWith(F&& f, const std::vector<std::string>& parts) {
-    try {
-        f();
-    } catch (const E& e) {
-        const std::string msg = e.what();
-        for (const std::string& p : parts)
-            EXPECT_NE(msg.find(p), std::string::npos) << "message: " << msg << "\nlacks:   " << p;
-        return;
-    } catch (const std::exception& e) {
-        ADD_FAILURE() << "wrong exception type; message: " << e.what();
-        return;
-    }
-    ADD_FAILURE() << "no exception thrown";
-}
-
-#define EXPECT_THROW_WITH(stmt, E, ...)                           \
-    do {                                                          \
-        SCOPED_TRACE(#stmt);                                      \
-        expectThrowWith<E>([&] { (void)(stmt); }, {__VA_ARGS__}); \
-    } while (false)
 
 const ScalarType kAllTypes[] = {ScalarType::UInt8,  ScalarType::Int8,   ScalarType::UInt16,
                                 ScalarType::Int16,  ScalarType::UInt32, ScalarType::Int32,
