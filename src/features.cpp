@@ -32,6 +32,8 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
     auto offsetAt = [&](const Index3& p) { return static_cast<double>(scalars(p)) - isovalue; };
+    // Gradients are recomputed from the scalars (the streaming engine does not keep them).
+    auto gradientAt = [&](const Index3& p) { return physicalGradient(scalars, geom, p); };
 
     forEach(cubeBox, [&](const Index3& c) {
         if (!isActiveCube(gradients, c)) return;
@@ -56,10 +58,10 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
-        selector.select(c, offsetAt, selected);
+        selector.select(c, offsetAt, gradientAt, selected);
         planes.clear();
         for (const Index3& w : selected) {
-            const Vec3f& g = gradients.gradient(w);
+            const Vec3f g = gradientAt(w);
             planes.push_back(
                 {{(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
                   (static_cast<double>(w.y - c.y) - 0.5) * sp[1],

@@ -1,5 +1,7 @@
 #include "sharpct/gradient.hpp"
 
+#include "sharpct/band.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -23,46 +25,85 @@ GradientField computeGradients(const BoxView<T>& s, const GridGeometry& geom, co
 template <class T>
 void computeGradientsInto(const BoxView<T>& s, const GridGeometry& geom, const Box& outBox,
                           double isovalue, double minMagnitude, GradientField& out) {
+    classifyInto(s, geom, outBox, isovalue, out.flags);
+    computeNormalsInto(s, geom, outBox, minMagnitude, nullptr, 0, out);
+}
+
+template <class T>
+void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
+                        double minMagnitude, const BoxArray<std::uint8_t>* band, int radius,
+                        GradientField& out) {
     const Index3 n = geom.dims;
     const double minMag2 = minMagnitude * minMagnitude;
-    for (Index z = outBox.lo.z; z < outBox.hi.z; ++z) {
-        for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
-            const bool rowInterior = z > 0 && z < n.z - 1 && y > 0 && y < n.y - 1;
-            for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
-                const Index3 p{x, y, z};
-                const double sv = static_cast<double>(s(p));
-                const bool below = sv < isovalue;
-                std::uint8_t flags = below ? kBelowIsovalue : 0;
-                // Bipolar-edge endpoint: any grid neighbour on the other side of sigma.
-                for (int d = 0; d < 3 && !(flags & kNearIsosurface); ++d) {
-                    for (int step : {-1, 1}) {
-                        Index3 q = p;
-                        q[d] += step;
-                        if (q[d] < 0 || q[d] >= n[d]) continue;
-                        if ((static_cast<double>(s(q)) < isovalue) != below) {
-                            flags |= kNearIsosurface;
-                            break;
-                        }
-                    }
+    // The same expressions as centralDifference(), so stored and recomputed gradients agree.
+    const double den[3] = {2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1],
+                           2.0 * geom.spacingMm[2]};
+    const bool storeGradient = out.gradient.size() != 0;
+    const Index w = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z) {
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            Vec3f* normal = out.normal.data() + out.normal.offset({box.lo.x, y, z});
+            Vec3f* gradient =
+                storeGradient ? out.gradient.data() + out.gradient.offset({box.lo.x, y, z}) : nullptr;
+            std::uint8_t* flags = out.flags.data() + out.flags.offset({box.lo.x, y, z});
+            const std::uint8_t* near =
+                band ? band->data() + band->offset({box.lo.x, y, z}) : nullptr;
+            // Ring slots are reused: every output value is written, defined or not.
+            std::fill_n(normal, w, Vec3f{});
+            if (gradient) std::fill_n(gradient, w, Vec3f{});
+            if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
+            const T* c = s.data() + s.offset({box.lo.x, y, z});
+            const T* ym = s.data() + s.offset({box.lo.x, y - 1, z});
+            const T* yp = s.data() + s.offset({box.lo.x, y + 1, z});
+            const T* zm = s.data() + s.offset({box.lo.x, y, z - 1});
+            const T* zp = s.data() + s.offset({box.lo.x, y, z + 1});
+            const Index i0 = std::max<Index>(0, 1 - box.lo.x);
+            const Index i1 = std::min<Index>(w, n.x - 1 - box.lo.x);
+            for (Index i = i0; i < i1; ++i) {
+                // Stored gradients (the in-memory path) cover every vertex; normals the band.
+                if (!gradient && near && near[i] > radius) continue;
+                const double g0 = (static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den[0];
+                const double g1 = (static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den[1];
+                const double g2 = (static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den[2];
+                if (gradient) {
+                    gradient[i] = {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
+                    if (near && near[i] > radius) continue;
                 }
-                // Ring slots are reused: every output value is written, defined or not.
-                out.gradient(p) = Vec3f{};
-                out.normal(p) = Vec3f{};
-                if (rowInterior && x > 0 && x < n.x - 1) {
-                    const Vec3d g = centralDifference(s, geom, p);
-                    const double mag2 = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-                    out.gradient(p) = {static_cast<float>(g[0]), static_cast<float>(g[1]),
-                                       static_cast<float>(g[2])};
-                    if (mag2 > 0.0 && mag2 >= minMag2) {
-                        const double inv = 1.0 / std::sqrt(mag2);
-                        out.normal(p) = {static_cast<float>(g[0] * inv),
-                                         static_cast<float>(g[1] * inv),
-                                         static_cast<float>(g[2] * inv)};
-                        flags |= kGradientDefined;
-                    }
+                const double mag2 = g0 * g0 + g1 * g1 + g2 * g2;
+                if (mag2 > 0.0 && mag2 >= minMag2) {
+                    const double inv = 1.0 / std::sqrt(mag2);
+                    normal[i] = {static_cast<float>(g0 * inv), static_cast<float>(g1 * inv),
+                                 static_cast<float>(g2 * inv)};
+                    flags[i] |= kGradientDefined;
                 }
-                out.flags(p) = flags;
             }
+        }
+    }
+}
+
+template <class T>
+void centralDifferencesInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
+                            BoxArray<Vec3f>& out) {
+    const Index3 n = geom.dims;
+    const double den[3] = {2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1],
+                           2.0 * geom.spacingMm[2]};
+    const Index w = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z) {
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            Vec3f* g = out.data() + out.offset({box.lo.x, y, z});
+            std::fill_n(g, w, Vec3f{});
+            if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
+            const T* c = s.data() + s.offset({box.lo.x, y, z});
+            const T* ym = s.data() + s.offset({box.lo.x, y - 1, z});
+            const T* yp = s.data() + s.offset({box.lo.x, y + 1, z});
+            const T* zm = s.data() + s.offset({box.lo.x, y, z - 1});
+            const T* zp = s.data() + s.offset({box.lo.x, y, z + 1});
+            const Index i0 = std::max<Index>(0, 1 - box.lo.x);
+            const Index i1 = std::min<Index>(w, n.x - 1 - box.lo.x);
+            for (Index i = i0; i < i1; ++i)
+                g[i] = {static_cast<float>((static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den[0]),
+                        static_cast<float>((static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den[1]),
+                        static_cast<float>((static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den[2])};
         }
     }
 }
@@ -71,7 +112,12 @@ void computeGradientsInto(const BoxView<T>& s, const GridGeometry& geom, const B
     template GradientField computeGradients<T>(const BoxView<T>&, const GridGeometry&,      \
                                                const Box&, double, double);                 \
     template void computeGradientsInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
-                                          double, double, GradientField&);
+                                          double, double, GradientField&);                  \
+    template void computeNormalsInto<T>(const BoxView<T>&, const GridGeometry&, const Box&,   \
+                                        double, const BoxArray<std::uint8_t>*, int,          \
+                                        GradientField&);                                     \
+    template void centralDifferencesInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
+                                            BoxArray<Vec3f>&);
 SHARPCT_INSTANTIATE(std::uint8_t)
 SHARPCT_INSTANTIATE(std::int8_t)
 SHARPCT_INSTANTIATE(std::uint16_t)

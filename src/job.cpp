@@ -126,6 +126,7 @@ private:
 
 namespace {
 JobReport runJobInArena(const JobOptions& options, int threads);
+JobReport runSinglePassInArena(const JobOptions& options, int threads);
 }
 
 JobReport runJob(const JobOptions& options) {
@@ -134,7 +135,10 @@ JobReport runJob(const JobOptions& options) {
                                                    : oneapi::tbb::this_task_arena::max_concurrency();
     oneapi::tbb::task_arena arena(threads);
     JobReport report;
-    arena.execute([&] { report = runJobInArena(options, threads); });
+    arena.execute([&] {
+        report = options.stream.singlePass ? runSinglePassInArena(options, threads)
+                                           : runJobInArena(options, threads);
+    });
     return report;
 }
 
@@ -176,6 +180,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,
                                               stats.minValue, stats.maxValue, stats.iso50);
     Parameters params = options.params;
+    params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient
@@ -200,7 +205,6 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     io::OutputSet outputs(options.outputDir);
     RunResult r;                // in-core results
     StreamResult streamed;      // streaming results
-    Index gradientsDefined = 0;
     std::uint64_t bytesRead = statsBytes;
     double writeSeconds = 0.0;
     std::map<std::string, double> stageSeconds;
@@ -218,8 +222,6 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
             h5.writeBox(geom.vertexBox(), r.gradients.gradient.data()->data(), r.reliable.data());
             h5.close();
         }
-        for (std::size_t i = 0; i < r.gradients.flags.size(); ++i)
-            gradientsDefined += (r.gradients.flags.data()[i] & kGradientDefined) ? 1 : 0;
         writeSeconds = since(t0);
     } else {
         // A fresh reader for the main pass (forward-only formats restart from the top).
@@ -253,9 +255,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         stageSeconds = streamed.stageSeconds;
         r.features = std::move(streamed.features);
         r.counts = streamed.counts;
-        r.findReliableCount = streamed.findReliableCount;
-        r.reliableCount = streamed.reliableCount;
-        gradientsDefined = streamed.gradientsDefined;
+        r.nearIsosurface = streamed.nearIsosurface;
     }
     t0 = Clock::now();
     {
@@ -282,9 +282,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["isovalue_source"] = iso.source;
     j["parameters"] = parametersJson(params, params.minGradient);
     j["counts"] = {{"voxels", geom.vertexCount()},
-                   {"gradients_defined", gradientsDefined},
-                   {"findreliable_vertices", r.findReliableCount},
-                   {"reliable_vertices", r.reliableCount},
+                   {"near_isosurface_vertices", r.nearIsosurface.vertices},
+                   {"near_isosurface_gradients_defined", r.nearIsosurface.gradientsDefined},
+                   {"near_isosurface_findreliable", r.nearIsosurface.findReliable},
+                   {"near_isosurface_reliable", r.nearIsosurface.reliable},
                    {"active_cubes", r.counts.activeCubes},
                    {"vertices_smooth", r.counts.smooth},
                    {"vertices_edge", r.counts.edge},
@@ -307,6 +308,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                                            : defaultMemoryLimit();
         engine["estimated_resident_bytes"] = streamed.estimatedBytes;
     }
+    engine["band_limited"] = params.bandLimited;
     j["engine"] = engine;
     nlohmann::json seconds = {{"read", readSeconds}, {"stats", statsSeconds}, {"write", writeSeconds}};
     for (const auto& [stage, sec] : stageSeconds) seconds[stage] = sec;
@@ -316,6 +318,55 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["outputs"] = nlohmann::json::array({"features.ply"});
     if (options.writeVertices) j["outputs"].push_back("vertices.ply");
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
+    j["peak_rss_bytes"] = peakRssBytes();
+    {
+        const std::filesystem::path tmp = outputs.add("summary.json");
+        std::ofstream out(tmp);
+        out << j.dump(2) << "\n";
+        out.close();
+        if (!out) throw IoError(tmp.string() + ": cannot write summary");
+    }
+    outputs.commit();
+    return report;
+}
+
+/// The throughput baseline (`--single-pass`): read the volume and compute central
+/// differences through the streaming graph, with the same chunks and threads, and nothing
+/// else. Writes summary.json only.
+JobReport runSinglePassInArena(const JobOptions& options, int threads) {
+    using Clock = std::chrono::steady_clock;
+    const auto jobStart = Clock::now();
+    if (options.inCore) throw ValueError("--single-pass is a streaming baseline: drop --in-core");
+    const Source source(options);
+    std::unique_ptr<io::VolumeReader> reader = source.open();
+    const io::VolumeInfo info = reader->info();
+    const GridGeometry& geom = info.geometry;
+    StreamOptions streamOptions = options.stream;
+    Parameters params = options.params;
+    params.threads = threads;
+    chooseBrick(info, params, streamOptions);  // fails before any output
+    io::OutputSet outputs(options.outputDir);
+    const StreamResult streamed = runStreaming(*reader, params, streamOptions, {});
+
+    JobReport report;
+    nlohmann::json& j = report.summary;
+    j["input"] = source.name();
+    j["input_format"] = info.format;
+    j["dims"] = toJson(geom.dims);
+    j["dtype"] = scalarTypeName(info.type);
+    j["counts"] = {{"voxels", geom.vertexCount()}};
+    j["engine"] = {{"mode", "single-pass"},
+                   {"threads", threads},
+                   {"brick", toJson(streamed.brick)},
+                   {"chunks", streamed.chunks},
+                   {"ring_planes", streamed.ringPlanes},
+                   {"estimated_resident_bytes", streamed.estimatedBytes}};
+    nlohmann::json seconds;
+    for (const auto& [stage, sec] : streamed.stageSeconds) seconds[stage] = sec;
+    seconds["total"] = std::chrono::duration<double>(Clock::now() - jobStart).count();
+    j["seconds"] = seconds;
+    j["bytes_read"] = reader->bytesRead();
+    j["outputs"] = nlohmann::json::array();
     j["peak_rss_bytes"] = peakRssBytes();
     {
         const std::filesystem::path tmp = outputs.add("summary.json");

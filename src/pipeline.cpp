@@ -39,6 +39,27 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 
 }  // namespace
 
+NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
+                                         const BoxArray<std::uint8_t>& findReliable,
+                                         const BoxArray<std::uint8_t>& reliable, const Box& box) {
+    NearIsosurfaceCounts c;
+    for (Index z = box.lo.z; z < box.hi.z; ++z)
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            const Index3 row{box.lo.x, y, z};
+            const std::uint8_t* f = flags.data() + flags.offset(row);
+            const std::uint8_t* m0 = findReliable.data() + findReliable.offset(row);
+            const std::uint8_t* m1 = reliable.data() + reliable.offset(row);
+            for (Index i = 0; i < box.hi.x - box.lo.x; ++i) {
+                if (!(f[i] & kNearIsosurface)) continue;
+                ++c.vertices;
+                c.gradientsDefined += (f[i] & kGradientDefined) ? 1 : 0;
+                c.findReliable += m0[i] ? 1 : 0;
+                c.reliable += m1[i] ? 1 : 0;
+            }
+        }
+    return c;
+}
+
 RunResult runInCore(const Volume& volume, const Parameters& params) {
     if (volume.components() != 1) throw ValueError(volume.sourcePath + ": not a scalar volume");
     const GridGeometry& geom = volume.geometry();
@@ -51,25 +72,46 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         const Index slabThickness = 8;
         const std::vector<Box> slabs = zSlabs(all, slabThickness);
 
+        // The same stage kernels, in the same order, as the streaming engine: classify, band,
+        // normals (band-limited), then reliability.
         auto t0 = Clock::now();
-        {
-            std::vector<GradientField> parts(slabs.size());
+        const BandRadii radii(params.features.select.regionRadius, params.reliable.extendIterations);
+        r.gradients = GradientField{BoxArray<Vec3f>(all), BoxArray<Vec3f>(all),
+                                    BoxArray<std::uint8_t>(all)};
+        visitScalarType(volume.scalarType(), [&](auto tag) {
+            using T = decltype(tag);
+            const BoxView<T> scalars(volume.data<T>(), all);
             tbb::parallel_for(std::size_t(0), slabs.size(), [&](std::size_t i) {
-                parts[i] = computeGradients(volume, slabs[i], params.isovalue, params.minGradient);
+                classifyInto(scalars, geom, slabs[i], params.isovalue, r.gradients.flags);
             });
-            r.gradients = GradientField{BoxArray<Vec3f>(all), BoxArray<Vec3f>(all),
-                                        BoxArray<std::uint8_t>(all)};
-            for (std::size_t i = 0; i < slabs.size(); ++i) {
-                copyBox(parts[i].gradient, slabs[i], r.gradients.gradient);
-                copyBox(parts[i].normal, slabs[i], r.gradients.normal);
-                copyBox(parts[i].flags, slabs[i], r.gradients.flags);
-            }
-        }
+            return 0;
+        });
+        r.stageSeconds["classify"] = secondsSince(t0);
+
+        t0 = Clock::now();
+        BoxArray<std::uint8_t> bandArray;
+        if (params.bandLimited) bandArray = computeBand(r.gradients.flags, geom, radii.cap());
+        const BoxArray<std::uint8_t>* band = params.bandLimited ? &bandArray : nullptr;
+        r.stageSeconds["band"] = secondsSince(t0);
+
+        t0 = Clock::now();
+        visitScalarType(volume.scalarType(), [&](auto tag) {
+            using T = decltype(tag);
+            const BoxView<T> scalars(volume.data<T>(), all);
+            tbb::parallel_for(std::size_t(0), slabs.size(), [&](std::size_t i) {
+                computeNormalsInto(scalars, geom, slabs[i], params.minGradient, band, radii.normals,
+                                   r.gradients);
+            });
+            return 0;
+        });
         r.stageSeconds["gradient"] = secondsSince(t0);
 
         t0 = Clock::now();
         r.findReliable = perSlab<std::uint8_t>(slabs, all, [&](const Box& b) {
-            return findReliable(r.gradients, geom, b, params.reliable);
+            BoxArray<std::uint8_t> marks(b, 0);
+            findReliableInto(r.gradients, geom, b, params.reliable, ReliabilityTest::FindReliable,
+                             marks, band, radii.findReliable);
+            return marks;
         });
         r.stageSeconds["reliability"] = secondsSince(t0);
 
@@ -77,15 +119,14 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         r.reliable = r.findReliable;
         for (int k = 0; k < params.reliable.extendIterations; ++k) {
             r.reliable = perSlab<std::uint8_t>(slabs, all, [&](const Box& b) {
-                return extendReliableOnce(r.gradients, r.reliable, geom, b, params.reliable);
+                BoxArray<std::uint8_t> marks(b, 0);
+                extendReliableOnceInto(r.gradients, r.reliable, geom, b, params.reliable, marks,
+                                       band, radii.extend(k + 1));
+                return marks;
             });
         }
         r.stageSeconds["extend"] = secondsSince(t0);
-        auto countMarks = [](const BoxArray<std::uint8_t>& m) {
-            return static_cast<Index>(std::count(m.data(), m.data() + m.size(), 1));
-        };
-        r.findReliableCount = countMarks(r.findReliable);
-        r.reliableCount = countMarks(r.reliable);
+        r.nearIsosurface = countNearIsosurface(r.gradients.flags, r.findReliable, r.reliable, all);
 
         t0 = Clock::now();
         const std::vector<Box> cubeSlabs = zSlabs(geom.cubeBox(), slabThickness);

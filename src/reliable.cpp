@@ -138,12 +138,14 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
 
 void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
                       const ReliableParams& params, ReliabilityTest test,
-                      BoxArray<std::uint8_t>& marks) {
+                      BoxArray<std::uint8_t>& marks, const BoxArray<std::uint8_t>* band,
+                      int radius) {
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     const SequenceReader reader(gradients, geom);
     const Thresholds t(params);
     forEach(outBox, [&](const Index3& v) {
         marks(v) = 0;
+        if (band && (*band)(v) > radius) return;
         if (!gradients.defined(v)) return;
         const Vec3d n = toVec3d(gradients.normal(v));
         bool ok = false;
@@ -167,7 +169,8 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
 
 void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
                             const GridGeometry& geom, const Box& outBox,
-                            const ReliableParams& params, BoxArray<std::uint8_t>& marks) {
+                            const ReliableParams& params, BoxArray<std::uint8_t>& marks,
+                            const BoxArray<std::uint8_t>* band, int radius) {
     SHARPCT_ASSERT(previous.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     const SequenceReader reader(gradients, geom);
     const Thresholds t(params);
@@ -177,6 +180,10 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
         return reader.insideGrid(v, d, step, k) && previous(q) != 0;
     };
     forEach(outBox, [&](const Index3& v) {
+        if (band && (*band)(v) > radius) {
+            marks(v) = 0;
+            return;
+        }
         marks(v) = previous(v) ? 1 : 0;
         if (marks(v)) return;
         if (!gradients.defined(v)) return;

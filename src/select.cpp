@@ -33,12 +33,14 @@ void GradientSelector::searchComponent(const Index3& cube) {
         mStamp = 1;
     }
     mQueue.clear();
+    mCandidates.clear();
     for (Index dz = 0; dz < 2; ++dz)
         for (Index dy = 0; dy < 2; ++dy)
             for (Index dx = 0; dx < 2; ++dx) {
                 const Index3 v{cube.x + dx, cube.y + dy, cube.z + dz};
                 mInComponent[local(v)] = mStamp;
                 mQueue.push_back(v);
+                mCandidates.push_back(local(v));
             }
     // G' grows through unreliable vertices only; reliable vertices it touches are its boundary.
     for (std::size_t head = 0; head < mQueue.size(); ++head) {
@@ -51,6 +53,7 @@ void GradientSelector::searchComponent(const Index3& cube) {
                 const std::size_t i = local(w);
                 if (mInComponent[i] == mStamp) continue;
                 if (mReliable(w)) {
+                    if (mOnBoundary[i] != mStamp) mCandidates.push_back(i);
                     mOnBoundary[i] = mStamp;
                 } else {
                     mInComponent[i] = mStamp;

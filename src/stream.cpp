@@ -2,6 +2,8 @@
 // See stream.hpp for the model (chunk offsets, rings, memory bound).
 #include "sharpct/stream.hpp"
 
+#include "sharpct/band.hpp"
+
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/parallel_for.h>
 
@@ -20,7 +22,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace flow = oneapi::tbb::flow;
 
-constexpr Index kMaxAutoRingPlanes = 64;
+constexpr Index kMaxAutoRingPlanes = 32;
 
 Index nextPow2(Index v) {
     Index p = 1;
@@ -28,30 +30,86 @@ Index nextPow2(Index v) {
     return p;
 }
 
-/// Chunk offsets O_s of the stages (see stream.hpp): stage s's chunk k starts O_s planes
-/// before k*bz, the sum of the halos of the stages up to s.
-struct StageLayout {
-    std::vector<std::string> names;  // read, gradient, findreliable, extend1.., feature
-    std::vector<Index> offsets;
-    Index regionRadius = 4;
+enum class StageKind { Read, Classify, Gradient, Reliability, Extend, Feature, CentralDifference };
 
-    explicit StageLayout(const Parameters& p) {
-        regionRadius = p.features.select.regionRadius;
-        names = {"read", "gradient", "reliability"};
-        offsets = {0, 1, 4};  // gradient reads scalars +-1; FINDRELIABLE gradients +-3
-        for (int i = 0; i < p.reliable.extendIterations; ++i) {
-            names.push_back("extend" + std::to_string(i + 1));
-            offsets.push_back(offsets.back() + 3);  // marks and gradients +-3
+struct Stage {
+    std::string name;
+    StageKind kind;
+    Index offset;  ///< O_s: chunk k covers planes [k*bz - O_s, (k+1)*bz - O_s)
+};
+
+/// The stages and their chunk offsets (see stream.hpp), and the ring of every array: an array
+/// produced by stage p (offset O_p) and read by stage c down to h planes below c's chunk
+/// must hold, with kChunksInFlight = 2 chunks admitted, 2*bz + O_c + h - O_p planes.
+struct StageLayout {
+    std::vector<Stage> stages;
+    Index regionRadius = 4;
+    BandRadii radii;
+    bool singlePass = false;
+    Index gradientOffset = 0, featureOffset = 0, lastMarksOffset = 0;
+
+    /// Arrays kept in rings.
+    enum Array { Scalars, Flags, PlaneDistance, Band, Normals, Marks0 };
+
+    StageLayout(const Parameters& p, bool singlePassBaseline)
+        : regionRadius(p.features.select.regionRadius),
+          radii(p.features.select.regionRadius, p.reliable.extendIterations),
+          singlePass(singlePassBaseline) {
+        if (singlePass) {
+            stages = {{"read", StageKind::Read, 0}, {"gradient", StageKind::CentralDifference, 1}};
+            return;
         }
-        names.push_back("feature");
-        // A cube's region reaches vertices c - r .. c + r + 1.
-        offsets.push_back(offsets.back() + regionRadius + 1);
+        // classify reads scalars +1; the z pass of the band distance reads in-plane distances
+        // +cap; FINDRELIABLE reads normals +3; each EXTEND marks +3; a cube's region reaches
+        // c + r + 1.
+        const Index cap = radii.cap();
+        gradientOffset = 1 + cap;
+        stages = {{"read", StageKind::Read, 0},
+                  {"classify", StageKind::Classify, 1},
+                  {"gradient", StageKind::Gradient, gradientOffset},
+                  {"reliability", StageKind::Reliability, gradientOffset + 3}};
+        for (int i = 0; i < p.reliable.extendIterations; ++i)
+            stages.push_back({"extend" + std::to_string(i + 1), StageKind::Extend,
+                              stages.back().offset + 3});
+        lastMarksOffset = stages.back().offset;
+        featureOffset = lastMarksOffset + regionRadius + 1;
+        stages.push_back({"feature", StageKind::Feature, featureOffset});
     }
-    Index featureOffset() const { return offsets.back(); }
-    /// Ring planes for chunk thickness bz: everything from the feature stage's lowest read to
-    /// the reader's newest plane, with kChunksInFlight chunks admitted.
-    Index ringPlanes(Index bz) const {
-        return nextPow2(kChunksInFlight * bz + featureOffset() + regionRadius);
+    int extendIterations() const { return static_cast<int>(radii.extendIterations); }
+    Index marksArrays() const { return singlePass ? 0 : extendIterations() + 1; }
+
+    /// Ring planes of array a (Marks0 + i: marks after i EXTEND iterations) for chunks of bz.
+    Index ringPlanes(int a, Index bz) const {
+        const Index twoChunks = kChunksInFlight * bz;
+        if (singlePass) return nextPow2(twoChunks + 2);  // scalars (gradient reads +-1), gradients
+        const Index r = regionRadius;
+        const Index G = gradientOffset, F = featureOffset, E = lastMarksOffset;
+        switch (a) {
+            case Scalars: return nextPow2(twoChunks + F + r + 1);  // physical gradients at c-r
+            case Flags: return nextPow2(twoChunks + F + r - 1);
+            case PlaneDistance: return nextPow2(twoChunks + G + radii.cap() - 1);
+            case Band: return nextPow2(twoChunks + E - G);
+            case Normals: return nextPow2(twoChunks + F + r - G);
+            default: {
+                const Index i = a - Marks0;  // produced at G + 3 + 3i
+                const Index produced = G + 3 + 3 * i;
+                return i == extendIterations() ? nextPow2(twoChunks + F + r - produced)
+                                               : nextPow2(twoChunks + 6);
+            }
+        }
+    }
+    /// Bytes per x,y plane of every ring, for chunks of bz planes.
+    std::uint64_t ringBytesPerPlane(Index bz, ScalarType type) const {
+        const auto planes = [&](int a) { return static_cast<std::uint64_t>(ringPlanes(a, bz)); };
+        if (singlePass) return planes(Scalars) * (scalarSize(type) + sizeof(Vec3f));
+        std::uint64_t bytes = planes(Scalars) * scalarSize(type) + planes(Flags) +
+                              planes(PlaneDistance) + planes(Band) + planes(Normals) * sizeof(Vec3f);
+        for (Index i = 0; i < marksArrays(); ++i) bytes += planes(Marks0 + static_cast<int>(i));
+        return bytes;
+    }
+    /// The ring the automatic chunk thickness keeps within kMaxAutoRingPlanes: the largest.
+    Index largestRingPlanes(Index bz) const {
+        return ringPlanes(singlePass ? Scalars : Normals, bz);
     }
 };
 
@@ -115,6 +173,20 @@ Index countIn(const BoxArray<T>& a, const Box& box, Pred&& pred) {
     return n;
 }
 
+/// Marked vertices of a box that are endpoints of bipolar edges.
+Index countNearIsosurface(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
+                          const Box& box) {
+    Index n = 0;
+    for (Index z = box.lo.z; z < box.hi.z; ++z)
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
+            const std::uint8_t* m = marks.data() + marks.offset({box.lo.x, y, z});
+            for (Index x = 0; x < box.hi.x - box.lo.x; ++x)
+                n += ((f[x] & kNearIsosurface) && m[x]) ? 1 : 0;
+        }
+    return n;
+}
+
 /// Copy a box of a (ring) array into a contiguous buffer.
 template <class T>
 void gather(const BoxArray<T>& a, const Box& box, T* out) {
@@ -160,18 +232,28 @@ public:
     void run() {
         const Index3 n = mGeom.dims;
         const Index bz = mBrick.z;
-        const Index ring = mLayout.ringPlanes(bz);
         const Box all = mGeom.vertexBox();
-        mScalars = BoxArray<T>(all, ring, T{});
-        mGradients = makeGradientField(all, ring);
-        mMarks.clear();
-        // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
-        for (int i = 0; i <= mParams.reliable.extendIterations; ++i)
-            mMarks.emplace_back(all, ring, std::uint8_t{0});
-        const Index chunks = (n.z - 1 + mLayout.featureOffset() + bz - 1) / bz;
+        auto ring = [&](int a) { return mLayout.ringPlanes(a, bz); };
+        mScalars = BoxArray<T>(all, ring(StageLayout::Scalars), T{});
+        if (mLayout.singlePass) {
+            mBaselineGradients = BoxArray<Vec3f>(all, ring(StageLayout::Scalars), Vec3f{});
+        } else {
+            mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
+            mGradients.normal = BoxArray<Vec3f>(all, ring(StageLayout::Normals), Vec3f{});
+            mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
+            mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
+            // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
+            mMarks.clear();
+            for (Index i = 0; i < mLayout.marksArrays(); ++i)
+                mMarks.emplace_back(all, ring(StageLayout::Marks0 + static_cast<int>(i)),
+                                    std::uint8_t{0});
+        }
+        const Index lastOffset = mLayout.singlePass ? 1 : mLayout.featureOffset;
+        const Index chunks = (n.z - 1 + lastOffset + bz - 1) / bz;
         mResult.chunks = chunks;
-        mResult.ringPlanes = ring;
-        mSeconds.assign(mLayout.names.size() + 1, 0.0);
+        mResult.ringPlanes = mLayout.largestRingPlanes(bz);
+        mSeconds.assign(mLayout.stages.size() + 1, 0.0);
+        mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
 
         Progress progress(mOptions.progress, chunks, mGeom.vertexCount());
         flow::graph g;
@@ -184,29 +266,20 @@ public:
             return next++;
         });
         flow::limiter_node<Index> limiter(g, static_cast<std::size_t>(kChunksInFlight));
-        // One serial node per stage: chunks pass through each in order; a stage parallelises
-        // over the bricks (tiles) of its chunk. Stages run concurrently on different chunks.
-        std::vector<std::unique_ptr<flow::function_node<Index, Index>>> stages;
-        for (std::size_t s = 0; s + 1 < mLayout.names.size(); ++s) {
-            stages.push_back(std::make_unique<flow::function_node<Index, Index>>(
+        // One serial node per stage, then the collect node: chunks pass through each in order;
+        // a stage parallelises over the bricks (tiles) of its chunk. Stages run concurrently
+        // on different chunks.
+        std::vector<std::unique_ptr<flow::function_node<Index, Index>>> nodes;
+        for (std::size_t s = 0; s < mLayout.stages.size(); ++s) {
+            nodes.push_back(std::make_unique<flow::function_node<Index, Index>>(
                 g, flow::serial, [this, s](Index k) {
                     timed(s, [&] { stage(s, k); });
                     return k;
                 }));
         }
-        struct Chunk {
-            Index k = 0;
-            std::shared_ptr<std::vector<IsoVertex>> vertices;
-        };
-        const std::size_t featureStage = mLayout.names.size() - 1;
-        flow::function_node<Index, Chunk> feature(g, flow::serial, [&](Index k) {
-            Chunk c{k, nullptr};
-            timed(featureStage, [&] { c.vertices = features(k); });
-            return c;
-        });
         Index collected = 0;
-        flow::function_node<Chunk, flow::continue_msg> collect(g, flow::serial, [&](const Chunk& c) {
-            timed(featureStage + 1, [&] { this->collect(*c.vertices); });
+        flow::function_node<Index, flow::continue_msg> collect(g, flow::serial, [&](Index k) {
+            timed(mLayout.stages.size(), [&] { this->collect(k); });
             progress.update(++collected);
             return flow::continue_msg();
         });
@@ -214,29 +287,26 @@ public:
         // a sequencer in front of every node restores chunk order, which the chained offsets
         // (chunk k after chunk k-1 of the same stage) and the ordered outputs rely on.
         std::vector<std::unique_ptr<flow::sequencer_node<Index>>> inOrder;
-        for (std::size_t s = 0; s <= stages.size(); ++s)
-            inOrder.push_back(
-                std::make_unique<flow::sequencer_node<Index>>(g, [](Index k) { return std::size_t(k); }));
-        flow::sequencer_node<Chunk> chunksInOrder(g, [](const Chunk& c) { return std::size_t(c.k); });
+        for (std::size_t s = 0; s <= nodes.size(); ++s)
+            inOrder.push_back(std::make_unique<flow::sequencer_node<Index>>(
+                g, [](Index k) { return std::size_t(k); }));
 
         flow::make_edge(source, limiter);
         flow::make_edge(limiter, *inOrder[0]);
-        for (std::size_t s = 0; s < stages.size(); ++s) {
-            flow::make_edge(*inOrder[s], *stages[s]);
-            flow::make_edge(*stages[s], *inOrder[s + 1]);
+        for (std::size_t s = 0; s < nodes.size(); ++s) {
+            flow::make_edge(*inOrder[s], *nodes[s]);
+            flow::make_edge(*nodes[s], *inOrder[s + 1]);
         }
-        flow::make_edge(*inOrder.back(), feature);
-        flow::make_edge(feature, chunksInOrder);
-        flow::make_edge(chunksInOrder, collect);
+        flow::make_edge(*inOrder.back(), collect);
         flow::make_edge(collect, limiter.decrementer());
         source.activate();
         // An exception in any node cancels the graph and is rethrown here.
         g.wait_for_all();
 
-        for (std::size_t s = 0; s < mLayout.names.size(); ++s)
-            mResult.stageSeconds[mLayout.names[s]] = mSeconds[s];
+        for (std::size_t s = 0; s < mLayout.stages.size(); ++s)
+            mResult.stageSeconds[mLayout.stages[s].name] = mSeconds[s];
         mResult.stageSeconds["collect"] = mSeconds.back();
-        mResult.features = sparsify(mCandidates, mParams.sparsify);
+        if (!mLayout.singlePass) mResult.features = sparsify(mCandidates, mParams.sparsify);
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
     }
 
@@ -248,38 +318,68 @@ private:
         mSeconds[s] += std::chrono::duration<double>(Clock::now() - t0).count();
     }
 
+    const BoxArray<std::uint8_t>* band() const { return mParams.bandLimited ? &mBand : nullptr; }
+
     void stage(std::size_t s, Index k) {
+        const Stage& st = mLayout.stages[s];
         const Index3 n = mGeom.dims;
-        const Box chunk = chunkBox(k, mBrick.z, mLayout.offsets[s], n.z, n);
+        if (st.kind == StageKind::Feature) {
+            features(k);
+            return;
+        }
+        const Box chunk = chunkBox(k, mBrick.z, st.offset, n.z, n);
         if (chunk.empty()) return;
-        const std::string& name = mLayout.names[s];
-        if (s == 0) {
-            located(name, chunk, [&] { read(chunk); });
+        if (st.kind == StageKind::Read) {
+            located(st.name, chunk, [&] { read(chunk); });
             return;
         }
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
-        if (s == 1) {
-            const BoxView<T> scalars = mScalars.view();
-            forTiles(t, name, [&](const Box& b) {
-                computeGradientsInto(scalars, mGeom, b, mParams.isovalue, mParams.minGradient,
-                                     mGradients);
-            });
-            mResult.gradientsDefined +=
-                countIn(mGradients.flags, chunk, [](std::uint8_t f) { return f & kGradientDefined; });
-        } else if (s == 2) {
-            forTiles(t, name, [&](const Box& b) {
-                findReliableInto(mGradients, mGeom, b, mParams.reliable,
-                                 ReliabilityTest::FindReliable, mMarks[0]);
-            });
-            mResult.findReliableCount += countIn(mMarks[0], chunk, [](std::uint8_t m) { return m != 0; });
-        } else {
-            const std::size_t i = s - 2;  // extend iteration i reads marks i-1, writes marks i
-            forTiles(t, name, [&](const Box& b) {
-                extendReliableOnceInto(mGradients, mMarks[i - 1], mGeom, b, mParams.reliable,
-                                       mMarks[i]);
-            });
+        const BoxView<T> scalars = mScalars.view();
+        const BandRadii& radii = mLayout.radii;
+        switch (st.kind) {
+            case StageKind::CentralDifference:  // the single-pass baseline
+                forTiles(t, st.name, [&](const Box& b) {
+                    centralDifferencesInto(scalars, mGeom, b, mBaselineGradients);
+                });
+                break;
+            case StageKind::Classify:
+                forTiles(t, st.name, [&](const Box& b) {
+                    classifyInto(scalars, mGeom, b, mParams.isovalue, mGradients.flags);
+                });
+                if (mParams.bandLimited)
+                    oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
+                        planeDistanceInto(mGradients.flags, mGeom, z, radii.cap(), mPlaneDistance);
+                    });
+                break;
+            case StageKind::Gradient:
+                forTiles(t, st.name, [&](const Box& b) {
+                    if (mParams.bandLimited)
+                        bandDistanceInto(mPlaneDistance, mGeom, b, radii.cap(), mBand);
+                    computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
+                                       radii.normals, mGradients);
+                });
+                break;
+            case StageKind::Reliability:
+                forTiles(t, st.name, [&](const Box& b) {
+                    findReliableInto(mGradients, mGeom, b, mParams.reliable,
+                                     ReliabilityTest::FindReliable, mMarks[0], band(),
+                                     radii.findReliable);
+                });
+                mResult.nearIsosurface.findReliable += countNearIsosurface(mGradients.flags, mMarks[0], chunk);
+                break;
+            case StageKind::Extend: {
+                // Extend iteration i reads marks i-1, writes marks i.
+                const int i = static_cast<int>(s) - 3;
+                forTiles(t, st.name, [&](const Box& b) {
+                    extendReliableOnceInto(mGradients, mMarks[i - 1], mGeom, b, mParams.reliable,
+                                           mMarks[i], band(), radii.extend(i));
+                });
+                break;
+            }
+            default: break;
         }
-        if (s == mLayout.names.size() - 2) finalMarks(chunk);
+        if (st.kind != StageKind::CentralDifference && st.offset == mLayout.lastMarksOffset)
+            finalMarks(chunk);
     }
 
     /// Read a chunk straight into the scalar ring: at most two runs of contiguous planes.
@@ -294,23 +394,33 @@ private:
         }
     }
 
-    /// The last EXTEND iteration's chunk is final: count it and hand it to the gradients sink.
+    /// The last marks' chunk is final: count it and hand it, with the gradients recomputed
+    /// from the scalars, to the gradients sink.
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
-        mResult.reliableCount += countIn(marks, chunk, [](std::uint8_t m) { return m != 0; });
+        NearIsosurfaceCounts& c = mResult.nearIsosurface;
+        c.vertices += countIn(mGradients.flags, chunk,
+                              [](std::uint8_t f) { return (f & kNearIsosurface) != 0; });
+        c.gradientsDefined += countIn(mGradients.flags, chunk, [](std::uint8_t f) {
+            return (f & kNearIsosurface) && (f & kGradientDefined);
+        });
+        c.reliable += countNearIsosurface(mGradients.flags, marks, chunk);
         if (!mSinks.gradients) return;
         const std::size_t count = static_cast<std::size_t>(chunk.count());
         std::vector<Vec3f> g(count);
         std::vector<std::uint8_t> r(count);
-        gather(mGradients.gradient, chunk, g.data());
+        const BoxView<T> scalars = mScalars.view();
+        std::size_t i = 0;
+        forEach(chunk, [&](const Index3& p) { g[i++] = physicalGradient(scalars, mGeom, p); });
         gather(marks, chunk, r.data());
         mSinks.gradients(chunk, g.data()->data(), r.data());
     }
 
-    std::shared_ptr<std::vector<IsoVertex>> features(Index k) {
-        auto out = std::make_shared<std::vector<IsoVertex>>();
+    void features(Index k) {
+        std::vector<IsoVertex>& out = mVertices[static_cast<std::size_t>(k % kChunksInFlight)];
+        out.clear();
         const Box cubes = mGeom.cubeBox();
-        const Box chunk = chunkBox(k, mBrick.z, mLayout.featureOffset(), cubes.hi.z, cubes.hi);
+        const Box chunk = chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi);
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
         std::vector<std::vector<IsoVertex>> parts(t.size());
         std::vector<FeatureCounts> counts(t.size());
@@ -324,20 +434,21 @@ private:
             });
         });
         for (std::size_t i = 0; i < t.size(); ++i) {
-            out->insert(out->end(), parts[i].begin(), parts[i].end());
+            out.insert(out.end(), parts[i].begin(), parts[i].end());
             mResult.counts += counts[i];
         }
         // Global output order is cube order (z, y, x), whatever the tiling.
-        std::sort(out->begin(), out->end(), [](const IsoVertex& a, const IsoVertex& b) {
+        std::sort(out.begin(), out.end(), [](const IsoVertex& a, const IsoVertex& b) {
             return std::tie(a.cube.z, a.cube.y, a.cube.x) < std::tie(b.cube.z, b.cube.y, b.cube.x);
         });
-        return out;
     }
 
     /// The per-chunk sparsify node: stream the vertices out and keep the sharp candidates for
     /// the global pass. (A chunk cannot delete candidates on its own: whether one survives
     /// depends on better candidates in neighbouring chunks.)
-    void collect(const std::vector<IsoVertex>& vertices) {
+    void collect(Index k) {
+        if (mLayout.singlePass) return;
+        const std::vector<IsoVertex>& vertices = mVertices[static_cast<std::size_t>(k % kChunksInFlight)];
         if (mSinks.vertices) mSinks.vertices(vertices);
         for (const IsoVertex& v : vertices)
             if (v.type != VertexType::Smooth) mCandidates.push_back(v);
@@ -353,8 +464,11 @@ private:
     StreamResult& mResult;
 
     BoxArray<T> mScalars;
-    GradientField mGradients;
+    GradientField mGradients;                    // flags and normals (no stored gradients)
+    BoxArray<std::uint8_t> mPlaneDistance, mBand;
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
+    BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
+    std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
     std::vector<IsoVertex> mCandidates;
     std::vector<double> mSeconds;
 };
@@ -362,17 +476,14 @@ private:
 }  // namespace
 
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients) {
-    const StageLayout layout(params);
+                                 const Parameters& params, bool writesGradients, bool singlePass) {
+    const StageLayout layout(params, singlePass);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
-    const std::uint64_t ring = static_cast<std::uint64_t>(layout.ringPlanes(chunkPlanes));
-    const std::uint64_t perVoxel = scalarSize(type) + 2 * sizeof(Vec3f) + 1 +
-                                   static_cast<std::uint64_t>(params.reliable.extendIterations + 1);
     // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
     // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
     // 64 MiB each: see io/gradients_h5.cpp).
-    std::uint64_t bytes = ring * plane * perVoxel;
-    if (writesGradients) {
+    std::uint64_t bytes = layout.ringBytesPerPlane(chunkPlanes, type) * plane;
+    if (writesGradients && !singlePass) {
         const std::uint64_t row = 32 * plane;
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +
                  std::min<std::uint64_t>(row * sizeof(Vec3f), 64ull << 20) +
@@ -390,7 +501,7 @@ std::uint64_t defaultMemoryLimit() {
 Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
                    const StreamOptions& options) {
     const GridGeometry& geom = info.geometry;
-    const StageLayout layout(params);
+    const StageLayout layout(params, options.singlePass);
     Index3 brick = options.brick;
     brick.x = brick.x > 0 ? brick.x : 64;
     brick.y = brick.y > 0 ? brick.y : 64;
@@ -398,17 +509,18 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
     // The limit caps the whole process: keep room for code, libraries, I/O buffers and caches.
     const std::uint64_t limit = total > kReservedBytes ? total - kReservedBytes : 0;
     if (brick.z <= 0) {
-        // The thickest chunk whose ring has at most kMaxAutoRingPlanes planes and whose
-        // footprint fits the limit. Thicker chunks buy little (per-chunk overhead is a few
-        // task spawns) and cost memory, so the default stays modest even with a large limit.
-        for (Index bz = 128; bz >= 4 && brick.z <= 0; --bz)
-            if (layout.ringPlanes(bz) <= kMaxAutoRingPlanes &&
-                streamingFootprint(geom, info.type, bz, params, options.writesGradients) <= limit)
+        // The thickest chunk whose largest ring has at most kMaxAutoRingPlanes planes and
+        // whose footprint fits the limit. Thicker chunks buy little (per-chunk overhead is a
+        // few task spawns) and cost memory, so the default stays modest even with a large limit.
+        for (Index bz = 128; bz >= 1 && brick.z <= 0; --bz)
+            if (layout.largestRingPlanes(bz) <= kMaxAutoRingPlanes &&
+                streamingFootprint(geom, info.type, bz, params, options.writesGradients,
+                                   options.singlePass) <= limit)
                 brick.z = bz;
-        if (brick.z <= 0) brick.z = 4;  // too small: reported below
+        if (brick.z <= 0) brick.z = 1;  // too small: reported below
     }
-    const std::uint64_t need =
-        streamingFootprint(geom, info.type, brick.z, params, options.writesGradients);
+    const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params,
+                                                  options.writesGradients, options.singlePass);
     if (need > limit) {
         const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
         throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
@@ -425,12 +537,12 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
     const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
         throw FormatError(info.sourcePath + ": needs at least 2 samples per axis");
-    const StageLayout layout(params);
+    const StageLayout layout(params, options.singlePass);
     StreamResult result;
     const Index3 brick = chooseBrick(info, params, options);
     result.brick = brick;
-    result.estimatedBytes =
-        streamingFootprint(geom, info.type, brick.z, params, options.writesGradients);
+    result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params,
+                                               options.writesGradients, options.singlePass);
     visitScalarType(info.type, [&](auto tag) {
         Engine<decltype(tag)>(reader, params, options, sinks, layout, brick, result).run();
         return 0;

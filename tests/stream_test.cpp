@@ -80,8 +80,10 @@ void expectEqual(const RunResult& ref, const Streamed& s, const std::string& wha
     EXPECT_EQ(ref.counts.corner, s.result.counts.corner) << what;
     EXPECT_EQ(ref.counts.fallbackFar, s.result.counts.fallbackFar) << what;
     EXPECT_EQ(ref.counts.fallbackNoGradient, s.result.counts.fallbackNoGradient) << what;
-    EXPECT_EQ(ref.reliableCount, s.result.reliableCount) << what;
-    EXPECT_EQ(ref.findReliableCount, s.result.findReliableCount) << what;
+    EXPECT_EQ(ref.nearIsosurface.vertices, s.result.nearIsosurface.vertices) << what;
+    EXPECT_EQ(ref.nearIsosurface.gradientsDefined, s.result.nearIsosurface.gradientsDefined) << what;
+    EXPECT_EQ(ref.nearIsosurface.findReliable, s.result.nearIsosurface.findReliable) << what;
+    EXPECT_EQ(ref.nearIsosurface.reliable, s.result.nearIsosurface.reliable) << what;
 }
 
 }  // namespace
@@ -146,14 +148,22 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
         EXPECT_NE(std::string(e.what()).find("--memory-limit 25 MiB is too small"), std::string::npos)
             << e.what();
     }
-    // The footprint model drives the automatic chunk thickness.
-    o.memoryLimitBytes = 128ull << 20;
-    const StreamResult r = runStreaming(reader, parametersFor(f), o, {});
+    // The footprint model drives the automatic chunk thickness: with room for the thinnest
+    // chunks only, the engine takes the thickest chunk of that footprint, and no thicker.
+    const Parameters p = parametersFor(f);
+    auto footprint = [&](Index bz) {
+        return streamingFootprint(f.scalar.geometry(), f.scalar.scalarType(), bz, p);
+    };
+    o.memoryLimitBytes = kReservedBytes + footprint(1);
+    const StreamResult r = runStreaming(reader, p, o, {});
+    EXPECT_EQ(r.estimatedBytes, footprint(1));
     EXPECT_LE(r.estimatedBytes + kReservedBytes, o.memoryLimitBytes);
-    EXPECT_GE(r.brick.z, 4);
-    EXPECT_GT(streamingFootprint(f.scalar.geometry(), f.scalar.scalarType(), r.brick.z + 1,
-                                 parametersFor(f)),
-              o.memoryLimitBytes - kReservedBytes);  // the thickest that fits
+    EXPECT_GT(footprint(r.brick.z + 1), o.memoryLimitBytes - kReservedBytes);
+    // With a generous limit the largest ring stays at 32 planes (memory-frugal default).
+    o.memoryLimitBytes = 1ull << 30;
+    const StreamResult wide = runStreaming(reader, p, o, {});
+    EXPECT_GT(wide.brick.z, r.brick.z);
+    EXPECT_EQ(wide.ringPlanes, 32);
 }
 
 TEST(Stream, InjectedFailureNamesTheBrick) {

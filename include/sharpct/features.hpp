@@ -40,8 +40,9 @@ struct FeatureCounts {
 };
 
 /// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
-/// `scalars`, `gradients` and `reliable` must cover the cubes' selection regions: vertices from
-/// cubeBox.lo - regionRadius to cubeBox.hi + regionRadius (inclusive), clipped to the grid.
+/// `gradients` (normals and flags; physical gradients are recomputed from the scalars) and
+/// `reliable` must cover the cubes' selection regions: vertices from cubeBox.lo - regionRadius
+/// to cubeBox.hi + regionRadius (inclusive), clipped to the grid; `scalars` one voxel more.
 template <class T>
 std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const GradientField& gradients,

@@ -27,7 +27,9 @@ enum VertexFlag : std::uint8_t {
 
 /// Result of the gradient stage on a box.
 struct GradientField {
-    BoxArray<Vec3f> gradient;     ///< physical units (value per mm); zero where no central difference
+    BoxArray<Vec3f> gradient;     ///< physical units (value per mm); zero where no central
+                                  ///< difference. Optional: empty where a stage recomputes it
+                                  ///< (physicalGradient) instead of keeping it
     BoxArray<Vec3f> normal;       ///< unit direction of gradient; zero where undefined
     BoxArray<std::uint8_t> flags; ///< VertexFlag bits
 
@@ -48,12 +50,37 @@ inline Vec3d centralDifference(const BoxView<T>& s, const GridGeometry& geom, co
     return g;
 }
 
+/// The stored form of the central difference at p: float32, zero on the grid boundary (where
+/// no central difference exists). Stages that do not keep gradients recompute them with this.
+template <class T>
+inline Vec3f physicalGradient(const BoxView<T>& s, const GridGeometry& geom, const Index3& p) {
+    for (int d = 0; d < 3; ++d)
+        if (p[d] <= 0 || p[d] >= geom.dims[d] - 1) return Vec3f{};
+    const Vec3d g = centralDifference(s, geom, p);
+    return {static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2])};
+}
+
 /// Compute the gradient stage on `outBox` (global vertex indices, inside the grid) into `out`,
 /// whose arrays must cover outBox. `scalars` must cover outBox grown by one voxel, clipped to
 /// the grid. Supported T: uint8, int8, uint16, int16, uint32, int32, float, double.
 template <class T>
 void computeGradientsInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& outBox,
                           double isovalue, double minMagnitude, GradientField& out);
+
+/// The second half of the gradient stage: unit normals (and physical gradients, if
+/// `out.gradient` is allocated) on `box`, setting kGradientDefined in flags that classifyInto
+/// (band.hpp) wrote before. With a band (band.hpp), only vertices with band distance <= radius
+/// get a normal; the others are written as undefined. Cost: 6 reads per computed vertex.
+template <class T>
+void computeNormalsInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& box,
+                        double minMagnitude, const BoxArray<std::uint8_t>* band, int radius,
+                        GradientField& out);
+
+/// Central differences only (physical units, zero on the grid boundary) on `box`: the
+/// single-pass throughput baseline, and the values physicalGradient() recomputes.
+template <class T>
+void centralDifferencesInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& box,
+                            BoxArray<Vec3f>& out);
 
 /// As computeGradientsInto, returning a field that covers exactly outBox.
 template <class T>

@@ -7,6 +7,7 @@
 /// bit. Slabs run in parallel (oneTBB); results never depend on the thread count.
 #pragma once
 
+#include "sharpct/band.hpp"
 #include "sharpct/features.hpp"
 #include "sharpct/gradient.hpp"
 #include "sharpct/reliable.hpp"
@@ -27,6 +28,19 @@ struct Parameters {
     FeatureParams features;
     SparsifyParams sparsify;
     int threads = 0;           ///< 0: all hardware threads
+    /// Skip the vertices that cannot influence an active cube (band.hpp): the same vertices
+    /// and features; marks are 0 (normals undefined) outside the band. Off when every
+    /// vertex's marks are wanted (gradients.h5).
+    bool bandLimited = true;
+};
+
+/// Counts over the vertices at the isosurface (bipolar-edge endpoints): the same whether or
+/// not the work is band-limited.
+struct NearIsosurfaceCounts {
+    Index vertices = 0;          ///< endpoints of bipolar edges
+    Index gradientsDefined = 0;  ///< of those, with a gradient
+    Index findReliable = 0;      ///< marked by FINDRELIABLE
+    Index reliable = 0;          ///< marked after EXTENDRELIABLE
 };
 
 struct RunResult {
@@ -36,9 +50,14 @@ struct RunResult {
     std::vector<IsoVertex> vertices;     ///< one per active cube, cube order
     std::vector<IsoVertex> features;     ///< sparse edge/corner set, cube order
     FeatureCounts counts;
-    Index findReliableCount = 0, reliableCount = 0;
+    NearIsosurfaceCounts nearIsosurface;
     std::map<std::string, double> stageSeconds;  ///< gradient, reliability, extend, feature, sparsify
 };
+
+/// Near-isosurface counts over `box` of (ring) arrays covering it.
+NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
+                                         const BoxArray<std::uint8_t>& findReliable,
+                                         const BoxArray<std::uint8_t>& reliable, const Box& box);
 
 /// Run the method on `volume` (a scalar volume of any sample type).
 RunResult runInCore(const Volume& volume, const Parameters& params);

@@ -60,10 +60,12 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
                                     const Box& outBox, const ReliableParams& params,
                                     ReliabilityTest test = ReliabilityTest::FindReliable);
 
-/// As findReliable, writing into `out` (which must cover outBox; may be a z-ring).
+/// As findReliable, writing into `out` (which must cover outBox; may be a z-ring). With a band
+/// (band.hpp), vertices whose band distance exceeds `radius` are not tested and marked 0.
 void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
                       const ReliableParams& params, ReliabilityTest test,
-                      BoxArray<std::uint8_t>& out);
+                      BoxArray<std::uint8_t>& out, const BoxArray<std::uint8_t>* band = nullptr,
+                      int radius = 0);
 
 /// One iteration of EXTENDRELIABLE on `outBox`: reads only `previous` marks (covering outBox
 /// grown by 3, clipped to the grid), so the result does not depend on visiting order.
@@ -72,10 +74,12 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
                                           const GridGeometry& geom, const Box& outBox,
                                           const ReliableParams& params);
 
-/// As extendReliableOnce, writing into `out` (covering outBox; never the same array as previous).
+/// As extendReliableOnce, writing into `out` (covering outBox; never the same array as
+/// previous). With a band, vertices beyond `radius` are marked 0.
 void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
                             const GridGeometry& geom, const Box& outBox,
-                            const ReliableParams& params, BoxArray<std::uint8_t>& out);
+                            const ReliableParams& params, BoxArray<std::uint8_t>& out,
+                            const BoxArray<std::uint8_t>* band = nullptr, int radius = 0);
 
 /// RELIGRAD (Algorithm 7) on a gradient field covering the whole grid.
 struct ReligradResult {

@@ -9,12 +9,14 @@
 /// 4. w is a vertex of c, or on the boundary of G': the component containing c's vertices of
 ///    the graph on {unreliable region vertices} + {vertices of c} with grid edges.
 /// Cost: a breadth-first search over at most 1000 region vertices; when c's neighbourhood is
-/// reliable (the common case) it stops after the cube's 8 vertices and their neighbours.
+/// reliable (the common case) it stops after the cube's 8 vertices and their neighbours, and
+/// only those candidates (not the whole region) are tested.
 #pragma once
 
 #include "sharpct/brick.hpp"
 #include "sharpct/gradient.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -39,9 +41,16 @@ public:
                      const GridGeometry& geom, const SelectParams& params);
 
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
-    /// vertex's value minus the isovalue via `offsetAt`.
+    /// vertex's value minus the isovalue via `offsetAt` and its physical gradient (Vec3f) via
+    /// `gradientAt`.
+    template <class OffsetFn, class GradientFn>
+    void select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
+                std::vector<Index3>& out);
+    /// As above, with the gradients stored in the field (which must hold them).
     template <class OffsetFn>
-    void select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out);
+    void select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out) {
+        select(cube, offsetAt, [this](const Index3& w) { return mGradients.gradient(w); }, out);
+    }
 
 private:
     std::size_t local(const Index3& p) const {
@@ -60,22 +69,26 @@ private:
     std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
     std::uint32_t mStamp = 0;
     std::vector<Index3> mQueue;
+    std::vector<std::size_t> mCandidates;  // local indices: the cube's vertices + G' boundary
 };
 
-template <class OffsetFn>
-void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out) {
-    searchComponent(cube);
+template <class OffsetFn, class GradientFn>
+void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
+                              std::vector<Index3>& out) {
+    searchComponent(cube);  // fills mCandidates
+    // Memory order (z, y, x) is local-index order: sort the few candidates rather than scan
+    // the whole region.
+    std::sort(mCandidates.begin(), mCandidates.end());
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
-    forEach(mRegion, [&](const Index3& w) {
-        const std::size_t i = local(w);
-        const bool inCube = w.x - cube.x >= 0 && w.x - cube.x <= 1 && w.y - cube.y >= 0 &&
-                            w.y - cube.y <= 1 && w.z - cube.z >= 0 && w.z - cube.z <= 1;
-        if (!(inCube || mOnBoundary[i] == mStamp)) return;
-        if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) return;
+    for (const std::size_t i : mCandidates) {
+        const Index3 w{mRegion.lo.x + static_cast<Index>(i) % mRegionSize.x,
+                       mRegion.lo.y + (static_cast<Index>(i) / mRegionSize.x) % mRegionSize.y,
+                       mRegion.lo.z + static_cast<Index>(i) / (mRegionSize.x * mRegionSize.y)};
+        if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) continue;
         // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at the
         // centre is within the plane's support half-width over the box.
-        const Vec3f& g = mGradients.gradient(w);
+        const Vec3f g = gradientAt(w);
         double atCentre = offsetAt(w), support = 0.0;
         for (int d = 0; d < 3; ++d) {
             const double toCentreMm = (static_cast<double>(cube[d] - w[d]) + 0.5) * s[d];
@@ -83,7 +96,7 @@ void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, std::vect
             support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
         }
         if (std::fabs(atCentre) <= support) out.push_back(w);
-    });
+    }
 }
 
 }  // namespace sharpct

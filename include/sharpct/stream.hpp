@@ -45,6 +45,9 @@ struct StreamOptions {
     bool progress = false;               ///< progress line on stderr
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
     bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
+    /// The throughput baseline: read and central differences only (no other stage, no
+    /// results), through the same graph, chunks and threads.
+    bool singlePass = false;
 };
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
@@ -58,16 +61,18 @@ struct StreamSinks {
 struct StreamResult {
     std::vector<IsoVertex> features;
     FeatureCounts counts;
-    Index gradientsDefined = 0, findReliableCount = 0, reliableCount = 0;
+    NearIsosurfaceCounts nearIsosurface;
     std::map<std::string, double> stageSeconds;  ///< summed busy time per node
     Index3 brick;                                ///< the brick used (z = chunk thickness)
-    Index chunks = 0, bricks = 0, ringPlanes = 0;
+    Index chunks = 0, bricks = 0;
+    Index ringPlanes = 0;                        ///< planes of the largest ring
     std::uint64_t estimatedBytes = 0;            ///< resident estimate the limit was checked on
 };
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients = false);
+                                 const Parameters& params, bool writesGradients = false,
+                                 bool singlePass = false);
 
 /// Half of physical memory: the default --memory-limit.
 std::uint64_t defaultMemoryLimit();

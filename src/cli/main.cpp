@@ -50,6 +50,8 @@ int runCommand(const std::vector<std::string>& args) {
         ("spacing", po::value<std::string>(),
          "sx,sy,sz in mm: overrides the file's spacing (TIFF stacks have none)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
+        ("single-pass", "throughput baseline: only read the volume and compute central "
+                        "differences (same chunks and threads); writes summary.json only")
         ("brick", po::value<std::string>(),
          "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default 64,64 and the thickest "
          "chunk the memory limit allows)")
@@ -79,6 +81,7 @@ int runCommand(const std::vector<std::string>& args) {
     }
     if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;
+    job.stream.singlePass = vm.count("single-pass") > 0;
     if (vm.count("brick")) {
         const std::string b = vm["brick"].as<std::string>();
         if (b.find(',') == std::string::npos) {

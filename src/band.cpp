@@ -1,0 +1,128 @@
+#include "sharpct/band.hpp"
+
+#include <oneapi/tbb/parallel_for.h>
+
+#include <algorithm>
+#include <vector>
+
+namespace sharpct {
+
+BandRadii::BandRadii(int regionRadius, int iterations)
+    : feature(regionRadius + 1),
+      findReliable(regionRadius + 1 + 3 * iterations),
+      normals(regionRadius + 4 + 3 * iterations),
+      extendIterations(iterations) {
+    SHARPCT_ASSERT(normals < 255);
+}
+
+template <class T>
+void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box, double isovalue,
+                  BoxArray<std::uint8_t>& flags) {
+    const Index3 n = geom.dims;
+    const Index w = box.hi.x - box.lo.x;
+    auto below = [isovalue](T v) { return static_cast<double>(v) < isovalue; };
+    for (Index z = box.lo.z; z < box.hi.z; ++z) {
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            const T* c = s.data() + s.offset({box.lo.x, y, z});
+            // Neighbour rows; a missing one (grid boundary) points at the row itself, which
+            // never differs from it.
+            const T* rows[4] = {y > 0 ? s.data() + s.offset({box.lo.x, y - 1, z}) : c,
+                                y < n.y - 1 ? s.data() + s.offset({box.lo.x, y + 1, z}) : c,
+                                z > 0 ? s.data() + s.offset({box.lo.x, y, z - 1}) : c,
+                                z < n.z - 1 ? s.data() + s.offset({box.lo.x, y, z + 1}) : c};
+            std::uint8_t* out = flags.data() + flags.offset({box.lo.x, y, z});
+            for (Index i = 0; i < w; ++i) {
+                const Index x = box.lo.x + i;
+                const bool b = below(c[i]);
+                bool near = (below(rows[0][i]) != b) | (below(rows[1][i]) != b) |
+                            (below(rows[2][i]) != b) | (below(rows[3][i]) != b);
+                if (x > 0) near |= below(c[i - 1]) != b;
+                if (x < n.x - 1) near |= below(c[i + 1]) != b;
+                out[i] = static_cast<std::uint8_t>((b ? kBelowIsovalue : 0) |
+                                                   (near ? kNearIsosurface : 0));
+            }
+        }
+    }
+}
+
+void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
+                       int cap, BoxArray<std::uint8_t>& out) {
+    const Index nx = geom.dims.x, ny = geom.dims.y;
+    const auto far = static_cast<std::uint8_t>(cap + 1);
+    std::vector<std::uint8_t> rowDistance(static_cast<std::size_t>(nx * ny));
+    // x: distance along the row, two sweeps.
+    for (Index y = 0; y < ny; ++y) {
+        const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
+        std::uint8_t* d = rowDistance.data() + y * nx;
+        std::uint8_t run = far;
+        for (Index x = 0; x < nx; ++x) {
+            run = (f[x] & kNearIsosurface) ? 0 : static_cast<std::uint8_t>(std::min<int>(run + 1, far));
+            d[x] = run;
+        }
+        run = far;
+        for (Index x = nx - 1; x >= 0; --x) {
+            run = (f[x] & kNearIsosurface) ? 0 : static_cast<std::uint8_t>(std::min<int>(run + 1, far));
+            d[x] = std::min(d[x], run);
+        }
+    }
+    // y: min over rows y+-k of max(k, row distance); whole rows at a time (vectorised).
+    for (Index y = 0; y < ny; ++y) {
+        std::uint8_t* o = out.data() + out.offset({0, y, z});
+        std::copy_n(rowDistance.data() + y * nx, nx, o);
+        for (int k = 1; k <= cap; ++k) {
+            const auto kk = static_cast<std::uint8_t>(k);
+            for (Index yy : {y - k, y + k}) {
+                if (yy < 0 || yy >= ny) continue;
+                const std::uint8_t* r = rowDistance.data() + yy * nx;
+                for (Index x = 0; x < nx; ++x) o[x] = std::min(o[x], std::max(kk, r[x]));
+            }
+        }
+    }
+}
+
+void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance, const GridGeometry& geom,
+                      const Box& box, int cap, BoxArray<std::uint8_t>& band) {
+    const Index w = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z) {
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            std::uint8_t* o = band.data() + band.offset({box.lo.x, y, z});
+            std::copy_n(planeDistance.data() + planeDistance.offset({box.lo.x, y, z}), w, o);
+            for (int k = 1; k <= cap; ++k) {
+                const auto kk = static_cast<std::uint8_t>(k);
+                for (Index zz : {z - k, z + k}) {
+                    if (zz < 0 || zz >= geom.dims.z) continue;
+                    const std::uint8_t* r =
+                        planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
+                    for (Index i = 0; i < w; ++i) o[i] = std::min(o[i], std::max(kk, r[i]));
+                }
+            }
+        }
+    }
+}
+
+BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
+                                   int cap) {
+    const Box all = geom.vertexBox();
+    BoxArray<std::uint8_t> planes(all), band(all);
+    oneapi::tbb::parallel_for(Index(0), geom.dims.z,
+                              [&](Index z) { planeDistanceInto(flags, geom, z, cap, planes); });
+    oneapi::tbb::parallel_for(Index(0), geom.dims.z, [&](Index z) {
+        bandDistanceInto(planes, geom, {{0, 0, z}, {geom.dims.x, geom.dims.y, z + 1}}, cap, band);
+    });
+    return band;
+}
+
+#define SHARPCT_INSTANTIATE(T)                                                              \
+    template void classifyInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, double, \
+                                  BoxArray<std::uint8_t>&);
+SHARPCT_INSTANTIATE(std::uint8_t)
+SHARPCT_INSTANTIATE(std::int8_t)
+SHARPCT_INSTANTIATE(std::uint16_t)
+SHARPCT_INSTANTIATE(std::int16_t)
+SHARPCT_INSTANTIATE(std::uint32_t)
+SHARPCT_INSTANTIATE(std::int32_t)
+SHARPCT_INSTANTIATE(float)
+SHARPCT_INSTANTIATE(double)
+#undef SHARPCT_INSTANTIATE
+
+}  // namespace sharpct

@@ -1,0 +1,130 @@
+// Tests of band.hpp: the distance transform against brute force, and band-limited work giving
+// exactly the vertices and features of the full computation (the dependency cone is right).
+#include "sharpct/band.hpp"
+
+#include "sharpct/pipeline.hpp"
+#include "sharpct/synth.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+
+using namespace sharpct;
+
+namespace {
+
+bool sameVertex(const IsoVertex& a, const IsoVertex& b) {
+    return a.cube == b.cube && a.type == b.type && a.selectedCount == b.selectedCount &&
+           a.fallback == b.fallback &&
+           std::memcmp(a.positionMm.data(), b.positionMm.data(), sizeof(Vec3d)) == 0 &&
+           std::memcmp(a.direction.data(), b.direction.data(), sizeof(a.direction)) == 0;
+}
+
+}  // namespace
+
+TEST(Band, RadiiFollowTheDependencyCone) {
+    const BandRadii r(4, 2);  // the paper's defaults
+    EXPECT_EQ(r.feature, 5);
+    EXPECT_EQ(r.extend(2), 5);
+    EXPECT_EQ(r.extend(1), 8);
+    EXPECT_EQ(r.findReliable, 11);
+    EXPECT_EQ(r.normals, 14);
+    EXPECT_EQ(r.cap(), 14);
+    const BandRadii none(3, 0);
+    EXPECT_EQ(none.findReliable, 4);
+    EXPECT_EQ(none.normals, 7);
+}
+
+TEST(Band, DistanceEqualsBruteForceChebyshevDistance) {
+    const GridGeometry geom{{23, 19, 17}, {1, 1, 1}, {0, 0, 0}};
+    BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
+    const std::vector<Index3> near = {{0, 0, 0}, {11, 9, 8}, {22, 3, 16}, {5, 18, 2}, {12, 10, 9}};
+    for (const Index3& p : near) flags(p) = kNearIsosurface;
+    flags({3, 3, 3}) = kBelowIsovalue;  // other bits do not count
+    for (int cap : {1, 4, 14}) {
+        const BoxArray<std::uint8_t> band = computeBand(flags, geom, cap);
+        forEach(geom.vertexBox(), [&](const Index3& v) {
+            Index d = 1000;
+            for (const Index3& p : near)
+                d = std::min(d, std::max({std::abs(v.x - p.x), std::abs(v.y - p.y), std::abs(v.z - p.z)}));
+            ASSERT_EQ(int(band(v)), int(std::min<Index>(d, cap + 1)))
+                << "cap " << cap << " at " << v.x << "," << v.y << "," << v.z;
+        });
+    }
+}
+
+TEST(Band, EmptySetIsFarEverywhere) {
+    const GridGeometry geom{{9, 8, 7}, {1, 1, 1}, {0, 0, 0}};
+    const BoxArray<std::uint8_t> flags(geom.vertexBox(), kBelowIsovalue);
+    const BoxArray<std::uint8_t> band = computeBand(flags, geom, 6);
+    EXPECT_TRUE(std::all_of(band.data(), band.data() + band.size(), [](std::uint8_t d) { return d == 7; }));
+}
+
+TEST(Band, ClassifyMarksBipolarEdgeEndpoints) {
+    // f = x, isovalue 4.5: the bipolar edges are x = 4 .. 5 only.
+    const GridGeometry geom{{10, 6, 5}, {1, 1, 1}, {0, 0, 0}};
+    std::vector<float> s(static_cast<std::size_t>(geom.vertexCount()));
+    forEach(geom.vertexBox(), [&](const Index3& p) { s[geom.linearVertex(p)] = float(p.x); });
+    const BoxView<float> view(s.data(), geom.vertexBox());
+    BoxArray<std::uint8_t> flags(geom.vertexBox(), 0xff);
+    classifyInto(view, geom, geom.vertexBox(), 4.5, flags);
+    forEach(geom.vertexBox(), [&](const Index3& p) {
+        const std::uint8_t want = static_cast<std::uint8_t>((p.x <= 4 ? kBelowIsovalue : 0) |
+                                                            (p.x == 4 || p.x == 5 ? kNearIsosurface : 0));
+        ASSERT_EQ(int(flags(p)), int(want)) << p.x;
+    });
+}
+
+// The claim band limiting rests on: skipping every vertex outside the band changes no vertex,
+// no feature and no near-isosurface count, for the Table 1 fields, noisy input and other
+// region radii and iteration counts (which move the radii). The radii are worst-case bounds;
+// real fields rarely need the last one or two planes of them, so this catches a cone that is
+// too narrow by two or more (checked by mutation), not by one.
+TEST(Band, BandLimitedWorkGivesIdenticalResults) {
+    struct Case {
+        const char* name;
+        double noise;
+        int regionRadius, iterations;
+        double alpha2 = 20.0;  // small: few reliable gradients, G' spreads to the region's edge
+    };
+    for (const Case& c : {Case{"cube", 0.0, 4, 2}, Case{"twocube", 0.0, 4, 2},
+                          Case{"flange", 0.0, 4, 2}, Case{"cone", 0.0, 4, 2},
+                          Case{"cannon", 0.0, 4, 2}, Case{"annulus", 0.0, 4, 2},
+                          Case{"cube", 0.1, 4, 2}, Case{"twocube", 0.0, 2, 0},
+                          Case{"flange", 0.05, 3, 3}, Case{"flange", 0.0, 4, 2, 3.0},
+                          Case{"cone", 0.02, 4, 2, 4.0}, Case{"annulus", 0.0, 4, 1, 2.0}}) {
+        SynthSpec spec = defaultSynthSpec(c.name);
+        spec.dims = {61, 53, 67};
+        spec.noise = c.noise;
+        const SynthField f = synthesize(spec);
+        Parameters p;
+        p.isovalue = f.isovalue;
+        p.minGradient = 1e-3;
+        p.features.select.regionRadius = c.regionRadius;
+        p.reliable.extendIterations = c.iterations;
+        p.reliable.alpha2Deg = c.alpha2;
+        p.bandLimited = false;
+        const RunResult full = runInCore(f.scalar, p);
+        p.bandLimited = true;
+        const RunResult band = runInCore(f.scalar, p);
+        const std::string what = std::string(c.name) + " noise " + std::to_string(c.noise);
+        ASSERT_GT(full.vertices.size(), 100u) << what;
+        ASSERT_EQ(full.vertices.size(), band.vertices.size()) << what;
+        for (std::size_t i = 0; i < full.vertices.size(); ++i)
+            ASSERT_TRUE(sameVertex(full.vertices[i], band.vertices[i])) << what << " vertex " << i;
+        ASSERT_EQ(full.features.size(), band.features.size()) << what;
+        for (std::size_t i = 0; i < full.features.size(); ++i)
+            ASSERT_TRUE(sameVertex(full.features[i], band.features[i])) << what << " feature " << i;
+        EXPECT_EQ(full.nearIsosurface.vertices, band.nearIsosurface.vertices) << what;
+        EXPECT_EQ(full.nearIsosurface.findReliable, band.nearIsosurface.findReliable) << what;
+        EXPECT_EQ(full.nearIsosurface.reliable, band.nearIsosurface.reliable) << what;
+        // And the work really was skipped somewhere: fewer marks overall.
+        const auto marked = [](const BoxArray<std::uint8_t>& m) {
+            return std::count(m.data(), m.data() + m.size(), 1);
+        };
+        EXPECT_LT(marked(band.findReliable), marked(full.findReliable)) << what;
+    }
+}
