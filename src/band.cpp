@@ -3,6 +3,9 @@
 #include <oneapi/tbb/parallel_for.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
+#include <type_traits>
 #include <vector>
 
 namespace sharpct {
@@ -20,7 +23,21 @@ void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
                   BoxArray<std::uint8_t>& flags) {
     const Index3 n = geom.dims;
     const Index w = box.hi.x - box.lo.x;
-    auto below = [isovalue](T v) { return static_cast<double>(v) < isovalue; };
+    // For integer samples, v < sigma exactly when v < ceil(sigma): an integer compare the
+    // compiler vectorises. The threshold is clamped to T's range (+1), so it fits in int64.
+    [[maybe_unused]] std::int64_t threshold = 0;
+    if constexpr (std::is_integral_v<T>) {
+        const double t = std::ceil(isovalue);
+        const double lo = static_cast<double>(std::numeric_limits<T>::min());
+        const double hi = static_cast<double>(std::numeric_limits<T>::max()) + 1.0;
+        threshold = static_cast<std::int64_t>(std::clamp(t, lo, hi));
+    }
+    auto below = [isovalue, threshold](T v) {
+        if constexpr (std::is_integral_v<T>)
+            return static_cast<std::int64_t>(v) < threshold;
+        else
+            return static_cast<double>(v) < isovalue;
+    };
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             const T* c = s.data() + s.offset({box.lo.x, y, z});
@@ -46,14 +63,22 @@ void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
 }
 
 void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
-                       int cap, BoxArray<std::uint8_t>& out) {
+                       int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear) {
     const Index nx = geom.dims.x, ny = geom.dims.y;
     const auto far = static_cast<std::uint8_t>(cap + 1);
     std::vector<std::uint8_t> rowDistance(static_cast<std::size_t>(nx * ny));
+    std::vector<std::uint8_t> rowHasNear(static_cast<std::size_t>(ny), 0);
     // x: distance along the row, two sweeps.
     for (Index y = 0; y < ny; ++y) {
         const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
         std::uint8_t* d = rowDistance.data() + y * nx;
+        bool any = false;
+        for (Index x = 0; x < nx; ++x) any |= (f[x] & kNearIsosurface) != 0;
+        rowHasNear[y] = any;
+        if (!any) {
+            std::fill_n(d, nx, far);
+            continue;
+        }
         std::uint8_t run = far;
         for (Index x = 0; x < nx; ++x) {
             run = (f[x] & kNearIsosurface) ? 0 : static_cast<std::uint8_t>(std::min<int>(run + 1, far));
@@ -65,22 +90,27 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
             d[x] = std::min(d[x], run);
         }
     }
-    // y: min over rows y+-k of max(k, row distance); whole rows at a time (vectorised).
+    // y: min over rows y+-k of max(k, row distance); whole rows at a time (vectorised). A row
+    // without a near vertex is all `far` and cannot lower anything: skipped.
     for (Index y = 0; y < ny; ++y) {
         std::uint8_t* o = out.data() + out.offset({0, y, z});
         std::copy_n(rowDistance.data() + y * nx, nx, o);
+        bool any = rowHasNear[y] != 0;
         for (int k = 1; k <= cap; ++k) {
             const auto kk = static_cast<std::uint8_t>(k);
             for (Index yy : {y - k, y + k}) {
-                if (yy < 0 || yy >= ny) continue;
+                if (yy < 0 || yy >= ny || !rowHasNear[yy]) continue;
+                any = true;
                 const std::uint8_t* r = rowDistance.data() + yy * nx;
                 for (Index x = 0; x < nx; ++x) o[x] = std::min(o[x], std::max(kk, r[x]));
             }
         }
+        rowNear({0, y, z}) = any ? 1 : 0;
     }
 }
 
-void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance, const GridGeometry& geom,
+void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
+                      const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
                       const Box& box, int cap, BoxArray<std::uint8_t>& band) {
     const Index w = box.hi.x - box.lo.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
@@ -90,7 +120,7 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance, const GridGeo
             for (int k = 1; k <= cap; ++k) {
                 const auto kk = static_cast<std::uint8_t>(k);
                 for (Index zz : {z - k, z + k}) {
-                    if (zz < 0 || zz >= geom.dims.z) continue;
+                    if (zz < 0 || zz >= geom.dims.z || !rowNear({0, y, zz})) continue;
                     const std::uint8_t* r =
                         planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
                     for (Index i = 0; i < w; ++i) o[i] = std::min(o[i], std::max(kk, r[i]));
@@ -100,14 +130,20 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance, const GridGeo
     }
 }
 
+BoxArray<std::uint8_t> rowNearArray(const GridGeometry& geom, Index ringPlanes) {
+    const Box rows{{0, 0, 0}, {1, geom.dims.y, geom.dims.z}};
+    return ringPlanes > 0 ? BoxArray<std::uint8_t>(rows, ringPlanes, 0) : BoxArray<std::uint8_t>(rows, 0);
+}
+
 BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
                                    int cap) {
     const Box all = geom.vertexBox();
-    BoxArray<std::uint8_t> planes(all), band(all);
+    BoxArray<std::uint8_t> planes(all), band(all), rows = rowNearArray(geom);
     oneapi::tbb::parallel_for(Index(0), geom.dims.z,
-                              [&](Index z) { planeDistanceInto(flags, geom, z, cap, planes); });
+                              [&](Index z) { planeDistanceInto(flags, geom, z, cap, planes, rows); });
     oneapi::tbb::parallel_for(Index(0), geom.dims.z, [&](Index z) {
-        bandDistanceInto(planes, geom, {{0, 0, z}, {geom.dims.x, geom.dims.y, z + 1}}, cap, band);
+        bandDistanceInto(planes, rows, geom, {{0, 0, z}, {geom.dims.x, geom.dims.y, z + 1}}, cap,
+                         band);
     });
     return band;
 }

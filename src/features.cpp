@@ -35,8 +35,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
     auto gradientAt = [&](const Index3& p) { return physicalGradient(scalars, geom, p); };
 
-    forEach(cubeBox, [&](const Index3& c) {
-        if (!isActiveCube(gradients, c)) return;
+    auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
 
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
@@ -109,7 +108,27 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
             case VertexType::Corner: ++counts.corner; break;
         }
         vertices.push_back(v);
-    });
+    };
+
+    // Active cubes, found a row of cubes at a time from the four vertex rows around it.
+    std::vector<Index> activeInRow;
+    const BoxArray<std::uint8_t>& flags = gradients.flags;
+    for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
+        for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
+            const Index x0 = cubeBox.lo.x, width = cubeBox.hi.x - x0;
+            const std::uint8_t* rows[4] = {flags.data() + flags.offset({x0, y, z}),
+                                           flags.data() + flags.offset({x0, y + 1, z}),
+                                           flags.data() + flags.offset({x0, y, z + 1}),
+                                           flags.data() + flags.offset({x0, y + 1, z + 1})};
+            activeInRow.clear();
+            for (Index i = 0; i < width; ++i) {
+                int below = 0;
+                for (const std::uint8_t* r : rows)
+                    below += ((r[i] & kBelowIsovalue) ? 1 : 0) + ((r[i + 1] & kBelowIsovalue) ? 1 : 0);
+                if (below != 0 && below != 8) activeInRow.push_back(x0 + i);
+            }
+            for (const Index cx : activeInRow) vertexOf({cx, y, z});
+        }
     return vertices;
 }
 

@@ -48,8 +48,8 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
             std::uint8_t* flags = out.flags.data() + out.flags.offset({box.lo.x, y, z});
             const std::uint8_t* near =
                 band ? band->data() + band->offset({box.lo.x, y, z}) : nullptr;
-            // Ring slots are reused: every output value is written, defined or not.
-            std::fill_n(normal, w, Vec3f{});
+            // Ring slots are reused: every stored gradient is written; a normal is read only
+            // where kGradientDefined is set, so an undefined one may keep a stale value.
             if (gradient) std::fill_n(gradient, w, Vec3f{});
             if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
             const T* c = s.data() + s.offset({box.lo.x, y, z});

@@ -12,28 +12,87 @@ double cosDeg(double deg) { return std::cos(deg * kPi / 180.0); }
 
 /// Reads unit gradients along collinear sequences, failing cleanly off-grid or on undefined
 /// gradients. Grid bounds, not box bounds, decide: a brick's halo must hold every vertex a
-/// sequence can reach, so results do not depend on the brick.
-class SequenceReader {
+/// sequence can reach, so results do not depend on the brick. Works one grid row (y, z) at a
+/// time: pointers to the 3 rows on either side along y and z (in the ring arrays) are set up
+/// once per row, so a neighbour read is an index, not a ring offset computation.
+class RowReader {
 public:
-    SequenceReader(const GradientField& g, const GridGeometry& geom) : mG(g), mDims(geom.dims) {}
+    RowReader(const GradientField& g, const GridGeometry& geom) : mG(g), mDims(geom.dims) {}
 
-    /// Unit gradient at p + k*step*e_d if it is in the grid and defined.
-    bool normalAt(const Index3& p, int d, int step, Index k, Vec3d& out) const {
-        Index3 q = p;
-        q[d] += step * k;
-        if (q[d] < 0 || q[d] >= mDims[d]) return false;
-        if (!mG.defined(q)) return false;
-        out = toVec3d(mG.normal(q));
-        return true;
+    /// Prepare row (y, z) of the box starting at x0.
+    void setRow(Index x0, Index y, Index z) {
+        mX0 = x0;
+        for (Index k = -3; k <= 3; ++k) {
+            const bool yIn = y + k >= 0 && y + k < mDims.y, zIn = z + k >= 0 && z + k < mDims.z;
+            mFlags[1][k + 3] = yIn ? mG.flags.data() + mG.flags.offset({x0, y + k, z}) : nullptr;
+            mNormals[1][k + 3] = yIn ? mG.normal.data() + mG.normal.offset({x0, y + k, z}) : nullptr;
+            mFlags[2][k + 3] = zIn ? mG.flags.data() + mG.flags.offset({x0, y, z + k}) : nullptr;
+            mNormals[2][k + 3] = zIn ? mG.normal.data() + mG.normal.offset({x0, y, z + k}) : nullptr;
+        }
+        mFlags[0][3] = mFlags[1][3];
+        mNormals[0][3] = mNormals[1][3];
     }
-    bool insideGrid(const Index3& p, int d, int step, Index k) const {
-        const Index c = p[d] + step * k;
-        return c >= 0 && c < mDims[d];
+    std::uint8_t flags(const Index3& v) const { return mFlags[0][3][v.x - mX0]; }
+    const Vec3f& normal(const Index3& v) const { return mNormals[0][3][v.x - mX0]; }
+
+    /// Unit gradient at v + k*step*e_d (v on the current row) if in the grid and defined.
+    bool normalAt(const Index3& v, int d, int step, Index k, Vec3d& out) const {
+        const Index kk = step * k;
+        Index i = v.x - mX0;
+        const std::uint8_t* f;
+        const Vec3f* n;
+        if (d == 0) {
+            if (v.x + kk < 0 || v.x + kk >= mDims.x) return false;
+            i += kk;
+            f = mFlags[0][3];
+            n = mNormals[0][3];
+        } else {
+            f = mFlags[d][kk + 3];
+            if (!f) return false;
+            n = mNormals[d][kk + 3];
+        }
+        if (!(f[i] & kGradientDefined)) return false;
+        out = toVec3d(n[i]);
+        return true;
     }
 
 private:
     const GradientField& mG;
     Index3 mDims;
+    Index mX0 = 0;
+    const std::uint8_t* mFlags[3][7] = {};
+    const Vec3f* mNormals[3][7] = {};
+};
+
+/// Row pointers into a marks (ring) array, as RowReader.
+class MarkRows {
+public:
+    MarkRows(const BoxArray<std::uint8_t>& m, const GridGeometry& geom) : mM(m), mDims(geom.dims) {}
+    void setRow(Index x0, Index y, Index z) {
+        mX0 = x0;
+        for (Index k = -3; k <= 3; ++k) {
+            mRows[1][k + 3] = y + k >= 0 && y + k < mDims.y ? mM.data() + mM.offset({x0, y + k, z}) : nullptr;
+            mRows[2][k + 3] = z + k >= 0 && z + k < mDims.z ? mM.data() + mM.offset({x0, y, z + k}) : nullptr;
+        }
+        mRows[0][3] = mRows[1][3];
+    }
+    std::uint8_t at(const Index3& v) const { return mRows[0][3][v.x - mX0]; }
+    /// Mark at v + k*step*e_d, false outside the grid.
+    bool reliableAt(const Index3& v, int d, int step, Index k) const {
+        const Index kk = step * k;
+        if (d == 0) {
+            if (v.x + kk < 0 || v.x + kk >= mDims.x) return false;
+            return mRows[0][3][v.x - mX0 + kk] != 0;
+        }
+        const std::uint8_t* r = mRows[d][kk + 3];
+        return r && r[v.x - mX0] != 0;
+    }
+
+private:
+    const BoxArray<std::uint8_t>& mM;
+    Index3 mDims;
+    Index mX0 = 0;
+    const std::uint8_t* mRows[3][7] = {};
 };
 
 struct Thresholds {
@@ -49,7 +108,8 @@ inline bool orthogonalAxis(const Vec3d& n, int d, double cosTangent) {
     return std::fabs(n[d]) > cosTangent;
 }
 
-bool algorithm5(const SequenceReader& r, const Index3& v, const Vec3d& n, const Thresholds& t) {
+template <class Reader>
+bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Thresholds& t) {
     bool orth[3];
     for (int d = 0; d < 3; ++d) orth[d] = orthogonalAxis(n, d, t.cosTangent);
 
@@ -105,7 +165,8 @@ bool algorithm5(const SequenceReader& r, const Index3& v, const Vec3d& n, const 
 }
 
 /// Algorithms 1 and 2: all six neighbours predict n (phi; and phi2 for Algorithm 2).
-bool algorithm12(const SequenceReader& r, const Index3& v, const Vec3d& n, const Thresholds& t,
+template <class Reader>
+bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresholds& t,
                  bool usePhi2) {
     for (int d = 0; d < 3; ++d) {
         for (int step : {-1, 1}) {
@@ -119,6 +180,27 @@ bool algorithm12(const SequenceReader& r, const Index3& v, const Vec3d& n, const
         }
     }
     return true;
+}
+
+/// Algorithm 6, lines 4-9: a tangent neighbour sequence of previously reliable vertices that
+/// predicts n within alpha2 (strict inequalities, as line 7).
+bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const Vec3d& n,
+               const Thresholds& t) {
+    for (int d = 0; d < 3; ++d) {
+        if (orthogonalAxis(n, d, t.cosTangent)) continue;  // only v' in N_T(v)
+        for (int step : {-1, 1}) {
+            if (!prev.reliableAt(v, d, step, 1) || !prev.reliableAt(v, d, step, 2) ||
+                !prev.reliableAt(v, d, step, 3))
+                continue;
+            Vec3d n1{}, n2{}, n3{};
+            r.normalAt(v, d, step, 1, n1);
+            r.normalAt(v, d, step, 2, n2);
+            r.normalAt(v, d, step, 3, n3);
+            if (cosAngle(n, phi(n2, n1)) > t.cosAlpha2 && cosAngle(n, phi2(n3, n2)) > t.cosAlpha2)
+                return true;
+        }
+    }
+    return false;
 }
 
 }  // namespace
@@ -141,21 +223,29 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
                       BoxArray<std::uint8_t>& marks, const BoxArray<std::uint8_t>* band,
                       int radius) {
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
-    const SequenceReader reader(gradients, geom);
+    RowReader reader(gradients, geom);
     const Thresholds t(params);
-    forEach(outBox, [&](const Index3& v) {
-        marks(v) = 0;
-        if (band && (*band)(v) > radius) return;
-        if (!gradients.defined(v)) return;
-        const Vec3d n = toVec3d(gradients.normal(v));
-        bool ok = false;
-        switch (test) {
-            case ReliabilityTest::Algorithm1: ok = algorithm12(reader, v, n, t, false); break;
-            case ReliabilityTest::Algorithm2: ok = algorithm12(reader, v, n, t, true); break;
-            case ReliabilityTest::FindReliable: ok = algorithm5(reader, v, n, t); break;
+    for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
+        for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
+            reader.setRow(outBox.lo.x, y, z);
+            std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
+            const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
+            for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
+                const Index3 v{x, y, z};
+                std::uint8_t& m = out[x - outBox.lo.x];
+                m = 0;
+                if (near && near[x - outBox.lo.x] > radius) continue;
+                if (!(reader.flags(v) & kGradientDefined)) continue;
+                const Vec3d n = toVec3d(reader.normal(v));
+                bool ok = false;
+                switch (test) {
+                    case ReliabilityTest::Algorithm1: ok = algorithm12(reader, v, n, t, false); break;
+                    case ReliabilityTest::Algorithm2: ok = algorithm12(reader, v, n, t, true); break;
+                    case ReliabilityTest::FindReliable: ok = algorithm5(reader, v, n, t); break;
+                }
+                m = ok ? 1 : 0;
+            }
         }
-        marks(v) = ok ? 1 : 0;
-    });
 }
 
 BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
@@ -172,41 +262,29 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
                             const ReliableParams& params, BoxArray<std::uint8_t>& marks,
                             const BoxArray<std::uint8_t>* band, int radius) {
     SHARPCT_ASSERT(previous.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
-    const SequenceReader reader(gradients, geom);
+    RowReader reader(gradients, geom);
+    MarkRows prev(previous, geom);
     const Thresholds t(params);
-    auto reliableAt = [&](const Index3& v, int d, int step, Index k) {
-        Index3 q = v;
-        q[d] += step * k;
-        return reader.insideGrid(v, d, step, k) && previous(q) != 0;
-    };
-    forEach(outBox, [&](const Index3& v) {
-        if (band && (*band)(v) > radius) {
-            marks(v) = 0;
-            return;
-        }
-        marks(v) = previous(v) ? 1 : 0;
-        if (marks(v)) return;
-        if (!gradients.defined(v)) return;
-        const Vec3d n = toVec3d(gradients.normal(v));
-        for (int d = 0; d < 3; ++d) {
-            if (orthogonalAxis(n, d, t.cosTangent)) continue;  // only v' in N_T(v)
-            for (int step : {-1, 1}) {
-                if (!reliableAt(v, d, step, 1) || !reliableAt(v, d, step, 2) ||
-                    !reliableAt(v, d, step, 3))
+    for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
+        for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
+            reader.setRow(outBox.lo.x, y, z);
+            prev.setRow(outBox.lo.x, y, z);
+            std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
+            const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
+            for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
+                const Index3 v{x, y, z};
+                std::uint8_t& m = out[x - outBox.lo.x];
+                if (near && near[x - outBox.lo.x] > radius) {
+                    m = 0;
                     continue;
-                Vec3d n1{}, n2{}, n3{};
-                reader.normalAt(v, d, step, 1, n1);
-                reader.normalAt(v, d, step, 2, n2);
-                reader.normalAt(v, d, step, 3, n3);
-                // Strict inequalities, as Algorithm 6 line 7.
-                if (cosAngle(n, phi(n2, n1)) > t.cosAlpha2 &&
-                    cosAngle(n, phi2(n3, n2)) > t.cosAlpha2) {
-                    marks(v) = 1;
-                    return;
                 }
+                m = prev.at(v) ? 1 : 0;
+                if (m) continue;
+                if (!(reader.flags(v) & kGradientDefined)) continue;
+                const Vec3d n = toVec3d(reader.normal(v));
+                m = extendsTo(reader, prev, v, n, t) ? 1 : 0;
             }
         }
-    });
 }
 
 ReligradResult religrad(const GradientField& gradients, const GridGeometry& geom,

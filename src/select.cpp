@@ -22,11 +22,25 @@ GradientSelector::GradientSelector(const GradientField& gradients,
     mOnBoundary.assign(side * side * side, 0);
 }
 
-void GradientSelector::searchComponent(const Index3& cube) {
+bool GradientSelector::regionHasCandidate(const Index3& cube) {
     const Index r = mParams.regionRadius;
     mRegion = Box{{cube.x - r, cube.y - r, cube.z - r}, {cube.x + r + 2, cube.y + r + 2, cube.z + r + 2}}
                   .intersect(mGeom.vertexBox());
     mRegionSize = mRegion.size();
+    const Index w = mRegionSize.x;
+    for (Index z = mRegion.lo.z; z < mRegion.hi.z; ++z)
+        for (Index y = mRegion.lo.y; y < mRegion.hi.y; ++y) {
+            const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
+            const std::uint8_t* f =
+                mGradients.flags.data() + mGradients.flags.offset({mRegion.lo.x, y, z});
+            bool any = false;
+            for (Index i = 0; i < w; ++i) any |= (m[i] != 0) & ((f[i] & kNearIsosurface) != 0);
+            if (any) return true;
+        }
+    return false;
+}
+
+void GradientSelector::searchComponent() {
     if (++mStamp == 0) {  // wrapped: clear the stamps once every 2^32 cubes
         std::fill(mInComponent.begin(), mInComponent.end(), 0);
         std::fill(mOnBoundary.begin(), mOnBoundary.end(), 0);
@@ -34,6 +48,7 @@ void GradientSelector::searchComponent(const Index3& cube) {
     }
     mQueue.clear();
     mCandidates.clear();
+    const Index3 cube = mCube;
     for (Index dz = 0; dz < 2; ++dz)
         for (Index dy = 0; dy < 2; ++dy)
             for (Index dx = 0; dx < 2; ++dx) {

@@ -241,6 +241,7 @@ public:
             mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
             mGradients.normal = BoxArray<Vec3f>(all, ring(StageLayout::Normals), Vec3f{});
             mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
+            mRowNear = rowNearArray(mGeom, ring(StageLayout::PlaneDistance));
             mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
             // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
             mMarks.clear();
@@ -348,13 +349,14 @@ private:
                 });
                 if (mParams.bandLimited)
                     oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
-                        planeDistanceInto(mGradients.flags, mGeom, z, radii.cap(), mPlaneDistance);
+                        planeDistanceInto(mGradients.flags, mGeom, z, radii.cap(), mPlaneDistance,
+                                          mRowNear);
                     });
                 break;
             case StageKind::Gradient:
                 forTiles(t, st.name, [&](const Box& b) {
                     if (mParams.bandLimited)
-                        bandDistanceInto(mPlaneDistance, mGeom, b, radii.cap(), mBand);
+                        bandDistanceInto(mPlaneDistance, mRowNear, mGeom, b, radii.cap(), mBand);
                     computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
                                        radii.normals, mGradients);
                 });
@@ -465,7 +467,7 @@ private:
 
     BoxArray<T> mScalars;
     GradientField mGradients;                    // flags and normals (no stored gradients)
-    BoxArray<std::uint8_t> mPlaneDistance, mBand;
+    BoxArray<std::uint8_t> mPlaneDistance, mRowNear, mBand;
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect

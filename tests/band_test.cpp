@@ -128,3 +128,22 @@ TEST(Band, BandLimitedWorkGivesIdenticalResults) {
         EXPECT_LT(marked(band.findReliable), marked(full.findReliable)) << what;
     }
 }
+
+TEST(Band, IntegerClassifyMatchesTheExactComparison) {
+    // uint16 samples f = 1000 x: the integer fast path must agree with double(v) < sigma for
+    // fractional, integral and out-of-range isovalues.
+    const GridGeometry geom{{12, 5, 5}, {1, 1, 1}, {0, 0, 0}};
+    std::vector<std::uint16_t> s(static_cast<std::size_t>(geom.vertexCount()));
+    forEach(geom.vertexBox(), [&](const Index3& p) {
+        s[geom.linearVertex(p)] = static_cast<std::uint16_t>(p.x == 11 ? 65535 : 1000 * p.x);
+    });
+    const BoxView<std::uint16_t> view(s.data(), geom.vertexBox());
+    for (double iso : {4500.5, 5000.0, 4999.999, 0.0, -3.0, 65535.0, 65535.5, 1e9}) {
+        BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
+        classifyInto(view, geom, geom.vertexBox(), iso, flags);
+        forEach(geom.vertexBox(), [&](const Index3& p) {
+            const bool below = double(view(p)) < iso;
+            ASSERT_EQ(bool(flags(p) & kBelowIsovalue), below) << "iso " << iso << " x " << p.x;
+        });
+    }
+}

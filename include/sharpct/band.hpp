@@ -46,14 +46,20 @@ void classifyInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box
                   double isovalue, BoxArray<std::uint8_t>& flags);
 
 /// In-plane distance to S (x then y pass) for every vertex of plane z, capped: `flags` and
-/// `out` must hold the whole plane.
+/// `out` must hold the whole plane. rowNear(0, y, z) is set to whether row y of the result has
+/// any distance <= cap (rows that do not are skipped by the z pass).
 void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
-                       int cap, BoxArray<std::uint8_t>& out);
+                       int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear);
 
-/// d on `box` from in-plane distances covering box's columns over planes z-cap .. z+cap
-/// (clipped to the grid).
-void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance, const GridGeometry& geom,
+/// d on `box` from in-plane distances (and their rowNear) covering box's columns over planes
+/// z-cap .. z+cap (clipped to the grid).
+void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
+                      const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
                       const Box& box, int cap, BoxArray<std::uint8_t>& band);
+
+/// The per-row flags of planeDistanceInto: box x [0,1) y [0,ny) z [0,nz), a z-ring of
+/// `ringPlanes` planes when > 0.
+BoxArray<std::uint8_t> rowNearArray(const GridGeometry& geom, Index ringPlanes = 0);
 
 /// d over the whole grid from whole-grid flags (the in-memory path and tests).
 BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,

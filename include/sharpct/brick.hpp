@@ -16,6 +16,7 @@
 #pragma once
 
 #include "sharpct/detail/assert.hpp"
+#include "sharpct/detail/page_buffer.hpp"
 #include "sharpct/grid.hpp"
 
 #include <algorithm>
@@ -87,7 +88,7 @@ private:
     Box mBox;
     Index3 mSize;
     Index mZMask = detail::kNoRing;
-    std::vector<T> mData;
+    detail::PageBuffer<T> mData;
 };
 
 /// Copy the values of `src` on `box` (inside both arrays' boxes) into `dst`.

@@ -30,7 +30,8 @@ struct GradientField {
     BoxArray<Vec3f> gradient;     ///< physical units (value per mm); zero where no central
                                   ///< difference. Optional: empty where a stage recomputes it
                                   ///< (physicalGradient) instead of keeping it
-    BoxArray<Vec3f> normal;       ///< unit direction of gradient; zero where undefined
+    BoxArray<Vec3f> normal;       ///< unit direction of gradient; only meaningful where
+                                  ///< kGradientDefined (zero in a fresh array, stale in a ring)
     BoxArray<std::uint8_t> flags; ///< VertexFlag bits
 
     const Box& box() const { return flags.box(); }

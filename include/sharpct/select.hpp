@@ -18,7 +18,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
+#include <tuple>
 #include <vector>
 
 namespace sharpct {
@@ -58,12 +60,17 @@ private:
                                         mRegionSize.x * ((p.y - mRegion.lo.y) +
                                                          mRegionSize.y * (p.z - mRegion.lo.z)));
     }
-    void searchComponent(const Index3& cube);
+    /// Sets the region of `cube`; false if no vertex in it is reliable and near the
+    /// isosurface, when nothing can be selected and the search is skipped (noisy data).
+    bool regionHasCandidate(const Index3& cube);
+    /// G' of mCube in mRegion: fills mCandidates.
+    void searchComponent();
 
     const GradientField& mGradients;
     const BoxArray<std::uint8_t>& mReliable;
     const GridGeometry& mGeom;
     SelectParams mParams;
+    Index3 mCube;
     Box mRegion;
     Index3 mRegionSize;
     std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
@@ -75,10 +82,10 @@ private:
 template <class OffsetFn, class GradientFn>
 void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
                               std::vector<Index3>& out) {
-    searchComponent(cube);  // fills mCandidates
-    // Memory order (z, y, x) is local-index order: sort the few candidates rather than scan
-    // the whole region.
-    std::sort(mCandidates.begin(), mCandidates.end());
+    const std::size_t first = out.size();
+    if (!regionHasCandidate(cube)) return;
+    mCube = cube;
+    searchComponent();  // fills mCandidates
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
     for (const std::size_t i : mCandidates) {
@@ -97,6 +104,11 @@ void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientF
         }
         if (std::fabs(atCentre) <= support) out.push_back(w);
     }
+    // Memory order (z, y, x): sort the few selected rather than scan the whole region.
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(),
+              [](const Index3& a, const Index3& b) {
+                  return std::tie(a.z, a.y, a.x) < std::tie(b.z, b.y, b.x);
+              });
 }
 
 }  // namespace sharpct
