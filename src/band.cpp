@@ -48,16 +48,21 @@ void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
                                 z > 0 ? s.data() + s.offset({box.lo.x, y, z - 1}) : c,
                                 z < n.z - 1 ? s.data() + s.offset({box.lo.x, y, z + 1}) : c};
             std::uint8_t* out = flags.data() + flags.offset({box.lo.x, y, z});
-            for (Index i = 0; i < w; ++i) {
-                const Index x = box.lo.x + i;
+            auto classify = [&](Index i, bool left, bool right) {
                 const bool b = below(c[i]);
                 bool near = (below(rows[0][i]) != b) | (below(rows[1][i]) != b) |
                             (below(rows[2][i]) != b) | (below(rows[3][i]) != b);
-                if (x > 0) near |= below(c[i - 1]) != b;
-                if (x < n.x - 1) near |= below(c[i + 1]) != b;
+                if (left) near |= below(c[i - 1]) != b;
+                if (right) near |= below(c[i + 1]) != b;
                 out[i] = static_cast<std::uint8_t>((b ? kBelowIsovalue : 0) |
                                                    (near ? kNearIsosurface : 0));
-            }
+            };
+            // Vertices with both x neighbours in the grid: one branch-free (vectorised) loop.
+            const Index i0 = std::min<Index>(w, std::max<Index>(0, 1 - box.lo.x));
+            const Index i1 = std::max<Index>(i0, std::min<Index>(w, n.x - 1 - box.lo.x));
+            for (Index i = 0; i < i0; ++i) classify(i, box.lo.x + i > 0, box.lo.x + i < n.x - 1);
+            for (Index i = i0; i < i1; ++i) classify(i, true, true);
+            for (Index i = i1; i < w; ++i) classify(i, box.lo.x + i > 0, box.lo.x + i < n.x - 1);
         }
     }
 }

@@ -203,6 +203,15 @@ bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const 
     return false;
 }
 
+/// Whether any vertex of a band row is within `radius` (vectorised scan): rows far from the
+/// isosurface are skipped whole.
+bool rowInBand(const std::uint8_t* near, Index width, int radius) {
+    if (!near) return true;
+    bool any = false;
+    for (Index i = 0; i < width; ++i) any |= near[i] <= radius;
+    return any;
+}
+
 }  // namespace
 
 double angleDeg(const Vec3d& a, const Vec3d& b) {
@@ -227,9 +236,13 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
     const Thresholds t(params);
     for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
         for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
-            reader.setRow(outBox.lo.x, y, z);
             std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
             const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
+            if (!rowInBand(near, outBox.hi.x - outBox.lo.x, radius)) {
+                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
+                continue;
+            }
+            reader.setRow(outBox.lo.x, y, z);
             for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
                 const Index3 v{x, y, z};
                 std::uint8_t& m = out[x - outBox.lo.x];
@@ -267,10 +280,14 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
     const Thresholds t(params);
     for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
         for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
-            reader.setRow(outBox.lo.x, y, z);
-            prev.setRow(outBox.lo.x, y, z);
             std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
             const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
+            if (!rowInBand(near, outBox.hi.x - outBox.lo.x, radius)) {
+                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
+                continue;
+            }
+            reader.setRow(outBox.lo.x, y, z);
+            prev.setRow(outBox.lo.x, y, z);
             for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
                 const Index3 v{x, y, z};
                 std::uint8_t& m = out[x - outBox.lo.x];

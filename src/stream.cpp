@@ -401,12 +401,17 @@ private:
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
-        c.vertices += countIn(mGradients.flags, chunk,
-                              [](std::uint8_t f) { return (f & kNearIsosurface) != 0; });
-        c.gradientsDefined += countIn(mGradients.flags, chunk, [](std::uint8_t f) {
-            return (f & kNearIsosurface) && (f & kGradientDefined);
-        });
-        c.reliable += countNearIsosurface(mGradients.flags, marks, chunk);
+        for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
+            for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
+                const std::uint8_t* f = mGradients.flags.data() + mGradients.flags.offset({0, y, z});
+                const std::uint8_t* m = marks.data() + marks.offset({0, y, z});
+                for (Index x = 0; x < chunk.hi.x; ++x) {
+                    const bool near = (f[x] & kNearIsosurface) != 0;
+                    c.vertices += near;
+                    c.gradientsDefined += near && (f[x] & kGradientDefined);
+                    c.reliable += near && m[x];
+                }
+            }
         if (!mSinks.gradients) return;
         const std::size_t count = static_cast<std::size_t>(chunk.count());
         std::vector<Vec3f> g(count);
