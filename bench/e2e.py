@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """End-to-end throughput driver: runs `sharpct run` on volumes, several times each, and prints
-one table of medians (seconds per stage, total, Mvoxel/s, peak RSS from /usr/bin/time -v).
+one table of medians (seconds per stage, total, Mvoxel/s, peak RSS from /usr/bin/time -v),
+and for each case the single streaming pass baseline (`sharpct run --single-pass`: read and
+central differences only, same threads and options) and the ratio total / single pass.
 
     /usr/bin/python3 bench/e2e.py --sharpct build/sharpct --runs 3 \
         --case "flange:vol/flange.nrrd:" --case "flange-incore:vol/flange.nrrd:--in-core"
@@ -48,6 +50,10 @@ def main():
         name, inp, extra = (case.split(":", 2) + ["", ""])[:3]
         extra = extra.split() if extra else []
         runs = [run_once(a.sharpct, inp, extra, a.threads) for _ in range(a.runs)]
+        base_extra = [x for x in extra if x != "--in-core"] + ["--single-pass"]
+        base = [run_once(a.sharpct, inp, base_extra, a.threads) for _ in range(a.runs)]
+        base_wall = statistics.median(r[0] for r in base)
+        base_rss = statistics.median(r[1] for r in base)
         s = runs[len(runs) // 2][2]
         voxels = s["counts"]["voxels"]
         wall = statistics.median(r[0] for r in runs)
@@ -58,15 +64,19 @@ def main():
                      "engine": s["engine"]["mode"], "brick": s["engine"].get("brick"),
                      "threads": s["engine"]["threads"], "wall_s": wall,
                      "mvoxel_per_s": voxels / wall / 1e6, "peak_rss_mib": rss / 2**20,
-                     "stages_s": stages, "runs": a.runs})
+                     "stages_s": stages, "runs": a.runs,
+                     "single_pass_s": base_wall, "single_pass_rss_mib": base_rss / 2**20,
+                     "ratio": wall / base_wall})
     print(f"{'case':<18} {'dims':<15} {'dtype':<7} {'engine':<9} {'brick':<12} {'thr':>3} "
-          f"{'wall s':>8} {'Mvox/s':>8} {'RSS MiB':>8}  stages (median s)")
+          f"{'wall s':>8} {'Mvox/s':>8} {'RSS MiB':>8} {'1pass s':>8} {'1pass MiB':>9} {'ratio':>6}"
+          f"  stages (median s)")
     for r in rows:
         brick = ",".join(map(str, r["brick"])) if r["brick"] else "-"
         st = " ".join(f"{k}={v:.2f}" for k, v in r["stages_s"].items() if k != "total")
         print(f"{r['case']:<18} {r['dims']:<15} {r['dtype']:<7} {r['engine']:<9} {brick:<12} "
               f"{r['threads']:>3} {r['wall_s']:>8.2f} {r['mvoxel_per_s']:>8.2f} "
-              f"{r['peak_rss_mib']:>8.1f}  {st}")
+              f"{r['peak_rss_mib']:>8.1f} {r['single_pass_s']:>8.2f} {r['single_pass_rss_mib']:>9.1f} "
+              f"{r['ratio']:>6.2f}  {st}")
     if a.json:
         json.dump(rows, open(a.json, "w"), indent=2)
 

@@ -18,51 +18,94 @@ BandRadii::BandRadii(int regionRadius, int iterations)
     SHARPCT_ASSERT(normals < 255);
 }
 
+namespace {
+
+/// Exactly `double(v) < isovalue`, as a compare in T's own type so that row loops vectorise:
+/// for integers v < sigma iff v <= ceil(sigma) - 1; for float iff v < the smallest float >= sigma.
+template <class T>
+class BelowTest {
+public:
+    explicit BelowTest(double isovalue) {
+        if constexpr (std::is_integral_v<T>) {
+            const double t = std::ceil(isovalue);
+            if (!(t > static_cast<double>(std::numeric_limits<T>::min())))
+                mMode = Mode::None;
+            else if (t > static_cast<double>(std::numeric_limits<T>::max()))
+                mMode = Mode::All;
+            else
+                mLimit = static_cast<T>(t - 1.0);
+        } else if constexpr (std::is_same_v<T, float>) {
+            const double top = std::numeric_limits<float>::max();
+            if (isovalue > top) {
+                mLimit = std::numeric_limits<float>::infinity();
+            } else if (isovalue < -top) {
+                mLimit = -std::numeric_limits<float>::max();
+            } else {
+                float f = static_cast<float>(isovalue);
+                if (static_cast<double>(f) < isovalue)
+                    f = std::nextafter(f, std::numeric_limits<float>::infinity());
+                mLimit = f;
+            }
+        } else {
+            mLimit = static_cast<T>(isovalue);
+        }
+    }
+    /// out[i] = 1 if p[i] is below the isovalue, else 0.
+    void row(const T* p, Index n, std::uint8_t* out) const {
+        if (mMode == Mode::None) return void(std::fill_n(out, n, std::uint8_t{0}));
+        if (mMode == Mode::All) return void(std::fill_n(out, n, std::uint8_t{1}));
+        const T limit = mLimit;
+        for (Index i = 0; i < n; ++i) {
+            if constexpr (std::is_integral_v<T>)
+                out[i] = p[i] <= limit;
+            else
+                out[i] = p[i] < limit;
+        }
+    }
+
+private:
+    enum class Mode { None, All, Compare } mMode = Mode::Compare;
+    T mLimit{};
+};
+
+}  // namespace
+
 template <class T>
 void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box, double isovalue,
                   BoxArray<std::uint8_t>& flags) {
+    static_assert(kBelowIsovalue == 4 && kNearIsosurface == 2, "flag bits used below");
     const Index3 n = geom.dims;
     const Index w = box.hi.x - box.lo.x;
-    // For integer samples, v < sigma exactly when v < ceil(sigma): an integer compare the
-    // compiler vectorises. The threshold is clamped to T's range (+1), so it fits in int64.
-    [[maybe_unused]] std::int64_t threshold = 0;
-    if constexpr (std::is_integral_v<T>) {
-        const double t = std::ceil(isovalue);
-        const double lo = static_cast<double>(std::numeric_limits<T>::min());
-        const double hi = static_cast<double>(std::numeric_limits<T>::max()) + 1.0;
-        threshold = static_cast<std::int64_t>(std::clamp(t, lo, hi));
-    }
-    auto below = [isovalue, threshold](T v) {
-        if constexpr (std::is_integral_v<T>)
-            return static_cast<std::int64_t>(v) < threshold;
-        else
-            return static_cast<double>(v) < isovalue;
-    };
+    const BelowTest<T> below(isovalue);
+    // Below-isovalue bytes of the row (with one vertex either side) and of its 4 neighbour
+    // rows; every step is a whole-row byte loop the compiler vectorises.
+    std::vector<std::uint8_t> scratch(static_cast<std::size_t>(5 * w + 2));
+    std::uint8_t* bc = scratch.data();  // bc[i + 1] is vertex box.lo.x + i
+    std::uint8_t* nb[4] = {bc + w + 2, bc + 2 * w + 2, bc + 3 * w + 2, bc + 4 * w + 2};
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             const T* c = s.data() + s.offset({box.lo.x, y, z});
-            // Neighbour rows; a missing one (grid boundary) points at the row itself, which
-            // never differs from it.
-            const T* rows[4] = {y > 0 ? s.data() + s.offset({box.lo.x, y - 1, z}) : c,
-                                y < n.y - 1 ? s.data() + s.offset({box.lo.x, y + 1, z}) : c,
-                                z > 0 ? s.data() + s.offset({box.lo.x, y, z - 1}) : c,
-                                z < n.z - 1 ? s.data() + s.offset({box.lo.x, y, z + 1}) : c};
+            below.row(c, w, bc + 1);
+            // A missing x neighbour (grid boundary) repeats the vertex itself: never differs.
+            bc[0] = box.lo.x > 0 ? (below.row(c - 1, 1, bc), bc[0]) : bc[1];
+            bc[w + 1] = box.hi.x < n.x ? (below.row(c + w, 1, bc + w + 1), bc[w + 1]) : bc[w];
+            const bool has[4] = {y > 0, y < n.y - 1, z > 0, z < n.z - 1};
+            const Index3 at[4] = {{box.lo.x, y - 1, z}, {box.lo.x, y + 1, z},
+                                  {box.lo.x, y, z - 1}, {box.lo.x, y, z + 1}};
+            for (int k = 0; k < 4; ++k) {
+                if (has[k])
+                    below.row(s.data() + s.offset(at[k]), w, nb[k]);
+                else
+                    std::copy_n(bc + 1, w, nb[k]);  // missing row: same as the vertex
+            }
             std::uint8_t* out = flags.data() + flags.offset({box.lo.x, y, z});
-            auto classify = [&](Index i, bool left, bool right) {
-                const bool b = below(c[i]);
-                bool near = (below(rows[0][i]) != b) | (below(rows[1][i]) != b) |
-                            (below(rows[2][i]) != b) | (below(rows[3][i]) != b);
-                if (left) near |= below(c[i - 1]) != b;
-                if (right) near |= below(c[i + 1]) != b;
-                out[i] = static_cast<std::uint8_t>((b ? kBelowIsovalue : 0) |
-                                                   (near ? kNearIsosurface : 0));
-            };
-            // Vertices with both x neighbours in the grid: one branch-free (vectorised) loop.
-            const Index i0 = std::min<Index>(w, std::max<Index>(0, 1 - box.lo.x));
-            const Index i1 = std::max<Index>(i0, std::min<Index>(w, n.x - 1 - box.lo.x));
-            for (Index i = 0; i < i0; ++i) classify(i, box.lo.x + i > 0, box.lo.x + i < n.x - 1);
-            for (Index i = i0; i < i1; ++i) classify(i, true, true);
-            for (Index i = i1; i < w; ++i) classify(i, box.lo.x + i > 0, box.lo.x + i < n.x - 1);
+            const std::uint8_t *n0 = nb[0], *n1 = nb[1], *n2 = nb[2], *n3 = nb[3];
+            for (Index i = 0; i < w; ++i) {
+                const std::uint8_t b = bc[i + 1];
+                const std::uint8_t near = static_cast<std::uint8_t>(
+                    (b ^ bc[i]) | (b ^ bc[i + 2]) | (b ^ n0[i]) | (b ^ n1[i]) | (b ^ n2[i]) | (b ^ n3[i]));
+                out[i] = static_cast<std::uint8_t>((b << 2) | (near << 1));
+            }
         }
     }
 }
@@ -71,8 +114,11 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
                        int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear) {
     const Index nx = geom.dims.x, ny = geom.dims.y;
     const auto far = static_cast<std::uint8_t>(cap + 1);
-    std::vector<std::uint8_t> rowDistance(static_cast<std::size_t>(nx * ny));
-    std::vector<std::uint8_t> rowHasNear(static_cast<std::size_t>(ny), 0);
+    // Per-thread scratch: a plane of row distances is about a megabyte, too big to allocate
+    // (and page-fault) once per plane.
+    thread_local std::vector<std::uint8_t> rowDistance, rowHasNear;
+    rowDistance.resize(static_cast<std::size_t>(nx * ny));
+    rowHasNear.assign(static_cast<std::size_t>(ny), 0);
     // x: distance along the row, two sweeps.
     for (Index y = 0; y < ny; ++y) {
         const std::uint8_t* f = flags.data() + flags.offset({0, y, z});

@@ -111,7 +111,9 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     };
 
     // Active cubes, found a row of cubes at a time from the four vertex rows around it.
+    static_assert(kBelowIsovalue == 4, "bit 2 read below");
     std::vector<Index> activeInRow;
+    std::vector<std::uint8_t> belowCount;
     const BoxArray<std::uint8_t>& flags = gradients.flags;
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
@@ -120,11 +122,20 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                            flags.data() + flags.offset({x0, y + 1, z}),
                                            flags.data() + flags.offset({x0, y, z + 1}),
                                            flags.data() + flags.offset({x0, y + 1, z + 1})};
-            activeInRow.clear();
+            // Below-isovalue corners per cube (a vectorised byte loop), then the active ones.
+            belowCount.resize(static_cast<std::size_t>(width));
+            bool any = false;
             for (Index i = 0; i < width; ++i) {
                 int below = 0;
                 for (const std::uint8_t* r : rows)
-                    below += ((r[i] & kBelowIsovalue) ? 1 : 0) + ((r[i + 1] & kBelowIsovalue) ? 1 : 0);
+                    below += ((r[i] >> 2) & 1) + ((r[i + 1] >> 2) & 1);
+                belowCount[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(below);
+                any |= below != 0 && below != 8;
+            }
+            if (!any) continue;
+            activeInRow.clear();
+            for (Index i = 0; i < width; ++i) {
+                const std::uint8_t below = belowCount[static_cast<std::size_t>(i)];
                 if (below != 0 && below != 8) activeInRow.push_back(x0 + i);
             }
             for (const Index cx : activeInRow) vertexOf({cx, y, z});

@@ -147,3 +147,24 @@ TEST(Band, IntegerClassifyMatchesTheExactComparison) {
         });
     }
 }
+
+TEST(Band, FloatClassifyMatchesTheExactComparison) {
+    // Float samples straddling isovalues that are not floats (0.1), are floats, or lie beyond
+    // the float range: the float-domain compare must agree with double(v) < sigma.
+    const GridGeometry geom{{9, 3, 3}, {1, 1, 1}, {0, 0, 0}};
+    const float p01 = 0.1f;  // > 0.1 as a double
+    const float below01 = std::nextafter(p01, 0.0f);
+    const float values[9] = {below01, p01, std::nextafter(p01, 1.0f), -1e30f, 1e30f,
+                             0.0f, 1.0f, -0.0f, 3.5f};
+    std::vector<float> s(static_cast<std::size_t>(geom.vertexCount()));
+    forEach(geom.vertexBox(), [&](const Index3& p) { s[geom.linearVertex(p)] = values[p.x]; });
+    const BoxView<float> view(s.data(), geom.vertexBox());
+    for (double iso : {0.1, double(p01), double(below01), 3.5, 0.0, -1e300, 1e300, 1e38 * 10}) {
+        BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
+        classifyInto(view, geom, geom.vertexBox(), iso, flags);
+        forEach(geom.vertexBox(), [&](const Index3& p) {
+            ASSERT_EQ(bool(flags(p) & kBelowIsovalue), double(view(p)) < iso)
+                << "iso " << iso << " x " << p.x;
+        });
+    }
+}
