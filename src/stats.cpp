@@ -3,6 +3,8 @@
 #include "sharpct/error.hpp"
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
@@ -163,6 +165,33 @@ void findPeaks(VolumeStats& st) {
     st.bimodal = true;
 }
 
+/// Counts of every sample value of an 8- or 16-bit integer type (index v - min(T)), per
+/// thread then summed: integer counts, so the result never depends on the threads.
+template <class T>
+class ValueCounts {
+public:
+    static constexpr std::size_t kValues = std::size_t{1} << (8 * sizeof(T));
+    void add(const T* p, std::size_t n) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kGrainSamples),
+                          [&](const tbb::blocked_range<std::size_t>& r) {
+                              Histogram& h = mLocal.local();
+                              if (h.empty()) h.assign(kValues, 0);
+                              for (std::size_t i = r.begin(); i < r.end(); ++i)
+                                  ++h[static_cast<std::size_t>(static_cast<std::int64_t>(p[i]) - kMin)];
+                          });
+    }
+    Histogram total() {
+        Histogram t(kValues, 0);
+        for (const Histogram& h : mLocal)
+            for (std::size_t i = 0; i < h.size(); ++i) t[i] += h[i];
+        return t;
+    }
+    static constexpr std::int64_t kMin = std::numeric_limits<T>::min();
+
+private:
+    tbb::enumerable_thread_specific<Histogram> mLocal;
+};
+
 /// Statistics of samples delivered slab by slab: forEachSlab(f) calls f(const T*, n) for each
 /// slab, in the same order each time. Two passes (range, then histogram); every result is a
 /// min, max or integer count, so the slab sizes never change it.
@@ -170,6 +199,38 @@ template <class T, class ForEachSlab>
 VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source) {
     Range r;
     std::uint64_t n = 0;
+    if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
+        // 8/16-bit samples: one pass counting every value gives the range, the (exact) mean
+        // and any binning of whole values, so the volume is read once instead of twice.
+        ValueCounts<T> counts;
+        forEachSlab([&](const T* p, std::size_t count) { counts.add(p, count); });
+        const Histogram perValue = counts.total();
+        std::int64_t lo = -1, hi = -1, sum = 0;
+        for (std::size_t i = 0; i < perValue.size(); ++i) {
+            if (!perValue[i]) continue;
+            const std::int64_t v = static_cast<std::int64_t>(i) + ValueCounts<T>::kMin;
+            if (n == 0) lo = v;
+            hi = v;
+            n += perValue[i];
+            sum += v * static_cast<std::int64_t>(perValue[i]);
+        }
+        VolumeStats st;
+        st.minValue = static_cast<double>(lo);
+        st.maxValue = static_cast<double>(hi);
+        st.sampleCount = n;
+        st.meanValue = static_cast<double>(sum) / static_cast<double>(n);
+        const auto range = static_cast<std::uint64_t>(hi - lo + 1);
+        const std::uint64_t width = (range + bins - 1) / bins;
+        const std::size_t nBins = static_cast<std::size_t>((range + width - 1) / width);
+        st.binWidth = static_cast<double>(width);
+        st.binLow = st.minValue - 0.5;
+        st.histogram.assign(nBins, 0);
+        for (std::int64_t v = lo; v <= hi; ++v)
+            st.histogram[static_cast<std::size_t>(static_cast<std::uint64_t>(v - lo) / width)] +=
+                perValue[static_cast<std::size_t>(v - ValueCounts<T>::kMin)];
+        findPeaks(st);
+        return st;
+    }
     forEachSlab([&](const T* p, std::size_t count) {
         const Range part = valueRange(p, count);
         r.lo = std::min(r.lo, part.lo);
