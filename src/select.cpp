@@ -17,9 +17,12 @@ GradientSelector::GradientSelector(const GradientField& gradients,
                                    const BoxArray<std::uint8_t>& reliable,
                                    const GridGeometry& geom, const SelectParams& params)
     : mGradients(gradients), mReliable(reliable), mGeom(geom), mParams(params) {
-    const std::size_t side = static_cast<std::size_t>(2 * params.regionRadius + 2);
-    mInComponent.assign(side * side * side, 0);
-    mOnBoundary.assign(side * side * side, 0);
+    // The region (2r+2 vertices a side) plus a one-vertex pad on every side.
+    mPadded = 2 * params.regionRadius + 4;
+    const std::size_t cells = static_cast<std::size_t>(mPadded * mPadded * mPadded);
+    mState.assign(cells, kOutside);
+    mInComponent.assign(cells, 0);
+    mOnBoundary.assign(cells, 0);
 }
 
 bool GradientSelector::regionHasCandidate(const Index3& cube) {
@@ -40,40 +43,77 @@ bool GradientSelector::regionHasCandidate(const Index3& cube) {
     return false;
 }
 
+bool GradientSelector::cubeIsEnclosedByReliable() {
+    // The common case: every grid neighbour of the cube (the 3 outside neighbours of each of
+    // its 8 vertices, 24 distinct vertices) is reliable. Then the search would stop at once:
+    // G' is the cube's vertices and its boundary exactly those neighbours.
+    mCandidates.clear();
+    const Index3 cube = mCube;
+    for (int bits = 0; bits < 8; ++bits) {
+        const Index3 v{cube.x + (bits & 1), cube.y + ((bits >> 1) & 1), cube.z + ((bits >> 2) & 1)};
+        mCandidates.push_back(v);
+        for (int d = 0; d < 3; ++d) {
+            Index3 w = v;
+            w[d] += ((bits >> d) & 1) ? 1 : -1;
+            if (w[d] < 0 || w[d] >= mGeom.dims[d]) continue;
+            if (!mReliable(w)) return false;
+            mCandidates.push_back(w);
+        }
+    }
+    return true;
+}
+
 void GradientSelector::searchComponent() {
+    if (cubeIsEnclosedByReliable()) return;
     if (++mStamp == 0) {  // wrapped: clear the stamps once every 2^32 cubes
         std::fill(mInComponent.begin(), mInComponent.end(), 0);
         std::fill(mOnBoundary.begin(), mOnBoundary.end(), 0);
         mStamp = 1;
     }
+    // A local copy of the region's marks with a pad of kOutside around it (and wherever the
+    // region is clipped by the grid): the search then needs no bounds checks and no ring
+    // offsets, one index step per neighbour.
+    const Index P = mPadded, r = mParams.regionRadius;
+    const Index3 origin{mCube.x - r - 1, mCube.y - r - 1, mCube.z - r - 1};  // local (0,0,0)
+    std::fill(mState.begin(), mState.end(), kOutside);
+    const Index w = mRegionSize.x;
+    for (Index z = mRegion.lo.z; z < mRegion.hi.z; ++z)
+        for (Index y = mRegion.lo.y; y < mRegion.hi.y; ++y) {
+            const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
+            std::uint8_t* out = mState.data() + ((mRegion.lo.x - origin.x) +
+                                                 P * ((y - origin.y) + P * (z - origin.z)));
+            for (Index i = 0; i < w; ++i) out[i] = m[i] ? kReliable : kUnreliable;
+        }
+    auto cell = [&](const Index3& v) {
+        return static_cast<std::size_t>((v.x - origin.x) + P * ((v.y - origin.y) + P * (v.z - origin.z)));
+    };
+    const std::ptrdiff_t steps[6] = {-1, 1, -P, P, -P * P, P * P};
+
     mQueue.clear();
     mCandidates.clear();
-    const Index3 cube = mCube;
-    for (Index dz = 0; dz < 2; ++dz)
-        for (Index dy = 0; dy < 2; ++dy)
-            for (Index dx = 0; dx < 2; ++dx) {
-                const Index3 v{cube.x + dx, cube.y + dy, cube.z + dz};
-                mInComponent[local(v)] = mStamp;
-                mQueue.push_back(v);
-                mCandidates.push_back(local(v));
-            }
+    for (int bits = 0; bits < 8; ++bits) {
+        const Index3 v{mCube.x + (bits & 1), mCube.y + ((bits >> 1) & 1), mCube.z + ((bits >> 2) & 1)};
+        mInComponent[cell(v)] = mStamp;
+        mQueue.push_back(cell(v));
+        mCandidates.push_back(v);
+    }
     // G' grows through unreliable vertices only; reliable vertices it touches are its boundary.
     for (std::size_t head = 0; head < mQueue.size(); ++head) {
-        const Index3 u = mQueue[head];
-        for (int d = 0; d < 3; ++d) {
-            for (int step : {-1, 1}) {
-                Index3 w = u;
-                w[d] += step;
-                if (!mRegion.contains(w)) continue;
-                const std::size_t i = local(w);
-                if (mInComponent[i] == mStamp) continue;
-                if (mReliable(w)) {
-                    if (mOnBoundary[i] != mStamp) mCandidates.push_back(i);
+        const std::size_t u = mQueue[head];
+        for (const std::ptrdiff_t step : steps) {
+            const std::size_t i = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(u) + step);
+            const std::uint8_t state = mState[i];
+            if (state == kOutside || mInComponent[i] == mStamp) continue;
+            if (state == kReliable) {
+                if (mOnBoundary[i] != mStamp) {
                     mOnBoundary[i] = mStamp;
-                } else {
-                    mInComponent[i] = mStamp;
-                    mQueue.push_back(w);
+                    const Index li = static_cast<Index>(i);
+                    mCandidates.push_back({origin.x + li % P, origin.y + (li / P) % P,
+                                           origin.z + li / (P * P)});
                 }
+            } else {
+                mInComponent[i] = mStamp;
+                mQueue.push_back(i);
             }
         }
     }

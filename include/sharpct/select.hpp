@@ -55,16 +55,13 @@ public:
     }
 
 private:
-    std::size_t local(const Index3& p) const {
-        return static_cast<std::size_t>((p.x - mRegion.lo.x) +
-                                        mRegionSize.x * ((p.y - mRegion.lo.y) +
-                                                         mRegionSize.y * (p.z - mRegion.lo.z)));
-    }
     /// Sets the region of `cube`; false if no vertex in it is reliable and near the
     /// isosurface, when nothing can be selected and the search is skipped (noisy data).
     bool regionHasCandidate(const Index3& cube);
     /// G' of mCube in mRegion: fills mCandidates.
     void searchComponent();
+    /// The fast path of searchComponent (see select.cpp); false: do the full search.
+    bool cubeIsEnclosedByReliable();
 
     const GradientField& mGradients;
     const BoxArray<std::uint8_t>& mReliable;
@@ -73,10 +70,14 @@ private:
     Index3 mCube;
     Box mRegion;
     Index3 mRegionSize;
+    // The full search's scratch, over the padded region (see searchComponent).
+    enum : std::uint8_t { kUnreliable = 0, kReliable = 1, kOutside = 2 };
+    Index mPadded = 0;
+    std::vector<std::uint8_t> mState;
     std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
     std::uint32_t mStamp = 0;
-    std::vector<Index3> mQueue;
-    std::vector<std::size_t> mCandidates;  // local indices: the cube's vertices + G' boundary
+    std::vector<std::size_t> mQueue;
+    std::vector<Index3> mCandidates;  // the cube's vertices + G' boundary
 };
 
 template <class OffsetFn, class GradientFn>
@@ -88,10 +89,7 @@ void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientF
     searchComponent();  // fills mCandidates
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
-    for (const std::size_t i : mCandidates) {
-        const Index3 w{mRegion.lo.x + static_cast<Index>(i) % mRegionSize.x,
-                       mRegion.lo.y + (static_cast<Index>(i) / mRegionSize.x) % mRegionSize.y,
-                       mRegion.lo.z + static_cast<Index>(i) / (mRegionSize.x * mRegionSize.y)};
+    for (const Index3& w : mCandidates) {
         if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) continue;
         // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at the
         // centre is within the plane's support half-width over the box.
