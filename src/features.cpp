@@ -122,22 +122,23 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                            flags.data() + flags.offset({x0, y + 1, z}),
                                            flags.data() + flags.offset({x0, y, z + 1}),
                                            flags.data() + flags.offset({x0, y + 1, z + 1})};
-            // Below-isovalue corners per cube (a vectorised byte loop), then the active ones.
+            // Below-isovalue corners per cube, 4 (kBelowIsovalue) each: a byte loop the
+            // compiler vectorises; then the active cubes (neither 0 nor 8 corners below).
             belowCount.resize(static_cast<std::size_t>(width));
-            bool any = false;
+            std::uint8_t* count = belowCount.data();
+            const std::uint8_t *r0 = rows[0], *r1 = rows[1], *r2 = rows[2], *r3 = rows[3];
+            std::uint8_t anyActive = 0;
             for (Index i = 0; i < width; ++i) {
-                int below = 0;
-                for (const std::uint8_t* r : rows)
-                    below += ((r[i] >> 2) & 1) + ((r[i + 1] >> 2) & 1);
-                belowCount[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(below);
-                any |= below != 0 && below != 8;
+                const std::uint8_t c = static_cast<std::uint8_t>(
+                    (r0[i] & 4) + (r0[i + 1] & 4) + (r1[i] & 4) + (r1[i + 1] & 4) + (r2[i] & 4) +
+                    (r2[i + 1] & 4) + (r3[i] & 4) + (r3[i + 1] & 4));
+                count[i] = c;
+                anyActive |= static_cast<std::uint8_t>((c != 0) & (c != 32));
             }
-            if (!any) continue;
+            if (!anyActive) continue;
             activeInRow.clear();
-            for (Index i = 0; i < width; ++i) {
-                const std::uint8_t below = belowCount[static_cast<std::size_t>(i)];
-                if (below != 0 && below != 8) activeInRow.push_back(x0 + i);
-            }
+            for (Index i = 0; i < width; ++i)
+                if (count[i] != 0 && count[i] != 32) activeInRow.push_back(x0 + i);
             for (const Index cx : activeInRow) vertexOf({cx, y, z});
         }
     return vertices;

@@ -89,7 +89,7 @@ struct StageLayout {
             case Flags: return nextPow2(twoChunks + F + r - 1);
             case PlaneDistance: return nextPow2(twoChunks + G + radii.cap() - 1);
             case Band: return nextPow2(twoChunks + E - G);
-            case Normals: return nextPow2(twoChunks + F + r - G);
+            case Normals: return nextPow2(twoChunks + E + 3 - G);  // read by the EXTEND stages last
             default: {
                 const Index i = a - Marks0;  // produced at G + 3 + 3i
                 const Index produced = G + 3 + 3 * i;
