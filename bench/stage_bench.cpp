@@ -1,6 +1,7 @@
 // Per-stage micro-benchmarks on a realistic brick: the paper's Flange at 0.2 x 0.2 x 0.4 mm, a
 // 128^3 float volume (the brick every stage sees in-core). Reported as voxels (or cubes) per
 // second through Google Benchmark's items/s counter.
+#include "sharpct/band.hpp"
 #include "sharpct/features.hpp"
 #include "sharpct/reliable.hpp"
 #include "sharpct/sparsify.hpp"
@@ -16,6 +17,7 @@ struct Brick {
     SynthField field;
     GradientField gradients;
     ReligradResult marks;
+    BoxArray<std::uint8_t> band;
     std::vector<IsoVertex> vertices;
 
     Brick() : field(synthesize([] {
@@ -26,6 +28,7 @@ struct Brick {
         const GridGeometry& g = field.scalar.geometry();
         gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, 1e-3);
         marks = religrad(gradients, g, ReliableParams{});
+        band = computeBand(gradients.flags, g, BandRadii(4, 2).cap());
         FeatureCounts c;
         vertices = computeIsoVertices(field.scalar, gradients, marks.reliable, g.cubeBox(),
                                       field.isovalue, FeatureParams{}, c);
@@ -43,6 +46,51 @@ void BM_Gradient(benchmark::State& state) {
     const GridGeometry& g = b.field.scalar.geometry();
     for (auto _ : state)
         benchmark::DoNotOptimize(computeGradients(b.field.scalar, g.vertexBox(), b.field.isovalue, 1e-3));
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+// The single-pass baseline's kernel: central differences only.
+void BM_CentralDifferences(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    BoxArray<Vec3f> out(g.vertexBox());
+    const BoxView<float> view(b.field.scalar.data<float>(), g.vertexBox());
+    for (auto _ : state) {
+        centralDifferencesInto(view, g, g.vertexBox(), out);
+        benchmark::DoNotOptimize(out.data());
+    }
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+void BM_Classify(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    BoxArray<std::uint8_t> flags(g.vertexBox());
+    const BoxView<float> view(b.field.scalar.data<float>(), g.vertexBox());
+    for (auto _ : state) {
+        classifyInto(view, g, g.vertexBox(), b.field.isovalue, flags);
+        benchmark::DoNotOptimize(flags.data());
+    }
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+void BM_BandDistance(benchmark::State& state) {  // both passes (parallel over planes)
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    for (auto _ : state) benchmark::DoNotOptimize(computeBand(b.gradients.flags, g, BandRadii(4, 2).cap()));
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
+// FINDRELIABLE restricted to its band (radius 11): voxels of the whole brick per second.
+void BM_FindReliableInBand(benchmark::State& state) {
+    const Brick& b = brick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    BoxArray<std::uint8_t> marks(g.vertexBox());
+    for (auto _ : state) {
+        findReliableInto(b.gradients, g, g.vertexBox(), ReliableParams{}, ReliabilityTest::FindReliable,
+                         marks, &b.band, BandRadii(4, 2).findReliable);
+        benchmark::DoNotOptimize(marks.data());
+    }
     state.SetItemsProcessed(state.iterations() * b.voxels());
 }
 
@@ -82,8 +130,12 @@ void BM_Sparsify(benchmark::State& state) {
 
 }  // namespace
 
+BENCHMARK(BM_CentralDifferences)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Gradient)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Classify)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BandDistance)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliable)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FindReliableInBand)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ExtendOnce)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sparsify)->Unit(benchmark::kMillisecond);
