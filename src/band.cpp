@@ -77,35 +77,43 @@ void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
     const Index3 n = geom.dims;
     const Index w = box.hi.x - box.lo.x;
     const BelowTest<T> below(isovalue);
-    // Below-isovalue bytes of the row (with one vertex either side) and of its 4 neighbour
-    // rows; every step is a whole-row byte loop the compiler vectorises.
-    std::vector<std::uint8_t> scratch(static_cast<std::size_t>(5 * w + 2));
-    std::uint8_t* bc = scratch.data();  // bc[i + 1] is vertex box.lo.x + i
-    std::uint8_t* nb[4] = {bc + w + 2, bc + 2 * w + 2, bc + 3 * w + 2, bc + 4 * w + 2};
+    // Below-isovalue bytes of the box grown by one vertex (clipped to the grid), each sample
+    // compared once; then every vertex combines its 6 neighbours' bytes. Both are whole-row
+    // byte loops the compiler vectorises. A neighbour outside the grid repeats the vertex
+    // itself, so it never differs.
+    const Box grown = box.expanded(1).intersect(geom.vertexBox());
+    const Index3 gs = grown.size();
+    thread_local std::vector<std::uint8_t> scratch;
+    scratch.resize(static_cast<std::size_t>(gs.x * gs.y * gs.z));
+    auto rowAt = [&](Index y, Index z) {
+        return scratch.data() + ((y - grown.lo.y) + gs.y * (z - grown.lo.z)) * gs.x;
+    };
+    for (Index z = grown.lo.z; z < grown.hi.z; ++z)
+        for (Index y = grown.lo.y; y < grown.hi.y; ++y)
+            below.row(s.data() + s.offset({grown.lo.x, y, z}), gs.x, rowAt(y, z));
+    const Index i0 = box.lo.x - grown.lo.x;  // 1, or 0 at the grid's x = 0
+    const bool hasLeft = box.lo.x > 0, hasRight = box.hi.x < n.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            const T* c = s.data() + s.offset({box.lo.x, y, z});
-            below.row(c, w, bc + 1);
-            // A missing x neighbour (grid boundary) repeats the vertex itself: never differs.
-            bc[0] = box.lo.x > 0 ? (below.row(c - 1, 1, bc), bc[0]) : bc[1];
-            bc[w + 1] = box.hi.x < n.x ? (below.row(c + w, 1, bc + w + 1), bc[w + 1]) : bc[w];
-            const bool has[4] = {y > 0, y < n.y - 1, z > 0, z < n.z - 1};
-            const Index3 at[4] = {{box.lo.x, y - 1, z}, {box.lo.x, y + 1, z},
-                                  {box.lo.x, y, z - 1}, {box.lo.x, y, z + 1}};
-            for (int k = 0; k < 4; ++k) {
-                if (has[k])
-                    below.row(s.data() + s.offset(at[k]), w, nb[k]);
-                else
-                    std::copy_n(bc + 1, w, nb[k]);  // missing row: same as the vertex
-            }
+            const std::uint8_t* c = rowAt(y, z) + i0;
+            const std::uint8_t* n0 = y > 0 ? rowAt(y - 1, z) + i0 : c;
+            const std::uint8_t* n1 = y < n.y - 1 ? rowAt(y + 1, z) + i0 : c;
+            const std::uint8_t* n2 = z > 0 ? rowAt(y, z - 1) + i0 : c;
+            const std::uint8_t* n3 = z < n.z - 1 ? rowAt(y, z + 1) + i0 : c;
             std::uint8_t* out = flags.data() + flags.offset({box.lo.x, y, z});
-            const std::uint8_t *n0 = nb[0], *n1 = nb[1], *n2 = nb[2], *n3 = nb[3];
-            for (Index i = 0; i < w; ++i) {
-                const std::uint8_t b = bc[i + 1];
+            auto combine = [&](Index i, std::uint8_t left, std::uint8_t right) {
+                const std::uint8_t b = c[i];
                 const std::uint8_t near = static_cast<std::uint8_t>(
-                    (b ^ bc[i]) | (b ^ bc[i + 2]) | (b ^ n0[i]) | (b ^ n1[i]) | (b ^ n2[i]) | (b ^ n3[i]));
+                    (b ^ left) | (b ^ right) | (b ^ n0[i]) | (b ^ n1[i]) | (b ^ n2[i]) | (b ^ n3[i]));
                 out[i] = static_cast<std::uint8_t>((b << 2) | (near << 1));
+            };
+            if (w == 1) {
+                combine(0, hasLeft ? c[-1] : c[0], hasRight ? c[1] : c[0]);
+                continue;
             }
+            combine(0, hasLeft ? c[-1] : c[0], c[1]);
+            for (Index i = 1; i < w - 1; ++i) combine(i, c[i - 1], c[i + 1]);
+            combine(w - 1, c[w - 2], hasRight ? c[w] : c[w - 1]);
         }
     }
 }

@@ -25,9 +25,10 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const GridGeometry& geom, const Box& cubeBox,
                                           double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts) {
+                                          FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* candidateRows) {
     std::vector<IsoVertex> vertices;
-    GradientSelector selector(gradients, reliable, geom, params.select);
+    GradientSelector selector(gradients, reliable, geom, params.select, candidateRows);
     std::vector<Index3> selected;
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
@@ -147,7 +148,8 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
 #define SHARPCT_INSTANTIATE(T)                                                               \
     template std::vector<IsoVertex> computeIsoVertices<T>(                                   \
         const BoxView<T>&, const GradientField&, const BoxArray<std::uint8_t>&,              \
-        const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&);
+        const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&,      \
+        const BoxArray<std::uint8_t>*);
 SHARPCT_INSTANTIATE(std::uint8_t)
 SHARPCT_INSTANTIATE(std::int8_t)
 SHARPCT_INSTANTIATE(std::uint16_t)
@@ -161,12 +163,13 @@ SHARPCT_INSTANTIATE(double)
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts) {
+                                          const FeatureParams& params, FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* candidateRows) {
     return visitScalarType(volume.scalarType(), [&](auto tag) {
         using T = decltype(tag);
         const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
         return computeIsoVertices(view, gradients, reliable, volume.geometry(), cubeBox,
-                                  isovalue, params, counts);
+                                  isovalue, params, counts, candidateRows);
     });
 }
 

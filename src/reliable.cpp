@@ -1,5 +1,6 @@
 #include "sharpct/reliable.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace sharpct {
@@ -77,6 +78,20 @@ public:
         mRows[0][3] = mRows[1][3];
     }
     std::uint8_t at(const Index3& v) const { return mRows[0][3][v.x - mX0]; }
+    /// Whether any mark is set within reach of the row's vertices x0 .. x1-1: the row itself
+    /// +-3 along x, and the rows +-1..3 along y and z. If not, no vertex can become reliable.
+    bool anyWithinReach(Index x0, Index x1) const {
+        const Index lo = std::max<Index>(0, x0 - 3), hi = std::min<Index>(mDims.x, x1 + 3);
+        std::uint8_t any = 0;
+        for (Index x = lo; x < hi; ++x) any |= mRows[0][3][x - mX0];
+        for (int d = 1; d <= 2; ++d)
+            for (int k = 0; k < 7; ++k) {
+                const std::uint8_t* r = mRows[d][k];
+                if (!r || k == 3) continue;
+                for (Index x = x0; x < x1; ++x) any |= r[x - mX0];
+            }
+        return any != 0;
+    }
     /// Mark at v + k*step*e_d, false outside the grid.
     bool reliableAt(const Index3& v, int d, int step, Index k) const {
         const Index kk = step * k;
@@ -286,8 +301,12 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
                 std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
                 continue;
             }
-            reader.setRow(outBox.lo.x, y, z);
             prev.setRow(outBox.lo.x, y, z);
+            if (!prev.anyWithinReach(outBox.lo.x, outBox.hi.x)) {  // common in noise
+                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
+                continue;
+            }
+            reader.setRow(outBox.lo.x, y, z);
             for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
                 const Index3 v{x, y, z};
                 std::uint8_t& m = out[x - outBox.lo.x];

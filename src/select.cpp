@@ -1,5 +1,7 @@
 #include "sharpct/select.hpp"
 
+static_assert(sharpct::kNearIsosurface == 2, "bit 1 read in candidateRowsInto");
+
 #include <algorithm>
 
 namespace sharpct {
@@ -15,14 +17,29 @@ bool isActiveCube(const GradientField& g, const Index3& cube) {
 
 GradientSelector::GradientSelector(const GradientField& gradients,
                                    const BoxArray<std::uint8_t>& reliable,
-                                   const GridGeometry& geom, const SelectParams& params)
-    : mGradients(gradients), mReliable(reliable), mGeom(geom), mParams(params) {
+                                   const GridGeometry& geom, const SelectParams& params,
+                                   const BoxArray<std::uint8_t>* candidateRows)
+    : mGradients(gradients), mReliable(reliable), mGeom(geom), mParams(params),
+      mCandidateRows(candidateRows) {
     // The region (2r+2 vertices a side) plus a one-vertex pad on every side.
     mPadded = 2 * params.regionRadius + 4;
     const std::size_t cells = static_cast<std::size_t>(mPadded * mPadded * mPadded);
     mState.assign(cells, kOutside);
     mInComponent.assign(cells, 0);
     mOnBoundary.assign(cells, 0);
+}
+
+void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
+                       const Box& box, BoxArray<std::uint8_t>& rows) {
+    const Index w = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z)
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
+            const std::uint8_t* m = reliable.data() + reliable.offset({box.lo.x, y, z});
+            std::uint8_t any = 0;
+            for (Index i = 0; i < w; ++i) any |= static_cast<std::uint8_t>((m[i] != 0) & ((f[i] >> 1) & 1));
+            rows({0, y, z}) = any ? 1 : 0;
+        }
 }
 
 bool GradientSelector::regionHasCandidate(const Index3& cube) {
@@ -33,6 +50,7 @@ bool GradientSelector::regionHasCandidate(const Index3& cube) {
     const Index w = mRegionSize.x;
     for (Index z = mRegion.lo.z; z < mRegion.hi.z; ++z)
         for (Index y = mRegion.lo.y; y < mRegion.hi.y; ++y) {
+            if (mCandidateRows && !(*mCandidateRows)({0, y, z})) continue;
             const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
             const std::uint8_t* f =
                 mGradients.flags.data() + mGradients.flags.offset({mRegion.lo.x, y, z});

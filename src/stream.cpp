@@ -243,6 +243,8 @@ public:
             mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
             mRowNear = rowNearArray(mGeom, ring(StageLayout::PlaneDistance));
             mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
+            mCandidateRows = rowNearArray(
+                mGeom, ring(StageLayout::Marks0 + static_cast<int>(mLayout.marksArrays() - 1)));
             // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
             mMarks.clear();
             for (Index i = 0; i < mLayout.marksArrays(); ++i)
@@ -400,6 +402,7 @@ private:
     /// from the scalars, to the gradients sink.
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
+        candidateRowsInto(mGradients.flags, marks, chunk, mCandidateRows);
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
@@ -437,7 +440,8 @@ private:
                 if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
                 parts[i] = computeIsoVertices(scalars, mGradients, mMarks.back(), mGeom, t[i],
-                                              mParams.isovalue, mParams.features, counts[i]);
+                                              mParams.isovalue, mParams.features, counts[i],
+                                              &mCandidateRows);
             });
         });
         for (std::size_t i = 0; i < t.size(); ++i) {
@@ -473,6 +477,7 @@ private:
     BoxArray<T> mScalars;
     GradientField mGradients;                    // flags and normals (no stored gradients)
     BoxArray<std::uint8_t> mPlaneDistance, mRowNear, mBand;
+    BoxArray<std::uint8_t> mCandidateRows;       // rows with a reliable near vertex (final marks)
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect

@@ -49,13 +49,15 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const GridGeometry& geom, const Box& cubeBox,
                                           double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts);
+                                          FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* candidateRows = nullptr);
 
 /// Type-dispatching entry for an in-memory volume.
 class Volume;
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts);
+                                          const FeatureParams& params, FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* candidateRows = nullptr);
 
 }  // namespace sharpct

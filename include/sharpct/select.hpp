@@ -34,13 +34,22 @@ struct SelectParams {
 /// True if cube c has a bipolar edge (some vertex < sigma and some >= sigma).
 bool isActiveCube(const GradientField& g, const Index3& cube);
 
+/// Row flags for the selection: rows(0, y, z) = 1 if row (y, z) of `box` holds a vertex that
+/// is reliable and near the isosurface (a possible selection). `rows` covers x [0,1), the box's
+/// y and z (may be a z-ring).
+void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
+                       const Box& box, BoxArray<std::uint8_t>& rows);
+
 /// Selects gradients for one cube at a time; owns its scratch space (one per thread).
 /// Inputs must cover the cube's region (cube grown by regionRadius on the low side and
 /// regionRadius+1 on the high side), clipped to the grid.
 class GradientSelector {
 public:
+    /// `candidateRows` (optional, see candidateRowsInto) lets a cube whose region holds no
+    /// reliable near-isosurface vertex be rejected from a few row flags.
     GradientSelector(const GradientField& gradients, const BoxArray<std::uint8_t>& reliable,
-                     const GridGeometry& geom, const SelectParams& params);
+                     const GridGeometry& geom, const SelectParams& params,
+                     const BoxArray<std::uint8_t>* candidateRows = nullptr);
 
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
     /// vertex's value minus the isovalue via `offsetAt` and its physical gradient (Vec3f) via
@@ -67,6 +76,7 @@ private:
     const BoxArray<std::uint8_t>& mReliable;
     const GridGeometry& mGeom;
     SelectParams mParams;
+    const BoxArray<std::uint8_t>* mCandidateRows;
     Index3 mCube;
     Box mRegion;
     Index3 mRegionSize;
