@@ -164,7 +164,8 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
                 for (Index x = 0; x < nx; ++x) o[x] = std::min(o[x], std::max(kk, r[x]));
             }
         }
-        rowNear({0, y, z}) = any ? 1 : 0;
+        rowNear({0, y, z}) =
+            static_cast<std::uint8_t>((any ? kRowInReach : 0) | (rowHasNear[y] ? kRowHasNear : 0));
     }
 }
 
@@ -179,7 +180,7 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
             for (int k = 1; k <= cap; ++k) {
                 const auto kk = static_cast<std::uint8_t>(k);
                 for (Index zz : {z - k, z + k}) {
-                    if (zz < 0 || zz >= geom.dims.z || !rowNear({0, y, zz})) continue;
+                    if (zz < 0 || zz >= geom.dims.z || !(rowNear({0, y, zz}) & kRowInReach)) continue;
                     const std::uint8_t* r =
                         planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
                     for (Index i = 0; i < w; ++i) o[i] = std::min(o[i], std::max(kk, r[i]));

@@ -1,5 +1,7 @@
 #include "sharpct/select.hpp"
 
+#include "sharpct/band.hpp"
+
 static_assert(sharpct::kNearIsosurface == 2, "bit 1 read in candidateRowsInto");
 
 #include <algorithm>
@@ -30,10 +32,15 @@ GradientSelector::GradientSelector(const GradientField& gradients,
 }
 
 void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
-                       const Box& box, BoxArray<std::uint8_t>& rows) {
+                       const Box& box, BoxArray<std::uint8_t>& rows,
+                       const BoxArray<std::uint8_t>* rowFlags) {
     const Index w = box.hi.x - box.lo.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            if (rowFlags && !((*rowFlags)({0, y, z}) & kRowHasNear)) {
+                rows({0, y, z}) = 0;
+                continue;
+            }
             const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
             const std::uint8_t* m = reliable.data() + reliable.offset({box.lo.x, y, z});
             std::uint8_t any = 0;

@@ -175,10 +175,11 @@ Index countIn(const BoxArray<T>& a, const Box& box, Pred&& pred) {
 
 /// Marked vertices of a box that are endpoints of bipolar edges.
 Index countNearIsosurface(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
-                          const Box& box) {
+                          const Box& box, const BoxArray<std::uint8_t>* rowFlags) {
     Index n = 0;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            if (rowFlags && !((*rowFlags)({0, y, z}) & kRowHasNear)) continue;
             const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
             const std::uint8_t* m = marks.data() + marks.offset({box.lo.x, y, z});
             for (Index x = 0; x < box.hi.x - box.lo.x; ++x)
@@ -322,6 +323,8 @@ private:
     }
 
     const BoxArray<std::uint8_t>* band() const { return mParams.bandLimited ? &mBand : nullptr; }
+    /// Per-row flags of the band (RowFlag), when it is computed.
+    const BoxArray<std::uint8_t>* rowFlags() const { return mParams.bandLimited ? &mRowNear : nullptr; }
 
     void stage(std::size_t s, Index k) {
         const Stage& st = mLayout.stages[s];
@@ -356,9 +359,14 @@ private:
                     });
                 break;
             case StageKind::Gradient:
+                // The band's z pass a whole plane at a time (long rows vectorise well), then
+                // the normals brick by brick.
+                if (mParams.bandLimited)
+                    oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
+                        bandDistanceInto(mPlaneDistance, mRowNear, mGeom,
+                                         {{0, 0, z}, {n.x, n.y, z + 1}}, radii.cap(), mBand);
+                    });
                 forTiles(t, st.name, [&](const Box& b) {
-                    if (mParams.bandLimited)
-                        bandDistanceInto(mPlaneDistance, mRowNear, mGeom, b, radii.cap(), mBand);
                     computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
                                        radii.normals, mGradients);
                 });
@@ -369,7 +377,7 @@ private:
                                      ReliabilityTest::FindReliable, mMarks[0], band(),
                                      radii.findReliable);
                 });
-                mResult.nearIsosurface.findReliable += countNearIsosurface(mGradients.flags, mMarks[0], chunk);
+                mResult.nearIsosurface.findReliable += countNearIsosurface(mGradients.flags, mMarks[0], chunk, rowFlags());
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
@@ -402,10 +410,11 @@ private:
     /// from the scalars, to the gradients sink.
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
-        candidateRowsInto(mGradients.flags, marks, chunk, mCandidateRows);
+        candidateRowsInto(mGradients.flags, marks, chunk, mCandidateRows, rowFlags());
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
+                if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
                 const std::uint8_t* f = mGradients.flags.data() + mGradients.flags.offset({0, y, z});
                 const std::uint8_t* m = marks.data() + marks.offset({0, y, z});
                 for (Index x = 0; x < chunk.hi.x; ++x) {

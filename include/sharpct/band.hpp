@@ -45,9 +45,14 @@ template <class T>
 void classifyInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& box,
                   double isovalue, BoxArray<std::uint8_t>& flags);
 
+/// Bits of the per-row flags planeDistanceInto writes.
+enum RowFlag : std::uint8_t {
+    kRowInReach = 1,  ///< some in-plane distance of the row is <= cap (else the z pass skips it)
+    kRowHasNear = 2,  ///< the row holds a vertex of S (else per-row counts of S skip it)
+};
+
 /// In-plane distance to S (x then y pass) for every vertex of plane z, capped: `flags` and
-/// `out` must hold the whole plane. rowNear(0, y, z) is set to whether row y of the result has
-/// any distance <= cap (rows that do not are skipped by the z pass).
+/// `out` must hold the whole plane. rowNear(0, y, z) gets the RowFlag bits of row y.
 void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
                        int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear);
 

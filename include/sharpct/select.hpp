@@ -36,9 +36,10 @@ bool isActiveCube(const GradientField& g, const Index3& cube);
 
 /// Row flags for the selection: rows(0, y, z) = 1 if row (y, z) of `box` holds a vertex that
 /// is reliable and near the isosurface (a possible selection). `rows` covers x [0,1), the box's
-/// y and z (may be a z-ring).
+/// y and z (may be a z-ring). With `rowFlags` (band.hpp), rows without kRowHasNear are skipped.
 void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
-                       const Box& box, BoxArray<std::uint8_t>& rows);
+                       const Box& box, BoxArray<std::uint8_t>& rows,
+                       const BoxArray<std::uint8_t>* rowFlags = nullptr);
 
 /// Selects gradients for one cube at a time; owns its scratch space (one per thread).
 /// Inputs must cover the cube's region (cube grown by regionRadius on the low side and
