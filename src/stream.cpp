@@ -22,7 +22,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace flow = oneapi::tbb::flow;
 
-constexpr Index kMaxAutoRingPlanes = 32;
+constexpr Index kMaxAutoRingPlanes = 16;
 
 Index nextPow2(Index v) {
     Index p = 1;

@@ -159,11 +159,11 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
     EXPECT_EQ(r.estimatedBytes, footprint(1));
     EXPECT_LE(r.estimatedBytes + kReservedBytes, o.memoryLimitBytes);
     EXPECT_GT(footprint(r.brick.z + 1), o.memoryLimitBytes - kReservedBytes);
-    // With a generous limit the largest ring stays at 32 planes (memory-frugal default).
+    // With a generous limit the largest ring stays at 16 planes (memory-frugal default).
     o.memoryLimitBytes = 1ull << 30;
     const StreamResult wide = runStreaming(reader, p, o, {});
     EXPECT_GT(wide.brick.z, r.brick.z);
-    EXPECT_EQ(wide.ringPlanes, 32);
+    EXPECT_EQ(wide.ringPlanes, 16);
 }
 
 TEST(Stream, InjectedFailureNamesTheBrick) {
