@@ -1,4 +1,5 @@
 #include "sharpct/band.hpp"
+#include "sharpct/detail/row_scan.hpp"
 
 #include <oneapi/tbb/parallel_for.h>
 
@@ -131,8 +132,7 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
     for (Index y = 0; y < ny; ++y) {
         const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
         std::uint8_t* d = rowDistance.data() + y * nx;
-        bool any = false;
-        for (Index x = 0; x < nx; ++x) any |= (f[x] & kNearIsosurface) != 0;
+        const bool any = (detail::rowOr(f, nx) & kNearIsosurface) != 0;
         rowHasNear[y] = any;
         if (!any) {
             std::fill_n(d, nx, far);

@@ -1,4 +1,5 @@
 #include "sharpct/gradient.hpp"
+#include "sharpct/detail/row_scan.hpp"
 
 #include "sharpct/band.hpp"
 
@@ -53,9 +54,7 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
             if (gradient) std::fill_n(gradient, w, Vec3f{});
             if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
             if (!gradient && near) {  // skip rows with no vertex in the band (vectorised scan)
-                bool any = false;
-                for (Index i = 0; i < w; ++i) any |= near[i] <= radius;
-                if (!any) continue;
+                if (detail::rowMin(near, w) > radius) continue;
             }
             const T* c = s.data() + s.offset({box.lo.x, y, z});
             const T* ym = s.data() + s.offset({box.lo.x, y - 1, z});

@@ -1,4 +1,5 @@
 #include "sharpct/reliable.hpp"
+#include "sharpct/detail/row_scan.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -82,13 +83,12 @@ public:
     /// +-3 along x, and the rows +-1..3 along y and z. If not, no vertex can become reliable.
     bool anyWithinReach(Index x0, Index x1) const {
         const Index lo = std::max<Index>(0, x0 - 3), hi = std::min<Index>(mDims.x, x1 + 3);
-        std::uint8_t any = 0;
-        for (Index x = lo; x < hi; ++x) any |= mRows[0][3][x - mX0];
+        std::uint8_t any = detail::rowOr(mRows[0][3] + (lo - mX0), hi - lo);
         for (int d = 1; d <= 2; ++d)
             for (int k = 0; k < 7; ++k) {
                 const std::uint8_t* r = mRows[d][k];
                 if (!r || k == 3) continue;
-                for (Index x = x0; x < x1; ++x) any |= r[x - mX0];
+                any = static_cast<std::uint8_t>(any | detail::rowOr(r + (x0 - mX0), x1 - x0));
             }
         return any != 0;
     }
@@ -221,10 +221,7 @@ bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const 
 /// Whether any vertex of a band row is within `radius` (vectorised scan): rows far from the
 /// isosurface are skipped whole.
 bool rowInBand(const std::uint8_t* near, Index width, int radius) {
-    if (!near) return true;
-    bool any = false;
-    for (Index i = 0; i < width; ++i) any |= near[i] <= radius;
-    return any;
+    return !near || detail::rowMin(near, width) <= radius;
 }
 
 }  // namespace

@@ -31,6 +31,19 @@ GradientSelector::GradientSelector(const GradientField& gradients,
     mOnBoundary.assign(cells, 0);
 }
 
+namespace {
+
+/// Whether some vertex of the row is reliable (mark 1) and near the isosurface (flag bit 1):
+/// an or-reduction of bytes, vectorised.
+bool reliableNearInRow(const std::uint8_t* marks, const std::uint8_t* flags, Index n) {
+    std::uint8_t any = 0;
+    for (Index i = 0; i < n; ++i)
+        any = static_cast<std::uint8_t>(any | (marks[i] & (flags[i] >> 1)));
+    return (any & 1) != 0;
+}
+
+}  // namespace
+
 void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
                        const Box& box, BoxArray<std::uint8_t>& rows,
                        const BoxArray<std::uint8_t>* rowFlags) {
@@ -43,9 +56,7 @@ void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::
             }
             const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
             const std::uint8_t* m = reliable.data() + reliable.offset({box.lo.x, y, z});
-            std::uint8_t any = 0;
-            for (Index i = 0; i < w; ++i) any |= static_cast<std::uint8_t>((m[i] != 0) & ((f[i] >> 1) & 1));
-            rows({0, y, z}) = any ? 1 : 0;
+            rows({0, y, z}) = reliableNearInRow(m, f, w) ? 1 : 0;
         }
 }
 
@@ -61,9 +72,7 @@ bool GradientSelector::regionHasCandidate(const Index3& cube) {
             const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
             const std::uint8_t* f =
                 mGradients.flags.data() + mGradients.flags.offset({mRegion.lo.x, y, z});
-            bool any = false;
-            for (Index i = 0; i < w; ++i) any |= (m[i] != 0) & ((f[i] & kNearIsosurface) != 0);
-            if (any) return true;
+            if (reliableNearInRow(m, f, w)) return true;
         }
     return false;
 }
