@@ -136,8 +136,8 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
             if (!r.normalAt(v, d, step, 1, n1) || !r.normalAt(v, d, step, 2, n2) ||
                 !r.normalAt(v, d, step, 3, n3))
                 return false;
-            if (cosAngle(n, phi(n2, n1)) < t.cosAlpha2) return false;
-            if (cosAngle(n, phi2(n3, n2)) < t.cosAlpha2) return false;
+            if (!cosAtLeast(n, phi(n2, n1), t.cosAlpha2)) return false;
+            if (!cosAtLeast(n, phi2(n3, n2), t.cosAlpha2)) return false;
         }
     }
 
@@ -152,10 +152,10 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
             const bool have2 = have1 && r.normalAt(v, d, step, 2, n2);
             const bool have3 = have2 && r.normalAt(v, d, step, 3, n3);
             bool match = false;
-            if (have3 && cosAngle(n, phi(n2, n1)) >= t.cosAlpha2 &&
-                cosAngle(n, phi2(n3, n2)) >= t.cosAlpha2)
+            if (have3 && cosAtLeast(n, phi(n2, n1), t.cosAlpha2) &&
+                cosAtLeast(n, phi2(n3, n2), t.cosAlpha2))
                 match = true;
-            if (have2 && cosAngle(n, n1) >= t.cosAlpha1 && cosAngle(n, n2) >= t.cosAlpha1)
+            if (have2 && cosAtLeast(n, n1, t.cosAlpha1) && cosAtLeast(n, n2, t.cosAlpha1))
                 match = true;
             if (!match) {
                 matchA = false;
@@ -172,7 +172,7 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
         for (int step : {-1, 1}) {
             Vec3d n1{};
             if (!r.normalAt(v, d, step, 1, n1)) continue;
-            if (orthogonalAxis(n1, d, t.cosTangent) && cosAngle(n, n1) >= t.cosAlpha1)
+            if (orthogonalAxis(n1, d, t.cosTangent) && cosAtLeast(n, n1, t.cosAlpha1))
                 return true;
         }
     }
@@ -187,10 +187,10 @@ bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresho
         for (int step : {-1, 1}) {
             Vec3d n1{}, n2{}, n3{};
             if (!r.normalAt(v, d, step, 1, n1) || !r.normalAt(v, d, step, 2, n2)) return false;
-            if (cosAngle(n, phi(n2, n1)) < t.cosAlpha2) return false;
+            if (!cosAtLeast(n, phi(n2, n1), t.cosAlpha2)) return false;
             if (usePhi2) {
                 if (!r.normalAt(v, d, step, 3, n3)) return false;
-                if (cosAngle(n, phi2(n3, n2)) < t.cosAlpha2) return false;
+                if (!cosAtLeast(n, phi2(n3, n2), t.cosAlpha2)) return false;
             }
         }
     }
@@ -211,7 +211,7 @@ bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const 
             r.normalAt(v, d, step, 1, n1);
             r.normalAt(v, d, step, 2, n2);
             r.normalAt(v, d, step, 3, n3);
-            if (cosAngle(n, phi(n2, n1)) > t.cosAlpha2 && cosAngle(n, phi2(n3, n2)) > t.cosAlpha2)
+            if (cosAbove(n, phi(n2, n1), t.cosAlpha2) && cosAbove(n, phi2(n3, n2), t.cosAlpha2))
                 return true;
         }
     }

@@ -44,6 +44,21 @@ inline double cosAngle(const Vec3d& a, const Vec3d& b) {
     return dot(a, b) / std::sqrt(dot(a, a) * dot(b, b));
 }
 
+/// cosAngle(a, b) >= c, without the square root and the division: the comparison the
+/// reliability tests make millions of times (a, b non-zero).
+inline bool cosAtLeast(const Vec3d& a, const Vec3d& b, double c) {
+    const double d = dot(a, b);
+    const double rhs = c * c * dot(a, a) * dot(b, b);
+    return c >= 0.0 ? (d >= 0.0 && d * d >= rhs) : (d >= 0.0 || d * d <= rhs);
+}
+
+/// cosAngle(a, b) > c, as cosAtLeast.
+inline bool cosAbove(const Vec3d& a, const Vec3d& b, double c) {
+    const double d = dot(a, b);
+    const double rhs = c * c * dot(a, a) * dot(b, b);
+    return c >= 0.0 ? (d > 0.0 && d * d > rhs) : (d >= 0.0 || d * d < rhs);
+}
+
 /// Angle between a and b in degrees, accurate near 0 and 180 (atan2 of |a x b| and a.b).
 double angleDeg(const Vec3d& a, const Vec3d& b);
 
