@@ -174,7 +174,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         t0 = Clock::now();
         stats = computeStats(volume);
     } else {
-        stats = computeStats(*reader, 16);
+        // With the isovalue given (option or header), ISO-50 is not needed: one range pass.
+        const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
+        stats = isovalueKnown ? computeRange(*reader, 16) : computeStats(*reader, 16);
     }
     const std::uint64_t statsBytes = reader->bytesRead();
     const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,

@@ -196,7 +196,8 @@ private:
 /// slab, in the same order each time. Two passes (range, then histogram); every result is a
 /// min, max or integer count, so the slab sizes never change it.
 template <class T, class ForEachSlab>
-VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source) {
+VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source,
+                        bool withHistogram = true) {
     Range r;
     std::uint64_t n = 0;
     if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
@@ -247,6 +248,10 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
     st.maxValue = r.hi;
     st.sampleCount = n;
     st.meanValue = r.sum / static_cast<double>(n);
+    if (!withHistogram) {  // range only: no second pass
+        st.iso50 = 0.5 * (st.minValue + st.maxValue);
+        return st;
+    }
 
     auto accumulate = [&](std::size_t nBins, auto binOf) {
         Histogram total(nBins, 0);
@@ -306,7 +311,11 @@ VolumeStats computeStats(const Volume& volume, int bins) {
     });
 }
 
-VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins) {
+VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes) {
+    return computeStats(reader, slabPlanes, 256, false);
+}
+
+VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins, bool withHistogram) {
     const io::VolumeInfo& info = reader.info();
     if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
     if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
@@ -323,7 +332,7 @@ VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins) {
                 f(buffer.data(), static_cast<std::size_t>(box.count()));
             }
         };
-        return statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath);
+        return statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath, withHistogram);
     });
 }
 

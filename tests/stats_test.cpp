@@ -5,6 +5,7 @@
 #include "sharpct/stats.hpp"
 
 #include "sharpct/error.hpp"
+#include "sharpct/io/memory_reader.hpp"
 
 #include <gtest/gtest.h>
 
@@ -206,6 +207,36 @@ TEST(Stats, RangeMeanAndBinning) {
     EXPECT_EQ(total(st), 256u);
     EXPECT_EQ(st.histogram[15], 16u);
     EXPECT_NEAR(st.meanValue, -1.0 + 0.01 * 127.5, 1e-12);
+}
+
+// The slab-by-slab statistics of a reader (one counting pass for 8/16-bit samples, two passes
+// otherwise) equal the in-memory ones, and the range-only pass gives the same range.
+template <class T>
+void expectReaderStatsEqual(const Volume& v) {
+    const VolumeStats ref = computeStats(v);
+    io::MemoryReader reader(v);
+    const VolumeStats st = computeStats(reader, 7);
+    EXPECT_EQ(st.minValue, ref.minValue);
+    EXPECT_EQ(st.maxValue, ref.maxValue);
+    EXPECT_EQ(st.sampleCount, ref.sampleCount);
+    EXPECT_NEAR(st.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+    EXPECT_EQ(st.histogram, ref.histogram);
+    EXPECT_EQ(st.binWidth, ref.binWidth);
+    EXPECT_EQ(st.iso50, ref.iso50);
+    EXPECT_EQ(st.bimodal, ref.bimodal);
+    const VolumeStats range = computeRange(reader, 5);
+    EXPECT_EQ(range.minValue, ref.minValue);
+    EXPECT_EQ(range.maxValue, ref.maxValue);
+    EXPECT_EQ(range.sampleCount, ref.sampleCount);
+    EXPECT_NEAR(range.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+}
+
+TEST(Stats, ReaderPassesEqualTheInMemoryStatistics) {
+    expectReaderStatsEqual<float>(twoPlateaus<float>(40, 0.1, 0.02, 0.9, 0.03, 0.3));
+    expectReaderStatsEqual<std::uint16_t>(twoPlateaus<std::uint16_t>(40, 9000, 300, 41000, 500, 0.2));
+    expectReaderStatsEqual<std::int8_t>(twoPlateaus<std::int8_t>(40, -90, 5, 60, 4, 0.4));
+    expectReaderStatsEqual<std::uint8_t>(twoPlateaus<std::uint8_t>(40, 30, 5, 200, 4, 0.4));
+    expectReaderStatsEqual<std::int32_t>(twoPlateaus<std::int32_t>(40, -5000, 50, 7000, 60, 0.3));
 }
 
 TEST(Stats, RejectsBadInput) {

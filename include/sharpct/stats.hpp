@@ -67,7 +67,14 @@ VolumeStats computeStats(const Volume& volume, int bins = 256);
 
 /// The same statistics read slab by slab (z-slabs of `slabPlanes` planes) through a reader, in
 /// two passes over the data, with memory bounded by one slab. Equal to computeStats of the whole
-/// volume in every field except meanValue's last bits (summation order).
-VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins = 256);
+/// volume in every field except meanValue's last bits (summation order). 8- and 16-bit
+/// samples take one pass (every value counted). Without `withHistogram`, see computeRange.
+VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins = 256,
+                         bool withHistogram = true);
+
+/// Range, mean and sample count only (one pass; 8/16-bit samples get the histogram anyway,
+/// it is free): what a run needs when the isovalue is given. iso50 is the range midpoint and
+/// bimodal false unless the histogram was computed.
+VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes);
 
 }  // namespace sharpct
