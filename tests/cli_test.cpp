@@ -116,6 +116,40 @@ TEST_F(Cli, OutputsAreByteIdenticalAcrossRunsAndThreadCounts) {
     }
 }
 
+TEST_F(Cli, BandLimitedRunsWriteTheSameVerticesAndFeatures) {
+    // Without gradients.h5 the work is band-limited; with it every vertex is computed. The
+    // isosurface vertices and the features must not notice, whatever the threads.
+    const fs::path in = smallCube();
+    const std::string common = "run " + in.string() + " -q -o ";
+    ASSERT_EQ(run(common + (mDir / "full").string() + " --write features,vertices,gradients").exitCode, 0);
+    ASSERT_EQ(run(common + (mDir / "b1").string() + " --write features,vertices --threads 1").exitCode, 0);
+    ASSERT_EQ(run(common + (mDir / "b2").string() + " --write features,vertices --threads 2").exitCode, 0);
+    for (const char* f : {"features.ply", "vertices.ply"}) {
+        const std::string full = slurp(mDir / "full" / f);
+        EXPECT_FALSE(full.empty());
+        EXPECT_EQ(full, slurp(mDir / "b1" / f)) << f;
+        EXPECT_EQ(full, slurp(mDir / "b2" / f)) << f;
+    }
+    EXPECT_NE(slurp(mDir / "b1" / "summary.json").find("\"band_limited\": true"), std::string::npos);
+    EXPECT_NE(slurp(mDir / "full" / "summary.json").find("\"band_limited\": false"), std::string::npos);
+}
+
+TEST_F(Cli, SinglePassBaselineReadsAndDifferentiatesOnly) {
+    const fs::path in = smallCube();
+    const Result r = run("run " + in.string() + " --single-pass -q -o " + (mDir / "sp").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_FALSE(fs::exists(mDir / "sp" / "features.ply"));
+    const std::string s = slurp(mDir / "sp" / "summary.json");
+    EXPECT_NE(s.find("\"mode\": \"single-pass\""), std::string::npos) << s;
+    EXPECT_NE(s.find("\"voxels\": 64000"), std::string::npos) << s;
+    EXPECT_NE(s.find("\"gradient\""), std::string::npos) << s;  // the central differences ran
+    // It is a streaming baseline: with --in-core it is refused before any output.
+    const Result bad = run("run " + in.string() + " --single-pass --in-core -q -o " + (mDir / "x").string());
+    EXPECT_EQ(bad.exitCode, 2);
+    EXPECT_NE(bad.err.find("--single-pass"), std::string::npos) << bad.err;
+    EXPECT_TRUE(emptyOrMissing(mDir / "x"));
+}
+
 TEST_F(Cli, DemoRunsWithoutInputAndIsovalueFallsBackToIso50) {
     const Result demo = run("run -q -o " + (mDir / "demo").string());
     ASSERT_EQ(demo.exitCode, 0) << demo.err;
