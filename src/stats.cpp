@@ -32,32 +32,56 @@ struct Range {
     bool nonFinite = false;
 };
 
+/// Range and sum of p[begin, end): eight independent lanes (the compiler vectorises them; a
+/// single running double sum would be one long dependency chain). NaN or infinity makes the
+/// sum non-finite, which sends the block through an exact check.
+template <class T>
+Range blockRange(const T* p, std::size_t begin, std::size_t end) {
+    constexpr std::size_t kLanes = 8;
+    T lo[kLanes], hi[kLanes];
+    double sum[kLanes] = {};
+    for (std::size_t j = 0; j < kLanes; ++j) lo[j] = hi[j] = p[begin];
+    std::size_t i = begin;
+    for (; i + kLanes <= end; i += kLanes)
+        for (std::size_t j = 0; j < kLanes; ++j) {
+            const T v = p[i + j];
+            lo[j] = v < lo[j] ? v : lo[j];
+            hi[j] = v > hi[j] ? v : hi[j];
+            sum[j] += static_cast<double>(v);
+        }
+    for (; i < end; ++i) {
+        lo[0] = p[i] < lo[0] ? p[i] : lo[0];
+        hi[0] = p[i] > hi[0] ? p[i] : hi[0];
+        sum[0] += static_cast<double>(p[i]);
+    }
+    Range r;
+    for (std::size_t j = 0; j < kLanes; ++j) {
+        r.lo = std::min(r.lo, static_cast<double>(lo[j]));
+        r.hi = std::max(r.hi, static_cast<double>(hi[j]));
+        r.sum += sum[j];
+    }
+    if constexpr (std::is_floating_point_v<T>) {
+        if (!std::isfinite(r.sum)) {  // a NaN or infinity (or a sum beyond double): look
+            for (std::size_t k = begin; k < end; ++k)
+                if (!std::isfinite(p[k])) {
+                    r.nonFinite = true;
+                    return r;  // the caller rejects the volume anyway
+                }
+        }
+    }
+    return r;
+}
+
 template <class T>
 Range valueRange(const T* p, std::size_t n) {
     return tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, n, kGrainSamples), Range{},
         [p](const tbb::blocked_range<std::size_t>& r, Range acc) {
-            // Keep min/max in T: comparisons in the native type vectorise; the sum needs double.
-            T lo = p[r.begin()], hi = p[r.begin()];
-            double sum = 0.0;
-            for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                const T v = p[i];
-                if constexpr (std::is_floating_point_v<T>) {
-                    if (!std::isfinite(v)) {
-                        acc.nonFinite = true;
-                        continue;
-                    }
-                }
-                lo = std::min(lo, v);
-                hi = std::max(hi, v);
-                sum += static_cast<double>(v);
-            }
-            if constexpr (std::is_floating_point_v<T>) {
-                if (acc.nonFinite) return acc;  // the caller rejects the volume anyway
-            }
-            acc.lo = std::min(acc.lo, static_cast<double>(lo));
-            acc.hi = std::max(acc.hi, static_cast<double>(hi));
-            acc.sum += sum;
+            const Range part = blockRange(p, r.begin(), r.end());
+            acc.lo = std::min(acc.lo, part.lo);
+            acc.hi = std::max(acc.hi, part.hi);
+            acc.sum += part.sum;
+            acc.nonFinite = acc.nonFinite || part.nonFinite;
             return acc;
         },
         [](Range a, const Range& b) {

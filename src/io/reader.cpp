@@ -51,6 +51,17 @@ void checkFiniteTyped(const Box& box, const void* data, const std::string& sourc
     if constexpr (std::is_floating_point_v<T>) {
         const auto* p = static_cast<const unsigned char*>(data);
         const auto n = static_cast<std::size_t>(box.count());
+        // Fast scan: a sample is NaN or infinite exactly when its exponent bits are all set;
+        // an or-reduction over the bit patterns vectorises. Only a hit pays for the search.
+        using Bits = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
+        constexpr Bits kExponent = sizeof(T) == 4 ? Bits(0x7f800000u) : Bits(0x7ff0000000000000ull);
+        Bits bad = 0;
+        for (std::size_t e = 0; e < n; ++e) {
+            Bits b;
+            std::memcpy(&b, p + e * sizeof(T), sizeof(T));
+            bad |= static_cast<Bits>((b & kExponent) == kExponent);
+        }
+        if (!bad) return;
         for (std::size_t e = 0; e < n; ++e) {
             T v;
             std::memcpy(&v, p + e * sizeof(T), sizeof(T));
