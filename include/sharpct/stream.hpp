@@ -7,14 +7,24 @@
 /// of brick.x x brick.y (the bricks). Every stage keeps its results in a z-ring (brick.hpp)
 /// spanning the whole x,y extent, so a brick reads its halo straight from the neighbouring
 /// bricks' results of the previous stage (the wavefront), with no copies and no recomputation.
-/// Chunk k of stage s covers planes [k*bz - O_s, (k+1)*bz - O_s): each stage's chunks are
-/// shifted back by the cumulative halo O_s of the stages before it (gradient 1, FINDRELIABLE 3,
-/// each EXTENDRELIABLE iteration 3, feature regionRadius+1), so chunk k of a stage depends on
-/// exactly chunk k of its predecessor and the graph is a plain chain. A limiter_node admits at
-/// most `kChunksInFlight` chunks past the reader; the rings hold
-///     R = nextPow2(kChunksInFlight * bz + O_feature + regionRadius)
-/// planes, so resident memory is about R * nx * ny * (sample + 28) bytes whatever nz is.
-/// Memory grows with the x,y cross-section, not with the length of the scan.
+/// Stages: read (O = 0), classify (below/near flags and the in-plane band distance, O = 1),
+/// gradient (the band's z pass and the normals, O = 1 + cap), reliability (+3), each EXTEND
+/// iteration (+3), feature (+regionRadius+1), then collect. Chunk k of stage s covers planes
+/// [k*bz - O_s, (k+1)*bz - O_s): shifted back by what the stages before it read ahead, so
+/// chunk k of a stage depends on exactly chunk k of its predecessor and the graph is a plain
+/// chain. A limiter_node admits at most `kChunksInFlight` chunks past the reader; an array
+/// made by stage p (offset O_p) and read by stage c down to h planes below c's chunk lives in
+/// a ring of nextPow2(kChunksInFlight * bz + O_c + h - O_p) planes (StageLayout in stream.cpp):
+/// resident memory is a fixed number of x,y planes per array whatever nz is, and grows with
+/// the x,y cross-section, not with the length of the scan. Gradients are not kept: the
+/// feature stage and the gradients sink recompute them from the scalars (physicalGradient).
+///
+/// Band-limited work (band.hpp): normals, FINDRELIABLE and EXTEND run only within their
+/// radius of the isosurface; rows and bricks with no vertex in reach are skipped whole. Off
+/// when Parameters::bandLimited is false (gradients.h5 wants every vertex's marks).
+///
+/// `StreamOptions::singlePass` runs only read and central differences through the same graph:
+/// the throughput baseline of bench/.
 ///
 /// Results: vertices are delivered chunk by chunk in global cube order (z, y, x), gradient
 /// chunks in z order; the sharp candidates are kept and sparsified globally at the end with the
