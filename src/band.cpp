@@ -211,14 +211,7 @@ BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const Gr
 #define SHARPCT_INSTANTIATE(T)                                                              \
     template void classifyInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, double, \
                                   BoxArray<std::uint8_t>&);
-SHARPCT_INSTANTIATE(std::uint8_t)
-SHARPCT_INSTANTIATE(std::int8_t)
-SHARPCT_INSTANTIATE(std::uint16_t)
-SHARPCT_INSTANTIATE(std::int16_t)
-SHARPCT_INSTANTIATE(std::uint32_t)
-SHARPCT_INSTANTIATE(std::int32_t)
-SHARPCT_INSTANTIATE(float)
-SHARPCT_INSTANTIATE(double)
+SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 
 }  // namespace sharpct

@@ -150,14 +150,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         const BoxView<T>&, const GradientField&, const BoxArray<std::uint8_t>&,              \
         const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&,      \
         const BoxArray<std::uint8_t>*);
-SHARPCT_INSTANTIATE(std::uint8_t)
-SHARPCT_INSTANTIATE(std::int8_t)
-SHARPCT_INSTANTIATE(std::uint16_t)
-SHARPCT_INSTANTIATE(std::int16_t)
-SHARPCT_INSTANTIATE(std::uint32_t)
-SHARPCT_INSTANTIATE(std::int32_t)
-SHARPCT_INSTANTIATE(float)
-SHARPCT_INSTANTIATE(double)
+SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,

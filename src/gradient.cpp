@@ -30,13 +30,38 @@ void computeGradientsInto(const BoxView<T>& s, const GridGeometry& geom, const B
     computeNormalsInto(s, geom, outBox, minMagnitude, nullptr, 0, out);
 }
 
+namespace {
+
+/// The five scalar rows a row (y, z) of central differences reads (y and z interior), and
+/// the range [i0, i1) of the row's vertices with both x neighbours in the grid.
+template <class T>
+struct StencilRows {
+    const T *c, *ym, *yp, *zm, *zp;
+    Index i0, i1;
+    StencilRows(const BoxView<T>& s, const GridGeometry& geom, const Box& box, Index y, Index z)
+        : c(s.data() + s.offset({box.lo.x, y, z})),
+          ym(s.data() + s.offset({box.lo.x, y - 1, z})),
+          yp(s.data() + s.offset({box.lo.x, y + 1, z})),
+          zm(s.data() + s.offset({box.lo.x, y, z - 1})),
+          zp(s.data() + s.offset({box.lo.x, y, z + 1})),
+          i0(std::max<Index>(0, 1 - box.lo.x)),
+          i1(std::min<Index>(box.hi.x - box.lo.x, geom.dims.x - 1 - box.lo.x)) {}
+    /// The same expressions as centralDifference(), so stored and recomputed gradients agree.
+    void at(Index i, const double den[3], double& g0, double& g1, double& g2) const {
+        g0 = (static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den[0];
+        g1 = (static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den[1];
+        g2 = (static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den[2];
+    }
+};
+
+}  // namespace
+
 template <class T>
 void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
                         double minMagnitude, const BoxArray<std::uint8_t>* band, int radius,
                         GradientField& out) {
     const Index3 n = geom.dims;
     const double minMag2 = minMagnitude * minMagnitude;
-    // The same expressions as centralDifference(), so stored and recomputed gradients agree.
     const double den[3] = {2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1],
                            2.0 * geom.spacingMm[2]};
     const bool storeGradient = out.gradient.size() != 0;
@@ -56,19 +81,12 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
             if (!gradient && near) {  // skip rows with no vertex in the band (vectorised scan)
                 if (detail::rowMin(near, w) > radius) continue;
             }
-            const T* c = s.data() + s.offset({box.lo.x, y, z});
-            const T* ym = s.data() + s.offset({box.lo.x, y - 1, z});
-            const T* yp = s.data() + s.offset({box.lo.x, y + 1, z});
-            const T* zm = s.data() + s.offset({box.lo.x, y, z - 1});
-            const T* zp = s.data() + s.offset({box.lo.x, y, z + 1});
-            const Index i0 = std::max<Index>(0, 1 - box.lo.x);
-            const Index i1 = std::min<Index>(w, n.x - 1 - box.lo.x);
-            for (Index i = i0; i < i1; ++i) {
+            const StencilRows<T> r(s, geom, box, y, z);
+            for (Index i = r.i0; i < r.i1; ++i) {
                 // Stored gradients (the in-memory path) cover every vertex; normals the band.
                 if (!gradient && near && near[i] > radius) continue;
-                const double g0 = (static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den[0];
-                const double g1 = (static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den[1];
-                const double g2 = (static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den[2];
+                double g0, g1, g2;
+                r.at(i, den, g0, g1, g2);
                 if (gradient) {
                     gradient[i] = {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
                     if (near && near[i] > radius) continue;
@@ -97,17 +115,12 @@ void centralDifferencesInto(const BoxView<T>& s, const GridGeometry& geom, const
             Vec3f* g = out.data() + out.offset({box.lo.x, y, z});
             std::fill_n(g, w, Vec3f{});
             if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
-            const T* c = s.data() + s.offset({box.lo.x, y, z});
-            const T* ym = s.data() + s.offset({box.lo.x, y - 1, z});
-            const T* yp = s.data() + s.offset({box.lo.x, y + 1, z});
-            const T* zm = s.data() + s.offset({box.lo.x, y, z - 1});
-            const T* zp = s.data() + s.offset({box.lo.x, y, z + 1});
-            const Index i0 = std::max<Index>(0, 1 - box.lo.x);
-            const Index i1 = std::min<Index>(w, n.x - 1 - box.lo.x);
-            for (Index i = i0; i < i1; ++i)
-                g[i] = {static_cast<float>((static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den[0]),
-                        static_cast<float>((static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den[1]),
-                        static_cast<float>((static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den[2])};
+            const StencilRows<T> r(s, geom, box, y, z);
+            for (Index i = r.i0; i < r.i1; ++i) {
+                double g0, g1, g2;
+                r.at(i, den, g0, g1, g2);
+                g[i] = {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
+            }
         }
     }
 }
@@ -122,14 +135,7 @@ void centralDifferencesInto(const BoxView<T>& s, const GridGeometry& geom, const
                                         GradientField&);                                     \
     template void centralDifferencesInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
                                             BoxArray<Vec3f>&);
-SHARPCT_INSTANTIATE(std::uint8_t)
-SHARPCT_INSTANTIATE(std::int8_t)
-SHARPCT_INSTANTIATE(std::uint16_t)
-SHARPCT_INSTANTIATE(std::int16_t)
-SHARPCT_INSTANTIATE(std::uint32_t)
-SHARPCT_INSTANTIATE(std::int32_t)
-SHARPCT_INSTANTIATE(float)
-SHARPCT_INSTANTIATE(double)
+SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 
 GradientField computeGradients(const Volume& volume, const Box& outBox, double isovalue,

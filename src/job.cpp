@@ -122,6 +122,15 @@ private:
     Volume mDemo;
 };
 
+/// summary.json, under a temporary name like every output.
+void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary) {
+    const std::filesystem::path tmp = outputs.add("summary.json");
+    std::ofstream out(tmp);
+    out << summary.dump(2) << "\n";
+    out.close();
+    if (!out) throw IoError(tmp.string() + ": cannot write summary");
+}
+
 }  // namespace
 
 namespace {
@@ -321,13 +330,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     if (options.writeVertices) j["outputs"].push_back("vertices.ply");
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
     j["peak_rss_bytes"] = peakRssBytes();
-    {
-        const std::filesystem::path tmp = outputs.add("summary.json");
-        std::ofstream out(tmp);
-        out << j.dump(2) << "\n";
-        out.close();
-        if (!out) throw IoError(tmp.string() + ": cannot write summary");
-    }
+    writeSummary(outputs, j);
     outputs.commit();
     return report;
 }
@@ -370,13 +373,7 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads) {
     j["bytes_read"] = reader->bytesRead();
     j["outputs"] = nlohmann::json::array();
     j["peak_rss_bytes"] = peakRssBytes();
-    {
-        const std::filesystem::path tmp = outputs.add("summary.json");
-        std::ofstream out(tmp);
-        out << j.dump(2) << "\n";
-        out.close();
-        if (!out) throw IoError(tmp.string() + ": cannot write summary");
-    }
+    writeSummary(outputs, j);
     outputs.commit();
     return report;
 }

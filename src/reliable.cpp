@@ -218,10 +218,20 @@ bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const 
     return false;
 }
 
-/// Whether any vertex of a band row is within `radius` (vectorised scan): rows far from the
-/// isosurface are skipped whole.
-bool rowInBand(const std::uint8_t* near, Index width, int radius) {
-    return !near || detail::rowMin(near, width) <= radius;
+/// Calls row(y, z, out, near) for every row of `box` with a vertex within `radius` of the
+/// isosurface (every row without a band); rows with none, or for which row() returns false
+/// (nothing can be marked), get all-zero marks.
+template <class RowFn>
+void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks,
+                    const BoxArray<std::uint8_t>* band, int radius, RowFn&& row) {
+    const Index w = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z)
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            std::uint8_t* out = marks.data() + marks.offset({box.lo.x, y, z});
+            const std::uint8_t* near = band ? band->data() + band->offset({box.lo.x, y, z}) : nullptr;
+            const bool inBand = !near || detail::rowMin(near, w) <= radius;
+            if (!inBand || !row(y, z, out, near)) std::fill_n(out, w, std::uint8_t{0});
+        }
 }
 
 }  // namespace
@@ -246,31 +256,26 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     RowReader reader(gradients, geom);
     const Thresholds t(params);
-    for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
-        for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
-            std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
-            const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
-            if (!rowInBand(near, outBox.hi.x - outBox.lo.x, radius)) {
-                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
-                continue;
+    forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
+                                                    const std::uint8_t* near) {
+        reader.setRow(outBox.lo.x, y, z);
+        for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
+            const Index3 v{x, y, z};
+            std::uint8_t& m = out[x - outBox.lo.x];
+            m = 0;
+            if (near && near[x - outBox.lo.x] > radius) continue;
+            if (!(reader.flags(v) & kGradientDefined)) continue;
+            const Vec3d n = toVec3d(reader.normal(v));
+            bool ok = false;
+            switch (test) {
+                case ReliabilityTest::Algorithm1: ok = algorithm12(reader, v, n, t, false); break;
+                case ReliabilityTest::Algorithm2: ok = algorithm12(reader, v, n, t, true); break;
+                case ReliabilityTest::FindReliable: ok = algorithm5(reader, v, n, t); break;
             }
-            reader.setRow(outBox.lo.x, y, z);
-            for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
-                const Index3 v{x, y, z};
-                std::uint8_t& m = out[x - outBox.lo.x];
-                m = 0;
-                if (near && near[x - outBox.lo.x] > radius) continue;
-                if (!(reader.flags(v) & kGradientDefined)) continue;
-                const Vec3d n = toVec3d(reader.normal(v));
-                bool ok = false;
-                switch (test) {
-                    case ReliabilityTest::Algorithm1: ok = algorithm12(reader, v, n, t, false); break;
-                    case ReliabilityTest::Algorithm2: ok = algorithm12(reader, v, n, t, true); break;
-                    case ReliabilityTest::FindReliable: ok = algorithm5(reader, v, n, t); break;
-                }
-                m = ok ? 1 : 0;
-            }
+            m = ok ? 1 : 0;
         }
+        return true;
+    });
 }
 
 BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
@@ -290,34 +295,26 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
     RowReader reader(gradients, geom);
     MarkRows prev(previous, geom);
     const Thresholds t(params);
-    for (Index z = outBox.lo.z; z < outBox.hi.z; ++z)
-        for (Index y = outBox.lo.y; y < outBox.hi.y; ++y) {
-            std::uint8_t* out = marks.data() + marks.offset({outBox.lo.x, y, z});
-            const std::uint8_t* near = band ? band->data() + band->offset({outBox.lo.x, y, z}) : nullptr;
-            if (!rowInBand(near, outBox.hi.x - outBox.lo.x, radius)) {
-                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
+    forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
+                                                    const std::uint8_t* near) {
+        prev.setRow(outBox.lo.x, y, z);
+        if (!prev.anyWithinReach(outBox.lo.x, outBox.hi.x)) return false;  // common in noise
+        reader.setRow(outBox.lo.x, y, z);
+        for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
+            const Index3 v{x, y, z};
+            std::uint8_t& m = out[x - outBox.lo.x];
+            if (near && near[x - outBox.lo.x] > radius) {
+                m = 0;
                 continue;
             }
-            prev.setRow(outBox.lo.x, y, z);
-            if (!prev.anyWithinReach(outBox.lo.x, outBox.hi.x)) {  // common in noise
-                std::fill_n(out, outBox.hi.x - outBox.lo.x, std::uint8_t{0});
-                continue;
-            }
-            reader.setRow(outBox.lo.x, y, z);
-            for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
-                const Index3 v{x, y, z};
-                std::uint8_t& m = out[x - outBox.lo.x];
-                if (near && near[x - outBox.lo.x] > radius) {
-                    m = 0;
-                    continue;
-                }
-                m = prev.at(v) ? 1 : 0;
-                if (m) continue;
-                if (!(reader.flags(v) & kGradientDefined)) continue;
-                const Vec3d n = toVec3d(reader.normal(v));
-                m = extendsTo(reader, prev, v, n, t) ? 1 : 0;
-            }
+            m = prev.at(v) ? 1 : 0;
+            if (m) continue;
+            if (!(reader.flags(v) & kGradientDefined)) continue;
+            const Vec3d n = toVec3d(reader.normal(v));
+            m = extendsTo(reader, prev, v, n, t) ? 1 : 0;
         }
+        return true;
+    });
 }
 
 ReligradResult religrad(const GradientField& gradients, const GridGeometry& geom,

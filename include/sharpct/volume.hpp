@@ -58,6 +58,12 @@ decltype(auto) visitScalarType(ScalarType t, F&& f) {
     throw ValueError("unknown scalar type");
 }
 
+/// X(T) for each of the eight sample types, in visitScalarType's order: explicit template
+/// instantiations of the stage kernels use it.
+#define SHARPCT_FOR_EACH_SCALAR_TYPE(X) \
+    X(std::uint8_t) X(std::int8_t) X(std::uint16_t) X(std::int16_t) X(std::uint32_t) \
+    X(std::int32_t) X(float) X(double)
+
 /// A dense volume: geometry, sample type, `components` samples per voxel (1 for a scalar
 /// field, 3 for a gradient field with the component fastest), plus header metadata.
 class Volume {
