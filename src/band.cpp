@@ -126,6 +126,7 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
     // Per-thread scratch: a plane of row distances is about a megabyte, too big to allocate
     // (and page-fault) once per plane.
     thread_local std::vector<std::uint8_t> rowDistance, rowHasNear;
+    thread_local std::vector<Index> near;  // x of the row's vertices of S
     rowDistance.resize(static_cast<std::size_t>(nx * ny));
     rowHasNear.assign(static_cast<std::size_t>(ny), 0);
     // x: distance along the row, two sweeps.
@@ -136,6 +137,22 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
         rowHasNear[y] = any;
         if (!any) {
             std::fill_n(d, nx, far);
+            continue;
+        }
+        // Few vertices of S in the row (the usual case): stamp a cone of radius cap around
+        // each. Many: two serial sweeps, whose cost does not depend on the count.
+        near.clear();
+        for (Index x = 0; x < nx; ++x)
+            if (f[x] & kNearIsosurface) near.push_back(x);
+        if (static_cast<Index>(near.size()) * (2 * cap + 1) <= 4 * nx) {
+            std::fill_n(d, nx, far);
+            for (const Index x0 : near) {
+                const Index lo = std::max<Index>(0, x0 - cap), hi = std::min<Index>(nx - 1, x0 + cap);
+                for (Index x = lo; x <= hi; ++x) {
+                    const auto k = static_cast<std::uint8_t>(x < x0 ? x0 - x : x - x0);
+                    d[x] = std::min(d[x], k);
+                }
+            }
             continue;
         }
         std::uint8_t run = far;

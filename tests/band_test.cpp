@@ -56,6 +56,30 @@ TEST(Band, DistanceEqualsBruteForceChebyshevDistance) {
     }
 }
 
+TEST(Band, DenseSetsTakeTheSweepPathAndAgreeToo) {
+    // Rows with many vertices of S use the two-sweep x pass, sparse rows the cones: both exact.
+    const GridGeometry geom{{41, 13, 11}, {1, 1, 1}, {0, 0, 0}};
+    BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
+    std::vector<Index3> near;
+    std::uint32_t state = 12345;
+    forEach(geom.vertexBox(), [&](const Index3& p) {
+        state = state * 1664525u + 1013904223u;
+        const bool denseRow = p.y % 3 == 0;  // every third row dense, the others sparse
+        if ((state >> 24) < (denseRow ? 100u : 3u)) {
+            flags(p) = kNearIsosurface;
+            near.push_back(p);
+        }
+    });
+    const int cap = 9;
+    const BoxArray<std::uint8_t> band = computeBand(flags, geom, cap);
+    forEach(geom.vertexBox(), [&](const Index3& v) {
+        Index d = 1000;
+        for (const Index3& p : near)
+            d = std::min(d, std::max({std::abs(v.x - p.x), std::abs(v.y - p.y), std::abs(v.z - p.z)}));
+        ASSERT_EQ(int(band(v)), int(std::min<Index>(d, cap + 1))) << v.x << "," << v.y << "," << v.z;
+    });
+}
+
 TEST(Band, EmptySetIsFarEverywhere) {
     const GridGeometry geom{{9, 8, 7}, {1, 1, 1}, {0, 0, 0}};
     const BoxArray<std::uint8_t> flags(geom.vertexBox(), kBelowIsovalue);
