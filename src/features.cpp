@@ -1,5 +1,7 @@
 #include "sharpct/features.hpp"
 
+#include "sharpct/band.hpp"
+
 #include "sharpct/volume.hpp"
 
 #include <algorithm>
@@ -26,9 +28,9 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const GridGeometry& geom, const Box& cubeBox,
                                           double isovalue, const FeatureParams& params,
                                           FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* candidateRows) {
+                                          const RowHints& hints) {
     std::vector<IsoVertex> vertices;
-    GradientSelector selector(gradients, reliable, geom, params.select, candidateRows);
+    GradientSelector selector(gradients, reliable, geom, params.select, hints.candidates);
     std::vector<Index3> selected;
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
@@ -118,6 +120,12 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     const BoxArray<std::uint8_t>& flags = gradients.flags;
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
+            if (hints.rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
+                const BoxArray<std::uint8_t>& rf = *hints.rowFlags;
+                const std::uint8_t any = rf({0, y, z}) | rf({0, y + 1, z}) | rf({0, y, z + 1}) |
+                                         rf({0, y + 1, z + 1});
+                if (!(any & kRowHasNear)) continue;
+            }
             const Index x0 = cubeBox.lo.x, width = cubeBox.hi.x - x0;
             const std::uint8_t* rows[4] = {flags.data() + flags.offset({x0, y, z}),
                                            flags.data() + flags.offset({x0, y + 1, z}),
@@ -149,7 +157,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     template std::vector<IsoVertex> computeIsoVertices<T>(                                   \
         const BoxView<T>&, const GradientField&, const BoxArray<std::uint8_t>&,              \
         const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&,      \
-        const BoxArray<std::uint8_t>*);
+        const RowHints&);
 SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 
@@ -157,12 +165,12 @@ std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientFi
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
                                           const FeatureParams& params, FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* candidateRows) {
+                                          const RowHints& hints) {
     return visitScalarType(volume.scalarType(), [&](auto tag) {
         using T = decltype(tag);
         const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
         return computeIsoVertices(view, gradients, reliable, volume.geometry(), cubeBox,
-                                  isovalue, params, counts, candidateRows);
+                                  isovalue, params, counts, hints);
     });
 }
 

@@ -137,7 +137,7 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         tbb::parallel_for(std::size_t(0), cubeSlabs.size(), [&](std::size_t i) {
             parts[i] = computeIsoVertices(volume, r.gradients, r.reliable, cubeSlabs[i],
                                           params.isovalue, params.features, counts[i],
-                                          &candidateRows);
+                                          RowHints{&candidateRows, nullptr});
         });
         for (std::size_t i = 0; i < parts.size(); ++i) {
             r.vertices.insert(r.vertices.end(), parts[i].begin(), parts[i].end());

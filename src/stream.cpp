@@ -87,7 +87,8 @@ struct StageLayout {
         switch (a) {
             case Scalars: return nextPow2(twoChunks + F + r + 1);  // physical gradients at c-r
             case Flags: return nextPow2(twoChunks + F + r - 1);
-            case PlaneDistance: return nextPow2(twoChunks + G + radii.cap() - 1);
+            // In-plane distances: the band's z pass; their row flags: also the feature stage.
+            case PlaneDistance: return nextPow2(twoChunks + std::max(G + radii.cap(), F) - 1);
             case Band: return nextPow2(twoChunks + E - G);
             case Normals: return nextPow2(twoChunks + E + 3 - G);  // read by the EXTEND stages last
             default: {
@@ -450,7 +451,7 @@ private:
                     throw IoError("injected failure (testing aid --inject-failure)");
                 parts[i] = computeIsoVertices(scalars, mGradients, mMarks.back(), mGeom, t[i],
                                               mParams.isovalue, mParams.features, counts[i],
-                                              &mCandidateRows);
+                                              RowHints{&mCandidateRows, rowFlags()});
             });
         });
         for (std::size_t i = 0; i < t.size(); ++i) {

@@ -39,6 +39,16 @@ struct FeatureCounts {
     }
 };
 
+/// Optional per-row flags (over x [0,1), the grid's y and z; z-rings allowed) that let the
+/// feature stage skip rows: neither changes a result.
+struct RowHints {
+    /// candidateRowsInto (select.hpp): rows holding a reliable near-isosurface vertex.
+    const BoxArray<std::uint8_t>* candidates = nullptr;
+    /// band.hpp RowFlag bits: a row of cubes whose four vertex rows lack kRowHasNear has no
+    /// active cube.
+    const BoxArray<std::uint8_t>* rowFlags = nullptr;
+};
+
 /// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
 /// `gradients` (normals and flags; physical gradients are recomputed from the scalars) and
 /// `reliable` must cover the cubes' selection regions: vertices from cubeBox.lo - regionRadius
@@ -50,7 +60,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const GridGeometry& geom, const Box& cubeBox,
                                           double isovalue, const FeatureParams& params,
                                           FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* candidateRows = nullptr);
+                                          const RowHints& hints = {});
 
 /// Type-dispatching entry for an in-memory volume.
 class Volume;
@@ -58,6 +68,6 @@ std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientFi
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
                                           const FeatureParams& params, FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* candidateRows = nullptr);
+                                          const RowHints& hints = {});
 
 }  // namespace sharpct
