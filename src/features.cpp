@@ -32,6 +32,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     std::vector<IsoVertex> vertices;
     GradientSelector selector(gradients, reliable, geom, params.select, hints.candidates);
     std::vector<Index3> selected;
+    std::vector<Vec3f> selectedGradients;
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
     auto offsetAt = [&](const Index3& p) { return static_cast<double>(scalars(p)) - isovalue; };
@@ -60,10 +61,12 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
-        selector.select(c, offsetAt, gradientAt, selected);
+        selectedGradients.clear();
+        selector.select(c, offsetAt, gradientAt, selected, &selectedGradients);
         planes.clear();
-        for (const Index3& w : selected) {
-            const Vec3f g = gradientAt(w);
+        for (std::size_t i = 0; i < selected.size(); ++i) {
+            const Index3& w = selected[i];
+            const Vec3f& g = selectedGradients[i];
             planes.push_back(
                 {{(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
                   (static_cast<double>(w.y - c.y) - 0.5) * sp[1],

@@ -57,8 +57,16 @@ template <class T>
 inline Vec3f physicalGradient(const BoxView<T>& s, const GridGeometry& geom, const Index3& p) {
     for (int d = 0; d < 3; ++d)
         if (p[d] <= 0 || p[d] >= geom.dims[d] - 1) return Vec3f{};
-    const Vec3d g = centralDifference(s, geom, p);
-    return {static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2])};
+    // centralDifference's expressions, with the x and y neighbours found by stride (they
+    // share p's plane, also in a ring).
+    const T* c = s.data() + s.offset(p);
+    const Index sx = s.box().size().x;
+    const T* zm = s.data() + s.offset({p.x, p.y, p.z - 1});
+    const T* zp = s.data() + s.offset({p.x, p.y, p.z + 1});
+    const double g0 = (static_cast<double>(c[1]) - static_cast<double>(c[-1])) / (2.0 * geom.spacingMm[0]);
+    const double g1 = (static_cast<double>(c[sx]) - static_cast<double>(c[-sx])) / (2.0 * geom.spacingMm[1]);
+    const double g2 = (static_cast<double>(*zp) - static_cast<double>(*zm)) / (2.0 * geom.spacingMm[2]);
+    return {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
 }
 
 /// Compute the gradient stage on `outBox` (global vertex indices, inside the grid) into `out`,

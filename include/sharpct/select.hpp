@@ -55,9 +55,11 @@ public:
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
     /// vertex's value minus the isovalue via `offsetAt` and its physical gradient (Vec3f) via
     /// `gradientAt`.
+    /// With `gradients`, the physical gradient of each selected vertex is appended there too
+    /// (aligned with `out`), so the caller need not compute it again.
     template <class OffsetFn, class GradientFn>
     void select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
-                std::vector<Index3>& out);
+                std::vector<Index3>& out, std::vector<Vec3f>* gradients = nullptr);
     /// As above, with the gradients stored in the field (which must hold them).
     template <class OffsetFn>
     void select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out) {
@@ -88,18 +90,23 @@ private:
     std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
     std::uint32_t mStamp = 0;
     std::vector<std::size_t> mQueue;
-    std::vector<Index3> mCandidates;  // the cube's vertices + G' boundary
+    std::vector<Index3> mCandidates;
+    struct Selected {
+        Index3 w;
+        Vec3f g;
+    };
+    std::vector<Selected> mSelected;  // the cube's vertices + G' boundary
 };
 
 template <class OffsetFn, class GradientFn>
 void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
-                              std::vector<Index3>& out) {
-    const std::size_t first = out.size();
+                              std::vector<Index3>& out, std::vector<Vec3f>* gradients) {
     if (!regionHasCandidate(cube)) return;
     mCube = cube;
     searchComponent();  // fills mCandidates
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
+    mSelected.clear();
     for (const Index3& w : mCandidates) {
         if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) continue;
         // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at the
@@ -111,13 +118,16 @@ void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientF
             atCentre += static_cast<double>(g[d]) * toCentreMm;
             support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
         }
-        if (std::fabs(atCentre) <= support) out.push_back(w);
+        if (std::fabs(atCentre) <= support) mSelected.push_back({w, g});
     }
     // Memory order (z, y, x): sort the few selected rather than scan the whole region.
-    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end(),
-              [](const Index3& a, const Index3& b) {
-                  return std::tie(a.z, a.y, a.x) < std::tie(b.z, b.y, b.x);
-              });
+    std::sort(mSelected.begin(), mSelected.end(), [](const Selected& a, const Selected& b) {
+        return std::tie(a.w.z, a.w.y, a.w.x) < std::tie(b.w.z, b.w.y, b.w.x);
+    });
+    for (const Selected& v : mSelected) {
+        out.push_back(v.w);
+        if (gradients) gradients->push_back(v.g);
+    }
 }
 
 }  // namespace sharpct
