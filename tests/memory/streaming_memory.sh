@@ -2,7 +2,7 @@
 # Streams a 256 MiB uint16 volume under --memory-limit 64M and checks the peak resident set
 # size (GNU time) stays under the limit. The limit covers the whole process: the engine keeps
 # 24 MiB of it for code, libraries and buffers (kReservedBytes), so no further allowance is
-# added here; measured peak on the development machine: about 46 MiB.
+# added here; measured peak on the development machine: about 32 MiB.
 # Usage: streaming_memory.sh SHARPCT
 set -euo pipefail
 sharpct="$1"
