@@ -104,6 +104,10 @@ TEST(Stream, EqualsInCoreForEveryBrickSizeAndThreadCount) {
                                         " threads " + std::to_string(threads));
             }
         }
+        // The thin chunks the automatic choice makes (2 planes) and thinner.
+        for (Index bz : {1, 2, 3})
+            expectEqual(ref, stream(f.scalar, p, {16, 16, bz}, 2),
+                        std::string(name) + " brick 16,16," + std::to_string(bz));
     }
 }
 

@@ -54,7 +54,7 @@ int runCommand(const std::vector<std::string>& args) {
                         "differences (same chunks and threads); writes summary.json only")
         ("brick", po::value<std::string>(),
          "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default 64,64 and the thickest "
-         "chunk the memory limit allows)")
+         "chunk whose largest ring stays within 16 planes and the memory limit)")
         ("memory-limit", po::value<std::string>(),
          "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
         ("quiet,q", "print nothing but errors");
@@ -90,8 +90,9 @@ int runCommand(const std::vector<std::string>& args) {
         } else {
             job.stream.brick = parseIndexTriple(b, "--brick");
         }
-        for (int d = 0; d < 3; ++d)
-            if (job.stream.brick[d] < 4) throw ValueError("--brick sizes must be at least 4");
+        // Tiles narrower than 4 would only add tasks; chunks may be as thin as one plane.
+        if (job.stream.brick.x < 4 || job.stream.brick.y < 4 || job.stream.brick.z < 1)
+            throw ValueError("--brick: X and Y must be at least 4 and Z at least 1");
     }
     if (vm.count("memory-limit"))
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
