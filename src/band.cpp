@@ -207,7 +207,7 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
     }
 }
 
-BoxArray<std::uint8_t> rowNearArray(const GridGeometry& geom, Index ringPlanes) {
+BoxArray<std::uint8_t> rowFlagArray(const GridGeometry& geom, Index ringPlanes) {
     const Box rows{{0, 0, 0}, {1, geom.dims.y, geom.dims.z}};
     return ringPlanes > 0 ? BoxArray<std::uint8_t>(rows, ringPlanes, 0) : BoxArray<std::uint8_t>(rows, 0);
 }
@@ -215,7 +215,7 @@ BoxArray<std::uint8_t> rowNearArray(const GridGeometry& geom, Index ringPlanes) 
 BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
                                    int cap) {
     const Box all = geom.vertexBox();
-    BoxArray<std::uint8_t> planes(all), band(all), rows = rowNearArray(geom);
+    BoxArray<std::uint8_t> planes(all), band(all), rows = rowFlagArray(geom);
     oneapi::tbb::parallel_for(Index(0), geom.dims.z,
                               [&](Index z) { planeDistanceInto(flags, geom, z, cap, planes, rows); });
     oneapi::tbb::parallel_for(Index(0), geom.dims.z, [&](Index z) {

@@ -8,11 +8,8 @@
 
 namespace sharpct {
 
-GradientField makeGradientField(const Box& box, Index ringPlanes) {
-    if (ringPlanes <= 0)
-        return {BoxArray<Vec3f>(box), BoxArray<Vec3f>(box), BoxArray<std::uint8_t>(box)};
-    return {BoxArray<Vec3f>(box, ringPlanes, Vec3f{}), BoxArray<Vec3f>(box, ringPlanes, Vec3f{}),
-            BoxArray<std::uint8_t>(box, ringPlanes, 0)};
+GradientField makeGradientField(const Box& box) {
+    return {BoxArray<Vec3f>(box), BoxArray<Vec3f>(box), BoxArray<std::uint8_t>(box)};
 }
 
 template <class T>

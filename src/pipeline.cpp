@@ -132,7 +132,7 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         const std::vector<Box> cubeSlabs = zSlabs(geom.cubeBox(), slabThickness);
         std::vector<std::vector<IsoVertex>> parts(cubeSlabs.size());
         std::vector<FeatureCounts> counts(cubeSlabs.size());
-        BoxArray<std::uint8_t> candidateRows = rowNearArray(geom);
+        BoxArray<std::uint8_t> candidateRows = rowFlagArray(geom);
         candidateRowsInto(r.gradients.flags, r.reliable, all, candidateRows);
         tbb::parallel_for(std::size_t(0), cubeSlabs.size(), [&](std::size_t i) {
             parts[i] = computeIsoVertices(volume, r.gradients, r.reliable, cubeSlabs[i],

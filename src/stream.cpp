@@ -162,21 +162,9 @@ void forTiles(const std::vector<Box>& t, const std::string& stage, F&& f) {
     });
 }
 
-/// Count marked values over a box of a (ring) array.
-template <class T, class Pred>
-Index countIn(const BoxArray<T>& a, const Box& box, Pred&& pred) {
-    Index n = 0;
-    for (Index z = box.lo.z; z < box.hi.z; ++z)
-        for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            const T* row = a.data() + a.offset({box.lo.x, y, z});
-            for (Index x = 0; x < box.hi.x - box.lo.x; ++x) n += pred(row[x]) ? 1 : 0;
-        }
-    return n;
-}
-
 /// Marked vertices of a box that are endpoints of bipolar edges.
-Index countNearIsosurface(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
-                          const Box& box, const BoxArray<std::uint8_t>* rowFlags) {
+Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
+                        const Box& box, const BoxArray<std::uint8_t>* rowFlags) {
     Index n = 0;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
@@ -243,9 +231,9 @@ public:
             mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
             mGradients.normal = BoxArray<Vec3f>(all, ring(StageLayout::Normals), Vec3f{});
             mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
-            mRowNear = rowNearArray(mGeom, ring(StageLayout::PlaneDistance));
+            mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneDistance));
             mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
-            mCandidateRows = rowNearArray(
+            mCandidateRows = rowFlagArray(
                 mGeom, ring(StageLayout::Marks0 + static_cast<int>(mLayout.marksArrays() - 1)));
             // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
             mMarks.clear();
@@ -378,7 +366,8 @@ private:
                                      ReliabilityTest::FindReliable, mMarks[0], band(),
                                      radii.findReliable);
                 });
-                mResult.nearIsosurface.findReliable += countNearIsosurface(mGradients.flags, mMarks[0], chunk, rowFlags());
+                mResult.nearIsosurface.findReliable +=
+                    countReliableNear(mGradients.flags, mMarks[0], chunk, rowFlags());
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.

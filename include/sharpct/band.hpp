@@ -62,9 +62,9 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
                       const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
                       const Box& box, int cap, BoxArray<std::uint8_t>& band);
 
-/// The per-row flags of planeDistanceInto: box x [0,1) y [0,ny) z [0,nz), a z-ring of
-/// `ringPlanes` planes when > 0.
-BoxArray<std::uint8_t> rowNearArray(const GridGeometry& geom, Index ringPlanes = 0);
+/// A per-row flag array (planeDistanceInto's RowFlag bits, candidateRowsInto's rows): box
+/// x [0,1) y [0,ny) z [0,nz), a z-ring of `ringPlanes` planes when > 0.
+BoxArray<std::uint8_t> rowFlagArray(const GridGeometry& geom, Index ringPlanes = 0);
 
 /// d over the whole grid from whole-grid flags (the in-memory path and tests).
 BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,

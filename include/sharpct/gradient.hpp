@@ -96,8 +96,8 @@ template <class T>
 GradientField computeGradients(const BoxView<T>& scalars, const GridGeometry& geom,
                                const Box& outBox, double isovalue, double minMagnitude);
 
-/// A gradient field over `box`; with ringPlanes > 0, a z-ring of that many planes.
-GradientField makeGradientField(const Box& box, Index ringPlanes = 0);
+/// A gradient field (gradients, normals, flags) over `box`.
+GradientField makeGradientField(const Box& box);
 
 /// Type-dispatching entry for an in-memory volume (one brick covering the grid).
 GradientField computeGradients(const Volume& volume, const Box& outBox, double isovalue,
