@@ -23,14 +23,13 @@ inline Index3 corner(const Index3& c, int bits) {
 
 template <class T>
 std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
-                                          const GradientField& gradients,
-                                          const BoxArray<std::uint8_t>& reliable,
-                                          const GridGeometry& geom, const Box& cubeBox,
-                                          double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts,
-                                          const RowHints& hints) {
+                                          const BoxArray<std::uint8_t>& flags,
+                                          const MarkBits& marks, const GridGeometry& geom,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* rowFlags) {
     std::vector<IsoVertex> vertices;
-    GradientSelector selector(gradients, reliable, geom, params.select, hints.candidates);
+    GradientSelector selector(marks, geom, params.select);
     std::vector<Index3> selected;
     std::vector<Vec3f> selectedGradients;
     std::vector<PlaneSample> planes;
@@ -120,11 +119,10 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     static_assert(kBelowIsovalue == 4, "bit 2 read below");
     std::vector<Index> activeInRow;
     std::vector<std::uint8_t> belowCount;
-    const BoxArray<std::uint8_t>& flags = gradients.flags;
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
-            if (hints.rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
-                const BoxArray<std::uint8_t>& rf = *hints.rowFlags;
+            if (rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
+                const BoxArray<std::uint8_t>& rf = *rowFlags;
                 const std::uint8_t any = rf({0, y, z}) | rf({0, y + 1, z}) | rf({0, y, z + 1}) |
                                          rf({0, y + 1, z + 1});
                 if (!(any & kRowHasNear)) continue;
@@ -158,23 +156,32 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
 
 #define SHARPCT_INSTANTIATE(T)                                                               \
     template std::vector<IsoVertex> computeIsoVertices<T>(                                   \
-        const BoxView<T>&, const GradientField&, const BoxArray<std::uint8_t>&,              \
-        const GridGeometry&, const Box&, double, const FeatureParams&, FeatureCounts&,      \
-        const RowHints&);
+        const BoxView<T>&, const BoxArray<std::uint8_t>&, const MarkBits&, const GridGeometry&, \
+        const Box&, double, const FeatureParams&, FeatureCounts&, const BoxArray<std::uint8_t>*);
 SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
+
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume,
+                                          const BoxArray<std::uint8_t>& flags,
+                                          const MarkBits& marks, const Box& cubeBox,
+                                          double isovalue, const FeatureParams& params,
+                                          FeatureCounts& counts) {
+    return visitScalarType(volume.scalarType(), [&](auto tag) {
+        using T = decltype(tag);
+        const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
+        return computeIsoVertices(view, flags, marks, volume.geometry(), cubeBox, isovalue,
+                                  params, counts);
+    });
+}
 
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts,
-                                          const RowHints& hints) {
-    return visitScalarType(volume.scalarType(), [&](auto tag) {
-        using T = decltype(tag);
-        const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
-        return computeIsoVertices(view, gradients, reliable, volume.geometry(), cubeBox,
-                                  isovalue, params, counts, hints);
-    });
+                                          const FeatureParams& params, FeatureCounts& counts) {
+    const GridGeometry& geom = volume.geometry();
+    MarkBits bits(geom);
+    markBitsInto(gradients.flags, reliable, geom.vertexBox(), bits);
+    return computeIsoVertices(volume, gradients.flags, bits, cubeBox, isovalue, params, counts);
 }
 
 }  // namespace sharpct

@@ -132,12 +132,11 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         const std::vector<Box> cubeSlabs = zSlabs(geom.cubeBox(), slabThickness);
         std::vector<std::vector<IsoVertex>> parts(cubeSlabs.size());
         std::vector<FeatureCounts> counts(cubeSlabs.size());
-        BoxArray<std::uint8_t> candidateRows = rowFlagArray(geom);
-        candidateRowsInto(r.gradients.flags, r.reliable, all, candidateRows);
+        MarkBits bits(geom);
+        markBitsInto(r.gradients.flags, r.reliable, all, bits);
         tbb::parallel_for(std::size_t(0), cubeSlabs.size(), [&](std::size_t i) {
-            parts[i] = computeIsoVertices(volume, r.gradients, r.reliable, cubeSlabs[i],
-                                          params.isovalue, params.features, counts[i],
-                                          RowHints{&candidateRows, nullptr});
+            parts[i] = computeIsoVertices(volume, r.gradients.flags, bits, cubeSlabs[i],
+                                          params.isovalue, params.features, counts[i]);
         });
         for (std::size_t i = 0; i < parts.size(); ++i) {
             r.vertices.insert(r.vertices.end(), parts[i].begin(), parts[i].end());

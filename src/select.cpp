@@ -1,10 +1,12 @@
 #include "sharpct/select.hpp"
 
-#include "sharpct/band.hpp"
-
-static_assert(sharpct::kNearIsosurface == 2, "bit 1 read in candidateRowsInto");
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include <algorithm>
+
+static_assert(sharpct::kNearIsosurface == 2, "bit 1 read in markBitsInto");
 
 namespace sharpct {
 
@@ -17,139 +19,190 @@ bool isActiveCube(const GradientField& g, const Index3& cube) {
     return below != 0 && below != 8;
 }
 
-GradientSelector::GradientSelector(const GradientField& gradients,
-                                   const BoxArray<std::uint8_t>& reliable,
-                                   const GridGeometry& geom, const SelectParams& params,
-                                   const BoxArray<std::uint8_t>* candidateRows)
-    : mGradients(gradients), mReliable(reliable), mGeom(geom), mParams(params),
-      mCandidateRows(candidateRows) {
-    // The region (2r+2 vertices a side) plus a one-vertex pad on every side.
-    mPadded = 2 * params.regionRadius + 4;
-    const std::size_t cells = static_cast<std::size_t>(mPadded * mPadded * mPadded);
-    mState.assign(cells, kOutside);
-    mInComponent.assign(cells, 0);
-    mOnBoundary.assign(cells, 0);
+MarkBits::MarkBits(const GridGeometry& geom, Index ringPlanes) {
+    const Box rows{{0, 0, 0}, {words(geom.dims.x), geom.dims.y, geom.dims.z}};
+    const Box flags{{0, 0, 0}, {1, geom.dims.y, geom.dims.z}};
+    if (ringPlanes > 0) {
+        reliable = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
+        candidate = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
+        anyCandidate = BoxArray<std::uint8_t>(flags, ringPlanes, 0);
+    } else {
+        reliable = BoxArray<std::uint64_t>(rows, 0);
+        candidate = BoxArray<std::uint64_t>(rows, 0);
+        anyCandidate = BoxArray<std::uint8_t>(flags, 0);
+    }
 }
 
 namespace {
 
-/// Whether some vertex of the row is reliable (mark 1) and near the isosurface (flag bit 1):
-/// an or-reduction of bytes, vectorised.
-bool reliableNearInRow(const std::uint8_t* marks, const std::uint8_t* flags, Index n) {
-    std::uint8_t any = 0;
-    for (Index i = 0; i < n; ++i)
-        any = static_cast<std::uint8_t>(any | (marks[i] & (flags[i] >> 1)));
-    return (any & 1) != 0;
+/// Bits of 64 bytes: bit i of `rel` set iff marks[i] != 0, of `near` iff also flags[i] has
+/// kNearIsosurface.
+inline void packWord(const std::uint8_t* marks, const std::uint8_t* flags, std::uint64_t& rel,
+                     std::uint64_t& near) {
+    rel = near = 0;
+#if defined(__SSE2__)
+    const __m128i zero = _mm_setzero_si128(), nearBit = _mm_set1_epi8(kNearIsosurface);
+    for (int k = 0; k < 4; ++k) {
+        const __m128i m = _mm_loadu_si128(reinterpret_cast<const __m128i*>(marks + 16 * k));
+        const __m128i f = _mm_loadu_si128(reinterpret_cast<const __m128i*>(flags + 16 * k));
+        const __m128i isRel = _mm_xor_si128(_mm_cmpeq_epi8(m, zero), _mm_set1_epi8(-1));
+        const __m128i isNear = _mm_cmpeq_epi8(_mm_and_si128(f, nearBit), nearBit);
+        rel |= static_cast<std::uint64_t>(_mm_movemask_epi8(isRel)) << (16 * k);
+        near |= static_cast<std::uint64_t>(_mm_movemask_epi8(_mm_and_si128(isRel, isNear)))
+                << (16 * k);
+    }
+#else
+    for (int i = 0; i < 64; ++i) {
+        rel |= static_cast<std::uint64_t>(marks[i] != 0) << i;
+        near |= static_cast<std::uint64_t>(marks[i] != 0 && (flags[i] & kNearIsosurface)) << i;
+    }
+#endif
 }
 
 }  // namespace
 
-void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
-                       const Box& box, BoxArray<std::uint8_t>& rows,
-                       const BoxArray<std::uint8_t>* rowFlags) {
-    const Index w = box.hi.x - box.lo.x;
+void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
+                  const Box& box, MarkBits& bits) {
+    const Index nx = box.hi.x;
+    const Index words = MarkBits::words(nx);
+    SHARPCT_ASSERT(box.lo.x == 0 && bits.reliable.box().hi.x == words);
+    // kPad is a whole word, so vertex x lands in word 1 + x / 64, bit x % 64.
+    static_assert(MarkBits::kPad == 64, "one pad word");
+    std::uint8_t m[64], f[64];
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            if (rowFlags && !((*rowFlags)({0, y, z}) & kRowHasNear)) {
-                rows({0, y, z}) = 0;
-                continue;
+            const std::uint8_t* mr = marks.data() + marks.offset({0, y, z});
+            const std::uint8_t* fr = flags.data() + flags.offset({0, y, z});
+            std::uint64_t* rel = bits.reliable.data() + bits.reliable.offset({0, y, z});
+            std::uint64_t* cand = bits.candidate.data() + bits.candidate.offset({0, y, z});
+            std::fill_n(rel, words, 0);
+            std::fill_n(cand, words, 0);
+            std::uint64_t any = 0;
+            for (Index x0 = 0; x0 < nx; x0 += 64) {
+                const Index n = std::min<Index>(64, nx - x0);
+                const std::uint8_t *mp = mr + x0, *fp = fr + x0;
+                if (n < 64) {  // the row's tail: through a zero-padded copy
+                    std::fill_n(m, 64, 0);
+                    std::fill_n(f, 64, 0);
+                    std::copy_n(mr + x0, n, m);
+                    std::copy_n(fr + x0, n, f);
+                    mp = m;
+                    fp = f;
+                }
+                const std::size_t w = static_cast<std::size_t>(1 + x0 / 64);
+                packWord(mp, fp, rel[w], cand[w]);
+                any |= cand[w];
             }
-            const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
-            const std::uint8_t* m = reliable.data() + reliable.offset({box.lo.x, y, z});
-            rows({0, y, z}) = reliableNearInRow(m, f, w) ? 1 : 0;
+            bits.anyCandidate({0, y, z}) = any != 0;
         }
 }
 
-bool GradientSelector::regionHasCandidate(const Index3& cube) {
-    const Index r = mParams.regionRadius;
-    mRegion = Box{{cube.x - r, cube.y - r, cube.z - r}, {cube.x + r + 2, cube.y + r + 2, cube.z + r + 2}}
-                  .intersect(mGeom.vertexBox());
-    mRegionSize = mRegion.size();
-    const Index w = mRegionSize.x;
-    for (Index z = mRegion.lo.z; z < mRegion.hi.z; ++z)
-        for (Index y = mRegion.lo.y; y < mRegion.hi.y; ++y) {
-            if (mCandidateRows && !(*mCandidateRows)({0, y, z})) continue;
-            const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
-            const std::uint8_t* f =
-                mGradients.flags.data() + mGradients.flags.offset({mRegion.lo.x, y, z});
-            if (reliableNearInRow(m, f, w)) return true;
-        }
+GradientSelector::GradientSelector(const MarkBits& bits, const GridGeometry& geom,
+                                   const SelectParams& params)
+    : mBits(bits), mGeom(geom), mParams(params), mSide(2 * params.regionRadius + 2) {
+    SHARPCT_ASSERT(params.regionRadius >= 1 && mSide <= 63);
+    const std::size_t rows = static_cast<std::size_t>(mSide * mSide);
+    mUnreliable.assign(rows, 0);
+    mCandidate.assign(rows, 0);
+    mComponent.assign(rows, 0);
+    mFound.assign(rows, 0);
+    mLoaded.assign(rows, 0);
+    mQueued.assign(rows, 0);
+}
+
+std::uint64_t GradientSelector::window(const std::uint64_t* row) const {
+    const Index w = mBit0 >> 6;
+    const unsigned s = static_cast<unsigned>(mBit0 & 63);
+    const std::uint64_t lo = row[w] >> s;
+    const std::uint64_t hi = s ? row[w + 1] << (64 - s) : 0;
+    return (lo | hi) & mInGridX;
+}
+
+bool GradientSelector::regionHasCandidate() const {
+    const Index y0 = std::max<Index>(0, mOrigin.y), z0 = std::max<Index>(0, mOrigin.z);
+    const Index y1 = std::min<Index>(mGeom.dims.y, mOrigin.y + mSide);
+    const Index z1 = std::min<Index>(mGeom.dims.z, mOrigin.z + mSide);
+    for (Index z = z0; z < z1; ++z)
+        for (Index y = y0; y < y1; ++y)
+            if (mBits.anyCandidate({0, y, z}) && window(rowOf(mBits.candidate, y, z))) return true;
     return false;
 }
 
-bool GradientSelector::cubeIsEnclosedByReliable() {
-    // The common case: every grid neighbour of the cube (the 3 outside neighbours of each of
-    // its 8 vertices, 24 distinct vertices) is reliable. Then the search would stop at once:
-    // G' is the cube's vertices and its boundary exactly those neighbours.
-    mCandidates.clear();
-    const Index3 cube = mCube;
-    for (int bits = 0; bits < 8; ++bits) {
-        const Index3 v{cube.x + (bits & 1), cube.y + ((bits >> 1) & 1), cube.z + ((bits >> 2) & 1)};
-        mCandidates.push_back(v);
-        for (int d = 0; d < 3; ++d) {
-            Index3 w = v;
-            w[d] += ((bits >> d) & 1) ? 1 : -1;
-            if (w[d] < 0 || w[d] >= mGeom.dims[d]) continue;
-            if (!mReliable(w)) return false;
-            mCandidates.push_back(w);
-        }
+void GradientSelector::load(int i) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    mLoaded[k] = mStamp;
+    mComponent[k] = 0;
+    const Index y = mOrigin.y + i % mSide, z = mOrigin.z + i / mSide;
+    if (y < 0 || y >= mGeom.dims.y || z < 0 || z >= mGeom.dims.z) {
+        mUnreliable[k] = mCandidate[k] = 0;  // outside the grid: not in the graph
+    } else {
+        mUnreliable[k] = mInGridX & ~window(rowOf(mBits.reliable, y, z));
+        mCandidate[k] = mBits.anyCandidate({0, y, z}) ? window(rowOf(mBits.candidate, y, z)) : 0;
     }
-    return true;
+    mRows.push_back(i);
 }
 
-void GradientSelector::searchComponent() {
-    if (cubeIsEnclosedByReliable()) return;
+void GradientSelector::growComponent() {
     if (++mStamp == 0) {  // wrapped: clear the stamps once every 2^32 cubes
-        std::fill(mInComponent.begin(), mInComponent.end(), 0);
-        std::fill(mOnBoundary.begin(), mOnBoundary.end(), 0);
+        std::fill(mLoaded.begin(), mLoaded.end(), 0);
+        std::fill(mQueued.begin(), mQueued.end(), 0);
         mStamp = 1;
     }
-    // A local copy of the region's marks with a pad of kOutside around it (and wherever the
-    // region is clipped by the grid): the search then needs no bounds checks and no ring
-    // offsets, one index step per neighbour.
-    const Index P = mPadded, r = mParams.regionRadius;
-    const Index3 origin{mCube.x - r - 1, mCube.y - r - 1, mCube.z - r - 1};  // local (0,0,0)
-    std::fill(mState.begin(), mState.end(), kOutside);
-    const Index w = mRegionSize.x;
-    for (Index z = mRegion.lo.z; z < mRegion.hi.z; ++z)
-        for (Index y = mRegion.lo.y; y < mRegion.hi.y; ++y) {
-            const std::uint8_t* m = mReliable.data() + mReliable.offset({mRegion.lo.x, y, z});
-            std::uint8_t* out = mState.data() + ((mRegion.lo.x - origin.x) +
-                                                 P * ((y - origin.y) + P * (z - origin.z)));
-            for (Index i = 0; i < w; ++i) out[i] = m[i] ? kReliable : kUnreliable;
-        }
-    auto cell = [&](const Index3& v) {
-        return static_cast<std::size_t>((v.x - origin.x) + P * ((v.y - origin.y) + P * (v.z - origin.z)));
-    };
-    const std::ptrdiff_t steps[6] = {-1, 1, -P, P, -P * P, P * P};
-
+    const int side = mSide, r = mParams.regionRadius;
+    mRows.clear();
     mQueue.clear();
-    mCandidates.clear();
-    for (int bits = 0; bits < 8; ++bits) {
-        const Index3 v{mCube.x + (bits & 1), mCube.y + ((bits >> 1) & 1), mCube.z + ((bits >> 2) & 1)};
-        mInComponent[cell(v)] = mStamp;
-        mQueue.push_back(cell(v));
-        mCandidates.push_back(v);
-    }
-    // G' grows through unreliable vertices only; reliable vertices it touches are its boundary.
+    // Seeds: the cube's 8 vertices, bits r and r+1 of rows (r|r+1, r|r+1), whatever their marks.
+    for (int dz = 0; dz < 2; ++dz)
+        for (int dy = 0; dy < 2; ++dy) {
+            const int i = (r + dy) + side * (r + dz);
+            load(i);
+            mComponent[static_cast<std::size_t>(i)] = 3ull << r;
+            mQueued[static_cast<std::size_t>(i)] = mStamp;
+            mQueue.push_back(i);
+        }
+    // G' grows through unreliable vertices only: fill a row along x, then hand its bits to the
+    // rows beside it (y +- 1, z +- 1), which go back on the list when they gain any.
     for (std::size_t head = 0; head < mQueue.size(); ++head) {
-        const std::size_t u = mQueue[head];
-        for (const std::ptrdiff_t step : steps) {
-            const std::size_t i = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(u) + step);
-            const std::uint8_t state = mState[i];
-            if (state == kOutside || mInComponent[i] == mStamp) continue;
-            if (state == kReliable) {
-                if (mOnBoundary[i] != mStamp) {
-                    mOnBoundary[i] = mStamp;
-                    const Index li = static_cast<Index>(i);
-                    mCandidates.push_back({origin.x + li % P, origin.y + (li / P) % P,
-                                           origin.z + li / (P * P)});
-                }
-            } else {
-                mInComponent[i] = mStamp;
-                mQueue.push_back(i);
+        const int i = mQueue[head];
+        const std::size_t k = static_cast<std::size_t>(i);
+        mQueued[k] = 0;
+        std::uint64_t g = mComponent[k];
+        const std::uint64_t u = mUnreliable[k];
+        for (;;) {
+            const std::uint64_t grow = ((g << 1) | (g >> 1)) & u & ~g;
+            if (!grow) break;
+            g |= grow;
+        }
+        mComponent[k] = g;
+        const int py = i % side, pz = i / side;
+        const int next[4] = {py > 0 ? i - 1 : -1, py + 1 < side ? i + 1 : -1,
+                             pz > 0 ? i - side : -1, pz + 1 < side ? i + side : -1};
+        for (const int j : next) {
+            if (j < 0) continue;
+            const std::size_t kj = static_cast<std::size_t>(j);
+            if (mLoaded[kj] != mStamp) load(j);
+            const std::uint64_t grow = g & mUnreliable[kj] & ~mComponent[kj];
+            if (!grow) continue;
+            mComponent[kj] |= grow;
+            if (mQueued[kj] != mStamp) {
+                mQueued[kj] = mStamp;
+                mQueue.push_back(j);
             }
         }
+    }
+    // Candidates: reliable near vertices one grid step from G' (its boundary) or in it (the
+    // cube's own vertices). Every row next to a row of G' was loaded above.
+    const std::size_t s = static_cast<std::size_t>(side);
+    for (const int i : mRows) {
+        const std::size_t k = static_cast<std::size_t>(i);
+        const std::uint64_t g = mComponent[k];
+        std::uint64_t reach = g | (g << 1) | (g >> 1);
+        const int py = i % side, pz = i / side;
+        if (py > 0 && mLoaded[k - 1] == mStamp) reach |= mComponent[k - 1];
+        if (py + 1 < side && mLoaded[k + 1] == mStamp) reach |= mComponent[k + 1];
+        if (pz > 0 && mLoaded[k - s] == mStamp) reach |= mComponent[k - s];
+        if (pz + 1 < side && mLoaded[k + s] == mStamp) reach |= mComponent[k + s];
+        mFound[k] = reach & mCandidate[k];
     }
 }
 

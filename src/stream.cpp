@@ -233,7 +233,7 @@ public:
             mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
             mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneDistance));
             mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
-            mCandidateRows = rowFlagArray(
+            mMarkBits = MarkBits(
                 mGeom, ring(StageLayout::Marks0 + static_cast<int>(mLayout.marksArrays() - 1)));
             // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
             mMarks.clear();
@@ -400,7 +400,7 @@ private:
     /// from the scalars, to the gradients sink.
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
-        candidateRowsInto(mGradients.flags, marks, chunk, mCandidateRows, rowFlags());
+        markBitsInto(mGradients.flags, marks, chunk, mMarkBits);
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
@@ -438,9 +438,9 @@ private:
             located("feature", t[i], [&] {
                 if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
-                parts[i] = computeIsoVertices(scalars, mGradients, mMarks.back(), mGeom, t[i],
+                parts[i] = computeIsoVertices(scalars, mGradients.flags, mMarkBits, mGeom, t[i],
                                               mParams.isovalue, mParams.features, counts[i],
-                                              RowHints{&mCandidateRows, rowFlags()});
+                                              rowFlags());
             });
         });
         for (std::size_t i = 0; i < t.size(); ++i) {
@@ -476,7 +476,7 @@ private:
     BoxArray<T> mScalars;
     GradientField mGradients;                    // flags and normals (no stored gradients)
     BoxArray<std::uint8_t> mPlaneDistance, mRowNear, mBand;
-    BoxArray<std::uint8_t> mCandidateRows;       // rows with a reliable near vertex (final marks)
+    MarkBits mMarkBits;                          // the final marks as bits, for the selection
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
@@ -494,6 +494,12 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
     // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
     // 64 MiB each: see io/gradients_h5.cpp).
     std::uint64_t bytes = layout.ringBytesPerPlane(chunkPlanes, type) * plane;
+    if (!singlePass)  // the final marks as bits (MarkBits): two words per 64 vertices, a flag a row
+        bytes += static_cast<std::uint64_t>(layout.ringPlanes(StageLayout::Marks0 +
+                                                              static_cast<int>(layout.marksArrays() - 1),
+                                                              chunkPlanes)) *
+                 static_cast<std::uint64_t>(geom.dims.y) *
+                 (2 * sizeof(std::uint64_t) * static_cast<std::uint64_t>(MarkBits::words(geom.dims.x)) + 1);
     if (writesGradients && !singlePass) {
         const std::uint64_t row = 32 * plane;
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +

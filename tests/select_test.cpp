@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <deque>
+#include <random>
+#include <set>
 
 using namespace sharpct;
 
@@ -21,10 +24,15 @@ struct PlaneField {
         forEach(geom.vertexBox(), [&](const Index3& p) { volume.setValueAt(p, double(p.x)); });
         gradients = computeGradients(volume, geom.vertexBox(), isovalue, 1e-6);
     }
-    std::vector<Index3> select(const Index3& cube, const BoxArray<std::uint8_t>& reliable) {
-        GradientSelector selector(gradients, reliable, geom, SelectParams{});
+    std::vector<Index3> select(const Index3& cube, const BoxArray<std::uint8_t>& reliable,
+                               const SelectParams& params = {}) {
+        MarkBits bits(geom);
+        markBitsInto(gradients.flags, reliable, geom.vertexBox(), bits);
+        GradientSelector selector(bits, geom, params);
         std::vector<Index3> out;
-        selector.select(cube, [&](const Index3& w) { return volume.valueAt(w) - isovalue; }, out);
+        selector.select(
+            cube, [&](const Index3& w) { return volume.valueAt(w) - isovalue; },
+            [&](const Index3& w) { return gradients.gradient(w); }, out);
         return out;
     }
 };
@@ -100,4 +108,107 @@ TEST(Select, TangentPlanesThatMissTheScaledCubeAreDropped) {
     EXPECT_FALSE(has(s, {10, 13, 12}));
     EXPECT_TRUE(has(s, {10, 11, 12}));
     EXPECT_EQ(s.size(), 22u);
+}
+
+namespace {
+
+// Section 4's rule 4 written out plainly: a breadth-first search over the region's vertices.
+std::vector<Index3> referenceCandidates(const GridGeometry& geom, const Index3& cube,
+                                        const BoxArray<std::uint8_t>& reliable,
+                                        const GradientField& g, int r) {
+    const Box region = Box{{cube.x - r, cube.y - r, cube.z - r},
+                           {cube.x + r + 2, cube.y + r + 2, cube.z + r + 2}}
+                           .intersect(geom.vertexBox());
+    std::set<std::tuple<Index, Index, Index>> inG, boundary;
+    std::deque<Index3> queue;
+    for (int b = 0; b < 8; ++b) {
+        const Index3 v{cube.x + (b & 1), cube.y + ((b >> 1) & 1), cube.z + ((b >> 2) & 1)};
+        inG.insert({v.z, v.y, v.x});
+        queue.push_back(v);
+    }
+    while (!queue.empty()) {
+        const Index3 u = queue.front();
+        queue.pop_front();
+        for (int d = 0; d < 3; ++d)
+            for (int s : {-1, 1}) {
+                Index3 w = u;
+                w[d] += s;
+                if (!region.contains(w) || inG.count({w.z, w.y, w.x})) continue;
+                if (reliable(w)) {
+                    boundary.insert({w.z, w.y, w.x});
+                } else {
+                    inG.insert({w.z, w.y, w.x});
+                    queue.push_back(w);
+                }
+            }
+    }
+    std::set<std::tuple<Index, Index, Index>> all = boundary;
+    for (int b = 0; b < 8; ++b)
+        all.insert({cube.z + ((b >> 2) & 1), cube.y + ((b >> 1) & 1), cube.x + (b & 1)});
+    std::vector<Index3> out;
+    for (const auto& [z, y, x] : all)
+        if (reliable({x, y, z}) && (g.flags({x, y, z}) & kNearIsosurface)) out.push_back({x, y, z});
+    return out;
+}
+
+}  // namespace
+
+TEST(Select, BitParallelSearchEqualsAPlainBreadthFirstSearch) {
+    // A plane at x = 10.5 tilted so that every tangent plane meets every cube's scaled box:
+    // with a huge cubeScale the plane test passes and the selection is exactly the candidates.
+    // Random marks (dense and sparse) make G' wander; cubes at the grid's faces clip the region.
+    PlaneField f;
+    std::mt19937 rng(7);
+    SelectParams wide;
+    wide.cubeScale = 1e6;
+    int wandering = 0;
+    for (const double density : {0.3, 0.55, 0.8, 0.95}) {
+        for (const int r : {1, 4, 7}) {
+            wide.regionRadius = r;
+            BoxArray<std::uint8_t> reliable(f.geom.vertexBox(), 0);
+            std::bernoulli_distribution on(density);
+            // Only defined gradients can be reliable (grid-face vertices have none here).
+            forEach(f.geom.vertexBox(), [&](const Index3& p) {
+                reliable(p) = on(rng) && (f.gradients.flags(p) & kGradientDefined) ? 1 : 0;
+            });
+            for (const Index3 cube : {Index3{10, 11, 12}, Index3{10, 0, 3}, Index3{10, 22, 22},
+                                      Index3{10, 5, 20}, Index3{10, 17, 1}}) {
+                const auto expected = referenceCandidates(f.geom, cube, reliable, f.gradients, r);
+                const auto got = f.select(cube, reliable, wide);
+                EXPECT_EQ(got, expected) << "density " << density << " r " << r;
+                wandering += expected.size() > 30 ? 1 : 0;
+            }
+        }
+    }
+    EXPECT_GT(wandering, 5);  // the patterns did exercise long searches
+}
+
+TEST(Select, BitParallelSearchHandlesWideGridsAndBothEnds) {
+    // Rows longer than one word, and cubes at x = 0 and x = nx - 2, where the region window
+    // reads the zero pad on either side of a row.
+    GridGeometry geom{{150, 12, 12}, {1, 1, 1}, {0, 0, 0}};
+    Volume volume{geom, ScalarType::Float64};
+    // f = y: the isosurface y = 5.5 meets every row of x.
+    forEach(geom.vertexBox(), [&](const Index3& p) { volume.setValueAt(p, double(p.y)); });
+    const GradientField g = computeGradients(volume, geom.vertexBox(), 5.5, 1e-6);
+    std::mt19937 rng(3);
+    std::bernoulli_distribution on(0.6);
+    BoxArray<std::uint8_t> reliable(geom.vertexBox(), 0);
+    forEach(geom.vertexBox(), [&](const Index3& p) {
+        reliable(p) = on(rng) && (g.flags(p) & kGradientDefined) ? 1 : 0;
+    });
+    MarkBits bits(geom);
+    markBitsInto(g.flags, reliable, geom.vertexBox(), bits);
+    SelectParams wide;
+    wide.cubeScale = 1e6;
+    GradientSelector selector(bits, geom, wide);
+    for (const Index cx : {Index(0), Index(1), Index(60), Index(63), Index(64), Index(127),
+                           Index(128), Index(147), Index(148)}) {
+        const Index3 cube{cx, 5, 5};
+        std::vector<Index3> got;
+        selector.select(
+            cube, [&](const Index3& w) { return volume.valueAt(w) - 5.5; },
+            [&](const Index3& w) { return g.gradient(w); }, got);
+        EXPECT_EQ(got, referenceCandidates(geom, cube, reliable, g, 4)) << "cube x " << cx;
+    }
 }

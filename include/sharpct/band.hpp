@@ -62,7 +62,7 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
                       const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
                       const Box& box, int cap, BoxArray<std::uint8_t>& band);
 
-/// A per-row flag array (planeDistanceInto's RowFlag bits, candidateRowsInto's rows): box
+/// A per-row flag array (planeDistanceInto's RowFlag bits): box
 /// x [0,1) y [0,ny) z [0,nz), a z-ring of `ringPlanes` planes when > 0.
 BoxArray<std::uint8_t> rowFlagArray(const GridGeometry& geom, Index ringPlanes = 0);
 

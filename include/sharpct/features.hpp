@@ -39,35 +39,32 @@ struct FeatureCounts {
     }
 };
 
-/// Optional per-row flags (over x [0,1), the grid's y and z; z-rings allowed) that let the
-/// feature stage skip rows: neither changes a result.
-struct RowHints {
-    /// candidateRowsInto (select.hpp): rows holding a reliable near-isosurface vertex.
-    const BoxArray<std::uint8_t>* candidates = nullptr;
-    /// band.hpp RowFlag bits: a row of cubes whose four vertex rows lack kRowHasNear has no
-    /// active cube.
-    const BoxArray<std::uint8_t>* rowFlags = nullptr;
-};
-
 /// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
-/// `gradients` (normals and flags; physical gradients are recomputed from the scalars) and
-/// `reliable` must cover the cubes' selection regions: vertices from cubeBox.lo - regionRadius
-/// to cubeBox.hi + regionRadius (inclusive), clipped to the grid; `scalars` one voxel more.
+/// `flags` (classify's bits) and `marks` (the final reliable marks as bits) must cover the
+/// cubes' selection regions: vertices from cubeBox.lo - regionRadius to cubeBox.hi +
+/// regionRadius (inclusive), clipped to the grid; `scalars` one voxel more (the physical
+/// gradients are recomputed from them). With `rowFlags` (band.hpp RowFlag bits), a row of cubes
+/// whose four vertex rows lack kRowHasNear is skipped: it has no active cube.
 template <class T>
 std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
-                                          const GradientField& gradients,
-                                          const BoxArray<std::uint8_t>& reliable,
-                                          const GridGeometry& geom, const Box& cubeBox,
-                                          double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts,
-                                          const RowHints& hints = {});
+                                          const BoxArray<std::uint8_t>& flags,
+                                          const MarkBits& marks, const GridGeometry& geom,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts,
+                                          const BoxArray<std::uint8_t>* rowFlags = nullptr);
 
 /// Type-dispatching entry for an in-memory volume.
 class Volume;
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume,
+                                          const BoxArray<std::uint8_t>& flags,
+                                          const MarkBits& marks, const Box& cubeBox,
+                                          double isovalue, const FeatureParams& params,
+                                          FeatureCounts& counts);
+
+/// As above from byte marks covering the whole grid (builds the bits; tests and tools).
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,
                                           const BoxArray<std::uint8_t>& reliable,
                                           const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts,
-                                          const RowHints& hints = {});
+                                          const FeatureParams& params, FeatureCounts& counts);
 
 }  // namespace sharpct

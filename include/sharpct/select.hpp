@@ -2,132 +2,145 @@
 /// @brief Gradient selection around an active cube (Section 4).
 ///
 /// For cube c (min vertex c), a vertex w is selected when all hold:
-/// 1. w is within L-infinity distance 4 of a vertex of c (the 9x9x9-cube region, vertices
-///    c-4 .. c+5 per axis) and has a reliable gradient;
+/// 1. w is within L-infinity distance r (default 4) of a vertex of c (the 9x9x9-cube region,
+///    vertices c-r .. c+r+1 per axis) and has a reliable gradient;
 /// 2. w is an endpoint of a bipolar grid edge (kNearIsosurface);
 /// 3. the tangent plane at w meets c scaled 1.5x about its centre;
 /// 4. w is a vertex of c, or on the boundary of G': the component containing c's vertices of
 ///    the graph on {unreliable region vertices} + {vertices of c} with grid edges.
-/// Cost: a breadth-first search over at most 1000 region vertices; when c's neighbourhood is
-/// reliable (the common case) it stops after the cube's 8 vertices and their neighbours, and
-/// only those candidates (not the whole region) are tested.
+///
+/// The final marks are kept as row bitsets (MarkBits), so G' grows a region row (2r+2
+/// vertices along x, one machine word) at a time with shifts and masks, and only the rows it
+/// reaches are read: when c's neighbourhood is reliable (the common case) that is the 12 rows
+/// around the cube. Rule 4 then reads: w is in G' dilated by one grid step, and reliable.
 #pragma once
 
 #include "sharpct/brick.hpp"
 #include "sharpct/gradient.hpp"
 
-#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <tuple>
 #include <vector>
 
 namespace sharpct {
 
 /// Parameters of the selection. Defaults are the paper's.
 struct SelectParams {
-    int regionRadius = 4;    ///< vertices within this L-inf distance of the cube's vertices
+    int regionRadius = 4;    ///< vertices within this L-inf distance of the cube's vertices (<= 16)
     double cubeScale = 1.5;  ///< tangent planes must meet the cube scaled by this factor
 };
 
 /// True if cube c has a bipolar edge (some vertex < sigma and some >= sigma).
 bool isActiveCube(const GradientField& g, const Index3& cube);
 
-/// Row flags for the selection: rows(0, y, z) = 1 if row (y, z) of `box` holds a vertex that
-/// is reliable and near the isosurface (a possible selection). `rows` covers x [0,1), the box's
-/// y and z (may be a z-ring). With `rowFlags` (band.hpp), rows without kRowHasNear are skipped.
-void candidateRowsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& reliable,
-                       const Box& box, BoxArray<std::uint8_t>& rows,
-                       const BoxArray<std::uint8_t>* rowFlags = nullptr);
+/// The final reliable marks as bitsets, one bit a vertex. Row (y, z) holds kPad zero bits,
+/// then bit kPad + x for x in [0, nx), then zeros: a region window that starts left of the
+/// grid or ends right of it reads zeros there.
+struct MarkBits {
+    static constexpr Index kPad = 64;
+    BoxArray<std::uint64_t> reliable;      ///< the mark is set
+    BoxArray<std::uint64_t> candidate;     ///< the mark is set and the vertex is near the isosurface
+    BoxArray<std::uint8_t> anyCandidate;   ///< x [0,1): 1 if the row holds a candidate
+
+    MarkBits() = default;
+    /// Rows of the grid's y and z; a z-ring of `ringPlanes` planes when > 0.
+    explicit MarkBits(const GridGeometry& geom, Index ringPlanes = 0);
+    /// Words a row of nx vertices takes (the pads included).
+    static Index words(Index nx) { return (kPad + nx + 63) / 64 + 2; }
+};
+
+/// The bits of the whole rows of `box` (box.lo.x = 0, box.hi.x = nx) from the flags
+/// (kNearIsosurface) and the marks (non-zero: reliable).
+void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
+                  const Box& box, MarkBits& bits);
 
 /// Selects gradients for one cube at a time; owns its scratch space (one per thread).
-/// Inputs must cover the cube's region (cube grown by regionRadius on the low side and
+/// `bits` must cover the cube's region (cube grown by regionRadius on the low side and
 /// regionRadius+1 on the high side), clipped to the grid.
 class GradientSelector {
 public:
-    /// `candidateRows` (optional, see candidateRowsInto) lets a cube whose region holds no
-    /// reliable near-isosurface vertex be rejected from a few row flags.
-    GradientSelector(const GradientField& gradients, const BoxArray<std::uint8_t>& reliable,
-                     const GridGeometry& geom, const SelectParams& params,
-                     const BoxArray<std::uint8_t>* candidateRows = nullptr);
+    GradientSelector(const MarkBits& bits, const GridGeometry& geom, const SelectParams& params);
 
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
     /// vertex's value minus the isovalue via `offsetAt` and its physical gradient (Vec3f) via
-    /// `gradientAt`.
-    /// With `gradients`, the physical gradient of each selected vertex is appended there too
-    /// (aligned with `out`), so the caller need not compute it again.
+    /// `gradientAt`, which are called for candidates only (reliable, near the isosurface, and
+    /// in G' dilated). With `gradients`, the gradient of each selected vertex is appended there
+    /// too (aligned with `out`), so the caller need not compute it again.
     template <class OffsetFn, class GradientFn>
     void select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
                 std::vector<Index3>& out, std::vector<Vec3f>* gradients = nullptr);
-    /// As above, with the gradients stored in the field (which must hold them).
-    template <class OffsetFn>
-    void select(const Index3& cube, OffsetFn&& offsetAt, std::vector<Index3>& out) {
-        select(cube, offsetAt, [this](const Index3& w) { return mGradients.gradient(w); }, out);
-    }
 
 private:
-    /// Sets the region of `cube`; false if no vertex in it is reliable and near the
-    /// isosurface, when nothing can be selected and the search is skipped (noisy data).
-    bool regionHasCandidate(const Index3& cube);
-    /// G' of mCube in mRegion: fills mCandidates.
-    void searchComponent();
-    /// The fast path of searchComponent (see select.cpp); false: do the full search.
-    bool cubeIsEnclosedByReliable();
+    /// False if no vertex of the region is a candidate: nothing can be selected, and the
+    /// search (which would flood an unreliable region) is skipped. Noisy data hits this often.
+    bool regionHasCandidate() const;
+    /// Grows G' from the cube's vertices; afterwards mFound[i] holds the candidates of region
+    /// row i (G' dilated, reliable and near) for every loaded row.
+    void growComponent();
+    /// Region row i = (py, pz): its window of reliable / candidate bits, read once per cube.
+    void load(int i);
+    const std::uint64_t* rowOf(const BoxArray<std::uint64_t>& a, Index y, Index z) const {
+        return a.data() + a.offset({0, y, z});
+    }
+    std::uint64_t window(const std::uint64_t* row) const;
 
-    const GradientField& mGradients;
-    const BoxArray<std::uint8_t>& mReliable;
+    const MarkBits& mBits;
     const GridGeometry& mGeom;
     SelectParams mParams;
-    const BoxArray<std::uint8_t>* mCandidateRows;
-    Index3 mCube;
-    Box mRegion;
-    Index3 mRegionSize;
-    // The full search's scratch, over the padded region (see searchComponent).
-    enum : std::uint8_t { kUnreliable = 0, kReliable = 1, kOutside = 2 };
-    Index mPadded = 0;
-    std::vector<std::uint8_t> mState;
-    std::vector<std::uint32_t> mInComponent, mOnBoundary;  // stamps: == mStamp means set
+    int mSide = 0;              // region vertices a side: 2r + 2 (<= 34, one word a row)
+    Index3 mOrigin;             // region vertex (0, 0, 0): cube - r
+    Index mBit0 = 0;            // bit of the region's x = 0 in a MarkBits row
+    std::uint64_t mInGridX = 0; // region x bits inside the grid
+    // Per region row (py + side * pz), valid when mLoaded[i] == mStamp.
+    std::vector<std::uint64_t> mUnreliable, mCandidate, mComponent, mFound;
+    std::vector<std::uint32_t> mLoaded, mQueued;
     std::uint32_t mStamp = 0;
-    std::vector<std::size_t> mQueue;
-    std::vector<Index3> mCandidates;
-    struct Selected {
-        Index3 w;
-        Vec3f g;
-    };
-    std::vector<Selected> mSelected;  // the cube's vertices + G' boundary
+    std::vector<int> mQueue, mRows;  // work list; rows loaded, in load order
 };
+
+namespace detail {
+inline int lowestBit(std::uint64_t v) { return __builtin_ctzll(v); }
+}  // namespace detail
 
 template <class OffsetFn, class GradientFn>
 void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
                               std::vector<Index3>& out, std::vector<Vec3f>* gradients) {
-    if (!regionHasCandidate(cube)) return;
-    mCube = cube;
-    searchComponent();  // fills mCandidates
+    const Index r = mParams.regionRadius;
+    mOrigin = {cube.x - r, cube.y - r, cube.z - r};
+    mBit0 = MarkBits::kPad + mOrigin.x;
+    const Index lo = std::max<Index>(0, -mOrigin.x);
+    const Index hi = std::min<Index>(mSide, mGeom.dims.x - mOrigin.x);
+    mInGridX = ((hi >= 64 ? ~0ull : (1ull << hi) - 1)) & ~((1ull << lo) - 1);
+    if (!regionHasCandidate()) return;
+    growComponent();
+
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
-    mSelected.clear();
-    for (const Index3& w : mCandidates) {
-        if (!mReliable(w) || !(mGradients.flags(w) & kNearIsosurface)) continue;
-        // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at the
-        // centre is within the plane's support half-width over the box.
-        const Vec3f g = gradientAt(w);
-        double atCentre = offsetAt(w), support = 0.0;
-        for (int d = 0; d < 3; ++d) {
-            const double toCentreMm = (static_cast<double>(cube[d] - w[d]) + 0.5) * s[d];
-            atCentre += static_cast<double>(g[d]) * toCentreMm;
-            support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
+    // Memory order (z, y, x): rows by (pz, py), then bits low to high.
+    for (int pz = 0; pz < mSide; ++pz)
+        for (int py = 0; py < mSide; ++py) {
+            const int i = py + mSide * pz;
+            if (mLoaded[static_cast<std::size_t>(i)] != mStamp) continue;
+            for (std::uint64_t found = mFound[static_cast<std::size_t>(i)]; found;
+                 found &= found - 1) {
+                const Index3 w{mOrigin.x + detail::lowestBit(found), mOrigin.y + py,
+                               mOrigin.z + pz};
+                // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at
+                // the centre is within the plane's support half-width over the box.
+                const Vec3f g = gradientAt(w);
+                double atCentre = offsetAt(w), support = 0.0;
+                for (int d = 0; d < 3; ++d) {
+                    const double toCentreMm = (static_cast<double>(cube[d] - w[d]) + 0.5) * s[d];
+                    atCentre += static_cast<double>(g[d]) * toCentreMm;
+                    support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
+                }
+                if (std::fabs(atCentre) <= support) {
+                    out.push_back(w);
+                    if (gradients) gradients->push_back(g);
+                }
+            }
         }
-        if (std::fabs(atCentre) <= support) mSelected.push_back({w, g});
-    }
-    // Memory order (z, y, x): sort the few selected rather than scan the whole region.
-    std::sort(mSelected.begin(), mSelected.end(), [](const Selected& a, const Selected& b) {
-        return std::tie(a.w.z, a.w.y, a.w.x) < std::tie(b.w.z, b.w.y, b.w.x);
-    });
-    for (const Selected& v : mSelected) {
-        out.push_back(v.w);
-        if (gradients) gradients->push_back(v.g);
-    }
 }
 
 }  // namespace sharpct
