@@ -9,7 +9,7 @@
 namespace sharpct {
 
 GradientField makeGradientField(const Box& box) {
-    return {BoxArray<Vec3f>(box), BoxArray<Vec3f>(box), BoxArray<std::uint8_t>(box)};
+    return {BoxArray<Vec3f>(box), NormalArray(box), BoxArray<std::uint8_t>(box)};
 }
 
 template <class T>
@@ -65,7 +65,10 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
     const Index w = box.hi.x - box.lo.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            Vec3f* normal = out.normal.data() + out.normal.offset({box.lo.x, y, z});
+            const std::size_t at = out.normal.offset({box.lo.x, y, z});
+            float* nx = out.normal.component(0) + at;
+            float* ny = out.normal.component(1) + at;
+            float* nz = out.normal.component(2) + at;
             Vec3f* gradient =
                 storeGradient ? out.gradient.data() + out.gradient.offset({box.lo.x, y, z}) : nullptr;
             std::uint8_t* flags = out.flags.data() + out.flags.offset({box.lo.x, y, z});
@@ -91,8 +94,9 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
                 const double mag2 = g0 * g0 + g1 * g1 + g2 * g2;
                 if (mag2 > 0.0 && mag2 >= minMag2) {
                     const double inv = 1.0 / std::sqrt(mag2);
-                    normal[i] = {static_cast<float>(g0 * inv), static_cast<float>(g1 * inv),
-                                 static_cast<float>(g2 * inv)};
+                    nx[i] = static_cast<float>(g0 * inv);
+                    ny[i] = static_cast<float>(g1 * inv);
+                    nz[i] = static_cast<float>(g2 * inv);
                     flags[i] |= kGradientDefined;
                 }
             }

@@ -76,8 +76,7 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         // normals (band-limited), then reliability.
         auto t0 = Clock::now();
         const BandRadii radii(params.features.select.regionRadius, params.reliable.extendIterations);
-        r.gradients = GradientField{BoxArray<Vec3f>(all), BoxArray<Vec3f>(all),
-                                    BoxArray<std::uint8_t>(all)};
+        r.gradients = makeGradientField(all);
         visitScalarType(volume.scalarType(), [&](auto tag) {
             using T = decltype(tag);
             const BoxView<T> scalars(volume.data<T>(), all);

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 namespace sharpct {
 
@@ -26,23 +27,25 @@ public:
         mX0 = x0;
         for (Index k = -3; k <= 3; ++k) {
             const bool yIn = y + k >= 0 && y + k < mDims.y, zIn = z + k >= 0 && z + k < mDims.z;
-            mFlags[1][k + 3] = yIn ? mG.flags.data() + mG.flags.offset({x0, y + k, z}) : nullptr;
-            mNormals[1][k + 3] = yIn ? mG.normal.data() + mG.normal.offset({x0, y + k, z}) : nullptr;
-            mFlags[2][k + 3] = zIn ? mG.flags.data() + mG.flags.offset({x0, y, z + k}) : nullptr;
-            mNormals[2][k + 3] = zIn ? mG.normal.data() + mG.normal.offset({x0, y, z + k}) : nullptr;
+            set(1, k, yIn, {x0, y + k, z});
+            set(2, k, zIn, {x0, y, z + k});
         }
         mFlags[0][3] = mFlags[1][3];
-        mNormals[0][3] = mNormals[1][3];
+        for (int c = 0; c < 3; ++c) mNormals[0][3][c] = mNormals[1][3][c];
     }
     std::uint8_t flags(const Index3& v) const { return mFlags[0][3][v.x - mX0]; }
-    const Vec3f& normal(const Index3& v) const { return mNormals[0][3][v.x - mX0]; }
+    Vec3d normal(const Index3& v) const { return at(mNormals[0][3], v.x - mX0); }
+    /// Row pointers (set by setRow): flags and normal components of the row k = -3..3 steps
+    /// along axis d (1: y, 2: z; k = 0 is the row itself); null outside the grid.
+    const std::uint8_t* flagRow(int d, Index k) const { return mFlags[d][k + 3]; }
+    const float* const* normalRow(int d, Index k) const { return mNormals[d][k + 3]; }
 
     /// Unit gradient at v + k*step*e_d (v on the current row) if in the grid and defined.
     bool normalAt(const Index3& v, int d, int step, Index k, Vec3d& out) const {
         const Index kk = step * k;
         Index i = v.x - mX0;
         const std::uint8_t* f;
-        const Vec3f* n;
+        const float* const* n;
         if (d == 0) {
             if (v.x + kk < 0 || v.x + kk >= mDims.x) return false;
             i += kk;
@@ -54,16 +57,24 @@ public:
             n = mNormals[d][kk + 3];
         }
         if (!(f[i] & kGradientDefined)) return false;
-        out = toVec3d(n[i]);
+        out = at(n, i);
         return true;
     }
 
 private:
+    static Vec3d at(const float* const* n, Index i) { return {n[0][i], n[1][i], n[2][i]}; }
+    void set(int d, Index k, bool inGrid, const Index3& p) {
+        const std::size_t o = inGrid ? mG.normal.offset(p) : 0;
+        mFlags[d][k + 3] = inGrid ? mG.flags.data() + mG.flags.offset(p) : nullptr;
+        for (int c = 0; c < 3; ++c)
+            mNormals[d][k + 3][c] = inGrid ? mG.normal.component(c) + o : nullptr;
+    }
+
     const GradientField& mG;
     Index3 mDims;
     Index mX0 = 0;
     const std::uint8_t* mFlags[3][7] = {};
-    const Vec3f* mNormals[3][7] = {};
+    const float* mNormals[3][7][3] = {};
 };
 
 /// Row pointers into a marks (ring) array, as RowReader.
@@ -234,6 +245,162 @@ void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks,
         }
 }
 
+/// FINDRELIABLE a run of vertices at a time, in float and branch-free so the compiler
+/// vectorises it (the normals are stored a component at a time for this). Every cosine test
+/// cosAngle(a, b) >= c becomes the sign of f = (a.b)|a.b| - sgn(c) c^2 (a.a)(b.b); its float
+/// value is within about 1e-5 of the exact one (unit vectors, a dozen roundings), so where
+/// |f| > kMargin the float sign is the double code's, and a vertex with any test inside the
+/// margin is decided again by algorithm5() in double. The marks are therefore exactly
+/// algorithm5's; about one vertex in a few hundred takes the exact path.
+class FindReliableRows {
+public:
+    static constexpr float kMargin = 1e-4f;
+
+    explicit FindReliableRows(const Thresholds& t)
+        : mK1(signedSquare(t.cosAlpha1)), mK2(signedSquare(t.cosAlpha2)),
+          mCosTangent(floatBelowOrAt(t.cosTangent)) {}
+
+    /// Marks of vertices [x0, x1) of the reader's row (their x +-3 inside the grid, and the
+    /// rows +-3 along y and z too); vertices whose float tests are inside the margin are
+    /// appended to `uncertain` (offsets from rowX0) and left for the caller.
+    void run(const RowReader& r, Index rowX0, Index x0, Index x1, std::uint8_t* marks,
+             std::vector<Index>& uncertain) {
+        const Index w = x1 - x0, i0 = x0 - rowX0;
+        for (auto& v : mTests) v.resize(static_cast<std::size_t>(w));
+        mUnsure.resize(static_cast<std::size_t>(w));
+        const float* const* self = r.normalRow(0, 0);
+        const std::uint8_t* selfFlags = r.flagRow(0, 0);
+        const float* n[3] = {self[0] + i0, self[1] + i0, self[2] + i0};
+        for (int d = 0; d < 3; ++d)
+            for (int s = 0; s < 2; ++s) {
+                const Index step = s ? 1 : -1;
+                const float* seq[3][3];
+                const std::uint8_t* seqFlags[3];
+                for (Index k = 1; k <= 3; ++k) {
+                    // Along x the sequence is the row itself shifted; along y, z other rows.
+                    const Index shift = d == 0 ? step * k : 0;
+                    const float* const* row = d == 0 ? self : r.normalRow(d, step * k);
+                    const std::uint8_t* f = d == 0 ? selfFlags : r.flagRow(d, step * k);
+                    for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0 + shift;
+                    seqFlags[k - 1] = f + i0 + shift;
+                }
+                sequenceTests(w, n, seq, seqFlags, d,
+                              mTests[static_cast<std::size_t>(2 * d + s)].data());
+            }
+        combine(w, n, selfFlags + i0, marks + i0, uncertain, i0);
+    }
+
+private:
+    static float signedSquare(double c) { return static_cast<float>(c >= 0 ? c * c : -c * c); }
+    /// The largest float t with t <= c, so that for float x: x > c (in double) iff x > t.
+    static float floatBelowOrAt(double c) {
+        float t = static_cast<float>(c);
+        if (static_cast<double>(t) > c) t = std::nextafter(t, -1e30f);
+        return t;
+    }
+
+    /// Per vertex of a run, the tests of the sequence v + k*step*e_d (k = 1, 2, 3): bit 0
+    /// the tangent test (phi and phi2 within alpha2: lines 1-5, and DOESORTHMATCHA's first
+    /// form), bit 1 direct agreement of v' and v'' with v within alpha1 (DOESORTHMATCHA's
+    /// second form), bit 2 DOESORTHMATCHB's test of v', bit 3 some test inside the margin.
+    __attribute__((target_clones("avx2", "default"))) static void sequenceTestsImpl(Index w, const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
+                                  const float* __restrict a0, const float* __restrict a1, const float* __restrict a2,
+                                  const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
+                                  const float* __restrict c0, const float* __restrict c1, const float* __restrict c2,
+                                  const float* __restrict ad, const std::uint8_t* __restrict fa,
+                                  const std::uint8_t* __restrict fb, const std::uint8_t* __restrict fc, float k1,
+                                  float k2, float cosT, std::uint8_t* __restrict out) {
+        const float margin = kMargin;
+        for (Index i = 0; i < w; ++i) {
+            const float x0 = n0[i], x1 = n1[i], x2 = n2[i];
+            const float xx = x0 * x0 + x1 * x1 + x2 * x2;
+            const float A0 = a0[i], A1 = a1[i], A2 = a2[i];
+            const float B0 = b0[i], B1 = b1[i], B2 = b2[i];
+            const float C0 = c0[i], C1 = c1[i], C2 = c2[i];
+            // P = phi(n'', n') = 2 (n''.n') n' - n''
+            const float ba = 2.0f * (B0 * A0 + B1 * A1 + B2 * A2);
+            const float P0 = ba * A0 - B0, P1 = ba * A1 - B1, P2 = ba * A2 - B2;
+            // R = phi2(n3, n'') = phi(n'', Q) with Q = phi(n3, n'')
+            const float cb = 2.0f * (C0 * B0 + C1 * B1 + C2 * B2);
+            const float Q0 = cb * B0 - C0, Q1 = cb * B1 - C1, Q2 = cb * B2 - C2;
+            const float bq = 2.0f * (B0 * Q0 + B1 * Q1 + B2 * Q2);
+            const float R0 = bq * Q0 - B0, R1 = bq * Q1 - B1, R2 = bq * Q2 - B2;
+            const float dP = x0 * P0 + x1 * P1 + x2 * P2;
+            const float dR = x0 * R0 + x1 * R1 + x2 * R2;
+            const float dA = x0 * A0 + x1 * A1 + x2 * A2;
+            const float dB = x0 * B0 + x1 * B1 + x2 * B2;
+            const float fP = dP * std::fabs(dP) - k2 * xx * (P0 * P0 + P1 * P1 + P2 * P2);
+            const float fR = dR * std::fabs(dR) - k2 * xx * (R0 * R0 + R1 * R1 + R2 * R2);
+            const float fA = dA * std::fabs(dA) - k1 * xx * (A0 * A0 + A1 * A1 + A2 * A2);
+            const float fB = dB * std::fabs(dB) - k1 * xx * (B0 * B0 + B1 * B1 + B2 * B2);
+            const int hA = fa[i] & kGradientDefined;
+            const int hB = hA & fb[i];
+            const int hC = hB & fc[i];
+            const int ortA = std::fabs(ad[i]) > cosT;
+            const int tangent = hC & (fP >= 0.0f) & (fR >= 0.0f);
+            const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
+            const int matchB = hA & ortA & (fA >= 0.0f);
+            const int unsure = (hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin))) |
+                               (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
+            out[i] = static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
+                                               (unsure << 3));
+        }
+    }
+    void sequenceTests(Index w, const float* const n[3], const float* const seq[3][3],
+                       const std::uint8_t* const seqFlags[3], int d, std::uint8_t* out) const {
+        sequenceTestsImpl(w, n[0], n[1], n[2], seq[0][0], seq[0][1], seq[0][2], seq[1][0],
+                          seq[1][1], seq[1][2], seq[2][0], seq[2][1], seq[2][2], seq[0][d],
+                          seqFlags[0], seqFlags[1], seqFlags[2], mK1, mK2, mCosTangent, out);
+    }
+
+    /// Algorithm 5's logic over the six sequences' test bits (xm: x, step -1; ...); returns
+    /// whether any vertex is unsure.
+    __attribute__((target_clones("avx2", "default"))) static bool combineImpl(Index w, const float* __restrict n0, const float* __restrict n1,
+                            const float* __restrict n2, const std::uint8_t* __restrict xm,
+                            const std::uint8_t* __restrict xp, const std::uint8_t* __restrict ym,
+                            const std::uint8_t* __restrict yp, const std::uint8_t* __restrict zm,
+                            const std::uint8_t* __restrict zp, const std::uint8_t* __restrict flags,
+                            float cosT, std::uint8_t* __restrict marks,
+                            std::uint8_t* __restrict unsureOut) {
+        using Byte = std::uint8_t;  // one lane type throughout: the loop vectorises 16 wide
+        Byte unsureAny = 0;
+        for (Index i = 0; i < w; ++i) {
+            const Byte o0 = std::fabs(n0[i]) > cosT, o1 = std::fabs(n1[i]) > cosT,
+                       o2 = std::fabs(n2[i]) > cosT;
+            const Byte X = xm[i], XP = xp[i], Y = ym[i], YP = yp[i], Z = zm[i], ZP = zp[i];
+            // Tangent axes (not orthogonal): both sequences pass the tangent test.
+            const Byte tangent = (o0 | (X & XP)) & (o1 | (Y & YP)) & (o2 | (Z & ZP)) & 1;
+            // DOESORTHMATCHA: on orthogonal axes both sequences match by either form.
+            const Byte a0 = (X | (X >> 1)) & (XP | (XP >> 1));
+            const Byte a1 = (Y | (Y >> 1)) & (YP | (YP >> 1));
+            const Byte a2 = (Z | (Z >> 1)) & (ZP | (ZP >> 1));
+            const Byte matchA = ((o0 ^ 1) | a0) & ((o1 ^ 1) | a1) & ((o2 ^ 1) | a2) & 1;
+            // DOESORTHMATCHB: some orthogonal neighbour qualifies.
+            const Byte matchB =
+                ((o0 & ((X | XP) >> 2)) | (o1 & ((Y | YP) >> 2)) | (o2 & ((Z | ZP) >> 2))) & 1;
+            const Byte defined = flags[i] & kGradientDefined;
+            const Byte unsure = defined & ((X | XP | Y | YP | Z | ZP) >> 3) & 1;
+            marks[i] = static_cast<Byte>(defined & tangent & (matchA | matchB) & (unsure ^ 1));
+            unsureOut[i] = unsure;
+            unsureAny = static_cast<Byte>(unsureAny | unsure);
+        }
+        return unsureAny != 0;
+    }
+    void combine(Index w, const float* const n[3], const std::uint8_t* flags, std::uint8_t* marks,
+                 std::vector<Index>& uncertain, Index i0) {
+        if (!combineImpl(w, n[0], n[1], n[2], mTests[0].data(), mTests[1].data(),
+                         mTests[2].data(), mTests[3].data(), mTests[4].data(), mTests[5].data(),
+                         flags, mCosTangent, marks, mUnsure.data()))
+            return;
+        for (Index i = 0; i < w; ++i)
+            if (mUnsure[static_cast<std::size_t>(i)]) uncertain.push_back(i0 + i);
+    }
+
+    float mK1, mK2, mCosTangent;
+    std::vector<std::uint8_t> mTests[6];
+    std::vector<std::uint8_t> mUnsure;
+};
+
 }  // namespace
 
 double angleDeg(const Vec3d& a, const Vec3d& b) {
@@ -256,23 +423,48 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     RowReader reader(gradients, geom);
     const Thresholds t(params);
+    FindReliableRows rows(t);
+    std::vector<Index> exact;
+    const Index3 dims = geom.dims;
     forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
                                                     const std::uint8_t* near) {
         reader.setRow(outBox.lo.x, y, z);
-        for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
-            const Index3 v{x, y, z};
-            std::uint8_t& m = out[x - outBox.lo.x];
-            m = 0;
-            if (near && near[x - outBox.lo.x] > radius) continue;
-            if (!(reader.flags(v) & kGradientDefined)) continue;
-            const Vec3d n = toVec3d(reader.normal(v));
+        const Index lo = outBox.lo.x, w = outBox.hi.x - lo;
+        auto scalar = [&](Index i) {
+            const Index3 v{lo + i, y, z};
+            out[i] = 0;
+            if (near && near[i] > radius) return;
+            if (!(reader.flags(v) & kGradientDefined)) return;
+            const Vec3d n = reader.normal(v);
             bool ok = false;
             switch (test) {
                 case ReliabilityTest::Algorithm1: ok = algorithm12(reader, v, n, t, false); break;
                 case ReliabilityTest::Algorithm2: ok = algorithm12(reader, v, n, t, true); break;
                 case ReliabilityTest::FindReliable: ok = algorithm5(reader, v, n, t); break;
             }
-            m = ok ? 1 : 0;
+            out[i] = ok ? 1 : 0;
+        };
+        // The vector kernel needs all of a vertex's sequences inside the grid: rows 3 clear of
+        // the y and z faces, vertices 3 clear of the x faces. The rest go one at a time.
+        Index v0 = 0, v1 = 0;  // vertices [v0, v1) of the row take the kernel
+        if (test == ReliabilityTest::FindReliable && y >= 3 && y + 3 < dims.y && z >= 3 &&
+            z + 3 < dims.z) {
+            v0 = std::max<Index>(0, 3 - lo);
+            v1 = std::min<Index>(w, dims.x - 3 - lo);
+            if (near) {  // only the run between the first and last vertex in the band
+                while (v0 < v1 && near[v0] > radius) ++v0;
+                while (v1 > v0 && near[v1 - 1] > radius) --v1;
+            }
+            v1 = std::max(v0, v1);
+        }
+        for (Index i = 0; i < v0; ++i) scalar(i);
+        for (Index i = v1; i < w; ++i) scalar(i);
+        if (v1 > v0) {
+            exact.clear();
+            rows.run(reader, lo, lo + v0, lo + v1, out, exact);
+            if (near)
+                for (Index i = v0; i < v1; ++i) out[i] = near[i] > radius ? 0 : out[i];
+            for (const Index i : exact) scalar(i);
         }
         return true;
     });
@@ -310,7 +502,7 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
             m = prev.at(v) ? 1 : 0;
             if (m) continue;
             if (!(reader.flags(v) & kGradientDefined)) continue;
-            const Vec3d n = toVec3d(reader.normal(v));
+            const Vec3d n = reader.normal(v);
             m = extendsTo(reader, prev, v, n, t) ? 1 : 0;
         }
         return true;

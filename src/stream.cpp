@@ -229,7 +229,7 @@ public:
             mBaselineGradients = BoxArray<Vec3f>(all, ring(StageLayout::Scalars), Vec3f{});
         } else {
             mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
-            mGradients.normal = BoxArray<Vec3f>(all, ring(StageLayout::Normals), Vec3f{});
+            mGradients.normal = NormalArray(all, ring(StageLayout::Normals));
             mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
             mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneDistance));
             mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);

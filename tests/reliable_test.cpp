@@ -210,3 +210,96 @@ TEST(ExtendReliable, OnlyAddsAndDoesNotDependOnTheBrick) {
     const auto fr = findReliable(f.gradients, g, brick, params);
     forEach(brick, [&](const Index3& p) { EXPECT_EQ(fr(p), whole.findReliable(p)); });
 }
+
+namespace {
+
+// Algorithm 5 (with Algorithms 3 and 4) written out plainly in double precision, one vertex
+// at a time, as the paper states it: the reference for the vectorised kernel.
+struct PlainFindReliable {
+    const GradientField& g;
+    const GridGeometry& geom;
+    double c1, c2, cT;
+
+    bool normalAt(Index3 v, int d, int k, Vec3d& n) const {
+        v[d] += k;
+        if (v[d] < 0 || v[d] >= geom.dims[d] || !g.defined(v)) return false;
+        const Vec3f f = g.normal(v);
+        n = {f[0], f[1], f[2]};
+        return true;
+    }
+    static bool within(const Vec3d& a, const Vec3d& b, double c) {
+        return dot(a, b) / std::sqrt(dot(a, a) * dot(b, b)) >= c;
+    }
+    bool operator()(const Index3& v) const {
+        if (!g.defined(v)) return false;
+        const Vec3f f = g.normal(v);
+        const Vec3d n{f[0], f[1], f[2]};
+        auto orth = [&](const Vec3d& m, int d) { return std::fabs(m[d]) > cT; };
+        auto predicts = [&](int d, int s) {  // lines 2-5 for v' = v + s e_d
+            Vec3d n1, n2, n3;
+            return normalAt(v, d, s, n1) && normalAt(v, d, 2 * s, n2) &&
+                   normalAt(v, d, 3 * s, n3) && within(n, phi(n2, n1), c2) &&
+                   within(n, phi2(n3, n2), c2);
+        };
+        for (int d = 0; d < 3; ++d)
+            for (int s : {-1, 1})
+                if (!orth(n, d) && !predicts(d, s)) return false;
+        bool matchA = true;  // Algorithm 3
+        for (int d = 0; d < 3; ++d)
+            for (int s : {-1, 1}) {
+                if (!orth(n, d)) continue;
+                Vec3d n1, n2;
+                const bool direct = normalAt(v, d, s, n1) && normalAt(v, d, 2 * s, n2) &&
+                                    within(n, n1, c1) && within(n, n2, c1);
+                if (!predicts(d, s) && !direct) matchA = false;
+            }
+        if (matchA) return true;
+        for (int d = 0; d < 3; ++d)  // Algorithm 4
+            for (int s : {-1, 1}) {
+                Vec3d n1;
+                if (orth(n, d) && normalAt(v, d, s, n1) && orth(n1, d) && within(n, n1, c1))
+                    return true;
+            }
+        return false;
+    }
+};
+
+}  // namespace
+
+TEST(FindReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm5) {
+    // Normals that turn smoothly plus noise, with some undefined, so that every branch of
+    // Algorithm 5 and many comparisons close to their thresholds (the kernel's exact
+    // fallback) occur. The kernel must give exactly the plain algorithm's marks, also at the
+    // grid faces (scalar path) and for thresholds past 90 degrees (negative cosines).
+    const GridGeometry geom{{70, 23, 21}, {1, 1, 1}, {0, 0, 0}};
+    std::mt19937 rng(11);
+    for (const double noise : {0.0, 0.03, 0.1}) {
+        GradientField g = makeGradientField(geom.vertexBox());
+        std::normal_distribution<double> jitter(0.0, noise);
+        std::bernoulli_distribution undefined(0.02);
+        forEach(geom.vertexBox(), [&](const Index3& p) {
+            const double a = 0.11 * p.x + 0.07 * p.y * p.y / 10.0, b = 0.05 * p.z;
+            const Vec3d n = unit({std::cos(a) * std::cos(b) + jitter(rng),
+                                  std::sin(a) * std::cos(b) + jitter(rng),
+                                  std::sin(b) + 0.3 + jitter(rng)});
+            g.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
+            g.flags(p) = undefined(rng) ? 0 : kGradientDefined;
+        });
+        for (const ReliableParams& params :
+             {ReliableParams{}, ReliableParams{10.0, 30.0, 30.0, 2}, ReliableParams{60.0, 100.0, 45.0, 2}}) {
+            const double k = 3.14159265358979323846 / 180.0;
+            const PlainFindReliable plain{g, geom, std::cos(params.alpha1Deg * k),
+                                          std::cos(params.alpha2Deg * k),
+                                          std::cos(params.tangentAngleDeg * k)};
+            const BoxArray<std::uint8_t> marks = findReliable(g, geom, geom.vertexBox(), params);
+            Index reliable = 0, differ = 0;
+            forEach(geom.vertexBox(), [&](const Index3& p) {
+                reliable += marks(p) ? 1 : 0;
+                differ += (marks(p) != 0) != plain(p) ? 1 : 0;
+            });
+            EXPECT_EQ(differ, 0) << "noise " << noise << " alpha2 " << params.alpha2Deg;
+            EXPECT_GT(reliable, 0);
+            EXPECT_LT(reliable, geom.vertexCount());
+        }
+    }
+}

@@ -25,12 +25,42 @@ enum VertexFlag : std::uint8_t {
     kBelowIsovalue = 4,    ///< s_v < sigma
 };
 
+/// Unit gradient directions stored a component at a time (structure of arrays): the
+/// reliability kernels read them as contiguous floats along x, several vertices per
+/// instruction. Same box and ring model as BoxArray.
+class NormalArray {
+public:
+    NormalArray() = default;
+    explicit NormalArray(const Box& box)
+        : mC{BoxArray<float>(box), BoxArray<float>(box), BoxArray<float>(box)} {}
+    NormalArray(const Box& box, Index ringPlanes)
+        : mC{BoxArray<float>(box, ringPlanes, 0.0f), BoxArray<float>(box, ringPlanes, 0.0f),
+             BoxArray<float>(box, ringPlanes, 0.0f)} {}
+
+    const Box& box() const { return mC[0].box(); }
+    std::size_t size() const { return mC[0].size(); }
+    std::size_t offset(const Index3& p) const { return mC[0].offset(p); }
+    /// Component d of every stored vertex; index with offset().
+    float* component(int d) { return mC[d].data(); }
+    const float* component(int d) const { return mC[d].data(); }
+
+    Vec3f operator()(const Index3& p) const { return at(offset(p)); }
+    Vec3f at(std::size_t i) const { return {mC[0].data()[i], mC[1].data()[i], mC[2].data()[i]}; }
+    void set(std::size_t i, const Vec3f& n) {
+        for (int d = 0; d < 3; ++d) mC[d].data()[i] = n[static_cast<std::size_t>(d)];
+    }
+    void set(const Index3& p, const Vec3f& n) { set(offset(p), n); }
+
+private:
+    BoxArray<float> mC[3];
+};
+
 /// Result of the gradient stage on a box.
 struct GradientField {
     BoxArray<Vec3f> gradient;     ///< physical units (value per mm); zero where no central
                                   ///< difference. Optional: empty where a stage recomputes it
                                   ///< (physicalGradient) instead of keeping it
-    BoxArray<Vec3f> normal;       ///< unit direction of gradient; only meaningful where
+    NormalArray normal;           ///< unit direction of gradient; only meaningful where
                                   ///< kGradientDefined (zero in a fresh array, stale in a ring)
     BoxArray<std::uint8_t> flags; ///< VertexFlag bits
 

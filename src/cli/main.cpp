@@ -298,7 +298,7 @@ int evalCommand(const std::vector<std::string>& args) {
         for (std::size_t i = 0; i < marks.size(); ++i) {
             const float* v = &h5.gradient[3 * i];
             const double l = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
-            g.normal.data()[i] = l > 0 ? Vec3f{float(v[0] / l), float(v[1] / l), float(v[2] / l)} : Vec3f{};
+            g.normal.set(i, l > 0 ? Vec3f{float(v[0] / l), float(v[1] / l), float(v[2] / l)} : Vec3f{});
         }
         const BoxArray<std::uint8_t> evaluated = activeCubeVertices(g, geom);
         j["methods"]["gradients_file"] = metricsJson(evaluateMarks("gradients_file", g, marks, exact, evaluated, true));
