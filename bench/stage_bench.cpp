@@ -20,9 +20,14 @@ struct Brick {
     BoxArray<std::uint8_t> band;
     std::vector<IsoVertex> vertices;
 
-    Brick() : field(synthesize([] {
+    /// `ctNoise` > 0: the CT-like uint16 form with that much uniform noise (stored units).
+    explicit Brick(double ctNoise = 0.0) : field(synthesize([ctNoise] {
                   SynthSpec s = defaultSynthSpec("flange");
                   s.dims = {128, 128, 128};
+                  if (ctNoise > 0) {
+                      s.type = ScalarType::UInt16;
+                      s.noise = ctNoise;
+                  }
                   return s;
               }())) {
         const GridGeometry& g = field.scalar.geometry();
@@ -38,6 +43,12 @@ struct Brick {
 
 const Brick& brick() {
     static const Brick b;
+    return b;
+}
+
+// The same brick as CT-like uint16 with +-400 noise, the end-to-end benchmark (b)'s data.
+const Brick& noisyBrick() {
+    static const Brick b(400.0);
     return b;
 }
 
@@ -94,6 +105,18 @@ void BM_FindReliableInBand(benchmark::State& state) {
     state.SetItemsProcessed(state.iterations() * b.voxels());
 }
 
+void BM_FindReliableInBandNoisy(benchmark::State& state) {
+    const Brick& b = noisyBrick();
+    const GridGeometry& g = b.field.scalar.geometry();
+    BoxArray<std::uint8_t> marks(g.vertexBox());
+    for (auto _ : state) {
+        findReliableInto(b.gradients, g, g.vertexBox(), ReliableParams{}, ReliabilityTest::FindReliable,
+                         marks, &b.band, BandRadii(4, 2).findReliable);
+        benchmark::DoNotOptimize(marks.data());
+    }
+    state.SetItemsProcessed(state.iterations() * b.voxels());
+}
+
 void BM_FindReliable(benchmark::State& state) {
     const Brick& b = brick();
     const GridGeometry& g = b.field.scalar.geometry();
@@ -136,6 +159,7 @@ BENCHMARK(BM_Classify)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BandDistance)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliable)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliableInBand)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FindReliableInBandNoisy)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ExtendOnce)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sparsify)->Unit(benchmark::kMillisecond);

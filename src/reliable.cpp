@@ -255,39 +255,59 @@ void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks,
 class FindReliableRows {
 public:
     static constexpr float kMargin = 1e-4f;
+    static constexpr Index kBlock = 1024;
+    /// The vector kernel goes on with a block while more than 1/kVectorShare of it is alive.
+    static constexpr Index kVectorShare = 4;
 
     explicit FindReliableRows(const Thresholds& t)
         : mK1(signedSquare(t.cosAlpha1)), mK2(signedSquare(t.cosAlpha2)),
           mCosTangent(floatBelowOrAt(t.cosTangent)) {}
 
     /// Marks of vertices [x0, x1) of the reader's row (their x +-3 inside the grid, and the
-    /// rows +-3 along y and z too); vertices whose float tests are inside the margin are
-    /// appended to `uncertain` (offsets from rowX0) and left for the caller.
+    /// rows +-3 along y and z too); vertices it leaves to the exact path (a test inside the
+    /// margin, or few alive in their block) are appended to `uncertain` (offsets from rowX0).
     void run(const RowReader& r, Index rowX0, Index x0, Index x1, std::uint8_t* marks,
              std::vector<Index>& uncertain) {
-        const Index w = x1 - x0, i0 = x0 - rowX0;
-        for (auto& v : mTests) v.resize(static_cast<std::size_t>(w));
-        mUnsure.resize(static_cast<std::size_t>(w));
-        const float* const* self = r.normalRow(0, 0);
-        const std::uint8_t* selfFlags = r.flagRow(0, 0);
-        const float* n[3] = {self[0] + i0, self[1] + i0, self[2] + i0};
-        for (int d = 0; d < 3; ++d)
-            for (int s = 0; s < 2; ++s) {
-                const Index step = s ? 1 : -1;
-                const float* seq[3][3];
-                const std::uint8_t* seqFlags[3];
-                for (Index k = 1; k <= 3; ++k) {
-                    // Along x the sequence is the row itself shifted; along y, z other rows.
-                    const Index shift = d == 0 ? step * k : 0;
-                    const float* const* row = d == 0 ? self : r.normalRow(d, step * k);
-                    const std::uint8_t* f = d == 0 ? selfFlags : r.flagRow(d, step * k);
-                    for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0 + shift;
-                    seqFlags[k - 1] = f + i0 + shift;
+        for (auto& v : mTests) v.resize(static_cast<std::size_t>(kBlock));
+        mUnsure.resize(static_cast<std::size_t>(kBlock));
+        mAlive.resize(static_cast<std::size_t>(kBlock));
+        // Blocks of kBlock vertices, an axis at a time: in noisy data most vertices fail a
+        // tangent axis for sure, and a block where nearly all have stops there.
+        for (Index b0 = x0; b0 < x1; b0 += kBlock) {
+            const Index w = std::min(kBlock, x1 - b0), i0 = b0 - rowX0;
+            const float* const* self = r.normalRow(0, 0);
+            const std::uint8_t* selfFlags = r.flagRow(0, 0);
+            const float* n[3] = {self[0] + i0, self[1] + i0, self[2] + i0};
+            for (Index i = 0; i < w; ++i) mAlive[static_cast<std::size_t>(i)] = selfFlags[i0 + i] & kGradientDefined;
+            bool settled = false;  // the block's marks are written (or left to the exact path)
+            for (int d = 0; d < 3 && !settled; ++d) {
+                for (int s = 0; s < 2; ++s) {
+                    const Index step = s ? 1 : -1;
+                    const float* seq[3][3];
+                    const std::uint8_t* seqFlags[3];
+                    for (Index k = 1; k <= 3; ++k) {
+                        // Along x the sequence is the row itself shifted; along y, z other rows.
+                        const Index shift = d == 0 ? step * k : 0;
+                        const float* const* row = d == 0 ? self : r.normalRow(d, step * k);
+                        const std::uint8_t* f = d == 0 ? selfFlags : r.flagRow(d, step * k);
+                        for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0 + shift;
+                        seqFlags[k - 1] = f + i0 + shift;
+                    }
+                    sequenceTests(w, n, seq, seqFlags, d,
+                                  mTests[static_cast<std::size_t>(2 * d + s)].data());
                 }
-                sequenceTests(w, n, seq, seqFlags, d,
-                              mTests[static_cast<std::size_t>(2 * d + s)].data());
+                // Few vertices left (noisy data): the exact path decides them one by one,
+                // with its early exits, cheaper than the remaining axes for the whole block.
+                const Index alive = keepAlive(w, n[d], d);
+                if (alive * kVectorShare < w) {
+                    std::fill_n(marks + i0, w, std::uint8_t{0});
+                    for (Index i = 0; i < w; ++i)
+                        if (mAlive[static_cast<std::size_t>(i)]) uncertain.push_back(i0 + i);
+                    settled = true;
+                }
             }
-        combine(w, n, selfFlags + i0, marks + i0, uncertain, i0);
+            if (!settled) combine(w, n, selfFlags + i0, marks + i0, uncertain, i0);
+        }
     }
 
 private:
@@ -302,7 +322,8 @@ private:
     /// Per vertex of a run, the tests of the sequence v + k*step*e_d (k = 1, 2, 3): bit 0
     /// the tangent test (phi and phi2 within alpha2: lines 1-5, and DOESORTHMATCHA's first
     /// form), bit 1 direct agreement of v' and v'' with v within alpha1 (DOESORTHMATCHA's
-    /// second form), bit 2 DOESORTHMATCHB's test of v', bit 3 some test inside the margin.
+    /// second form), bit 2 DOESORTHMATCHB's test of v', bit 3 one of bit 1's or 2's tests
+    /// inside the margin, bit 4 one of bit 0's.
     __attribute__((target_clones("avx2", "default"))) static void sequenceTestsImpl(Index w, const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
                                   const float* __restrict a0, const float* __restrict a1, const float* __restrict a2,
                                   const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
@@ -340,10 +361,10 @@ private:
             const int tangent = hC & (fP >= 0.0f) & (fR >= 0.0f);
             const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
             const int matchB = hA & ortA & (fA >= 0.0f);
-            const int unsure = (hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin))) |
-                               (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
+            const int unsureT = hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin));
+            const int unsure = (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
             out[i] = static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
-                                               (unsure << 3));
+                                               (unsure << 3) | (unsureT << 4));
         }
     }
     void sequenceTests(Index w, const float* const n[3], const float* const seq[3][3],
@@ -351,6 +372,32 @@ private:
         sequenceTestsImpl(w, n[0], n[1], n[2], seq[0][0], seq[0][1], seq[0][2], seq[1][0],
                           seq[1][1], seq[1][2], seq[2][0], seq[2][1], seq[2][2], seq[0][d],
                           seqFlags[0], seqFlags[1], seqFlags[2], mK1, mK2, mCosTangent, out);
+    }
+
+    /// 1 if the tangent test of a sequence failed outside the margin.
+    static std::uint8_t failsSurely(std::uint8_t t) {
+        return static_cast<std::uint8_t>(((t | (t >> 4)) & 1) ^ 1);
+    }
+    /// Clears alive[i] for the vertices of the block that fail for sure on axis d (d is
+    /// tangent for them and one of its two sequences fails outside the margin); returns how
+    /// many stay alive.
+    __attribute__((target_clones("avx2", "default"))) static Index keepAliveImpl(
+        Index w, const float* __restrict nd, const std::uint8_t* __restrict minus,
+        const std::uint8_t* __restrict plus, float cosT, std::uint8_t* __restrict alive) {
+        std::uint32_t count = 0;
+        for (Index i = 0; i < w; ++i) {
+            const std::uint8_t tangentAxis = std::fabs(nd[i]) > cosT ? 0 : 1;
+            const std::uint8_t fails =
+                static_cast<std::uint8_t>(tangentAxis & (failsSurely(minus[i]) | failsSurely(plus[i])));
+            alive[i] = static_cast<std::uint8_t>(alive[i] & (fails ^ 1));
+            count += alive[i];
+        }
+        return static_cast<Index>(count);
+    }
+    Index keepAlive(Index w, const float* nd, int d) {
+        return keepAliveImpl(w, nd, mTests[static_cast<std::size_t>(2 * d)].data(),
+                             mTests[static_cast<std::size_t>(2 * d + 1)].data(), mCosTangent,
+                             mAlive.data());
     }
 
     /// Algorithm 5's logic over the six sequences' test bits (xm: x, step -1; ...); returns
@@ -379,7 +426,13 @@ private:
             const Byte matchB =
                 ((o0 & ((X | XP) >> 2)) | (o1 & ((Y | YP) >> 2)) | (o2 & ((Z | ZP) >> 2))) & 1;
             const Byte defined = flags[i] & kGradientDefined;
-            const Byte unsure = defined & ((X | XP | Y | YP | Z | ZP) >> 3) & 1;
+            // A tangent axis with a sequence that fails for sure (not inside the margin)
+            // settles the vertex whatever the other tests say.
+            const Byte fails = static_cast<Byte>(((o0 ^ 1) & (failsSurely(X) | failsSurely(XP))) |
+                                                 ((o1 ^ 1) & (failsSurely(Y) | failsSurely(YP))) |
+                                                 ((o2 ^ 1) & (failsSurely(Z) | failsSurely(ZP))));
+            const Byte unsure =
+                defined & (fails ^ 1) & (((X | XP | Y | YP | Z | ZP) >> 3) | ((X | XP | Y | YP | Z | ZP) >> 4)) & 1;
             marks[i] = static_cast<Byte>(defined & tangent & (matchA | matchB) & (unsure ^ 1));
             unsureOut[i] = unsure;
             unsureAny = static_cast<Byte>(unsureAny | unsure);
@@ -398,7 +451,7 @@ private:
 
     float mK1, mK2, mCosTangent;
     std::vector<std::uint8_t> mTests[6];
-    std::vector<std::uint8_t> mUnsure;
+    std::vector<std::uint8_t> mUnsure, mAlive;
 };
 
 }  // namespace

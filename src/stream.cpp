@@ -23,6 +23,7 @@ using Clock = std::chrono::steady_clock;
 namespace flow = oneapi::tbb::flow;
 
 constexpr Index kMaxAutoRingPlanes = 16;
+constexpr Index kDefaultTileRows = 16;
 
 Index nextPow2(Index v) {
     Index p = 1;
@@ -520,8 +521,10 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
     const GridGeometry& geom = info.geometry;
     const StageLayout layout(params, options.singlePass);
     Index3 brick = options.brick;
-    brick.x = brick.x > 0 ? brick.x : 64;
-    brick.y = brick.y > 0 ? brick.y : 64;
+    // Default tiles are whole x rows, 16 rows deep: the row kernels (band scans, FINDRELIABLE's
+    // vector runs) then see the longest runs, and a chunk still splits into many tasks.
+    brick.x = brick.x > 0 ? brick.x : geom.dims.x;
+    brick.y = brick.y > 0 ? brick.y : kDefaultTileRows;
     const std::uint64_t total = options.memoryLimitBytes ? options.memoryLimitBytes : defaultMemoryLimit();
     // The limit caps the whole process: keep room for code, libraries, I/O buffers and caches.
     const std::uint64_t limit = total > kReservedBytes ? total - kReservedBytes : 0;

@@ -50,7 +50,7 @@ constexpr Index kChunksInFlight = 2;
 constexpr std::uint64_t kReservedBytes = 24ull << 20;
 
 struct StreamOptions {
-    Index3 brick{64, 64, 0};             ///< tile x,y and chunk thickness z (0: from memory)
+    Index3 brick{0, 0, 0};  ///< tile x,y (0: whole rows, 16 deep) and chunk thickness z (0: from memory)
     std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
     bool progress = false;               ///< progress line on stderr
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk

@@ -53,7 +53,8 @@ int runCommand(const std::vector<std::string>& args) {
         ("single-pass", "throughput baseline: only read the volume and compute central "
                         "differences (same chunks and threads); writes summary.json only")
         ("brick", po::value<std::string>(),
-         "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default 64,64 and the thickest "
+         "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default whole rows, 16 rows "
+         "deep, and the thickest "
          "chunk whose largest ring stays within 16 planes and the memory limit)")
         ("memory-limit", po::value<std::string>(),
          "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
