@@ -185,7 +185,12 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     } else {
         // With the isovalue given (option or header), ISO-50 is not needed: one range pass.
         const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
-        stats = isovalueKnown ? computeRange(*reader, 16) : computeStats(*reader, 16);
+        // Slabs of about 2 MiB: the reduction then reads what the read just wrote from cache
+        // (16-plane slabs made this pass twice as slow).
+        const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) *
+                                         scalarSize(info.type);
+        const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
+        stats = isovalueKnown ? computeRange(*reader, slabPlanes) : computeStats(*reader, slabPlanes);
     }
     const std::uint64_t statsBytes = reader->bytesRead();
     const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,

@@ -303,3 +303,66 @@ TEST(FindReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm5) {
         }
     }
 }
+
+TEST(ExtendReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm6) {
+    // Algorithm 6's lines 4-9 written out plainly against the kernel, on turning noisy normals
+    // with random previous marks (on defined vertices), for two sets of thresholds.
+    const GridGeometry geom{{70, 23, 21}, {1, 1, 1}, {0, 0, 0}};
+    std::mt19937 rng(5);
+    for (const double noise : {0.0, 0.03, 0.1}) {
+        GradientField g = makeGradientField(geom.vertexBox());
+        std::normal_distribution<double> jitter(0.0, noise);
+        std::bernoulli_distribution undefined(0.02), marked(0.6);
+        BoxArray<std::uint8_t> previous(geom.vertexBox(), 0);
+        forEach(geom.vertexBox(), [&](const Index3& p) {
+            const double a = 0.11 * p.x + 0.07 * p.y * p.y / 10.0, b = 0.05 * p.z;
+            const Vec3d n = unit({std::cos(a) * std::cos(b) + jitter(rng),
+                                  std::sin(a) * std::cos(b) + jitter(rng),
+                                  std::sin(b) + 0.3 + jitter(rng)});
+            g.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
+            g.flags(p) = undefined(rng) ? 0 : kGradientDefined;
+            previous(p) = g.defined(p) && marked(rng) ? 1 : 0;
+        });
+        for (const ReliableParams& params : {ReliableParams{}, ReliableParams{10.0, 30.0, 30.0, 2}}) {
+            const double k = 3.14159265358979323846 / 180.0;
+            const double c2 = std::cos(params.alpha2Deg * k), cT = std::cos(params.tangentAngleDeg * k);
+            auto plain = [&](const Index3& v) {
+                if (previous(v)) return true;
+                if (!g.defined(v)) return false;
+                const Vec3f f = g.normal(v);
+                const Vec3d n{f[0], f[1], f[2]};
+                auto above = [](const Vec3d& a, const Vec3d& b, double c) {
+                    return dot(a, b) / std::sqrt(dot(a, a) * dot(b, b)) > c;
+                };
+                for (int d = 0; d < 3; ++d) {
+                    if (std::fabs(n[d]) > cT) continue;  // only tangent neighbours
+                    for (int s : {-1, 1}) {
+                        Vec3d m[3];
+                        bool all = true;
+                        for (int j = 1; j <= 3 && all; ++j) {
+                            Index3 w = v;
+                            w[d] += j * s;
+                            all = w[d] >= 0 && w[d] < geom.dims[d] && previous(w);
+                            if (all) {
+                                const Vec3f e = g.normal(w);
+                                m[j - 1] = {e[0], e[1], e[2]};
+                            }
+                        }
+                        if (all && above(n, phi(m[1], m[0]), c2) && above(n, phi2(m[2], m[1]), c2))
+                            return true;
+                    }
+                }
+                return false;
+            };
+            const BoxArray<std::uint8_t> marks =
+                extendReliableOnce(g, previous, geom, geom.vertexBox(), params);
+            Index added = 0, differ = 0;
+            forEach(geom.vertexBox(), [&](const Index3& p) {
+                added += marks(p) && !previous(p) ? 1 : 0;
+                differ += (marks(p) != 0) != plain(p) ? 1 : 0;
+            });
+            EXPECT_EQ(differ, 0) << "noise " << noise << " alpha2 " << params.alpha2Deg;
+            EXPECT_GT(added, 0);
+        }
+    }
+}
