@@ -1,8 +1,9 @@
 #include "sharpct/vertex.hpp"
 
 #include <Eigen/Geometry>
-#include <Eigen/SVD>
+#include <Eigen/Eigenvalues>
 
+#include <algorithm>
 #include <cmath>
 
 namespace sharpct {
@@ -28,21 +29,26 @@ VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double is
         bp.noalias() += row * b;
     }
 
-    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(a, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    const Eigen::Vector3d sv = svd.singularValues();
+    // A is symmetric positive semi-definite: its SVD is its eigendecomposition (U = V, the
+    // singular values its eigenvalues), solved in closed form.
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+    eig.computeDirect(a);
+    // Decreasing order, as the SVD's.
+    const Eigen::Vector3d ev = eig.eigenvalues().reverse();
+    const Eigen::Matrix3d u = eig.eigenvectors().rowwise().reverse();
     Eigen::Vector3d inv = Eigen::Vector3d::Zero();
     for (int i = 0; i < 3; ++i) {
-        out.singularValues[i] = sv[i];
-        if (sv[0] > 0.0 && sv[i] / sv[0] > eps) {
-            inv[i] = 1.0 / sv[i];
+        const double svi = std::max(ev[i], 0.0);
+        out.singularValues[i] = svi;
+        if (ev[0] > 0.0 && svi / ev[0] > eps) {
+            inv[i] = 1.0 / svi;
             ++out.largeValues;
         }
     }
-    const Eigen::Vector3d x =
-        qv + svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose() * (bp - a * qv);
+    const Eigen::Vector3d x = qv + u * inv.asDiagonal() * u.transpose() * (bp - a * qv);
     out.x = {x[0], x[1], x[2]};
     if (out.largeValues == 2) {
-        Eigen::Vector3d dir = svd.matrixU().col(0).cross(svd.matrixU().col(1)).normalized();
+        Eigen::Vector3d dir = u.col(0).cross(u.col(1)).normalized();
         // A line has no sign; fix one so equal inputs give equal outputs whatever U's signs.
         Eigen::Index largest = 0;
         dir.cwiseAbs().maxCoeff(&largest);

@@ -46,7 +46,8 @@ struct VertexSolve {
 /// "equivalently" line has a sign slip), A = M^T M, b' = M^T b, singular values of A with
 /// sigma_i <= eps * sigma_1 dropped, x = q + V Sigma^+ U^T (b' - A q). So x is the corner for
 /// three large values, the point of the edge line nearest q for two, and the point of the plane
-/// nearest q for one. With no samples x = q and largeValues = 0. Cost: one 3x3 Jacobi SVD.
+/// nearest q for one. With no samples x = q and largeValues = 0. A is symmetric positive
+/// semi-definite, so its SVD is its eigendecomposition: cost, one closed-form 3x3 eigensolve.
 VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
                         const Vec3d& q, double eps);
 
