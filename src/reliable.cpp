@@ -247,11 +247,13 @@ void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks,
 
 /// FINDRELIABLE a run of vertices at a time, in float and branch-free so the compiler
 /// vectorises it (the normals are stored a component at a time for this). Every cosine test
-/// cosAngle(a, b) >= c becomes the sign of f = (a.b)|a.b| - sgn(c) c^2 (a.a)(b.b); its float
-/// value is within about 1e-5 of the exact one (unit vectors, a dozen roundings), so where
-/// |f| > kMargin the float sign is the double code's, and a vertex with any test inside the
-/// margin is decided again by algorithm5() in double. The marks are therefore exactly
-/// algorithm5's; about one vertex in a few hundred takes the exact path.
+/// cosAngle(a, b) >= c becomes the sign of f = (a.b)|a.b| - sgn(c) c^2 (a.a)(b.b). All the
+/// vectors are unit to float precision (stored normals, and phi of unit vectors is unit), so
+/// the kernel takes (a.a)(b.b) = 1: with a dozen float roundings its f is within about 1e-5
+/// of the exact one. Where |f| > kMargin (1e-4) the float sign is therefore the double
+/// code's, and a vertex with any test inside the margin is decided again by algorithm5() in
+/// double: the marks are exactly algorithm5's. About one vertex in a few hundred (clean data)
+/// to one in fifteen (noisy) takes the exact path.
 class FindReliableRows {
 public:
     static constexpr float kMargin = 1e-4f;
@@ -334,7 +336,6 @@ private:
         const float margin = kMargin;
         for (Index i = 0; i < w; ++i) {
             const float x0 = n0[i], x1 = n1[i], x2 = n2[i];
-            const float xx = x0 * x0 + x1 * x1 + x2 * x2;
             const float A0 = a0[i], A1 = a1[i], A2 = a2[i];
             const float B0 = b0[i], B1 = b1[i], B2 = b2[i];
             const float C0 = c0[i], C1 = c1[i], C2 = c2[i];
@@ -350,10 +351,10 @@ private:
             const float dR = x0 * R0 + x1 * R1 + x2 * R2;
             const float dA = x0 * A0 + x1 * A1 + x2 * A2;
             const float dB = x0 * B0 + x1 * B1 + x2 * B2;
-            const float fP = dP * std::fabs(dP) - k2 * xx * (P0 * P0 + P1 * P1 + P2 * P2);
-            const float fR = dR * std::fabs(dR) - k2 * xx * (R0 * R0 + R1 * R1 + R2 * R2);
-            const float fA = dA * std::fabs(dA) - k1 * xx * (A0 * A0 + A1 * A1 + A2 * A2);
-            const float fB = dB * std::fabs(dB) - k1 * xx * (B0 * B0 + B1 * B1 + B2 * B2);
+            const float fP = dP * std::fabs(dP) - k2;
+            const float fR = dR * std::fabs(dR) - k2;
+            const float fA = dA * std::fabs(dA) - k1;
+            const float fB = dB * std::fabs(dB) - k1;
             const int hA = fa[i] & kGradientDefined;
             const int hB = hA & fb[i];
             const int hC = hB & fc[i];
