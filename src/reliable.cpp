@@ -90,6 +90,9 @@ public:
         mRows[0][3] = mRows[1][3];
     }
     std::uint8_t at(const Index3& v) const { return mRows[0][3][v.x - mX0]; }
+    /// The row k = -3..3 steps along axis d (1: y, 2: z; k = 0 the row itself), from x0;
+    /// null outside the grid.
+    const std::uint8_t* row(int d, Index k) const { return k == 0 ? mRows[0][3] : mRows[d][k + 3]; }
     /// Whether any mark is set within reach of the row's vertices x0 .. x1-1: the row itself
     /// +-3 along x, and the rows +-1..3 along y and z. If not, no vertex can become reliable.
     bool anyWithinReach(Index x0, Index x1) const {
@@ -206,6 +209,31 @@ bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresho
         }
     }
     return true;
+}
+
+/// acc[i] |= a[i] & b[i] & c[i]: marks of a whole sequence, a run at a time.
+__attribute__((target_clones("avx2", "default"))) void orSequence(
+    Index n, const std::uint8_t* __restrict a, const std::uint8_t* __restrict b,
+    const std::uint8_t* __restrict c, std::uint8_t* __restrict acc) {
+    for (Index i = 0; i < n; ++i) acc[i] = static_cast<std::uint8_t>(acc[i] | (a[i] & b[i] & c[i]));
+}
+
+/// out[i] = previous mark (0 beyond the band); test[i] = 1 where EXTEND must look closer: not
+/// reliable before, gradient defined, in the band, and some sequence of 3 reliable vertices
+/// along an axis (acc). Returns whether any vertex needs the test.
+__attribute__((target_clones("avx2", "default"))) bool extendCandidates(
+    Index n, const std::uint8_t* __restrict previous, const std::uint8_t* __restrict flags,
+    const std::uint8_t* __restrict near, int radius, std::uint8_t* __restrict acc,
+    std::uint8_t* __restrict out) {
+    std::uint8_t any = 0;
+    const std::uint8_t r = static_cast<std::uint8_t>(radius);
+    for (Index i = 0; i < n; ++i) {
+        const std::uint8_t inBand = near[i] <= r ? 1 : 0;
+        out[i] = static_cast<std::uint8_t>(previous[i] & inBand);
+        acc[i] = static_cast<std::uint8_t>(acc[i] & (previous[i] ^ 1) & flags[i] & inBand);
+        any = static_cast<std::uint8_t>(any | acc[i]);
+    }
+    return any != 0;
 }
 
 /// Algorithm 6, lines 4-9: a tangent neighbour sequence of previously reliable vertices that
@@ -541,24 +569,52 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
     RowReader reader(gradients, geom);
     MarkRows prev(previous, geom);
     const Thresholds t(params);
+    const Index3 dims = geom.dims;
+    std::vector<std::uint8_t> test, noBand;
     forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
                                                     const std::uint8_t* near) {
-        prev.setRow(outBox.lo.x, y, z);
-        if (!prev.anyWithinReach(outBox.lo.x, outBox.hi.x)) return false;  // common in noise
-        reader.setRow(outBox.lo.x, y, z);
-        for (Index x = outBox.lo.x; x < outBox.hi.x; ++x) {
-            const Index3 v{x, y, z};
-            std::uint8_t& m = out[x - outBox.lo.x];
-            if (near && near[x - outBox.lo.x] > radius) {
-                m = 0;
-                continue;
-            }
+        const Index lo = outBox.lo.x, w = outBox.hi.x - lo;
+        prev.setRow(lo, y, z);
+        if (!prev.anyWithinReach(lo, outBox.hi.x)) return false;  // common in noise
+        reader.setRow(lo, y, z);
+        auto scalar = [&](Index i) {
+            const Index3 v{lo + i, y, z};
+            std::uint8_t& m = out[i];
+            m = 0;
+            if (near && near[i] > radius) return;
             m = prev.at(v) ? 1 : 0;
-            if (m) continue;
-            if (!(reader.flags(v) & kGradientDefined)) continue;
-            const Vec3d n = reader.normal(v);
-            m = extendsTo(reader, prev, v, n, t) ? 1 : 0;
+            if (m || !(reader.flags(v) & kGradientDefined)) return;
+            m = extendsTo(reader, prev, v, reader.normal(v), t) ? 1 : 0;
+        };
+        // Inside the grid by 3 (every sequence in it), byte kernels copy the marks and find
+        // the few vertices that have a reliable sequence to be tested by; the rest one vertex
+        // at a time.
+        Index v0 = 0, v1 = 0;
+        if (y >= 3 && y + 3 < dims.y && z >= 3 && z + 3 < dims.z) {
+            v0 = std::max<Index>(0, 3 - lo);
+            v1 = std::max(v0, std::min<Index>(w, dims.x - 3 - lo));
         }
+        for (Index i = 0; i < v0; ++i) scalar(i);
+        for (Index i = v1; i < w; ++i) scalar(i);
+        if (v1 == v0) return true;
+        const Index n = v1 - v0;
+        test.assign(static_cast<std::size_t>(n), 0);
+        const std::uint8_t* self = prev.row(0, 0) + v0;
+        for (Index k : {-1, 1})  // along x: the row itself, shifted
+            orSequence(n, self + k, self + 2 * k, self + 3 * k, test.data());
+        for (int d = 1; d <= 2; ++d)
+            for (Index k : {-1, 1})
+                orSequence(n, prev.row(d, k) + v0, prev.row(d, 2 * k) + v0,
+                           prev.row(d, 3 * k) + v0, test.data());
+        if (!near) noBand.resize(static_cast<std::size_t>(n), 0);  // every vertex in "the band"
+        if (!extendCandidates(n, self, reader.flagRow(0, 0) + v0, near ? near + v0 : noBand.data(),
+                              near ? radius : 0, test.data(), out + v0))
+            return true;
+        for (Index i = 0; i < n; ++i)
+            if (test[static_cast<std::size_t>(i)]) {
+                const Index3 v{lo + v0 + i, y, z};
+                out[v0 + i] = extendsTo(reader, prev, v, reader.normal(v), t) ? 1 : 0;
+            }
         return true;
     });
 }
