@@ -51,6 +51,34 @@ struct StencilRows {
     }
 };
 
+/// Normals of a run of n vertices of a row (each with both x neighbours in the grid) in the
+/// band (near <= radius), branch-free so that it vectorises: StencilRows::at's expressions,
+/// then the same double operations as the scalar loop (IEEE division and square root, no
+/// contraction), so the bits are the same. Vertices out of the band or below the minimum
+/// magnitude get a zero normal and no kGradientDefined.
+template <class T>
+__attribute__((target_clones("avx2", "default"))) void normalsRun(
+    Index n, const T* __restrict c, const T* __restrict ym, const T* __restrict yp,
+    const T* __restrict zm, const T* __restrict zp, const std::uint8_t* __restrict near,
+    std::uint8_t radius, double den0, double den1, double den2, double minMag2,
+    float* __restrict nx, float* __restrict ny, float* __restrict nz,
+    std::uint8_t* __restrict flags) {
+    for (Index i = 0; i < n; ++i) {
+        const double g0 = (static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den0;
+        const double g1 = (static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den1;
+        const double g2 = (static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den2;
+        const double mag2 = g0 * g0 + g1 * g1 + g2 * g2;
+        const int ok = (mag2 > 0.0) & (mag2 >= minMag2) & (near[i] <= radius);
+        // Arithmetic selects (no branches): inv is finite either way, x * 1.0f is exact.
+        const double inv = 1.0 / std::sqrt(mag2 + static_cast<double>(1 - ok));
+        const float keep = static_cast<float>(ok);
+        nx[i] = static_cast<float>(g0 * inv) * keep;
+        ny[i] = static_cast<float>(g1 * inv) * keep;
+        nz[i] = static_cast<float>(g2 * inv) * keep;
+        flags[i] = static_cast<std::uint8_t>(flags[i] | ok);
+    }
+}
+
 }  // namespace
 
 template <class T>
@@ -82,6 +110,16 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
                 if (detail::rowMin(near, w) > radius) continue;
             }
             const StencilRows<T> r(s, geom, box, y, z);
+            if (!gradient && near) {  // the streaming case: a vector kernel over the band's run
+                Index i0 = r.i0, i1 = r.i1;
+                while (i0 < i1 && near[i0] > radius) ++i0;
+                while (i1 > i0 && near[i1 - 1] > radius) --i1;
+                if (i1 > i0)
+                    normalsRun<T>(i1 - i0, r.c + i0, r.ym + i0, r.yp + i0, r.zm + i0, r.zp + i0,
+                                  near + i0, static_cast<std::uint8_t>(radius), den[0], den[1],
+                                  den[2], minMag2, nx + i0, ny + i0, nz + i0, flags + i0);
+                continue;
+            }
             for (Index i = r.i0; i < r.i1; ++i) {
                 // Stored gradients (the in-memory path) cover every vertex; normals the band.
                 if (!gradient && near && near[i] > radius) continue;
