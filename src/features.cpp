@@ -19,6 +19,42 @@ inline Index3 corner(const Index3& c, int bits) {
     return {c.x + (bits & 1), c.y + ((bits >> 1) & 1), c.z + ((bits >> 2) & 1)};
 }
 
+/// The selection's view of one grid row (y, z) of the scalars: values, and physical
+/// gradients with physicalGradient()'s expressions (the same bits) from row pointers set once.
+template <class T>
+class ScalarRow {
+public:
+    ScalarRow(const BoxView<T>& s, const GridGeometry& geom, Index y, Index z, double isovalue)
+        : mIso(isovalue), mNx(geom.dims.x), mX0(s.box().lo.x),
+          mInterior(y > 0 && y < geom.dims.y - 1 && z > 0 && z < geom.dims.z - 1),
+          mDen{2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1], 2.0 * geom.spacingMm[2]} {
+        mC = s.data() + s.offset({mX0, y, z});
+        if (mInterior) {
+            mYm = s.data() + s.offset({mX0, y - 1, z});
+            mYp = s.data() + s.offset({mX0, y + 1, z});
+            mZm = s.data() + s.offset({mX0, y, z - 1});
+            mZp = s.data() + s.offset({mX0, y, z + 1});
+        }
+    }
+    double value(Index x) const { return static_cast<double>(mC[x - mX0]); }
+    double offset(Index x) const { return static_cast<double>(mC[x - mX0]) - mIso; }
+    Vec3f gradient(Index x) const {
+        if (!mInterior || x <= 0 || x >= mNx - 1) return Vec3f{};
+        const Index i = x - mX0;
+        const double g0 = (static_cast<double>(mC[i + 1]) - static_cast<double>(mC[i - 1])) / mDen[0];
+        const double g1 = (static_cast<double>(mYp[i]) - static_cast<double>(mYm[i])) / mDen[1];
+        const double g2 = (static_cast<double>(mZp[i]) - static_cast<double>(mZm[i])) / mDen[2];
+        return {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
+    }
+
+private:
+    const T *mC = nullptr, *mYm = nullptr, *mYp = nullptr, *mZm = nullptr, *mZp = nullptr;
+    double mIso;
+    Index mNx, mX0;
+    bool mInterior;
+    double mDen[3];
+};
+
 }  // namespace
 
 template <class T>
@@ -30,13 +66,11 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const BoxArray<std::uint8_t>* rowFlags) {
     std::vector<IsoVertex> vertices;
     GradientSelector selector(marks, geom, params.select);
-    std::vector<Index3> selected;
-    std::vector<Vec3f> selectedGradients;
+    std::vector<GradientSelector::Selected> selected;
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
-    auto offsetAt = [&](const Index3& p) { return static_cast<double>(scalars(p)) - isovalue; };
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
-    auto gradientAt = [&](const Index3& p) { return physicalGradient(scalars, geom, p); };
+    auto rowAt = [&](Index y, Index z) { return ScalarRow<T>(scalars, geom, y, z, isovalue); };
 
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
@@ -60,18 +94,17 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
-        selectedGradients.clear();
-        selector.select(c, offsetAt, gradientAt, selected, &selectedGradients);
+        selector.select(c, rowAt, selected);
         planes.clear();
-        for (std::size_t i = 0; i < selected.size(); ++i) {
-            const Index3& w = selected[i];
-            const Vec3f& g = selectedGradients[i];
+        for (const GradientSelector::Selected& v : selected) {
+            const Index3& w = v.w;
+            const Vec3f& g = v.gradient;
             planes.push_back(
                 {{(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
                   (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
                   (static_cast<double>(w.z - c.z) - 0.5) * sp[2]},
                  {g[0], g[1], g[2]},
-                 static_cast<double>(scalars(w))});
+                 v.value});
         }
         const VertexSolve solve =
             solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold);

@@ -62,14 +62,37 @@ class GradientSelector {
 public:
     GradientSelector(const MarkBits& bits, const GridGeometry& geom, const SelectParams& params);
 
-    /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x), given each
-    /// vertex's value minus the isovalue via `offsetAt` and its physical gradient (Vec3f) via
-    /// `gradientAt`, which are called for candidates only (reliable, near the isosurface, and
-    /// in G' dilated). With `gradients`, the gradient of each selected vertex is appended there
-    /// too (aligned with `out`), so the caller need not compute it again.
+    /// A selected vertex with what the solve needs of it.
+    struct Selected {
+        Index3 w;
+        Vec3f gradient;  ///< physical gradient
+        double value;    ///< sample value
+    };
+
+    /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x). Samples
+    /// come a grid row at a time: rowAt(y, z) returns an object with value(x) (the sample as
+    /// double), offset(x) (value minus the isovalue) and gradient(x) (the physical gradient,
+    /// Vec3f), called for candidates only (reliable, near the isosurface, and in G' dilated).
+    template <class RowFn>
+    void select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out);
+
+    /// As above from per-vertex functions offsetAt(w) and gradientAt(w) (tests, tools);
+    /// appends the vertices only.
     template <class OffsetFn, class GradientFn>
     void select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
-                std::vector<Index3>& out, std::vector<Vec3f>* gradients = nullptr);
+                std::vector<Index3>& out) {
+        struct Row {
+            OffsetFn& offsetAt;
+            GradientFn& gradientAt;
+            Index y, z;
+            double value(Index x) const { return offset(x); }  // not kept: only w is returned
+            double offset(Index x) const { return offsetAt(Index3{x, y, z}); }
+            Vec3f gradient(Index x) const { return gradientAt(Index3{x, y, z}); }
+        };
+        mScratch.clear();
+        select(cube, [&](Index y, Index z) { return Row{offsetAt, gradientAt, y, z}; }, mScratch);
+        for (const Selected& v : mScratch) out.push_back(v.w);
+    }
 
 private:
     /// False if no vertex of the region is a candidate: nothing can be selected, and the
@@ -97,15 +120,15 @@ private:
     std::vector<std::uint32_t> mLoaded, mQueued;
     std::uint32_t mStamp = 0;
     std::vector<int> mQueue, mRows;  // work list; rows loaded, in load order
+    std::vector<Selected> mScratch;
 };
 
 namespace detail {
 inline int lowestBit(std::uint64_t v) { return __builtin_ctzll(v); }
 }  // namespace detail
 
-template <class OffsetFn, class GradientFn>
-void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientFn&& gradientAt,
-                              std::vector<Index3>& out, std::vector<Vec3f>* gradients) {
+template <class RowFn>
+void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out) {
     const Index r = mParams.regionRadius;
     mOrigin = {cube.x - r, cube.y - r, cube.z - r};
     mBit0 = MarkBits::kPad + mOrigin.x;
@@ -122,23 +145,27 @@ void GradientSelector::select(const Index3& cube, OffsetFn&& offsetAt, GradientF
         for (int py = 0; py < mSide; ++py) {
             const int i = py + mSide * pz;
             if (mLoaded[static_cast<std::size_t>(i)] != mStamp) continue;
-            for (std::uint64_t found = mFound[static_cast<std::size_t>(i)]; found;
-                 found &= found - 1) {
-                const Index3 w{mOrigin.x + detail::lowestBit(found), mOrigin.y + py,
-                               mOrigin.z + pz};
+            std::uint64_t found = mFound[static_cast<std::size_t>(i)];
+            if (!found) continue;
+            const Index y = mOrigin.y + py, z = mOrigin.z + pz;
+            const auto row = rowAt(y, z);
+            const double toY = (static_cast<double>(cube.y - y) + 0.5) * s[1];
+            const double toZ = (static_cast<double>(cube.z - z) + 0.5) * s[2];
+            for (; found; found &= found - 1) {
+                const Index x = mOrigin.x + detail::lowestBit(found);
                 // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at
                 // the centre is within the plane's support half-width over the box.
-                const Vec3f g = gradientAt(w);
-                double atCentre = offsetAt(w), support = 0.0;
-                for (int d = 0; d < 3; ++d) {
-                    const double toCentreMm = (static_cast<double>(cube[d] - w[d]) + 0.5) * s[d];
-                    atCentre += static_cast<double>(g[d]) * toCentreMm;
-                    support += std::fabs(static_cast<double>(g[d])) * halfWidth * s[d];
-                }
-                if (std::fabs(atCentre) <= support) {
-                    out.push_back(w);
-                    if (gradients) gradients->push_back(g);
-                }
+                const Vec3f g = row.gradient(x);
+                const double toX = (static_cast<double>(cube.x - x) + 0.5) * s[0];
+                const double g0 = g[0], g1 = g[1], g2 = g[2];
+                double atCentre = row.offset(x);
+                atCentre += g0 * toX;
+                atCentre += g1 * toY;
+                atCentre += g2 * toZ;
+                double support = std::fabs(g0) * halfWidth * s[0];
+                support += std::fabs(g1) * halfWidth * s[1];
+                support += std::fabs(g2) * halfWidth * s[2];
+                if (std::fabs(atCentre) <= support) out.push_back({{x, y, z}, g, row.value(x)});
             }
         }
 }
