@@ -122,9 +122,18 @@ bool GradientSelector::regionHasCandidate() const {
     const Index y0 = std::max<Index>(0, mOrigin.y), z0 = std::max<Index>(0, mOrigin.z);
     const Index y1 = std::min<Index>(mGeom.dims.y, mOrigin.y + mSide);
     const Index z1 = std::min<Index>(mGeom.dims.z, mOrigin.z + mSide);
+    auto rowHasCandidate = [&](Index y, Index z) {
+        return mBits.anyCandidate({0, y, z}) && window(rowOf(mBits.candidate, y, z)) != 0;
+    };
+    // The cube's own four rows first: an active cube's vertices are near the isosurface, so
+    // in reliable regions the answer is found there; the whole region only otherwise.
+    const Index r = mParams.regionRadius;
+    for (Index z = mOrigin.z + r; z <= mOrigin.z + r + 1; ++z)
+        for (Index y = mOrigin.y + r; y <= mOrigin.y + r + 1; ++y)
+            if (rowHasCandidate(y, z)) return true;
     for (Index z = z0; z < z1; ++z)
         for (Index y = y0; y < y1; ++y)
-            if (mBits.anyCandidate({0, y, z}) && window(rowOf(mBits.candidate, y, z))) return true;
+            if (rowHasCandidate(y, z)) return true;
     return false;
 }
 
@@ -140,6 +149,11 @@ void GradientSelector::load(int i) {
         mCandidate[k] = mBits.anyCandidate({0, y, z}) ? window(rowOf(mBits.candidate, y, z)) : 0;
     }
     mRows.push_back(i);
+    const int py = i % mSide, pz = i / mSide;
+    mRowBox[0] = std::min(mRowBox[0], py);
+    mRowBox[1] = std::max(mRowBox[1], py);
+    mRowBox[2] = std::min(mRowBox[2], pz);
+    mRowBox[3] = std::max(mRowBox[3], pz);
 }
 
 void GradientSelector::growComponent() {
@@ -151,6 +165,8 @@ void GradientSelector::growComponent() {
     const int side = mSide, r = mParams.regionRadius;
     mRows.clear();
     mQueue.clear();
+    mRowBox[0] = mRowBox[2] = side;
+    mRowBox[1] = mRowBox[3] = -1;
     // Seeds: the cube's 8 vertices, bits r and r+1 of rows (r|r+1, r|r+1), whatever their marks.
     for (int dz = 0; dz < 2; ++dz)
         for (int dy = 0; dy < 2; ++dy) {

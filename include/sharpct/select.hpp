@@ -120,6 +120,7 @@ private:
     std::vector<std::uint32_t> mLoaded, mQueued;
     std::uint32_t mStamp = 0;
     std::vector<int> mQueue, mRows;  // work list; rows loaded, in load order
+    int mRowBox[4] = {};             // loaded rows' py min, max, pz min, max
     std::vector<Selected> mScratch;
 };
 
@@ -140,9 +141,10 @@ void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Sel
 
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
-    // Memory order (z, y, x): rows by (pz, py), then bits low to high.
-    for (int pz = 0; pz < mSide; ++pz)
-        for (int py = 0; py < mSide; ++py) {
+    // Memory order (z, y, x): rows by (pz, py), then bits low to high, over the box of rows
+    // the search loaded (candidates lie in loaded rows only).
+    for (int pz = mRowBox[2]; pz <= mRowBox[3]; ++pz)
+        for (int py = mRowBox[0]; py <= mRowBox[1]; ++py) {
             const int i = py + mSide * pz;
             if (mLoaded[static_cast<std::size_t>(i)] != mStamp) continue;
             std::uint64_t found = mFound[static_cast<std::size_t>(i)];
