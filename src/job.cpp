@@ -176,6 +176,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     auto t0 = Clock::now();
     Volume volume;
     VolumeStats stats;
+    std::uint64_t parallelStatsBytes = 0;
     double readSeconds = 0.0;
     if (options.inCore) {
         volume = io::readWholeVolume(*reader);
@@ -190,9 +191,16 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) *
                                          scalarSize(info.type);
         const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
-        stats = isovalueKnown ? computeRange(*reader, slabPlanes) : computeStats(*reader, slabPlanes);
+        // Formats read by offset take the pass on every thread, each with its own reader.
+        const bool byOffset = info.format == "nrrd" || info.format == "raw" || info.format == "vgi";
+        if (byOffset && threads > 1) {  // (this runs in the job's arena of `threads`)
+            stats = computeStatsParallel([&] { return source.open(); }, slabPlanes, 256,
+                                         !isovalueKnown, parallelStatsBytes);
+        } else {
+            stats = isovalueKnown ? computeRange(*reader, slabPlanes) : computeStats(*reader, slabPlanes);
+        }
     }
-    const std::uint64_t statsBytes = reader->bytesRead();
+    const std::uint64_t statsBytes = reader->bytesRead() + parallelStatsBytes;
     const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,
                                               stats.minValue, stats.maxValue, stats.iso50);
     Parameters params = options.params;

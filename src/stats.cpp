@@ -6,8 +6,11 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <exception>
+#include <mutex>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -217,7 +220,7 @@ private:
 };
 
 /// Statistics of samples delivered slab by slab: forEachSlab(f) calls f(const T*, n) for each
-/// slab, in the same order each time. Two passes (range, then histogram); every result is a
+/// slab, possibly from several threads at once. Two passes (range, then histogram); every result is a
 /// min, max or integer count, so the slab sizes never change it.
 template <class T, class ForEachSlab>
 VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source,
@@ -256,8 +259,10 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
         findPeaks(st);
         return st;
     }
+    std::mutex merge;  // forEachSlab may hand slabs over from several threads at once
     forEachSlab([&](const T* p, std::size_t count) {
         const Range part = valueRange(p, count);
+        const std::lock_guard<std::mutex> lock(merge);
         r.lo = std::min(r.lo, part.lo);
         r.hi = std::max(r.hi, part.hi);
         r.sum += part.sum;
@@ -281,6 +286,7 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
         Histogram total(nBins, 0);
         forEachSlab([&](const T* p, std::size_t count) {
             const Histogram part = histogram(p, count, nBins, binOf);
+            const std::lock_guard<std::mutex> lock(merge);
             for (std::size_t i = 0; i < nBins; ++i) total[i] += part[i];
         });
         return total;
@@ -337,6 +343,68 @@ VolumeStats computeStats(const Volume& volume, int bins) {
 
 VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes) {
     return computeStats(reader, slabPlanes, 256, false);
+}
+
+VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                                 Index slabPlanes, int bins, bool withHistogram,
+                                 std::uint64_t& bytesRead) {
+    std::unique_ptr<io::VolumeReader> first = open();
+    const io::VolumeInfo info = first->info();
+    if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
+    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
+                                   std::to_string(bins));
+    const Index3 n = info.geometry.dims;
+    slabPlanes = std::max<Index>(1, std::min(slabPlanes, n.z));
+    const Index slabCount = (n.z + slabPlanes - 1) / slabPlanes;
+    bytesRead = 0;
+    return visitScalarType(info.type, [&](auto tag) {
+        using T = decltype(tag);
+        // One reader and one slab buffer per thread; the first thread to ask takes `first`.
+        struct Local {
+            std::unique_ptr<io::VolumeReader> reader;
+            std::vector<T> buffer;
+        };
+        std::mutex guard;
+        std::vector<std::unique_ptr<Local>> locals;
+        tbb::enumerable_thread_specific<Local*> mine(nullptr);
+        auto local = [&]() -> Local& {
+            Local*& l = mine.local();
+            if (!l) {
+                const std::lock_guard<std::mutex> lock(guard);
+                locals.push_back(std::make_unique<Local>());
+                l = locals.back().get();
+                l->reader = first ? std::move(first) : open();
+                l->buffer.resize(static_cast<std::size_t>(n.x * n.y * slabPlanes));
+            }
+            return *l;
+        };
+        auto slabs = [&](auto&& f) {
+            // Every slab is read; the error reported is the lowest slab's, whatever the
+            // scheduling (the same message as a sequential pass).
+            Index failedSlab = slabCount;
+            std::exception_ptr failure;
+            tbb::parallel_for(Index(0), slabCount, [&](Index k) {
+                try {
+                    Local& l = local();
+                    const Index z = k * slabPlanes;
+                    const Box box{{0, 0, z}, {n.x, n.y, std::min(z + slabPlanes, n.z)}};
+                    l.reader->readBox(box, l.buffer.data());
+                    f(l.buffer.data(), static_cast<std::size_t>(box.count()));
+                } catch (...) {
+                    const std::lock_guard<std::mutex> lock(guard);
+                    if (k < failedSlab) {
+                        failedSlab = k;
+                        failure = std::current_exception();
+                    }
+                }
+            });
+            if (failure) std::rethrow_exception(failure);
+        };
+        VolumeStats st =
+            statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath, withHistogram);
+        for (const auto& l : locals) bytesRead += l->reader->bytesRead();
+        return st;
+    });
 }
 
 VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins, bool withHistogram) {

@@ -9,11 +9,16 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <limits>
 #include <numeric>
 #include <random>
 #include <string>
+#include <type_traits>
 
 using namespace sharpct;
 
@@ -229,6 +234,23 @@ void expectReaderStatsEqual(const Volume& v) {
     EXPECT_EQ(range.maxValue, ref.maxValue);
     EXPECT_EQ(range.sampleCount, ref.sampleCount);
     EXPECT_NEAR(range.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+    // Slabs read on every thread, a reader each: the same statistics.
+    for (const bool withHistogram : {true, false}) {
+        std::uint64_t bytes = 0;
+        const VolumeStats par = computeStatsParallel(
+            [&] { return std::make_unique<io::MemoryReader>(v); }, 3, 256, withHistogram, bytes);
+        EXPECT_EQ(par.minValue, ref.minValue);
+        EXPECT_EQ(par.maxValue, ref.maxValue);
+        EXPECT_EQ(par.sampleCount, ref.sampleCount);
+        EXPECT_NEAR(par.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+        if (withHistogram || sizeof(T) <= 2) {
+            EXPECT_EQ(par.histogram, ref.histogram);
+            EXPECT_EQ(par.iso50, ref.iso50);
+        }
+        // Read once (8/16-bit samples: one counting pass; or the range only), else twice.
+        const std::uint64_t passes = withHistogram && !(std::is_integral_v<T> && sizeof(T) <= 2) ? 2 : 1;
+        EXPECT_EQ(bytes, passes * static_cast<std::uint64_t>(v.byteCount()));
+    }
 }
 
 TEST(Stats, ReaderPassesEqualTheInMemoryStatistics) {
@@ -237,6 +259,36 @@ TEST(Stats, ReaderPassesEqualTheInMemoryStatistics) {
     expectReaderStatsEqual<std::int8_t>(twoPlateaus<std::int8_t>(40, -90, 5, 60, 4, 0.4));
     expectReaderStatsEqual<std::uint8_t>(twoPlateaus<std::uint8_t>(40, 30, 5, 200, 4, 0.4));
     expectReaderStatsEqual<std::int32_t>(twoPlateaus<std::int32_t>(40, -5000, 50, 7000, 60, 0.3));
+}
+
+TEST(Stats, ParallelPassReportsTheFirstBadSlabWhateverTheScheduling) {
+    // Two NaN samples in different slabs of a raw float file: a sequential pass names the
+    // first; so must the parallel one, every time.
+    const GridGeometry g = cubeGeometry(32);
+    std::vector<float> data(static_cast<std::size_t>(g.vertexCount()), 1.0f);
+    const auto at = [&](Index x, Index y, Index z) { return static_cast<std::size_t>(x + 32 * (y + 32 * z)); };
+    data[at(3, 4, 5)] = std::numeric_limits<float>::quiet_NaN();
+    data[at(7, 8, 29)] = std::numeric_limits<float>::quiet_NaN();
+    const std::filesystem::path file =
+        std::filesystem::temp_directory_path() / ("sharpct-stats-" + std::to_string(::getpid()) + ".raw");
+    {
+        std::ofstream out(file, std::ios::binary);
+        out.write(reinterpret_cast<const char*>(data.data()), static_cast<std::streamsize>(data.size() * sizeof(float)));
+    }
+    io::RawOptions raw;
+    raw.dims = g.dims;
+    raw.type = ScalarType::Float32;
+    for (int run = 0; run < 5; ++run) {
+        std::uint64_t bytes = 0;
+        try {
+            (void)computeStatsParallel([&] { return io::openVolume(file.string(), raw); }, 1, 256,
+                                       false, bytes);
+            ADD_FAILURE() << "no error";
+        } catch (const FormatError& e) {
+            EXPECT_NE(std::string(e.what()).find("voxel (3,4,5)"), std::string::npos) << e.what();
+        }
+    }
+    std::filesystem::remove(file);
 }
 
 TEST(Stats, RejectsBadInput) {

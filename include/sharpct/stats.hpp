@@ -28,6 +28,8 @@
 #include "sharpct/volume.hpp"
 
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <vector>
 
 namespace sharpct {
@@ -71,6 +73,14 @@ VolumeStats computeStats(const Volume& volume, int bins = 256);
 /// samples take one pass (every value counted). Without `withHistogram`, see computeRange.
 VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins = 256,
                          bool withHistogram = true);
+
+/// As computeStats(reader, ...), with slabs read on every thread, each through its own reader
+/// from `open` (for formats read by offset: raw, uncompressed NRRD). The results are the same:
+/// min, max and integer counts do not depend on the order; an error is the lowest slab's.
+/// `bytesRead` gets what all the readers read.
+VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                                 Index slabPlanes, int bins, bool withHistogram,
+                                 std::uint64_t& bytesRead);
 
 /// Range, mean and sample count only (one pass; 8/16-bit samples get the histogram anyway,
 /// it is free): what a run needs when the isovalue is given. iso50 is the range midpoint and
