@@ -114,7 +114,11 @@ int runCommand(const std::vector<std::string>& args) {
     if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
     job.stream.progress = !quiet;  // shown only when stderr is a terminal
     const JobReport report = runJob(job);
-    if (!quiet) {
+    if (!quiet && job.stream.singlePass) {  // the baseline finds nothing: say what it did
+        std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
+                  << " voxels read and differentiated in " << report.summary["seconds"]["total"]
+                  << " s -> " << job.outputDir.string() << "\n";
+    } else if (!quiet) {
         const auto& c = report.summary["counts"];
         std::cerr << "sharpct: " << c["active_cubes"] << " active cubes, " << c["vertices_edge"]
                   << " edge and " << c["vertices_corner"] << " corner vertices, "
