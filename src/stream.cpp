@@ -25,12 +25,6 @@ namespace flow = oneapi::tbb::flow;
 constexpr Index kMaxAutoRingPlanes = 16;
 constexpr Index kDefaultTileRows = 16;
 
-Index nextPow2(Index v) {
-    Index p = 1;
-    while (p < v) p <<= 1;
-    return p;
-}
-
 enum class StageKind { Read, Classify, Gradient, Reliability, Extend, Feature, CentralDifference };
 
 struct Stage {
@@ -41,7 +35,8 @@ struct Stage {
 
 /// The stages and their chunk offsets (see stream.hpp), and the ring of every array: an array
 /// produced by stage p (offset O_p) and read by stage c down to h planes below c's chunk
-/// must hold, with kChunksInFlight = 2 chunks admitted, 2*bz + O_c + h - O_p planes.
+/// must hold, with kChunksInFlight = 2 chunks admitted, 2*bz + O_c + h - O_p planes (rings of
+/// any plane count: brick.hpp).
 struct StageLayout {
     std::vector<Stage> stages;
     Index regionRadius = 4;
@@ -82,21 +77,20 @@ struct StageLayout {
     /// Ring planes of array a (Marks0 + i: marks after i EXTEND iterations) for chunks of bz.
     Index ringPlanes(int a, Index bz) const {
         const Index twoChunks = kChunksInFlight * bz;
-        if (singlePass) return nextPow2(twoChunks + 2);  // scalars (gradient reads +-1), gradients
+        if (singlePass) return twoChunks + 2;  // scalars (gradient reads +-1), gradients
         const Index r = regionRadius;
         const Index G = gradientOffset, F = featureOffset, E = lastMarksOffset;
         switch (a) {
-            case Scalars: return nextPow2(twoChunks + F + r + 1);  // physical gradients at c-r
-            case Flags: return nextPow2(twoChunks + F + r - 1);
+            case Scalars: return twoChunks + F + r + 1;  // physical gradients at c-r
+            case Flags: return twoChunks + F + r - 1;
             // In-plane distances: the band's z pass; their row flags: also the feature stage.
-            case PlaneDistance: return nextPow2(twoChunks + std::max(G + radii.cap(), F) - 1);
-            case Band: return nextPow2(twoChunks + E - G);
-            case Normals: return nextPow2(twoChunks + E + 3 - G);  // read by the EXTEND stages last
+            case PlaneDistance: return twoChunks + std::max(G + radii.cap(), F) - 1;
+            case Band: return twoChunks + E - G;
+            case Normals: return twoChunks + E + 3 - G;  // read by the EXTEND stages last
             default: {
                 const Index i = a - Marks0;  // produced at G + 3 + 3i
                 const Index produced = G + 3 + 3 * i;
-                return i == extendIterations() ? nextPow2(twoChunks + F + r - produced)
-                                               : nextPow2(twoChunks + 6);
+                return i == extendIterations() ? twoChunks + F + r - produced : twoChunks + 6;
             }
         }
     }
@@ -389,7 +383,7 @@ private:
     void read(const Box& chunk) {
         const Index planes = mScalars.ringPlanes();
         for (Index z = chunk.lo.z; z < chunk.hi.z;) {
-            const Index slot = z & (planes - 1);
+            const Index slot = z % planes;
             const Index z1 = std::min(chunk.hi.z, z + (planes - slot));
             const Box run{{0, 0, z}, {chunk.hi.x, chunk.hi.y, z1}};
             mReader.readBox(run, mScalars.data() + mScalars.offset(run.lo));

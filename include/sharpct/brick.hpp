@@ -8,11 +8,11 @@
 /// the previous stage. Because every per-vertex result depends only on global indices and
 /// input values, the two produce identical bits.
 ///
-/// A *z-ring* array covers a tall logical box but stores only a power-of-two number of
-/// z-planes: plane z lives in slot (z - lo.z) & mask. The streaming engine keeps each stage's
-/// results in one, so neighbouring layers are read in place (no halo copies) while memory is
-/// bounded by the ring, not the volume. For an ordinary array the mask is all ones and the
-/// addressing is the usual x + nx (y + ny z).
+/// A *z-ring* array covers a tall logical box but stores only `ringPlanes` z-planes: plane z
+/// lives in slot (z - lo.z) mod ringPlanes. The streaming engine keeps each stage's results in
+/// one, so neighbouring layers are read in place (no halo copies) while memory is bounded by
+/// the ring, not the volume. For an ordinary array the addressing is the usual
+/// x + nx (y + ny z).
 #pragma once
 
 #include "sharpct/detail/assert.hpp"
@@ -21,28 +21,55 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 namespace sharpct {
 
 namespace detail {
-constexpr Index kNoRing = ~Index(0);
-}
+
+/// Storage plane of plane z (z >= 0, relative to the box): z mod planes for a ring of any
+/// plane count, by two multiplications (Lemire's fastmod; exact for z and planes below 2^32)
+/// instead of a division; z itself for an ordinary array (planes 0).
+class PlaneSlot {
+public:
+    PlaneSlot() = default;
+    explicit PlaneSlot(Index planes)
+        : mPlanes(static_cast<std::uint64_t>(planes)),
+          mMagic(~std::uint64_t{0} / static_cast<std::uint64_t>(planes) + 1) {
+        SHARPCT_ASSERT(planes > 0 && planes < (Index{1} << 32));
+    }
+    Index operator()(Index z) const {
+        if (!mPlanes) return z;
+        SHARPCT_ASSERT(z >= 0 && z < (Index{1} << 32));
+        const std::uint64_t low = mMagic * static_cast<std::uint64_t>(z);
+        // The high word of low * planes (planes < 2^32), without 128-bit arithmetic.
+        const std::uint64_t cross = ((low & 0xffffffffu) * mPlanes) >> 32;
+        return static_cast<Index>(((low >> 32) * mPlanes + cross) >> 32);
+    }
+    bool isRing() const { return mPlanes != 0; }
+    Index planes() const { return static_cast<Index>(mPlanes); }
+
+private:
+    std::uint64_t mPlanes = 0, mMagic = 0;
+};
+
+}  // namespace detail
 
 /// Strided read-only view of samples of type T over a global box (no ownership).
 template <class T>
 class BoxView {
 public:
     BoxView() = default;
-    BoxView(const T* data, const Box& box, Index zMask = detail::kNoRing)
-        : mData(data), mBox(box), mSize(box.size()), mZMask(zMask) {}
+    BoxView(const T* data, const Box& box, detail::PlaneSlot slot = {})
+        : mData(data), mBox(box), mSize(box.size()), mSlot(slot) {}
 
     const Box& box() const { return mBox; }
     const T* data() const { return mData; }
     std::size_t offset(const Index3& p) const {
         SHARPCT_ASSERT(mBox.contains(p));
         return static_cast<std::size_t>(
-            (p.x - mBox.lo.x) + mSize.x * ((p.y - mBox.lo.y) + mSize.y * ((p.z - mBox.lo.z) & mZMask)));
+            (p.x - mBox.lo.x) + mSize.x * ((p.y - mBox.lo.y) + mSize.y * mSlot(p.z - mBox.lo.z)));
     }
     const T& operator()(const Index3& p) const { return mData[offset(p)]; }
 
@@ -50,7 +77,7 @@ private:
     const T* mData = nullptr;
     Box mBox;
     Index3 mSize;
-    Index mZMask = detail::kNoRing;
+    detail::PlaneSlot mSlot;
 };
 
 /// Owning dense array of T over a global box, x fastest; optionally a z-ring.
@@ -61,33 +88,31 @@ public:
     /// Stores every plane of `box`.
     explicit BoxArray(const Box& box, const T& init = T{})
         : mBox(box), mSize(box.size()), mData(static_cast<std::size_t>(box.count()), init) {}
-    /// A z-ring over `box` storing `ringPlanes` planes (a power of two).
+    /// A z-ring over `box` storing `ringPlanes` planes.
     BoxArray(const Box& box, Index ringPlanes, const T& init)
-        : mBox(box), mSize(box.size()), mZMask(ringPlanes - 1),
-          mData(static_cast<std::size_t>(box.size().x * box.size().y * ringPlanes), init) {
-        SHARPCT_ASSERT(ringPlanes > 0 && (ringPlanes & (ringPlanes - 1)) == 0);
-    }
+        : mBox(box), mSize(box.size()), mSlot(ringPlanes),
+          mData(static_cast<std::size_t>(box.size().x * box.size().y * ringPlanes), init) {}
 
     const Box& box() const { return mBox; }
     /// Stored elements (all of box for an ordinary array, ringPlanes planes for a ring).
     std::size_t size() const { return mData.size(); }
-    bool isRing() const { return mZMask != detail::kNoRing; }
-    Index ringPlanes() const { return isRing() ? mZMask + 1 : mSize.z; }
+    bool isRing() const { return mSlot.isRing(); }
+    Index ringPlanes() const { return isRing() ? mSlot.planes() : mSize.z; }
     T* data() { return mData.data(); }
     const T* data() const { return mData.data(); }
     std::size_t offset(const Index3& p) const {
         SHARPCT_ASSERT(mBox.contains(p));
         return static_cast<std::size_t>(
-            (p.x - mBox.lo.x) + mSize.x * ((p.y - mBox.lo.y) + mSize.y * ((p.z - mBox.lo.z) & mZMask)));
+            (p.x - mBox.lo.x) + mSize.x * ((p.y - mBox.lo.y) + mSize.y * mSlot(p.z - mBox.lo.z)));
     }
     T& operator()(const Index3& p) { return mData[offset(p)]; }
     const T& operator()(const Index3& p) const { return mData[offset(p)]; }
-    BoxView<T> view() const { return BoxView<T>(mData.data(), mBox, mZMask); }
+    BoxView<T> view() const { return BoxView<T>(mData.data(), mBox, mSlot); }
 
 private:
     Box mBox;
     Index3 mSize;
-    Index mZMask = detail::kNoRing;
+    detail::PlaneSlot mSlot;
     detail::PageBuffer<T> mData;
 };
 

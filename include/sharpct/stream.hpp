@@ -14,7 +14,7 @@
 /// chunk k of a stage depends on exactly chunk k of its predecessor and the graph is a plain
 /// chain. A limiter_node admits at most `kChunksInFlight` chunks past the reader; an array
 /// made by stage p (offset O_p) and read by stage c down to h planes below c's chunk lives in
-/// a ring of nextPow2(kChunksInFlight * bz + O_c + h - O_p) planes (StageLayout in stream.cpp):
+/// a ring of kChunksInFlight * bz + O_c + h - O_p planes (StageLayout in stream.cpp):
 /// resident memory is a fixed number of x,y planes per array whatever nz is, and grows with
 /// the x,y cross-section, not with the length of the scan. Gradients are not kept: the
 /// feature stage and the gradients sink recompute them from the scalars (physicalGradient).
