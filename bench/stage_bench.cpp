@@ -93,8 +93,7 @@ void BM_BandDistance(benchmark::State& state) {  // both passes (parallel over p
 }
 
 // FINDRELIABLE restricted to its band (radius 11): voxels of the whole brick per second.
-void BM_FindReliableInBand(benchmark::State& state) {
-    const Brick& b = brick();
+void findReliableInBand(benchmark::State& state, const Brick& b) {
     const GridGeometry& g = b.field.scalar.geometry();
     BoxArray<std::uint8_t> marks(g.vertexBox());
     for (auto _ : state) {
@@ -104,18 +103,8 @@ void BM_FindReliableInBand(benchmark::State& state) {
     }
     state.SetItemsProcessed(state.iterations() * b.voxels());
 }
-
-void BM_FindReliableInBandNoisy(benchmark::State& state) {
-    const Brick& b = noisyBrick();
-    const GridGeometry& g = b.field.scalar.geometry();
-    BoxArray<std::uint8_t> marks(g.vertexBox());
-    for (auto _ : state) {
-        findReliableInto(b.gradients, g, g.vertexBox(), ReliableParams{}, ReliabilityTest::FindReliable,
-                         marks, &b.band, BandRadii(4, 2).findReliable);
-        benchmark::DoNotOptimize(marks.data());
-    }
-    state.SetItemsProcessed(state.iterations() * b.voxels());
-}
+void BM_FindReliableInBand(benchmark::State& state) { findReliableInBand(state, brick()); }
+void BM_FindReliableInBandNoisy(benchmark::State& state) { findReliableInBand(state, noisyBrick()); }
 
 void BM_FindReliable(benchmark::State& state) {
     const Brick& b = brick();

@@ -264,27 +264,32 @@ struct PlainFindReliable {
     }
 };
 
+// Normals that turn smoothly across the grid plus Gaussian noise, 2 % of them undefined: every
+// branch of Algorithms 5 and 6 occurs, and many comparisons close to their thresholds.
+GradientField turningNormals(const GridGeometry& geom, double noise, std::mt19937& rng) {
+    GradientField g = makeGradientField(geom.vertexBox());
+    std::normal_distribution<double> jitter(0.0, noise);
+    std::bernoulli_distribution undefined(0.02);
+    forEach(geom.vertexBox(), [&](const Index3& p) {
+        const double a = 0.11 * p.x + 0.07 * p.y * p.y / 10.0, b = 0.05 * p.z;
+        const Vec3d n = unit({std::cos(a) * std::cos(b) + jitter(rng),
+                              std::sin(a) * std::cos(b) + jitter(rng), std::sin(b) + 0.3 + jitter(rng)});
+        g.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
+        g.flags(p) = undefined(rng) ? 0 : kGradientDefined;
+    });
+    return g;
+}
+
 }  // namespace
 
 TEST(FindReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm5) {
-    // Normals that turn smoothly plus noise, with some undefined, so that every branch of
-    // Algorithm 5 and many comparisons close to their thresholds (the kernel's exact
-    // fallback) occur. The kernel must give exactly the plain algorithm's marks, also at the
-    // grid faces (scalar path) and for thresholds past 90 degrees (negative cosines).
+    // On turning noisy normals the kernel (with its exact fallback) must give exactly the
+    // plain algorithm's marks, also at the grid faces (scalar path) and for thresholds past
+    // 90 degrees (negative cosines).
     const GridGeometry geom{{70, 23, 21}, {1, 1, 1}, {0, 0, 0}};
     std::mt19937 rng(11);
     for (const double noise : {0.0, 0.03, 0.1}) {
-        GradientField g = makeGradientField(geom.vertexBox());
-        std::normal_distribution<double> jitter(0.0, noise);
-        std::bernoulli_distribution undefined(0.02);
-        forEach(geom.vertexBox(), [&](const Index3& p) {
-            const double a = 0.11 * p.x + 0.07 * p.y * p.y / 10.0, b = 0.05 * p.z;
-            const Vec3d n = unit({std::cos(a) * std::cos(b) + jitter(rng),
-                                  std::sin(a) * std::cos(b) + jitter(rng),
-                                  std::sin(b) + 0.3 + jitter(rng)});
-            g.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
-            g.flags(p) = undefined(rng) ? 0 : kGradientDefined;
-        });
+        const GradientField g = turningNormals(geom, noise, rng);
         for (const ReliableParams& params :
              {ReliableParams{}, ReliableParams{10.0, 30.0, 30.0, 2}, ReliableParams{60.0, 100.0, 45.0, 2}}) {
             const double k = 3.14159265358979323846 / 180.0;
@@ -304,25 +309,17 @@ TEST(FindReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm5) {
     }
 }
 
-TEST(ExtendReliable, VectorKernelEqualsAPlainDoublePrecisionAlgorithm6) {
-    // Algorithm 6's lines 4-9 written out plainly against the kernel, on turning noisy normals
-    // with random previous marks (on defined vertices), for two sets of thresholds.
+TEST(ExtendReliable, CandidateFilterEqualsAPlainDoublePrecisionAlgorithm6) {
+    // Algorithm 6's lines 4-9 written out plainly against the byte-kernel filter and its
+    // tests, on turning noisy normals with random previous marks (on defined vertices), for
+    // two sets of thresholds.
     const GridGeometry geom{{70, 23, 21}, {1, 1, 1}, {0, 0, 0}};
     std::mt19937 rng(5);
     for (const double noise : {0.0, 0.03, 0.1}) {
-        GradientField g = makeGradientField(geom.vertexBox());
-        std::normal_distribution<double> jitter(0.0, noise);
-        std::bernoulli_distribution undefined(0.02), marked(0.6);
+        const GradientField g = turningNormals(geom, noise, rng);
+        std::bernoulli_distribution marked(0.6);
         BoxArray<std::uint8_t> previous(geom.vertexBox(), 0);
-        forEach(geom.vertexBox(), [&](const Index3& p) {
-            const double a = 0.11 * p.x + 0.07 * p.y * p.y / 10.0, b = 0.05 * p.z;
-            const Vec3d n = unit({std::cos(a) * std::cos(b) + jitter(rng),
-                                  std::sin(a) * std::cos(b) + jitter(rng),
-                                  std::sin(b) + 0.3 + jitter(rng)});
-            g.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
-            g.flags(p) = undefined(rng) ? 0 : kGradientDefined;
-            previous(p) = g.defined(p) && marked(rng) ? 1 : 0;
-        });
+        forEach(geom.vertexBox(), [&](const Index3& p) { previous(p) = g.defined(p) && marked(rng) ? 1 : 0; });
         for (const ReliableParams& params : {ReliableParams{}, ReliableParams{10.0, 30.0, 30.0, 2}}) {
             const double k = 3.14159265358979323846 / 180.0;
             const double c2 = std::cos(params.alpha2Deg * k), cT = std::cos(params.tangentAngleDeg * k);
