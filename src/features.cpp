@@ -24,6 +24,7 @@ inline Index3 corner(const Index3& c, int bits) {
 template <class T>
 class ScalarRow {
 public:
+    ScalarRow() = default;
     ScalarRow(const BoxView<T>& s, const GridGeometry& geom, Index y, Index z, double isovalue)
         : mIso(isovalue), mNx(geom.dims.x), mX0(s.box().lo.x),
           mInterior(y > 0 && y < geom.dims.y - 1 && z > 0 && z < geom.dims.z - 1),
@@ -49,10 +50,10 @@ public:
 
 private:
     const T *mC = nullptr, *mYm = nullptr, *mYp = nullptr, *mZm = nullptr, *mZp = nullptr;
-    double mIso;
-    Index mNx, mX0;
-    bool mInterior;
-    double mDen[3];
+    double mIso = 0.0;
+    Index mNx = 0, mX0 = 0;
+    bool mInterior = false;
+    double mDen[3] = {1.0, 1.0, 1.0};
 };
 
 }  // namespace
@@ -70,7 +71,21 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
-    auto rowAt = [&](Index y, Index z) { return ScalarRow<T>(scalars, geom, y, z, isovalue); };
+    // The sample rows of a cube's region are the same for a whole row of cubes: kept, and
+    // made again when the row of cubes changes.
+    const Index r = params.select.regionRadius, side = 2 * r + 2;
+    std::vector<ScalarRow<T>> sampleRows(static_cast<std::size_t>(side * side));
+    std::vector<std::uint32_t> rowStamp(sampleRows.size(), 0);
+    std::uint32_t stamp = 0;
+    Index rowsY = 0, rowsZ = 0;  // the cube row they are for
+    auto rowAt = [&](Index y, Index z) -> const ScalarRow<T>& {
+        const auto i = static_cast<std::size_t>((y - rowsY + r) + side * (z - rowsZ + r));
+        if (rowStamp[i] != stamp) {
+            sampleRows[i] = ScalarRow<T>(scalars, geom, y, z, isovalue);
+            rowStamp[i] = stamp;
+        }
+        return sampleRows[i];
+    };
 
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
@@ -93,6 +108,11 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         }
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
+        if (stamp == 0 || c.y != rowsY || c.z != rowsZ) {
+            ++stamp;  // (2^32 rows of cubes in one call would wrap it: beyond any volume)
+            rowsY = c.y;
+            rowsZ = c.z;
+        }
         selected.clear();
         selector.select(c, rowAt, selected);
         planes.clear();

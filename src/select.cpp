@@ -108,6 +108,8 @@ GradientSelector::GradientSelector(const MarkBits& bits, const GridGeometry& geo
     mFound.assign(rows, 0);
     mLoaded.assign(rows, 0);
     mQueued.assign(rows, 0);
+    mRowPointers.assign(rows, RowPointers{});
+    mPointerStamp.assign(rows, 0);
 }
 
 std::uint64_t GradientSelector::window(const std::uint64_t* row) const {
@@ -118,22 +120,44 @@ std::uint64_t GradientSelector::window(const std::uint64_t* row) const {
     return (lo | hi) & mInGridX;
 }
 
-bool GradientSelector::regionHasCandidate() const {
-    const Index y0 = std::max<Index>(0, mOrigin.y), z0 = std::max<Index>(0, mOrigin.z);
-    const Index y1 = std::min<Index>(mGeom.dims.y, mOrigin.y + mSide);
-    const Index z1 = std::min<Index>(mGeom.dims.z, mOrigin.z + mSide);
-    auto rowHasCandidate = [&](Index y, Index z) {
-        return mBits.anyCandidate({0, y, z}) && window(rowOf(mBits.candidate, y, z)) != 0;
+const GradientSelector::RowPointers& GradientSelector::rowPointers(int i) {
+    const std::size_t k = static_cast<std::size_t>(i);
+    RowPointers& p = mRowPointers[k];
+    if (mPointerStamp[k] == mPointerEpoch) return p;
+    mPointerStamp[k] = mPointerEpoch;
+    const Index y = mOrigin.y + i % mSide, z = mOrigin.z + i / mSide;
+    p.inGrid = y >= 0 && y < mGeom.dims.y && z >= 0 && z < mGeom.dims.z;
+    if (p.inGrid) {
+        p.reliable = rowOf(mBits.reliable, y, z);
+        p.candidate = rowOf(mBits.candidate, y, z);
+        p.anyCandidate = mBits.anyCandidate({0, y, z}) != 0;
+    }
+    return p;
+}
+
+bool GradientSelector::regionHasCandidate() {
+    // Cubes along a row share their region's rows: their pointers are found once per row of
+    // cubes (ring offsets cost a few multiplications each).
+    if (mOrigin.y != mPointerY || mOrigin.z != mPointerZ || mPointerEpoch == 0) {
+        if (++mPointerEpoch == 0) {  // wrapped: clear once every 2^32 rows of cubes
+            std::fill(mPointerStamp.begin(), mPointerStamp.end(), 0);
+            mPointerEpoch = 1;
+        }
+        mPointerY = mOrigin.y;
+        mPointerZ = mOrigin.z;
+    }
+    auto rowHasCandidate = [&](int i) {
+        const RowPointers& p = rowPointers(i);
+        return p.inGrid && p.anyCandidate && window(p.candidate) != 0;
     };
     // The cube's own four rows first: an active cube's vertices are near the isosurface, so
     // in reliable regions the answer is found there; the whole region only otherwise.
-    const Index r = mParams.regionRadius;
-    for (Index z = mOrigin.z + r; z <= mOrigin.z + r + 1; ++z)
-        for (Index y = mOrigin.y + r; y <= mOrigin.y + r + 1; ++y)
-            if (rowHasCandidate(y, z)) return true;
-    for (Index z = z0; z < z1; ++z)
-        for (Index y = y0; y < y1; ++y)
-            if (rowHasCandidate(y, z)) return true;
+    const int r = mParams.regionRadius, side = mSide;
+    for (int pz = r; pz <= r + 1; ++pz)
+        for (int py = r; py <= r + 1; ++py)
+            if (rowHasCandidate(py + side * pz)) return true;
+    for (int i = 0; i < side * side; ++i)
+        if (rowHasCandidate(i)) return true;
     return false;
 }
 
@@ -141,12 +165,12 @@ void GradientSelector::load(int i) {
     const std::size_t k = static_cast<std::size_t>(i);
     mLoaded[k] = mStamp;
     mComponent[k] = 0;
-    const Index y = mOrigin.y + i % mSide, z = mOrigin.z + i / mSide;
-    if (y < 0 || y >= mGeom.dims.y || z < 0 || z >= mGeom.dims.z) {
+    const RowPointers& p = rowPointers(i);
+    if (!p.inGrid) {
         mUnreliable[k] = mCandidate[k] = 0;  // outside the grid: not in the graph
     } else {
-        mUnreliable[k] = mInGridX & ~window(rowOf(mBits.reliable, y, z));
-        mCandidate[k] = mBits.anyCandidate({0, y, z}) ? window(rowOf(mBits.candidate, y, z)) : 0;
+        mUnreliable[k] = mInGridX & ~window(p.reliable);
+        mCandidate[k] = p.anyCandidate ? window(p.candidate) : 0;
     }
     mRows.push_back(i);
     const int py = i % mSide, pz = i / mSide;

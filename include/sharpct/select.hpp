@@ -97,12 +97,19 @@ public:
 private:
     /// False if no vertex of the region is a candidate: nothing can be selected, and the
     /// search (which would flood an unreliable region) is skipped. Noisy data hits this often.
-    bool regionHasCandidate() const;
+    bool regionHasCandidate();
     /// Grows G' from the cube's vertices; afterwards mFound[i] holds the candidates of region
     /// row i (G' dilated, reliable and near) for every loaded row.
     void growComponent();
     /// Region row i = (py, pz): its window of reliable / candidate bits, read once per cube.
     void load(int i);
+    /// Where region row i's bits are, cached for a row of cubes (same region rows).
+    struct RowPointers {
+        const std::uint64_t* reliable = nullptr;
+        const std::uint64_t* candidate = nullptr;
+        bool anyCandidate = false, inGrid = false;
+    };
+    const RowPointers& rowPointers(int i);
     const std::uint64_t* rowOf(const BoxArray<std::uint64_t>& a, Index y, Index z) const {
         return a.data() + a.offset({0, y, z});
     }
@@ -122,6 +129,10 @@ private:
     std::vector<int> mQueue, mRows;  // work list; rows loaded, in load order
     int mRowBox[4] = {};             // loaded rows' py min, max, pz min, max
     std::vector<Selected> mScratch;
+    std::vector<RowPointers> mRowPointers;  // valid where mPointerStamp == mPointerEpoch
+    std::vector<std::uint32_t> mPointerStamp;
+    std::uint32_t mPointerEpoch = 0;
+    Index mPointerY = 0, mPointerZ = 0;     // the region origin they were found for
 };
 
 namespace detail {
@@ -150,7 +161,7 @@ void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Sel
             std::uint64_t found = mFound[static_cast<std::size_t>(i)];
             if (!found) continue;
             const Index y = mOrigin.y + py, z = mOrigin.z + pz;
-            const auto row = rowAt(y, z);
+            const auto& row = rowAt(y, z);
             const double toY = (static_cast<double>(cube.y - y) + 0.5) * s[1];
             const double toZ = (static_cast<double>(cube.z - z) + 0.5) * s[2];
             for (; found; found &= found - 1) {
