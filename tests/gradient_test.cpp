@@ -116,7 +116,7 @@ TEST(Gradient, BrickResultsEqualWholeVolumeResults) {
 TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
     // The streaming normals (a vector kernel over each row's band run) against the stored-
     // gradient path, bit for bit, for float and uint16 samples; outside the band: undefined.
-    const GridGeometry g{{45, 17, 13}, {0.4, 0.5, 0.7}, {0, 0, 0}};
+    const GridGeometry g{{85, 17, 13}, {0.4, 0.5, 0.7}, {0, 0, 0}};
     for (const ScalarType t : {ScalarType::Float32, ScalarType::UInt16}) {
         const Volume v = makeVolume(g, t, [](double x, double y, double z) {
             return 100.0 * std::sin(0.4 * x + 0.1 * y * y) + 30.0 * z + 200.0;
@@ -124,7 +124,10 @@ TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
         const double iso = 250.0, minMag = 1.0;
         const GradientField full = computeGradients(v, g.vertexBox(), iso, minMag);
         BoxArray<std::uint8_t> band(g.vertexBox(), 0);
-        forEach(g.vertexBox(), [&](const Index3& p) { band(p) = std::uint8_t((p.x * 7 + p.y * 3 + p.z) % 9); });
+        // Short gaps and stretches of 20 out of the band (long enough to split a kernel run).
+        forEach(g.vertexBox(), [&](const Index3& p) {
+            band(p) = (p.x / 20) % 2 ? std::uint8_t(9) : std::uint8_t((p.x * 7 + p.y * 3 + p.z) % 9);
+        });
         GradientField banded;
         banded.flags = BoxArray<std::uint8_t>(g.vertexBox(), 0);
         banded.normal = NormalArray(g.vertexBox());
