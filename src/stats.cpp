@@ -345,16 +345,25 @@ VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes) {
     return computeStats(reader, slabPlanes, 256, false);
 }
 
+namespace {
+
+/// The checks both reader passes make; returns the slab thickness clamped to [1, nz].
+Index checkedSlabPlanes(const io::VolumeInfo& info, Index slabPlanes, int bins) {
+    if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
+    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
+                                   std::to_string(bins));
+    return std::max<Index>(1, std::min(slabPlanes, info.geometry.dims.z));
+}
+
+}  // namespace
+
 VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
                                  Index slabPlanes, int bins, bool withHistogram,
                                  std::uint64_t& bytesRead) {
     std::unique_ptr<io::VolumeReader> first = open();
     const io::VolumeInfo info = first->info();
-    if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
-    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
-                                   std::to_string(bins));
     const Index3 n = info.geometry.dims;
-    slabPlanes = std::max<Index>(1, std::min(slabPlanes, n.z));
+    slabPlanes = checkedSlabPlanes(info, slabPlanes, bins);
     const Index slabCount = (n.z + slabPlanes - 1) / slabPlanes;
     bytesRead = 0;
     return visitScalarType(info.type, [&](auto tag) {
@@ -409,11 +418,8 @@ VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeR
 
 VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins, bool withHistogram) {
     const io::VolumeInfo& info = reader.info();
-    if (info.geometry.vertexCount() <= 0) throw ValueError("computeStats: the volume is empty");
-    if (bins < 2) throw ValueError("computeStats: bins must be at least 2, found " +
-                                   std::to_string(bins));
     const Index3 n = info.geometry.dims;
-    slabPlanes = std::max<Index>(1, std::min(slabPlanes, n.z));
+    slabPlanes = checkedSlabPlanes(info, slabPlanes, bins);
     return visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
         std::vector<T> buffer(static_cast<std::size_t>(n.x * n.y * slabPlanes));

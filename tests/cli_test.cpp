@@ -31,6 +31,16 @@ std::string slurp(const fs::path& p) {
     return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
+/// Each of `files` in `reference` is non-empty and byte-identical in every folder of `others`.
+void expectSameFiles(const fs::path& reference, std::initializer_list<fs::path> others,
+                     std::initializer_list<const char*> files) {
+    for (const char* f : files) {
+        const std::string ref = slurp(reference / f);
+        EXPECT_FALSE(ref.empty()) << f;
+        for (const fs::path& o : others) EXPECT_EQ(ref, slurp(o / f)) << o << " " << f;
+    }
+}
+
 class Cli : public ::testing::Test {
 protected:
     void SetUp() override {
@@ -108,12 +118,8 @@ TEST_F(Cli, OutputsAreByteIdenticalAcrossRunsAndThreadCounts) {
     ASSERT_EQ(run(common + (mDir / "a").string() + " --threads 1").exitCode, 0);
     ASSERT_EQ(run(common + (mDir / "b").string() + " --threads 2").exitCode, 0);
     ASSERT_EQ(run(common + (mDir / "c").string() + " --threads 2").exitCode, 0);
-    for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"}) {
-        const std::string a = slurp(mDir / "a" / f);
-        EXPECT_FALSE(a.empty());
-        EXPECT_EQ(a, slurp(mDir / "b" / f)) << f;
-        EXPECT_EQ(a, slurp(mDir / "c" / f)) << f;
-    }
+    expectSameFiles(mDir / "a", {mDir / "b", mDir / "c"},
+                    {"features.ply", "vertices.ply", "gradients.h5"});
 }
 
 TEST_F(Cli, BandLimitedRunsWriteTheSameVerticesAndFeatures) {
@@ -124,12 +130,7 @@ TEST_F(Cli, BandLimitedRunsWriteTheSameVerticesAndFeatures) {
     ASSERT_EQ(run(common + (mDir / "full").string() + " --write features,vertices,gradients").exitCode, 0);
     ASSERT_EQ(run(common + (mDir / "b1").string() + " --write features,vertices --threads 1").exitCode, 0);
     ASSERT_EQ(run(common + (mDir / "b2").string() + " --write features,vertices --threads 2").exitCode, 0);
-    for (const char* f : {"features.ply", "vertices.ply"}) {
-        const std::string full = slurp(mDir / "full" / f);
-        EXPECT_FALSE(full.empty());
-        EXPECT_EQ(full, slurp(mDir / "b1" / f)) << f;
-        EXPECT_EQ(full, slurp(mDir / "b2" / f)) << f;
-    }
+    expectSameFiles(mDir / "full", {mDir / "b1", mDir / "b2"}, {"features.ply", "vertices.ply"});
     EXPECT_NE(slurp(mDir / "b1" / "summary.json").find("\"band_limited\": true"), std::string::npos);
     EXPECT_NE(slurp(mDir / "full" / "summary.json").find("\"band_limited\": false"), std::string::npos);
 }
