@@ -69,6 +69,13 @@ private:
     T mLimit{};
 };
 
+/// o[i] = min(o[i], max(k, r[i])): one step of a distance pass. Whole rows, cloned for the
+/// wider vector units (integer bytes: every clone gives the same result).
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void lowerByRow(
+    std::uint8_t* __restrict o, const std::uint8_t* __restrict r, std::uint8_t k, Index n) {
+    for (Index i = 0; i < n; ++i) o[i] = std::min(o[i], std::max(k, r[i]));
+}
+
 }  // namespace
 
 template <class T>
@@ -177,8 +184,7 @@ void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& 
             for (Index yy : {y - k, y + k}) {
                 if (yy < 0 || yy >= ny || !rowHasNear[yy]) continue;
                 any = true;
-                const std::uint8_t* r = rowDistance.data() + yy * nx;
-                for (Index x = 0; x < nx; ++x) o[x] = std::min(o[x], std::max(kk, r[x]));
+                lowerByRow(o, rowDistance.data() + yy * nx, kk, nx);
             }
         }
         rowNear({0, y, z}) =
@@ -198,9 +204,8 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
                 const auto kk = static_cast<std::uint8_t>(k);
                 for (Index zz : {z - k, z + k}) {
                     if (zz < 0 || zz >= geom.dims.z || !(rowNear({0, y, zz}) & kRowInReach)) continue;
-                    const std::uint8_t* r =
-                        planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
-                    for (Index i = 0; i < w; ++i) o[i] = std::min(o[i], std::max(kk, r[i]));
+                    lowerByRow(o, planeDistance.data() + planeDistance.offset({box.lo.x, y, zz}),
+                               kk, w);
                 }
             }
         }

@@ -38,7 +38,10 @@ public:
         }
     }
     double value(Index x) const { return static_cast<double>(mC[x - mX0]); }
-    double offset(Index x) const { return static_cast<double>(mC[x - mX0]) - mIso; }
+    GradientSelector::Sample sample(Index x) const {
+        const double v = value(x);
+        return {gradient(x), v, v - mIso};
+    }
     Vec3f gradient(Index x) const {
         if (!mInterior || x <= 0 || x >= mNx - 1) return Vec3f{};
         const Index i = x - mX0;
@@ -56,6 +59,68 @@ private:
     double mDen[3] = {1.0, 1.0, 1.0};
 };
 
+/// What the selection and the solve need of a vertex, found once per vertex and call: a
+/// near-isosurface vertex is a candidate of up to 32 cubes around it. Direct-mapped on the
+/// vertex index, one per thread, so nothing is allocated or cleared per call (an epoch
+/// invalidates the last call's entries: the scalars behind them may have moved on).
+class SampleCache {
+public:
+    struct Entry {
+        Index key = -1;
+        std::uint32_t epoch = 0;
+        GradientSelector::Sample sample;
+        PlaneNormal normal;
+    };
+
+    static SampleCache& forThisThread() {
+        thread_local SampleCache cache;
+        return cache;
+    }
+    /// Starts a call: entries of earlier calls no longer count.
+    void begin(const GridGeometry& geom) {
+        mNx = geom.dims.x;
+        mNxy = geom.dims.x * geom.dims.y;
+        if (++mEpoch == 0) {  // wrapped: clear once every 2^32 calls
+            std::fill(mEntries.begin(), mEntries.end(), Entry{});
+            mEpoch = 1;
+        }
+    }
+    template <class Row>
+    const Entry& at(const Row& row, Index x, Index y, Index z) {
+        const Index key = x + mNx * y + mNxy * z;
+        Entry& e = mEntries[slot(x, y, z)];
+        if (e.key != key || e.epoch != mEpoch) {
+            e.key = key;
+            e.epoch = mEpoch;
+            e.sample = row.sample(x);
+            e.normal = planeNormal(e.sample.gradient);
+        }
+        return e;
+    }
+
+private:
+    // Slots follow x, so a row of cubes reads neighbouring entries; rows y and planes z are
+    // spread by 97 and 1031 slots, so no two vertices within 3 steps of each other share
+    // a slot (3 + 3 * 97 < 1031 / 2, 3 * (1031 + 97) + 3 < 4096): a cube's candidates never
+    // evict one another.
+    static constexpr int kBits = 12;
+    static std::size_t slot(Index x, Index y, Index z) {
+        return static_cast<std::size_t>(x + 97 * y + 1031 * z) & ((std::size_t(1) << kBits) - 1);
+    }
+    std::vector<Entry> mEntries = std::vector<Entry>(std::size_t(1) << kBits);
+    std::uint32_t mEpoch = 0;
+    Index mNx = 0, mNxy = 0;
+};
+
+/// A row of the scalars seen through the cache.
+template <class T>
+struct CachedRow {
+    const ScalarRow<T>* row;
+    SampleCache* cache;
+    Index y, z;
+    const GradientSelector::Sample& sample(Index x) const { return cache->at(*row, x, y, z).sample; }
+};
+
 }  // namespace
 
 template <class T>
@@ -69,6 +134,9 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     GradientSelector selector(marks, geom, params.select);
     std::vector<GradientSelector::Selected> selected;
     std::vector<PlaneSample> planes;
+    std::vector<PlaneNormal> normals;
+    SampleCache& cache = SampleCache::forThisThread();
+    cache.begin(geom);
     const Vec3d& sp = geom.spacingMm;
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
     // The sample rows of a cube's region are the same for a whole row of cubes: kept, and
@@ -78,7 +146,7 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     std::vector<std::uint32_t> rowStamp(sampleRows.size(), 0);
     std::uint32_t stamp = 0;
     Index rowsY = 0, rowsZ = 0;  // the cube row they are for
-    auto rowAt = [&](Index y, Index z) -> const ScalarRow<T>& {
+    auto scalarRow = [&](Index y, Index z) -> const ScalarRow<T>& {
         const auto i = static_cast<std::size_t>((y - rowsY + r) + side * (z - rowsZ + r));
         if (rowStamp[i] != stamp) {
             sampleRows[i] = ScalarRow<T>(scalars, geom, y, z, isovalue);
@@ -86,16 +154,23 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         }
         return sampleRows[i];
     };
+    auto rowAt = [&](Index y, Index z) { return CachedRow<T>{&scalarRow(y, z), &cache, y, z}; };
 
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
 
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
         // cube centre (a local frame keeps the solve accurate far from the origin).
+        if (stamp == 0 || c.y != rowsY || c.z != rowsZ) {
+            ++stamp;  // (2^32 rows of cubes in one call would wrap it: beyond any volume)
+            rowsY = c.y;
+            rowsZ = c.z;
+        }
         Vec3d q{0.0, 0.0, 0.0};
         int crossings = 0;
         double value[8];
-        for (int b = 0; b < 8; ++b) value[b] = static_cast<double>(scalars(corner(c, b)));
+        for (int b = 0; b < 8; ++b)
+            value[b] = scalarRow(c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)).value(c.x + (b & 1));
         for (const auto& e : kCubeEdges) {
             const double s0 = value[e[0]], s1 = value[e[1]];
             if ((s0 < isovalue) == (s1 < isovalue)) continue;
@@ -108,26 +183,25 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         }
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
-        if (stamp == 0 || c.y != rowsY || c.z != rowsZ) {
-            ++stamp;  // (2^32 rows of cubes in one call would wrap it: beyond any volume)
-            rowsY = c.y;
-            rowsZ = c.z;
-        }
         selected.clear();
         selector.select(c, rowAt, selected);
         planes.clear();
+        normals.clear();
         for (const GradientSelector::Selected& v : selected) {
             const Index3& w = v.w;
             const Vec3f& g = v.gradient;
-            planes.push_back(
-                {{(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
-                  (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
-                  (static_cast<double>(w.z - c.z) - 0.5) * sp[2]},
-                 {g[0], g[1], g[2]},
-                 v.value});
+            PlaneSample& p = planes.emplace_back();
+            p.pointMm = {(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
+                         (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
+                         (static_cast<double>(w.z - c.z) - 0.5) * sp[2]};
+            p.gradient = {g[0], g[1], g[2]};
+            p.scalar = v.value;
+            // Found when the selection read the sample (found again if another vertex of
+            // this cube has taken its slot since).
+            normals.push_back(cache.at(scalarRow(w.y, w.z), w.x, w.y, w.z).normal);
         }
-        const VertexSolve solve =
-            solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold);
+        const VertexSolve solve = solveVertex(planes.data(), normals.data(), planes.size(),
+                                              isovalue, q, params.eigenThreshold);
 
         IsoVertex v;
         v.cube = c;

@@ -135,7 +135,13 @@ const GradientSelector::RowPointers& GradientSelector::rowPointers(int i) {
     return p;
 }
 
-bool GradientSelector::regionHasCandidate() {
+void GradientSelector::beginCube(const Index3& cube) {
+    const Index r = mParams.regionRadius;
+    mOrigin = {cube.x - r, cube.y - r, cube.z - r};
+    mBit0 = MarkBits::kPad + mOrigin.x;
+    const Index lo = std::max<Index>(0, -mOrigin.x);
+    const Index hi = std::min<Index>(mSide, mGeom.dims.x - mOrigin.x);
+    mInGridX = ((hi >= 64 ? ~0ull : (1ull << hi) - 1)) & ~((1ull << lo) - 1);
     // Cubes along a row share their region's rows: their pointers are found once per row of
     // cubes (ring offsets cost a few multiplications each).
     if (mOrigin.y != mPointerY || mOrigin.z != mPointerZ || mPointerEpoch == 0) {
@@ -146,6 +152,51 @@ bool GradientSelector::regionHasCandidate() {
         mPointerY = mOrigin.y;
         mPointerZ = mOrigin.z;
     }
+}
+
+void GradientSelector::nextStamp() {
+    if (++mStamp == 0) {  // wrapped: clear the stamps once every 2^32 cubes
+        std::fill(mLoaded.begin(), mLoaded.end(), 0);
+        std::fill(mQueued.begin(), mQueued.end(), 0);
+        mStamp = 1;
+    }
+}
+
+bool GradientSelector::reliableNeighbourhood() {
+    const int r = mParams.regionRadius, side = mSide;
+    nextStamp();
+    // Rows (py, pz) around the cube: its own four rows hold its vertices (bits r, r+1) and
+    // their x neighbours (bits r-1, r+2); the eight rows beside them hold the y and z
+    // neighbours (bits r, r+1). The cube's vertices are in G' whatever their marks; G' grows
+    // no further iff none of the neighbours is an unreliable grid vertex.
+    const std::uint64_t cubeBits = 3ull << r, xNeighbours = 9ull << (r - 1);
+    auto take = [&](int py, int pz, std::uint64_t neighbours, std::uint64_t reach) {
+        const int i = py + side * pz;
+        const std::size_t k = static_cast<std::size_t>(i);
+        const RowPointers& p = rowPointers(i);
+        mLoaded[k] = mStamp;
+        if (!p.inGrid) {  // outside the grid: not in the graph
+            mFound[k] = 0;
+            return true;
+        }
+        if (mInGridX & ~window(p.reliable) & neighbours) return false;
+        mFound[k] = p.anyCandidate ? window(p.candidate) & reach : 0;
+        return true;
+    };
+    for (int pz = r; pz <= r + 1; ++pz)
+        for (int py = r; py <= r + 1; ++py)
+            if (!take(py, pz, xNeighbours, cubeBits | xNeighbours)) return false;
+    for (int d = 0; d <= 1; ++d) {
+        if (!take(r - 1, r + d, cubeBits, cubeBits) || !take(r + 2, r + d, cubeBits, cubeBits) ||
+            !take(r + d, r - 1, cubeBits, cubeBits) || !take(r + d, r + 2, cubeBits, cubeBits))
+            return false;
+    }
+    mRowBox[0] = mRowBox[2] = r - 1;
+    mRowBox[1] = mRowBox[3] = r + 2;
+    return true;
+}
+
+bool GradientSelector::regionHasCandidate() {
     auto rowHasCandidate = [&](int i) {
         const RowPointers& p = rowPointers(i);
         return p.inGrid && p.anyCandidate && window(p.candidate) != 0;
@@ -181,11 +232,7 @@ void GradientSelector::load(int i) {
 }
 
 void GradientSelector::growComponent() {
-    if (++mStamp == 0) {  // wrapped: clear the stamps once every 2^32 cubes
-        std::fill(mLoaded.begin(), mLoaded.end(), 0);
-        std::fill(mQueued.begin(), mQueued.end(), 0);
-        mStamp = 1;
-    }
+    nextStamp();
     const int side = mSide, r = mParams.regionRadius;
     mRows.clear();
     mQueue.clear();

@@ -13,15 +13,15 @@ using namespace sharpct;
 namespace {
 
 // f = x (mm), spacing 1, isovalue 10.5: the isosurface is the plane x = 10.5, crossing the
-// grid edges between x = 10 and x = 11 only.
+// grid edges between x = 10 and x = 11 only. (f = y or z with `axis`.)
 struct PlaneField {
     GridGeometry geom{{24, 24, 24}, {1, 1, 1}, {0, 0, 0}};
     Volume volume{geom, ScalarType::Float64};
     GradientField gradients;
     double isovalue = 10.5;
 
-    PlaneField() {
-        forEach(geom.vertexBox(), [&](const Index3& p) { volume.setValueAt(p, double(p.x)); });
+    explicit PlaneField(int axis = 0) {
+        forEach(geom.vertexBox(), [&](const Index3& p) { volume.setValueAt(p, double(p[axis])); });
         gradients = computeGradients(volume, geom.vertexBox(), isovalue, 1e-6);
     }
     std::vector<Index3> select(const Index3& cube, const BoxArray<std::uint8_t>& reliable,
@@ -162,7 +162,8 @@ TEST(Select, BitParallelSearchEqualsAPlainBreadthFirstSearch) {
     SelectParams wide;
     wide.cubeScale = 1e6;
     int wandering = 0;
-    for (const double density : {0.3, 0.55, 0.8, 0.95}) {
+    // Density 1: every neighbourhood is reliable, the selector's short cut (no search).
+    for (const double density : {0.3, 0.55, 0.8, 0.95, 1.0}) {
         for (const int r : {1, 4, 7}) {
             wide.regionRadius = r;
             BoxArray<std::uint8_t> reliable(f.geom.vertexBox(), 0);
@@ -211,4 +212,36 @@ TEST(Select, BitParallelSearchHandlesWideGridsAndBothEnds) {
             [&](const Index3& w) { return g.gradient(w); }, got);
         EXPECT_EQ(got, referenceCandidates(geom, cube, reliable, g, 4)) << "cube x " << cx;
     }
+}
+
+TEST(Select, EachUnreliableNeighbourOfTheCubeGrowsTheComponent) {
+    // All marks set but one of the 24 grid neighbours of the cube's vertices: G' then takes
+    // that vertex, and its neighbour beyond (on the isosurface, which runs along the step)
+    // becomes a candidate. Checks every position the selector's all-reliable short cut
+    // inspects.
+    SelectParams wide;
+    wide.cubeScale = 1e6;
+    const Index3 cube{10, 10, 10};
+    int checked = 0;
+    for (int b = 0; b < 8; ++b) {
+        const Index3 v{cube.x + (b & 1), cube.y + ((b >> 1) & 1), cube.z + ((b >> 2) & 1)};
+        for (int d = 0; d < 3; ++d) {
+            PlaneField f((d + 1) % 3);
+            Index3 w = v;
+            w[d] += ((v[d] == cube[d]) ? -1 : 1);  // the neighbour outside the cube
+            BoxArray<std::uint8_t> reliable(f.geom.vertexBox(), 0);
+            forEach(f.geom.vertexBox(), [&](const Index3& p) {
+                reliable(p) = (f.gradients.flags(p) & kGradientDefined) ? 1 : 0;
+            });
+            reliable(w) = 0;
+            const auto expected = referenceCandidates(f.geom, cube, reliable, f.gradients, 4);
+            Index3 beyond = w;
+            beyond[d] += w[d] < cube[d] ? -1 : 1;
+            EXPECT_TRUE(has(expected, beyond));  // the case does grow the selection
+            EXPECT_EQ(f.select(cube, reliable, wide), expected)
+                << "unreliable " << w.x << "," << w.y << "," << w.z;
+            ++checked;
+        }
+    }
+    EXPECT_EQ(checked, 24);
 }

@@ -11,8 +11,9 @@
 ///
 /// The final marks are kept as row bitsets (MarkBits), so G' grows a region row (2r+2
 /// vertices along x, one machine word) at a time with shifts and masks, and only the rows it
-/// reaches are read: when c's neighbourhood is reliable (the common case) that is the 12 rows
-/// around the cube. Rule 4 then reads: w is in G' dilated by one grid step, and reliable.
+/// reaches are read. Rule 4 then reads: w is in G' dilated by one grid step, and reliable.
+/// When the 24 grid neighbours of c's vertices are all reliable (the common case) G' is c's
+/// vertices alone, the candidates lie in the 12 rows around the cube, and no search runs.
 #pragma once
 
 #include "sharpct/brick.hpp"
@@ -69,10 +70,17 @@ public:
         double value;    ///< sample value
     };
 
+    /// What the selection reads of a candidate vertex.
+    struct Sample {
+        Vec3f gradient;  ///< physical gradient
+        double value;    ///< sample value
+        double offset;   ///< value minus the isovalue
+    };
+
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x). Samples
-    /// come a grid row at a time: rowAt(y, z) returns an object with value(x) (the sample as
-    /// double), offset(x) (value minus the isovalue) and gradient(x) (the physical gradient,
-    /// Vec3f), called for candidates only (reliable, near the isosurface, and in G' dilated).
+    /// come a grid row at a time: rowAt(y, z) returns an object whose sample(x) gives the
+    /// Sample of vertex (x, y, z) (by value or reference), called for candidates only
+    /// (reliable, near the isosurface, and in G' dilated).
     template <class RowFn>
     void select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out);
 
@@ -85,9 +93,10 @@ public:
             OffsetFn& offsetAt;
             GradientFn& gradientAt;
             Index y, z;
-            double value(Index x) const { return offset(x); }  // not kept: only w is returned
-            double offset(Index x) const { return offsetAt(Index3{x, y, z}); }
-            Vec3f gradient(Index x) const { return gradientAt(Index3{x, y, z}); }
+            Sample sample(Index x) const {  // the value is not kept: only w is returned
+                const double offset = offsetAt(Index3{x, y, z});
+                return {gradientAt(Index3{x, y, z}), offset, offset};
+            }
         };
         mScratch.clear();
         select(cube, [&](Index y, Index z) { return Row{offsetAt, gradientAt, y, z}; }, mScratch);
@@ -95,6 +104,15 @@ public:
     }
 
 private:
+    /// Sets the region of `cube` (origin, x window) and starts a new row of cubes when the
+    /// cube's row differs from the last one's.
+    void beginCube(const Index3& cube);
+    /// New stamp for the per-row state (mLoaded, mQueued), cleared when it wraps.
+    void nextStamp();
+    /// If the 24 grid neighbours of the cube's vertices are all reliable (or outside the
+    /// grid), G' is the cube's vertices: sets mFound for the 12 rows around the cube and
+    /// returns true. Otherwise returns false and the search must run.
+    bool reliableNeighbourhood();
     /// False if no vertex of the region is a candidate: nothing can be selected, and the
     /// search (which would flood an unreliable region) is skipped. Noisy data hits this often.
     bool regionHasCandidate();
@@ -141,14 +159,11 @@ inline int lowestBit(std::uint64_t v) { return __builtin_ctzll(v); }
 
 template <class RowFn>
 void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out) {
-    const Index r = mParams.regionRadius;
-    mOrigin = {cube.x - r, cube.y - r, cube.z - r};
-    mBit0 = MarkBits::kPad + mOrigin.x;
-    const Index lo = std::max<Index>(0, -mOrigin.x);
-    const Index hi = std::min<Index>(mSide, mGeom.dims.x - mOrigin.x);
-    mInGridX = ((hi >= 64 ? ~0ull : (1ull << hi) - 1)) & ~((1ull << lo) - 1);
-    if (!regionHasCandidate()) return;
-    growComponent();
+    beginCube(cube);
+    if (!reliableNeighbourhood()) {
+        if (!regionHasCandidate()) return;
+        growComponent();
+    }
 
     const Vec3d& s = mGeom.spacingMm;
     const double halfWidth = 0.5 * mParams.cubeScale;
@@ -168,17 +183,24 @@ void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Sel
                 const Index x = mOrigin.x + detail::lowestBit(found);
                 // Plane g.(x - p_w) + (s_w - sigma) = 0 meets the scaled cube iff its value at
                 // the centre is within the plane's support half-width over the box.
-                const Vec3f g = row.gradient(x);
+                const auto& sample = row.sample(x);
+                const Vec3f& g = sample.gradient;
                 const double toX = (static_cast<double>(cube.x - x) + 0.5) * s[0];
                 const double g0 = g[0], g1 = g[1], g2 = g[2];
-                double atCentre = row.offset(x);
+                double atCentre = sample.offset;
                 atCentre += g0 * toX;
                 atCentre += g1 * toY;
                 atCentre += g2 * toZ;
                 double support = std::fabs(g0) * halfWidth * s[0];
                 support += std::fabs(g1) * halfWidth * s[1];
                 support += std::fabs(g2) * halfWidth * s[2];
-                if (std::fabs(atCentre) <= support) out.push_back({{x, y, z}, g, row.value(x)});
+                if (std::fabs(atCentre) > support) continue;
+                // Field by field: a braced temporary is built on the stack and copied back in
+                // wider loads than it was stored with, which stalls.
+                Selected& o = out.emplace_back();
+                o.w = {x, y, z};
+                o.gradient = g;
+                o.value = sample.value;
             }
         }
 }
