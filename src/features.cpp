@@ -15,10 +15,6 @@ namespace {
 constexpr int kCubeEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
                                    {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
 
-inline Index3 corner(const Index3& c, int bits) {
-    return {c.x + (bits & 1), c.y + ((bits >> 1) & 1), c.z + ((bits >> 2) & 1)};
-}
-
 /// The selection's view of one grid row (y, z) of the scalars: values, and physical
 /// gradients with physicalGradient()'s expressions (the same bits) from row pointers set once.
 template <class T>
@@ -59,68 +55,6 @@ private:
     double mDen[3] = {1.0, 1.0, 1.0};
 };
 
-/// What the selection and the solve need of a vertex, found once per vertex and call: a
-/// near-isosurface vertex is a candidate of up to 32 cubes around it. Direct-mapped on the
-/// vertex index, one per thread, so nothing is allocated or cleared per call (an epoch
-/// invalidates the last call's entries: the scalars behind them may have moved on).
-class SampleCache {
-public:
-    struct Entry {
-        Index key = -1;
-        std::uint32_t epoch = 0;
-        GradientSelector::Sample sample;
-        PlaneNormal normal;
-    };
-
-    static SampleCache& forThisThread() {
-        thread_local SampleCache cache;
-        return cache;
-    }
-    /// Starts a call: entries of earlier calls no longer count.
-    void begin(const GridGeometry& geom) {
-        mNx = geom.dims.x;
-        mNxy = geom.dims.x * geom.dims.y;
-        if (++mEpoch == 0) {  // wrapped: clear once every 2^32 calls
-            std::fill(mEntries.begin(), mEntries.end(), Entry{});
-            mEpoch = 1;
-        }
-    }
-    template <class Row>
-    const Entry& at(const Row& row, Index x, Index y, Index z) {
-        const Index key = x + mNx * y + mNxy * z;
-        Entry& e = mEntries[slot(x, y, z)];
-        if (e.key != key || e.epoch != mEpoch) {
-            e.key = key;
-            e.epoch = mEpoch;
-            e.sample = row.sample(x);
-            e.normal = planeNormal(e.sample.gradient);
-        }
-        return e;
-    }
-
-private:
-    // Slots follow x, so a row of cubes reads neighbouring entries; rows y and planes z are
-    // spread by 97 and 1031 slots, so no two vertices within 3 steps of each other share
-    // a slot (3 + 3 * 97 < 1031 / 2, 3 * (1031 + 97) + 3 < 4096): a cube's candidates never
-    // evict one another.
-    static constexpr int kBits = 12;
-    static std::size_t slot(Index x, Index y, Index z) {
-        return static_cast<std::size_t>(x + 97 * y + 1031 * z) & ((std::size_t(1) << kBits) - 1);
-    }
-    std::vector<Entry> mEntries = std::vector<Entry>(std::size_t(1) << kBits);
-    std::uint32_t mEpoch = 0;
-    Index mNx = 0, mNxy = 0;
-};
-
-/// A row of the scalars seen through the cache.
-template <class T>
-struct CachedRow {
-    const ScalarRow<T>* row;
-    SampleCache* cache;
-    Index y, z;
-    const GradientSelector::Sample& sample(Index x) const { return cache->at(*row, x, y, z).sample; }
-};
-
 }  // namespace
 
 template <class T>
@@ -134,9 +68,6 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
     GradientSelector selector(marks, geom, params.select);
     std::vector<GradientSelector::Selected> selected;
     std::vector<PlaneSample> planes;
-    std::vector<PlaneNormal> normals;
-    SampleCache& cache = SampleCache::forThisThread();
-    cache.begin(geom);
     const Vec3d& sp = geom.spacingMm;
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
     // The sample rows of a cube's region are the same for a whole row of cubes: kept, and
@@ -154,18 +85,17 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         }
         return sampleRows[i];
     };
-    auto rowAt = [&](Index y, Index z) { return CachedRow<T>{&scalarRow(y, z), &cache, y, z}; };
 
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
 
-        // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
-        // cube centre (a local frame keeps the solve accurate far from the origin).
         if (stamp == 0 || c.y != rowsY || c.z != rowsZ) {
             ++stamp;  // (2^32 rows of cubes in one call would wrap it: beyond any volume)
             rowsY = c.y;
             rowsZ = c.z;
         }
+        // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
+        // cube centre (a local frame keeps the solve accurate far from the origin).
         Vec3d q{0.0, 0.0, 0.0};
         int crossings = 0;
         double value[8];
@@ -184,9 +114,8 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
-        selector.select(c, rowAt, selected);
+        selector.select(c, scalarRow, selected);
         planes.clear();
-        normals.clear();
         for (const GradientSelector::Selected& v : selected) {
             const Index3& w = v.w;
             const Vec3f& g = v.gradient;
@@ -196,12 +125,9 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                          (static_cast<double>(w.z - c.z) - 0.5) * sp[2]};
             p.gradient = {g[0], g[1], g[2]};
             p.scalar = v.value;
-            // Found when the selection read the sample (found again if another vertex of
-            // this cube has taken its slot since).
-            normals.push_back(cache.at(scalarRow(w.y, w.z), w.x, w.y, w.z).normal);
         }
-        const VertexSolve solve = solveVertex(planes.data(), normals.data(), planes.size(),
-                                              isovalue, q, params.eigenThreshold);
+        const VertexSolve solve =
+            solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold);
 
         IsoVertex v;
         v.cube = c;

@@ -8,23 +8,8 @@
 
 namespace sharpct {
 
-PlaneNormal planeNormal(const Vec3d& gradient) {
-    const Eigen::Vector3d g(gradient[0], gradient[1], gradient[2]);
-    const double len = g.norm();
-    const Eigen::Vector3d row = g / len;
-    return {{row[0], row[1], row[2]}, len};
-}
-
-PlaneNormal planeNormal(const std::array<float, 3>& gradient) {
-    return planeNormal(Vec3d{gradient[0], gradient[1], gradient[2]});
-}
-
-namespace {
-
-/// The solve, with normalOf(i) giving sample i's PlaneNormal.
-template <class NormalFn>
-VertexSolve solve(const PlaneSample* samples, NormalFn&& normalOf, std::size_t count,
-                  double isovalue, const Vec3d& q, double eps) {
+VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
+                        const Vec3d& q, double eps) {
     VertexSolve out;
     const Eigen::Vector3d qv(q[0], q[1], q[2]);
     out.x = q;
@@ -34,12 +19,12 @@ VertexSolve solve(const PlaneSample* samples, NormalFn&& normalOf, std::size_t c
     Eigen::Vector3d bp = Eigen::Vector3d::Zero();
     for (std::size_t i = 0; i < count; ++i) {
         const PlaneSample& s = samples[i];
-        const PlaneNormal& n = normalOf(i);
         const Eigen::Vector3d g(s.gradient[0], s.gradient[1], s.gradient[2]);
         const Eigen::Vector3d p(s.pointMm[0], s.pointMm[1], s.pointMm[2]);
-        const Eigen::Vector3d row(n.unit[0], n.unit[1], n.unit[2]);
+        const double len = g.norm();
+        const Eigen::Vector3d row = g / len;
         // g.(x - p) + s = sigma  <=>  (g/|g|).x = (sigma - s + g.p)/|g|
-        const double b = (isovalue - s.scalar + g.dot(p)) / n.length;
+        const double b = (isovalue - s.scalar + g.dot(p)) / len;
         a.noalias() += row * row.transpose();
         bp.noalias() += row * b;
     }
@@ -71,23 +56,6 @@ VertexSolve solve(const PlaneSample* samples, NormalFn&& normalOf, std::size_t c
         out.edgeDirection = {dir[0], dir[1], dir[2]};
     }
     return out;
-}
-
-}  // namespace
-
-VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
-                        const Vec3d& q, double eps) {
-    PlaneNormal n;
-    return solve(
-        samples, [&](std::size_t i) -> const PlaneNormal& { return n = planeNormal(samples[i].gradient); },
-        count, isovalue, q, eps);
-}
-
-VertexSolve solveVertex(const PlaneSample* samples, const PlaneNormal* normals, std::size_t count,
-                        double isovalue, const Vec3d& q, double eps) {
-    return solve(
-        samples, [&](std::size_t i) -> const PlaneNormal& { return normals[i]; }, count, isovalue,
-        q, eps);
 }
 
 }  // namespace sharpct

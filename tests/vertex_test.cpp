@@ -3,7 +3,6 @@
 
 #include <gtest/gtest.h>
 
-#include <array>
 #include <cmath>
 #include <vector>
 
@@ -98,31 +97,4 @@ TEST(Vertex, NoSamplesReturnsQ) {
     const VertexSolve r = solveVertex(nullptr, 0, 0.0, {0.25, 0.5, 0.75}, 0.1);
     EXPECT_EQ(r.largeValues, 0);
     EXPECT_EQ(r.x, (Vec3d{0.25, 0.5, 0.75}));
-}
-
-TEST(Vertex, NormalsFoundByTheCallerGiveTheSameBits) {
-    // The feature stage finds each vertex's plane normal once (float gradients, as the
-    // stage has them) and hands it in: the solve must not change by a bit.
-    const double sigma = 0.3;
-    const Vec3d c{0.05, -0.1, 0.2};
-    std::vector<PlaneSample> s;
-    std::vector<PlaneNormal> normals;
-    for (int i = 0; i < 12; ++i) {
-        const Vec3d n = unit({1.0 + 0.1 * i, 0.3 * (i % 3) - 0.4, 0.7 - 0.05 * i});
-        PlaneSample p = sampleOfPlane(n, c, {0.1 * i, -0.2 + 0.03 * i, 0.4}, 0.7 + 0.2 * i, sigma);
-        const std::array<float, 3> g{static_cast<float>(p.gradient[0]),
-                                     static_cast<float>(p.gradient[1]),
-                                     static_cast<float>(p.gradient[2])};
-        p.gradient = {g[0], g[1], g[2]};
-        s.push_back(p);
-        normals.push_back(planeNormal(g));
-    }
-    const VertexSolve a = solveVertex(s.data(), s.size(), sigma, {0, 0, 0}, 0.1);
-    const VertexSolve b = solveVertex(s.data(), normals.data(), s.size(), sigma, {0, 0, 0}, 0.1);
-    EXPECT_EQ(a.largeValues, b.largeValues);
-    for (int d = 0; d < 3; ++d) {
-        EXPECT_EQ(a.x[d], b.x[d]);
-        EXPECT_EQ(a.singularValues[d], b.singularValues[d]);
-        EXPECT_EQ(a.edgeDirection[d], b.edgeDirection[d]);
-    }
 }

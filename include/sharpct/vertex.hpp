@@ -51,20 +51,4 @@ struct VertexSolve {
 VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
                         const Vec3d& q, double eps);
 
-/// A gradient's row of M: g/|g|, and |g|.
-struct PlaneNormal {
-    Vec3d unit;
-    double length;
-};
-/// The row solveVertex() uses for gradient g (the same bits).
-PlaneNormal planeNormal(const Vec3d& gradient);
-/// The same for a float gradient, widened here: out of line, so that the caller's compiler
-/// cannot feed the solve the double a float gradient was rounded from.
-PlaneNormal planeNormal(const std::array<float, 3>& gradient);
-
-/// As above with normals[i] = planeNormal(samples[i].gradient) found by the caller: a
-/// vertex's plane serves every cube that selects it, so callers may find it once.
-VertexSolve solveVertex(const PlaneSample* samples, const PlaneNormal* normals, std::size_t count,
-                        double isovalue, const Vec3d& q, double eps);
-
 }  // namespace sharpct
