@@ -402,12 +402,18 @@ private:
                 if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
                 const std::uint8_t* f = mGradients.flags.data() + mGradients.flags.offset({0, y, z});
                 const std::uint8_t* m = marks.data() + marks.offset({0, y, z});
+                // Local sums: stores to `c` could alias the byte rows, which keeps the loop
+                // from vectorising.
+                Index vertices = 0, defined = 0, reliable = 0;
                 for (Index x = 0; x < chunk.hi.x; ++x) {
-                    const bool near = (f[x] & kNearIsosurface) != 0;
-                    c.vertices += near;
-                    c.gradientsDefined += near && (f[x] & kGradientDefined);
-                    c.reliable += near && m[x];
+                    const Index near = (f[x] & kNearIsosurface) != 0;
+                    vertices += near;
+                    defined += near & ((f[x] & kGradientDefined) != 0);
+                    reliable += near & (m[x] != 0);
                 }
+                c.vertices += vertices;
+                c.gradientsDefined += defined;
+                c.reliable += reliable;
             }
         if (!mSinks.gradients) return;
         const std::size_t count = static_cast<std::size_t>(chunk.count());
