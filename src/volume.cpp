@@ -39,8 +39,9 @@ Volume::Volume(const GridGeometry& geometry, ScalarType type, int components)
     if (geometry.dims.x <= 0 || geometry.dims.y <= 0 || geometry.dims.z <= 0)
         throw ValueError("volume dimensions must be positive");
     if (components <= 0) throw ValueError("volume components must be positive");
-    mBytes.resize(static_cast<std::size_t>(geometry.dims.volume()) *
-                  static_cast<std::size_t>(components) * scalarSize(type));
+    mBytes = detail::PageBuffer<std::byte>(static_cast<std::size_t>(geometry.dims.volume()) *
+                                               static_cast<std::size_t>(components) * scalarSize(type),
+                                           std::byte{0});
 }
 
 void Volume::checkType(ScalarType t) const {

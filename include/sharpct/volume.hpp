@@ -5,6 +5,8 @@
 /// that type and dispatched once (see visitScalarType), so no float copy of a volume is made.
 #pragma once
 
+#include "sharpct/detail/page_buffer.hpp"
+
 #include "sharpct/error.hpp"
 #include "sharpct/grid.hpp"
 
@@ -76,7 +78,7 @@ public:
     const Index3& dims() const { return mGeometry.dims; }
     ScalarType scalarType() const { return mType; }
     int components() const { return mComponents; }
-    bool empty() const { return mBytes.empty(); }
+    bool empty() const { return mBytes.size() == 0; }
 
     std::byte* bytes() { return mBytes.data(); }
     const std::byte* bytes() const { return mBytes.data(); }
@@ -111,7 +113,7 @@ private:
     GridGeometry mGeometry;
     ScalarType mType = ScalarType::Float32;
     int mComponents = 1;
-    std::vector<std::byte> mBytes;
+    detail::PageBuffer<std::byte> mBytes;  // zeroed pages, huge where offered
 };
 
 }  // namespace sharpct
