@@ -75,6 +75,12 @@ __attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void lowerBy
     std::uint8_t* __restrict o, const std::uint8_t* __restrict r, std::uint8_t k, Index n) {
     for (Index i = 0; i < n; ++i) o[i] = std::min(o[i], std::max(k, r[i]));
 }
+/// Both steps k of a z pass at once: min(max(k, a), max(k, b)) = max(k, min(a, b)).
+__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void lowerByPair(
+    std::uint8_t* __restrict o, const std::uint8_t* __restrict a, const std::uint8_t* __restrict b,
+    std::uint8_t k, Index n) {
+    for (Index i = 0; i < n; ++i) o[i] = std::min(o[i], std::max(k, std::min(a[i], b[i])));
+}
 
 }  // namespace
 
@@ -196,17 +202,25 @@ void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
                       const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
                       const Box& box, int cap, BoxArray<std::uint8_t>& band) {
     const Index w = box.hi.x - box.lo.x;
+    auto inReach = [&](Index y, Index zz) {
+        return zz >= 0 && zz < geom.dims.z && (rowNear({0, y, zz}) & kRowInReach);
+    };
+    auto distances = [&](Index y, Index zz) {
+        return planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
+    };
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             std::uint8_t* o = band.data() + band.offset({box.lo.x, y, z});
-            std::copy_n(planeDistance.data() + planeDistance.offset({box.lo.x, y, z}), w, o);
+            std::copy_n(distances(y, z), w, o);
+            // Both sides of step k in one loop where both rows are in reach (a row out of
+            // reach is all `far` and cannot lower anything).
             for (int k = 1; k <= cap; ++k) {
                 const auto kk = static_cast<std::uint8_t>(k);
-                for (Index zz : {z - k, z + k}) {
-                    if (zz < 0 || zz >= geom.dims.z || !(rowNear({0, y, zz}) & kRowInReach)) continue;
-                    lowerByRow(o, planeDistance.data() + planeDistance.offset({box.lo.x, y, zz}),
-                               kk, w);
-                }
+                const bool below = inReach(y, z - k), above = inReach(y, z + k);
+                if (below && above)
+                    lowerByPair(o, distances(y, z - k), distances(y, z + k), kk, w);
+                else if (below || above)
+                    lowerByRow(o, distances(y, below ? z - k : z + k), kk, w);
             }
         }
     }
