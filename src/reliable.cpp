@@ -529,18 +529,20 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
         // The vector kernel needs all of a vertex's sequences inside the grid: rows 3 clear of
         // the y and z faces, vertices 3 clear of the x faces. The rest go one at a time.
         Index v0 = 0, v1 = 0;  // vertices [v0, v1) of the row take the kernel
+        Index s0 = 0, s1 = 0;  // [0, s0) and [s1, w) go one at a time; the rest is out of the band
         if (test == ReliabilityTest::FindReliable && y >= 3 && y + 3 < dims.y && z >= 3 &&
             z + 3 < dims.z) {
-            v0 = std::max<Index>(0, 3 - lo);
-            v1 = std::min<Index>(w, dims.x - 3 - lo);
+            v0 = s0 = std::max<Index>(0, 3 - lo);
+            v1 = s1 = std::max(v0, std::min<Index>(w, dims.x - 3 - lo));
             if (near) {  // only the run between the first and last vertex in the band
                 while (v0 < v1 && near[v0] > radius) ++v0;
                 while (v1 > v0 && near[v1 - 1] > radius) --v1;
             }
-            v1 = std::max(v0, v1);
         }
-        for (Index i = 0; i < v0; ++i) scalar(i);
-        for (Index i = v1; i < w; ++i) scalar(i);
+        for (Index i = 0; i < s0; ++i) scalar(i);
+        std::fill(out + s0, out + v0, std::uint8_t{0});
+        std::fill(out + v1, out + s1, std::uint8_t{0});
+        for (Index i = s1; i < w; ++i) scalar(i);
         if (v1 > v0) {
             exact.clear();
             rows.run(reader, lo, lo + v0, lo + v1, out, exact);
