@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 namespace sharpct {
@@ -367,18 +368,19 @@ private:
             const float A0 = a0[i], A1 = a1[i], A2 = a2[i];
             const float B0 = b0[i], B1 = b1[i], B2 = b2[i];
             const float C0 = c0[i], C1 = c1[i], C2 = c2[i];
-            // P = phi(n'', n') = 2 (n''.n') n' - n''
-            const float ba = 2.0f * (B0 * A0 + B1 * A1 + B2 * A2);
-            const float P0 = ba * A0 - B0, P1 = ba * A1 - B1, P2 = ba * A2 - B2;
-            // R = phi2(n3, n'') = phi(n'', Q) with Q = phi(n3, n'')
-            const float cb = 2.0f * (C0 * B0 + C1 * B1 + C2 * B2);
-            const float Q0 = cb * B0 - C0, Q1 = cb * B1 - C1, Q2 = cb * B2 - C2;
-            const float bq = 2.0f * (B0 * Q0 + B1 * Q1 + B2 * Q2);
-            const float R0 = bq * Q0 - B0, R1 = bq * Q1 - B1, R2 = bq * Q2 - B2;
-            const float dP = x0 * P0 + x1 * P1 + x2 * P2;
-            const float dR = x0 * R0 + x1 * R1 + x2 * R2;
+            // The reflections are never formed, only their dot products with n:
+            // P = phi(n'', n') = ba n' - n'' with ba = 2 (n''.n'), so n.P = ba (n.n') - n.n'';
+            // R = phi2(n3, n'') = phi(n'', Q) = bq Q - n'' with Q = phi(n3, n'') = cb n'' - n3,
+            // cb = 2 (n3.n''), bq = 2 (n''.Q) = cb (2 n''.n'' - 1), n.Q = cb (n.n'') - n.n3.
             const float dA = x0 * A0 + x1 * A1 + x2 * A2;
             const float dB = x0 * B0 + x1 * B1 + x2 * B2;
+            const float dC = x0 * C0 + x1 * C1 + x2 * C2;
+            const float ba = 2.0f * (B0 * A0 + B1 * A1 + B2 * A2);
+            const float cb = 2.0f * (C0 * B0 + C1 * B1 + C2 * B2);
+            const float bb = B0 * B0 + B1 * B1 + B2 * B2;
+            const float bq = cb * (2.0f * bb - 1.0f);
+            const float dP = ba * dA - dB;
+            const float dR = bq * (cb * dB - dC) - dB;
             const float fP = dP * std::fabs(dP) - k2;
             const float fR = dR * std::fabs(dR) - k2;
             const float fA = dA * std::fabs(dA) - k1;
@@ -612,11 +614,23 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
         if (!extendCandidates(n, self, reader.flagRow(0, 0) + v0, near ? near + v0 : noBand.data(),
                               near ? radius : 0, test.data(), out + v0))
             return true;
-        for (Index i = 0; i < n; ++i)
-            if (test[static_cast<std::size_t>(i)]) {
+        // The candidates are few: skip 8 test bytes at a time while they are all zero.
+        const std::uint8_t* tests = test.data();
+        for (Index i = 0; i < n;) {
+            if (i + 8 <= n) {
+                std::uint64_t word;
+                std::memcpy(&word, tests + i, sizeof word);
+                if (word == 0) {
+                    i += 8;
+                    continue;
+                }
+            }
+            if (tests[i]) {
                 const Index3 v{lo + v0 + i, y, z};
                 out[v0 + i] = extendsTo(reader, prev, v, reader.normal(v), t) ? 1 : 0;
             }
+            ++i;
+        }
         return true;
     });
 }
