@@ -371,16 +371,15 @@ private:
             // The reflections are never formed, only their dot products with n:
             // P = phi(n'', n') = ba n' - n'' with ba = 2 (n''.n'), so n.P = ba (n.n') - n.n'';
             // R = phi2(n3, n'') = phi(n'', Q) = bq Q - n'' with Q = phi(n3, n'') = cb n'' - n3,
-            // cb = 2 (n3.n''), bq = 2 (n''.Q) = cb (2 n''.n'' - 1), n.Q = cb (n.n'') - n.n3.
+            // cb = 2 (n3.n''), bq = 2 (n''.Q) = cb (2 n''.n'' - 1) = cb (n'' is unit to 1e-7),
+            // and n.Q = cb (n.n'') - n.n3.
             const float dA = x0 * A0 + x1 * A1 + x2 * A2;
             const float dB = x0 * B0 + x1 * B1 + x2 * B2;
             const float dC = x0 * C0 + x1 * C1 + x2 * C2;
             const float ba = 2.0f * (B0 * A0 + B1 * A1 + B2 * A2);
             const float cb = 2.0f * (C0 * B0 + C1 * B1 + C2 * B2);
-            const float bb = B0 * B0 + B1 * B1 + B2 * B2;
-            const float bq = cb * (2.0f * bb - 1.0f);
             const float dP = ba * dA - dB;
-            const float dR = bq * (cb * dB - dC) - dB;
+            const float dR = cb * (cb * dB - dC) - dB;
             const float fP = dP * std::fabs(dP) - k2;
             const float fR = dR * std::fabs(dR) - k2;
             const float fA = dA * std::fabs(dA) - k1;
