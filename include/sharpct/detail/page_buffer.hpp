@@ -1,7 +1,8 @@
 /// @file page_buffer.hpp
-/// @brief Storage for large stage arrays: zeroed pages straight from the kernel (no second
-///        zeroing pass) and transparent huge pages where the system offers them, so that a
-///        multi-hundred-MB ring costs hundreds of page faults rather than tens of thousands.
+/// @brief Storage for large arrays (stage rings, in-memory volumes): zeroed pages straight
+///        from the kernel (no second zeroing pass) and transparent huge pages where the system
+///        offers them, so that a multi-hundred-MB array costs hundreds of page faults rather
+///        than tens of thousands.
 #pragma once
 
 #include <algorithm>
