@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "support/temp_dir.hpp"
+
 #include <sys/wait.h>
 
 #include <cmath>
@@ -41,16 +43,9 @@ void expectSameFiles(const fs::path& reference, std::initializer_list<fs::path> 
     }
 }
 
-class Cli : public ::testing::Test {
+class Cli : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        mDir = fs::temp_directory_path() /
-               ("sharpct-cli-" + std::to_string(::getpid()) + "-" +
-                ::testing::UnitTest::GetInstance()->current_test_info()->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
+    Cli() : TempDirTest("sharpct-cli") {}
 
     Result run(const std::string& args) {
         const fs::path out = mDir / "stdout.txt", err = mDir / "stderr.txt";
@@ -81,8 +76,6 @@ protected:
     }
 
     bool emptyOrMissing(const fs::path& dir) { return !fs::exists(dir) || fs::is_empty(dir); }
-
-    fs::path mDir;
 };
 
 std::string floatBytes(const std::vector<float>& v) {

@@ -3,8 +3,9 @@
 // format, and the cancel path.
 #include <gtest/gtest.h>
 
+#include "support/temp_dir.hpp"
+
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -26,16 +27,9 @@ std::string slurp(const fs::path& p) {
     return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
-class StreamCli : public ::testing::Test {
+class StreamCli : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        mDir = fs::temp_directory_path() /
-               ("sharpct-scli-" + std::to_string(::getpid()) + "-" +
-                ::testing::UnitTest::GetInstance()->current_test_info()->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
+    StreamCli() : TempDirTest("sharpct-scli") {}
 
     Result run(const std::string& args) {
         const fs::path err = mDir / "stderr.txt";
@@ -61,8 +55,6 @@ protected:
         ASSERT_FALSE(x[0].empty()) << what;
         for (std::size_t i = 0; i < x.size(); ++i) EXPECT_TRUE(x[i] == y[i]) << what << " output " << i;
     }
-
-    fs::path mDir;
 };
 
 const std::string kAll = " --write features,vertices,gradients -q";

@@ -3,7 +3,8 @@
 #include "sharpct/error.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
+
+#include "support/temp_dir.hpp"
 
 #include <chrono>
 #include <cstdlib>
@@ -26,18 +27,9 @@ using sharpct::io::readGradientH5;
 
 namespace {
 
-class GradientH5Test : public ::testing::Test {
+class GradientH5Test : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        mDir = fs::temp_directory_path() /
-               ("sharpct-gradients-h5-" + std::to_string(::getpid()) + "-" + info->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
-
-    fs::path mDir;
+    GradientH5Test() : TempDirTest("sharpct-gradients-h5") {}
 };
 
 // Dims not a multiple of the 32-vertex chunk edge, so there are partial edge chunks, and more

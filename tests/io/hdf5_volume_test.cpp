@@ -8,9 +8,9 @@
 #include "sharpct/io/formats.hpp"
 
 #include "support/reader_patterns.hpp"
+#include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 // The library links HDF5 privately; its headers are under hdf5/serial on Debian.
 #if __has_include(<hdf5.h>)
@@ -48,23 +48,13 @@ using sharpct::io::VolumeReader;
 
 namespace {
 
-class Hdf5VolumeTest : public ::testing::Test {
+class Hdf5VolumeTest : public sharpct_test::TempDirTest {
 protected:
+    Hdf5VolumeTest() : TempDirTest("sharpct-hdf5-volume") {}
     void SetUp() override {
         H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        // Typed suites are named "Suite/0": no slashes in a folder name.
-        std::string name = std::string(info->test_suite_name()) + "-" + info->name();
-        std::replace(name.begin(), name.end(), '/', '_');
-        mDir = fs::temp_directory_path() /
-               ("sharpct-hdf5-volume-" + std::to_string(::getpid()) + "-" + name);
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
+        TempDirTest::SetUp();
     }
-    void TearDown() override { fs::remove_all(mDir); }
-    std::string file(const std::string& name) const { return (mDir / name).string(); }
-
-    fs::path mDir;
 };
 
 using sharpct_test::boxText;

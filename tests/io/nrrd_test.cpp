@@ -6,6 +6,7 @@
 #include "sharpct/error.hpp"
 
 #include "support/expect_throw.hpp"
+#include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
 
@@ -16,7 +17,6 @@
 #include <fstream>
 #include <functional>
 #include <limits>
-#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -75,19 +75,9 @@ std::string dataSection(const std::string& file) {
     return file.substr(blank + 2);
 }
 
-class NrrdTest : public ::testing::Test {
+class NrrdTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        std::random_device rd;
-        mDir = fs::temp_directory_path() /
-               ("sharpct-nrrd-" + std::string(info->name()) + "-" + std::to_string(rd()));
-        fs::create_directories(mDir);
-    }
-    void TearDown() override {
-        std::error_code ec;
-        fs::remove_all(mDir, ec);
-    }
+    NrrdTest() : TempDirTest("sharpct-nrrd") {}
 
     fs::path path(const std::string& name) const { return mDir / name; }
 
@@ -116,7 +106,6 @@ protected:
         return write(name, header(fields) + data);
     }
 
-    fs::path mDir;
     std::vector<std::string> mWarnings;
 };
 

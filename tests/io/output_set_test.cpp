@@ -3,6 +3,9 @@
 #include "sharpct/error.hpp"
 
 #include <gtest/gtest.h>
+
+#include "support/temp_dir.hpp"
+
 #include <unistd.h>
 
 #include <fstream>
@@ -18,19 +21,9 @@ using sharpct::io::OutputSet;
 
 namespace {
 
-// A fresh folder per test, removed afterwards.
-class OutputSetTest : public ::testing::Test {
+class OutputSetTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        mRoot = fs::temp_directory_path() /
-                ("sharpct-output-set-" + std::to_string(::getpid()) + "-" + info->name());
-        fs::remove_all(mRoot);
-        fs::create_directories(mRoot);
-    }
-    void TearDown() override { fs::remove_all(mRoot); }
-
-    fs::path mRoot;
+    OutputSetTest() : TempDirTest("sharpct-output-set") {}
 };
 
 void writeText(const fs::path& p, const std::string& text) {
@@ -53,7 +46,7 @@ std::set<std::string> listDir(const fs::path& dir) {
 }  // namespace
 
 TEST_F(OutputSetTest, TempNameIsHiddenInTheOutputFolderAndFolderIsCreatedOnFirstAdd) {
-    const fs::path dir = mRoot / "a" / "b";
+    const fs::path dir = mDir / "a" / "b";
     OutputSet outputs(dir);
     EXPECT_FALSE(fs::exists(dir)) << "nothing is created before the first add()";
     const fs::path temp = outputs.add("features.ply");
@@ -67,35 +60,35 @@ TEST_F(OutputSetTest, TempNameIsHiddenInTheOutputFolderAndFolderIsCreatedOnFirst
 
 TEST_F(OutputSetTest, CommitRenamesEveryTempAndLeavesNoStrays) {
     {
-        OutputSet outputs(mRoot);
+        OutputSet outputs(mDir);
         writeText(outputs.add("features.ply"), "ply-data");
         writeText(outputs.add("gradients.h5"), "h5-data");
         writeText(outputs.add("summary.json"), "{}");
         outputs.commit();
         EXPECT_TRUE(outputs.committed());
     }
-    EXPECT_EQ(listDir(mRoot), (std::set<std::string>{"features.ply", "gradients.h5",
+    EXPECT_EQ(listDir(mDir), (std::set<std::string>{"features.ply", "gradients.h5",
                                                      "summary.json"}));
-    EXPECT_EQ(readText(mRoot / "features.ply"), "ply-data");
-    EXPECT_EQ(readText(mRoot / "gradients.h5"), "h5-data");
+    EXPECT_EQ(readText(mDir / "features.ply"), "ply-data");
+    EXPECT_EQ(readText(mDir / "gradients.h5"), "h5-data");
 }
 
 TEST_F(OutputSetTest, CommitReplacesExistingFinalFiles) {
-    writeText(mRoot / "features.ply", "old run");
+    writeText(mDir / "features.ply", "old run");
     {
-        OutputSet outputs(mRoot);
+        OutputSet outputs(mDir);
         writeText(outputs.add("features.ply"), "new run");
         outputs.commit();
     }
-    EXPECT_EQ(readText(mRoot / "features.ply"), "new run");
-    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
+    EXPECT_EQ(readText(mDir / "features.ply"), "new run");
+    EXPECT_EQ(listDir(mDir), std::set<std::string>{"features.ply"});
 }
 
 TEST_F(OutputSetTest, ExceptionMidRunRemovesTempsAndKeepsThePreviousRun) {
-    writeText(mRoot / "features.ply", "previous run");
+    writeText(mDir / "features.ply", "previous run");
     fs::path firstTemp;
     try {
-        OutputSet outputs(mRoot);
+        OutputSet outputs(mDir);
         firstTemp = outputs.add("features.ply");
         writeText(firstTemp, "half of this run");
         writeText(outputs.add("vertices.ply"), "more of this run");
@@ -104,24 +97,24 @@ TEST_F(OutputSetTest, ExceptionMidRunRemovesTempsAndKeepsThePreviousRun) {
     } catch (const std::runtime_error&) {
     }
     EXPECT_FALSE(fs::exists(firstTemp));
-    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
-    EXPECT_EQ(readText(mRoot / "features.ply"), "previous run");
+    EXPECT_EQ(listDir(mDir), std::set<std::string>{"features.ply"});
+    EXPECT_EQ(readText(mDir / "features.ply"), "previous run");
 }
 
 TEST_F(OutputSetTest, AbandonRemovesTempsNowAndClosesTheSet) {
-    OutputSet outputs(mRoot);
+    OutputSet outputs(mDir);
     const fs::path temp = outputs.add("features.ply");
     writeText(temp, "x");
     outputs.abandon();
     EXPECT_FALSE(fs::exists(temp));
-    EXPECT_TRUE(listDir(mRoot).empty());
+    EXPECT_TRUE(listDir(mDir).empty());
     EXPECT_THROW(outputs.add("other.ply"), std::logic_error);
     EXPECT_THROW(outputs.commit(), std::logic_error);
     outputs.abandon();  // a second call is harmless
 }
 
 TEST_F(OutputSetTest, AddAfterCommitIsALogicError) {
-    OutputSet outputs(mRoot);
+    OutputSet outputs(mDir);
     writeText(outputs.add("a.txt"), "a");
     outputs.commit();
     EXPECT_THROW(outputs.add("b.txt"), std::logic_error);
@@ -129,9 +122,9 @@ TEST_F(OutputSetTest, AddAfterCommitIsALogicError) {
 }
 
 TEST_F(OutputSetTest, MissingTempFailsBeforeAnyRename) {
-    writeText(mRoot / "features.ply", "previous run");
+    writeText(mDir / "features.ply", "previous run");
     {
-        OutputSet outputs(mRoot);
+        OutputSet outputs(mDir);
         writeText(outputs.add("features.ply"), "this run");
         outputs.add("gradients.h5");  // never written
         try {
@@ -139,36 +132,36 @@ TEST_F(OutputSetTest, MissingTempFailsBeforeAnyRename) {
             FAIL() << "commit() must fail";
         } catch (const IoError& e) {
             const std::string msg = e.what();
-            EXPECT_NE(msg.find((mRoot / "gradients.h5").string()), std::string::npos) << msg;
+            EXPECT_NE(msg.find((mDir / "gradients.h5").string()), std::string::npos) << msg;
             EXPECT_NE(msg.find("never written"), std::string::npos) << msg;
         }
         EXPECT_FALSE(outputs.committed());
     }
-    EXPECT_EQ(readText(mRoot / "features.ply"), "previous run");
-    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"features.ply"});
+    EXPECT_EQ(readText(mDir / "features.ply"), "previous run");
+    EXPECT_EQ(listDir(mDir), std::set<std::string>{"features.ply"});
 }
 
 TEST_F(OutputSetTest, FailedRenameNamesTheFileAndCleansUp) {
     // A non-empty folder where the final file should go: rename(2) cannot replace it.
-    fs::create_directories(mRoot / "gradients.h5" / "blocker");
+    fs::create_directories(mDir / "gradients.h5" / "blocker");
     {
-        OutputSet outputs(mRoot);
+        OutputSet outputs(mDir);
         writeText(outputs.add("gradients.h5"), "data");
         try {
             outputs.commit();
             FAIL() << "commit() must fail";
         } catch (const IoError& e) {
             const std::string msg = e.what();
-            EXPECT_NE(msg.find((mRoot / "gradients.h5").string()), std::string::npos) << msg;
+            EXPECT_NE(msg.find((mDir / "gradients.h5").string()), std::string::npos) << msg;
             EXPECT_NE(msg.find("cannot rename"), std::string::npos) << msg;
         }
     }
-    EXPECT_EQ(listDir(mRoot), std::set<std::string>{"gradients.h5"});
-    EXPECT_TRUE(fs::is_directory(mRoot / "gradients.h5"));
+    EXPECT_EQ(listDir(mDir), std::set<std::string>{"gradients.h5"});
+    EXPECT_TRUE(fs::is_directory(mDir / "gradients.h5"));
 }
 
 TEST_F(OutputSetTest, RejectsNamesWithFoldersAndDuplicates) {
-    OutputSet outputs(mRoot);
+    OutputSet outputs(mDir);
     EXPECT_THROW(outputs.add("sub/features.ply"), ValueError);
     EXPECT_THROW(outputs.add(""), ValueError);
     EXPECT_THROW(outputs.add(".."), ValueError);
@@ -182,19 +175,19 @@ TEST_F(OutputSetTest, RejectsNamesWithFoldersAndDuplicates) {
 }
 
 TEST_F(OutputSetTest, UncreatableFolderIsAnIoErrorNamingIt) {
-    writeText(mRoot / "file", "not a folder");
-    OutputSet outputs(mRoot / "file" / "out");
+    writeText(mDir / "file", "not a folder");
+    OutputSet outputs(mDir / "file" / "out");
     try {
         outputs.add("features.ply");
         FAIL() << "add() must fail";
     } catch (const IoError& e) {
-        EXPECT_NE(std::string(e.what()).find((mRoot / "file" / "out").string()),
+        EXPECT_NE(std::string(e.what()).find((mDir / "file" / "out").string()),
                   std::string::npos)
             << e.what();
     }
 }
 
 TEST_F(OutputSetTest, TwoSetsOnOneFolderGetDistinctTemps) {
-    OutputSet a(mRoot), b(mRoot);
+    OutputSet a(mDir), b(mDir);
     EXPECT_NE(a.add("features.ply"), b.add("features.ply"));
 }

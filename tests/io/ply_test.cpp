@@ -3,7 +3,8 @@
 #include "sharpct/error.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
+
+#include "support/temp_dir.hpp"
 
 #include <algorithm>
 #include <array>
@@ -40,18 +41,9 @@ const std::string kHeaderAfterCount =
     "property uchar gradients\n"
     "end_header\n";
 
-class PlyTest : public ::testing::Test {
+class PlyTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        mDir = fs::temp_directory_path() /
-               ("sharpct-ply-" + std::to_string(::getpid()) + "-" + info->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
-
-    fs::path mDir;
+    PlyTest() : TempDirTest("sharpct-ply") {}
 };
 
 std::string readBytes(const fs::path& p) {

@@ -11,9 +11,9 @@
 #include "sharpct/error.hpp"
 
 #include "support/expect_throw.hpp"
+#include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -33,7 +33,6 @@ using namespace sharpct::io;
 namespace {
 
 const fs::path kTestData = SHARPCT_TESTDATA_DIR;
-
 
 const ScalarType kAllTypes[] = {ScalarType::UInt8,  ScalarType::Int8,   ScalarType::UInt16,
                                 ScalarType::Int16,  ScalarType::UInt32, ScalarType::Int32,
@@ -177,23 +176,14 @@ std::string zlibOf(const std::string& data) {
     return out;
 }
 
-class ReaderTest : public ::testing::Test {
+class ReaderTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        mDir = fs::temp_directory_path() /
-               ("sharpct-reader-test-" + std::to_string(::getpid()) + "-" + info->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
-
-    std::string path(const std::string& name) const { return (mDir / name).string(); }
+    ReaderTest() : TempDirTest("sharpct-reader-test") {}
 
     std::string write(const std::string& name, const std::string& bytes) const {
-        std::ofstream out(path(name), std::ios::binary);
+        std::ofstream out(file(name), std::ios::binary);
         out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-        return path(name);
+        return file(name);
     }
 
     // A .mha (LOCAL) or .mhd (+ data file) header for `v`, with `extra` lines before
@@ -228,8 +218,6 @@ protected:
                "\n" + extra + "{volumeprimitive12}\n[geometry]\nstatus = visible\nresolution = " +
                res + "\nunit = mm\n[description]\ntext = a test volume\n";
     }
-
-    fs::path mDir;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -241,7 +229,7 @@ TEST_F(ReaderTest, NrrdRawEveryTypeWholeSlabsAndBoxes) {
         Volume v = analytic({13, 11, 29}, t);
         v.isovalueHint = 1.5;
         v.keyValues["note"] = "made by reader_test";
-        const std::string p = path(std::string("v_") + scalarTypeName(t) + ".nrrd");
+        const std::string p = file(std::string("v_") + scalarTypeName(t) + ".nrrd");
         writeNrrd(p, v);
 
         auto r = openVolume(p);
@@ -265,7 +253,7 @@ TEST_F(ReaderTest, NrrdGzipEveryTypeWholeAndSlabs) {
     for (ScalarType t : kAllTypes) {
         SCOPED_TRACE(scalarTypeName(t));
         const Volume v = analytic({13, 11, 40}, t);
-        const std::string p = path(std::string("g_") + scalarTypeName(t) + ".nrrd");
+        const std::string p = file(std::string("g_") + scalarTypeName(t) + ".nrrd");
         NrrdWriteOptions wo;
         wo.encoding = NrrdEncoding::Gzip;
         writeNrrd(p, v, wo);
@@ -292,7 +280,7 @@ TEST_F(ReaderTest, NrrdGzipEveryTypeWholeAndSlabs) {
 
 TEST_F(ReaderTest, GzipSubBoxesForwardAndTheBackLimit) {
     const Volume v = analytic({9, 8, 50}, ScalarType::UInt16);
-    const std::string p = path("g.nrrd");
+    const std::string p = file("g.nrrd");
     NrrdWriteOptions wo;
     wo.encoding = NrrdEncoding::Gzip;
     writeNrrd(p, v, wo);
@@ -356,7 +344,7 @@ TEST_F(ReaderTest, ReadWholeVolumeEqualsReadNrrd) {
         v.keyValues["k"] = "v";
         NrrdWriteOptions wo;
         wo.encoding = enc;
-        const std::string p = path(enc == NrrdEncoding::Gzip ? "g.nrrd" : "r.nrrd");
+        const std::string p = file(enc == NrrdEncoding::Gzip ? "g.nrrd" : "r.nrrd");
         writeNrrd(p, v, wo);
         auto r = openVolume(p);
         expectVolumesEqual(readWholeVolume(*r), readNrrd(p));
@@ -365,11 +353,11 @@ TEST_F(ReaderTest, ReadWholeVolumeEqualsReadNrrd) {
 
 TEST_F(ReaderTest, NrrdBadInput) {
     const Volume v = analytic({4, 3, 5}, ScalarType::Float32);
-    const std::string raw = path("r.nrrd");
+    const std::string raw = file("r.nrrd");
     writeNrrd(raw, v);
 
     // Missing file.
-    EXPECT_THROW_WITH(openVolume(path("none.nrrd")), IoError, path("none.nrrd"), "no such file");
+    EXPECT_THROW_WITH(openVolume(file("none.nrrd")), IoError, file("none.nrrd"), "no such file");
     // Truncated raw data: found at open time.
     const std::string cut = write("cut.nrrd", [&] {
         std::ifstream in(raw, std::ios::binary);
@@ -413,7 +401,7 @@ TEST_F(ReaderTest, NrrdGzipTruncatedOrLongerStream) {
     NrrdWriteOptions wo;
     wo.encoding = NrrdEncoding::Gzip;
     wo.gzipLevel = 0;  // stored blocks: the cut lands at a predictable plane
-    const std::string p = path("g.nrrd");
+    const std::string p = file("g.nrrd");
     writeNrrd(p, v, wo);
     const auto size = fs::file_size(p);
     fs::resize_file(p, size - 16 * 16 * 4 * 10);  // about the last ten planes
@@ -427,7 +415,7 @@ TEST_F(ReaderTest, NrrdGzipTruncatedOrLongerStream) {
 
     // A stream holding more than the header says: caught at the end of the last plane.
     Volume more = analytic({16, 16, 41}, ScalarType::Float32);
-    const std::string m = path("more.nrrd");
+    const std::string m = file("more.nrrd");
     writeNrrd(m, more, wo);
     {
         std::fstream f(m, std::ios::in | std::ios::out | std::ios::binary);
@@ -450,7 +438,7 @@ TEST_F(ReaderTest, NanAndInfAreRejectedPerBox) {
     v.setValueAt({2, 3, 4}, std::numeric_limits<double>::quiet_NaN());
     Volume d = analytic({6, 5, 7}, ScalarType::Float64);
     d.setValueAt({5, 0, 1}, std::numeric_limits<double>::infinity());
-    const std::string pf = path("nan.nrrd"), pd = path("inf.nrrd"), pg = path("nan-gz.nrrd");
+    const std::string pf = file("nan.nrrd"), pd = file("inf.nrrd"), pg = file("nan-gz.nrrd");
     writeNrrd(pf, v);
     writeNrrd(pd, d);
     NrrdWriteOptions wo;
@@ -511,7 +499,7 @@ TEST_F(ReaderTest, RawBadInput) {
     RawOptions raw;
     raw.dims = {4, 4, 4};
     raw.type = ScalarType::UInt16;
-    EXPECT_THROW_WITH(openVolume(path("none.vol"), raw), IoError, path("none.vol"),
+    EXPECT_THROW_WITH(openVolume(file("none.vol"), raw), IoError, file("none.vol"),
                       "no such file");
     const std::string shortFile = write("short.vol", fileBytes(v).substr(0, 100));
     EXPECT_THROW_WITH(openVolume(shortFile, raw), FormatError, shortFile,
@@ -594,7 +582,7 @@ TEST_F(ReaderTest, VgiLiberalForms) {
 TEST_F(ReaderTest, VgiBadInput) {
     const Volume v = analytic({4, 3, 2}, ScalarType::UInt16);
     const std::string types = "datatype = unsigned integer\nbitsperelement = 16\n";
-    EXPECT_THROW_WITH(openVolume(path("none.vgi")), IoError, path("none.vgi"), "no such file");
+    EXPECT_THROW_WITH(openVolume(file("none.vgi")), IoError, file("none.vgi"), "no such file");
 
     // Names a .vol that is not there.
     const std::string lost = write("lost.vgi", vgiHeader(v, "lost.vol", types));
@@ -724,7 +712,7 @@ TEST_F(ReaderTest, MetaImageZlibSlabsAndTheBackLimit) {
 
 TEST_F(ReaderTest, MetaImageBadInput) {
     const Volume v = analytic({4, 3, 5}, ScalarType::Float32);
-    EXPECT_THROW_WITH(openVolume(path("none.mha")), IoError, path("none.mha"), "no such file");
+    EXPECT_THROW_WITH(openVolume(file("none.mha")), IoError, file("none.mha"), "no such file");
 
     // Truncated raw data and a header that lies about the sizes.
     const std::string cut =
@@ -787,15 +775,15 @@ TEST_F(ReaderTest, MetaImageBadInput) {
 
 TEST_F(ReaderTest, DispatchByExtension) {
     const Volume v = analytic({3, 3, 3}, ScalarType::UInt8);
-    writeNrrd(path("UPPER.NRRD"), v);
-    EXPECT_EQ(openVolume(path("UPPER.NRRD"))->info().format, "nrrd");
-    EXPECT_THROW_WITH(openVolume(path("missing.xyz")), IoError, path("missing.xyz"),
+    writeNrrd(file("UPPER.NRRD"), v);
+    EXPECT_EQ(openVolume(file("UPPER.NRRD"))->info().format, "nrrd");
+    EXPECT_THROW_WITH(openVolume(file("missing.xyz")), IoError, file("missing.xyz"),
                       "no such file");
     const std::string unknown = write("v.xyz", "hello");
     EXPECT_THROW_WITH(openVolume(unknown), FormatError, unknown, "unknown volume format",
                       "supported", ".nrrd", ".mha", ".vgi", ".h5", ".tif");
     EXPECT_THROW_WITH(openVolume(""), ValueError, "no input");
-    EXPECT_THROW_WITH(openVolume(path("none.h5") + ":/volume"), IoError, path("none.h5"),
+    EXPECT_THROW_WITH(openVolume(file("none.h5") + ":/volume"), IoError, file("none.h5"),
                       "no such file");
 }
 
@@ -803,10 +791,10 @@ TEST_F(ReaderTest, DispatchToTiffStacks) {
     // A folder and a glob are TIFF stacks whatever their names; a missing one is reported by
     // the TIFF reader, naming it.
     fs::create_directories(mDir / "empty");
-    EXPECT_THROW(openVolume(path("empty")), Error);
-    EXPECT_THROW(openVolume(path("slice_*.tif")), Error);
+    EXPECT_THROW(openVolume(file("empty")), Error);
+    EXPECT_THROW(openVolume(file("slice_*.tif")), Error);
     try {
-        openVolume(path("gone.tiff"));
+        openVolume(file("gone.tiff"));
         ADD_FAILURE() << "no exception";
     } catch (const Error& e) {
         EXPECT_NE(std::string(e.what()).find("gone.tiff"), std::string::npos) << e.what();

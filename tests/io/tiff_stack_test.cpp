@@ -8,10 +8,10 @@
 #include "sharpct/io/formats.hpp"
 
 #include "support/reader_patterns.hpp"
+#include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
 #include <tiffio.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -41,22 +41,9 @@ using sharpct::io::VolumeReader;
 
 namespace {
 
-class TiffStackTest : public ::testing::Test {
+class TiffStackTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        // Typed suites are named "Suite/0": no slashes in a folder name.
-        std::string name = std::string(info->test_suite_name()) + "-" + info->name();
-        std::replace(name.begin(), name.end(), '/', '_');
-        mDir = fs::temp_directory_path() /
-               ("sharpct-tiff-stack-" + std::to_string(::getpid()) + "-" + name);
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
-    std::string file(const std::string& name) const { return (mDir / name).string(); }
-
-    fs::path mDir;
+    TiffStackTest() : TempDirTest("sharpct-tiff-stack") {}
 };
 
 using sharpct_test::boxText;

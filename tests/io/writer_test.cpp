@@ -11,9 +11,9 @@
 #include "sharpct/error.hpp"
 
 #include "support/expect_throw.hpp"
+#include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -32,7 +32,6 @@ using namespace sharpct::io;
 namespace {
 
 const fs::path kTestData = SHARPCT_TESTDATA_DIR;
-
 
 const ScalarType kAllTypes[] = {ScalarType::UInt8,  ScalarType::Int8,   ScalarType::UInt16,
                                 ScalarType::Int16,  ScalarType::UInt32, ScalarType::Int32,
@@ -102,26 +101,15 @@ std::string slurp(const fs::path& p) {
     return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
-class WriterTest : public ::testing::Test {
+class WriterTest : public sharpct_test::TempDirTest {
 protected:
-    void SetUp() override {
-        const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-        mDir = fs::temp_directory_path() /
-               ("sharpct-writer-test-" + std::to_string(::getpid()) + "-" + info->name());
-        fs::remove_all(mDir);
-        fs::create_directories(mDir);
-    }
-    void TearDown() override { fs::remove_all(mDir); }
-
-    std::string path(const std::string& name) const { return (mDir / name).string(); }
+    WriterTest() : TempDirTest("sharpct-writer-test") {}
 
     std::set<std::string> listing() const {
         std::set<std::string> names;
         for (const auto& e : fs::directory_iterator(mDir)) names.insert(e.path().filename());
         return names;
     }
-
-    fs::path mDir;
 };
 
 TEST_F(WriterTest, FormatFromPathAndName) {
@@ -163,7 +151,7 @@ TEST_F(WriterTest, EveryWriterEveryTypeRoundTrips) {
         v.keyValues["scanner"] = "XT-225";
         for (const Target& target : targets) {
             SCOPED_TRACE(std::string(scalarTypeName(t)) + " " + target.name);
-            const std::string p = path(target.name);
+            const std::string p = file(target.name);
             auto w = createVolumeWriter(p, infoOf(v), target.format);
             writeInSlabs(*w, v);
             auto r = openVolume(p);
@@ -175,14 +163,14 @@ TEST_F(WriterTest, EveryWriterEveryTypeRoundTrips) {
         }
         // NRRD files are ordinary NRRD: the in-memory reader agrees, and the raw writer's
         // header describes its data file.
-        expectSameSamples(readNrrd(path("v.nrrd")), v);
-        expectSameSamples(readNrrd(path("g.nrrd")), v);
-        expectSameSamples(readNrrd(path("v.nhdr")), v);
-        EXPECT_NE(slurp(path("v.nhdr")).find("\ndata file: v.raw\n"), std::string::npos);
-        EXPECT_NE(slurp(path("d.mhd")).find("\nElementDataFile = d.raw\n"), std::string::npos);
-        EXPECT_EQ(slurp(path("v.mha")).rfind("ObjectType = Image\n", 0), 0u);
-        EXPECT_EQ(fs::file_size(path("v.raw")), v.byteCount());
-        EXPECT_EQ(fs::file_size(path("d.raw")), v.byteCount());  // the .mhd's data file
+        expectSameSamples(readNrrd(file("v.nrrd")), v);
+        expectSameSamples(readNrrd(file("g.nrrd")), v);
+        expectSameSamples(readNrrd(file("v.nhdr")), v);
+        EXPECT_NE(slurp(file("v.nhdr")).find("\ndata file: v.raw\n"), std::string::npos);
+        EXPECT_NE(slurp(file("d.mhd")).find("\nElementDataFile = d.raw\n"), std::string::npos);
+        EXPECT_EQ(slurp(file("v.mha")).rfind("ObjectType = Image\n", 0), 0u);
+        EXPECT_EQ(fs::file_size(file("v.raw")), v.byteCount());
+        EXPECT_EQ(fs::file_size(file("d.raw")), v.byteCount());  // the .mhd's data file
     }
 }
 
@@ -190,18 +178,18 @@ TEST_F(WriterTest, GzipIsStreamedAndCompresses) {
     GridGeometry g;
     g.dims = {64, 64, 64};
     Volume v(g, ScalarType::UInt16);  // all zero: compresses to almost nothing
-    auto w = createNrrdWriter(path("z.nrrd"), infoOf(v), true);
+    auto w = createNrrdWriter(file("z.nrrd"), infoOf(v), true);
     writeInSlabs(*w, v);
-    EXPECT_LT(fs::file_size(path("z.nrrd")), v.byteCount() / 50);
-    expectSameSamples(readNrrd(path("z.nrrd")), v);
+    EXPECT_LT(fs::file_size(file("z.nrrd")), v.byteCount() / 50);
+    expectSameSamples(readNrrd(file("z.nrrd")), v);
 }
 
 TEST_F(WriterTest, WriterMisuseAndBadInfo) {
     const Volume v = analytic({4, 3, 5}, ScalarType::Float32);
     const std::size_t plane = 4 * 3 * sizeof(float);
     {
-        auto w = createVolumeWriter(path("a.nrrd"), infoOf(v), VolumeFormat::Nrrd);
-        EXPECT_THROW_WITH(w->writeSlab(1, 2, v.bytes()), ValueError, path("a.nrrd"),
+        auto w = createVolumeWriter(file("a.nrrd"), infoOf(v), VolumeFormat::Nrrd);
+        EXPECT_THROW_WITH(w->writeSlab(1, 2, v.bytes()), ValueError, file("a.nrrd"),
                           "out of order", "from 0");
         w->writeSlab(0, 2, v.bytes());
         EXPECT_THROW_WITH(w->writeSlab(3, 4, v.bytes()), ValueError, "expected planes from 2");
@@ -212,25 +200,25 @@ TEST_F(WriterTest, WriterMisuseAndBadInfo) {
         w->close();  // twice is harmless
         EXPECT_THROW_WITH(w->writeSlab(5, 5, v.bytes()), ValueError, "after close()");
     }
-    expectSameSamples(readNrrd(path("a.nrrd")), v);
+    expectSameSamples(readNrrd(file("a.nrrd")), v);
 
     VolumeInfo bad = infoOf(v);
     bad.geometry.spacingMm[1] = 0.0;
-    EXPECT_THROW_WITH(createVolumeWriter(path("b.nrrd"), bad, VolumeFormat::Nrrd), ValueError,
-                      path("b.nrrd"), "spacing");
+    EXPECT_THROW_WITH(createVolumeWriter(file("b.nrrd"), bad, VolumeFormat::Nrrd), ValueError,
+                      file("b.nrrd"), "spacing");
     bad = infoOf(v);
     bad.geometry.dims.y = 0;
-    EXPECT_THROW_WITH(createVolumeWriter(path("b.mha"), bad, VolumeFormat::MetaImage),
+    EXPECT_THROW_WITH(createVolumeWriter(file("b.mha"), bad, VolumeFormat::MetaImage),
                       ValueError, "dimensions");
     bad = infoOf(v);
     bad.isovalueHint = std::numeric_limits<double>::quiet_NaN();
-    EXPECT_THROW_WITH(createVolumeWriter(path("b.raw"), bad, VolumeFormat::Raw), ValueError,
+    EXPECT_THROW_WITH(createVolumeWriter(file("b.raw"), bad, VolumeFormat::Raw), ValueError,
                       "isovalue");
     bad = infoOf(v);
     bad.keyValues["a:=b"] = "c";
-    EXPECT_THROW_WITH(createVolumeWriter(path("b.nrrd"), bad, VolumeFormat::Nrrd), ValueError,
+    EXPECT_THROW_WITH(createVolumeWriter(file("b.nrrd"), bad, VolumeFormat::Nrrd), ValueError,
                       "':='");
-    EXPECT_THROW_WITH(createMetaImageWriter(path("b.img"), infoOf(v)), ValueError, ".mha");
+    EXPECT_THROW_WITH(createMetaImageWriter(file("b.img"), infoOf(v)), ValueError, ".mha");
     EXPECT_THROW_WITH(createVolumeWriter((mDir / "no" / "such" / "x.nrrd").string(), infoOf(v),
                                          VolumeFormat::Nrrd),
                       IoError, "x.nrrd", "cannot create");
@@ -240,30 +228,30 @@ TEST_F(WriterTest, ConvertRoundTripNrrdRawMhaNrrd) {
     Volume v = analytic({11, 13, 17}, ScalarType::UInt16);
     v.isovalueHint = 1000.5;
     v.keyValues["sample"] = "bracket 7";
-    writeNrrd(path("in.nrrd"), v);
+    writeNrrd(file("in.nrrd"), v);
 
-    convertVolume(path("in.nrrd"), path("a.raw"), VolumeFormat::Raw);
-    EXPECT_TRUE(fs::exists(path("a.nhdr")));
-    convertVolume(path("a.nhdr"), path("b.mha"), VolumeFormat::MetaImage);
-    convertVolume(path("b.mha"), path("c.nrrd"), formatFromPath(path("c.nrrd")));
-    const Volume back = readNrrd(path("c.nrrd"));
+    convertVolume(file("in.nrrd"), file("a.raw"), VolumeFormat::Raw);
+    EXPECT_TRUE(fs::exists(file("a.nhdr")));
+    convertVolume(file("a.nhdr"), file("b.mha"), VolumeFormat::MetaImage);
+    convertVolume(file("b.mha"), file("c.nrrd"), formatFromPath(file("c.nrrd")));
+    const Volume back = readNrrd(file("c.nrrd"));
     expectSameSamples(back, v);
     EXPECT_EQ(back.isovalueHint, v.isovalueHint);
     // Keys survive; "isovalue" is the hint itself and comes back as such.
-    EXPECT_EQ(back.keyValues, readNrrd(path("in.nrrd")).keyValues);
+    EXPECT_EQ(back.keyValues, readNrrd(file("in.nrrd")).keyValues);
     EXPECT_EQ(back.keyValues.at("sample"), "bracket 7");
 
     // The same through gzip NRRD and a detached MetaImage, and from the raw file by options.
-    convertVolume(path("c.nrrd"), path("d.nrrd"), VolumeFormat::NrrdGzip);
-    convertVolume(path("d.nrrd"), path("e.mhd"), VolumeFormat::MetaImage);
+    convertVolume(file("c.nrrd"), file("d.nrrd"), VolumeFormat::NrrdGzip);
+    convertVolume(file("d.nrrd"), file("e.mhd"), VolumeFormat::MetaImage);
     RawOptions raw;
     raw.dims = v.dims();
     raw.type = v.scalarType();
     raw.spacingMm = v.geometry().spacingMm;
     raw.originMm = v.geometry().originMm;
-    convertVolume(path("e.raw"), path("f.nrrd"), VolumeFormat::Nrrd, raw);
-    expectSameSamples(readNrrd(path("f.nrrd")), v);
-    auto r = openVolume(path("e.mhd"));
+    convertVolume(file("e.raw"), file("f.nrrd"), VolumeFormat::Nrrd, raw);
+    expectSameSamples(readNrrd(file("f.nrrd")), v);
+    auto r = openVolume(file("e.mhd"));
     expectSameSamples(readWholeVolume(*r), v);
 
     // Nothing is left behind but the outputs.
@@ -274,8 +262,8 @@ TEST_F(WriterTest, ConvertRoundTripNrrdRawMhaNrrd) {
 
 TEST_F(WriterTest, ConvertSharedTestDataAndManySlabs) {
     const fs::path in = kTestData / "cube3D.A10x.nrrd";
-    convertVolume(in.string(), path("cube.mha"), VolumeFormat::MetaImage);
-    auto r = openVolume(path("cube.mha"));
+    convertVolume(in.string(), file("cube.mha"), VolumeFormat::MetaImage);
+    auto r = openVolume(file("cube.mha"));
     expectSameSamples(readWholeVolume(*r), readNrrd(in));
 
     // Planes of 16 MiB: the 64 MiB slab bound makes this a slab of 4 planes and one of 1.
@@ -285,24 +273,24 @@ TEST_F(WriterTest, ConvertSharedTestDataAndManySlabs) {
     for (Index z = 0; z < g.dims.z; ++z)
         std::memset(big.bytes() + static_cast<std::size_t>(z) * 4096 * 4096,
                     static_cast<int>(z * 40 + 1), 4096 * 4096);
-    writeNrrd(path("big.nrrd"), big);
-    convertVolume(path("big.nrrd"), path("big.raw"), VolumeFormat::Raw);
-    expectSameSamples(readNrrd(path("big.nhdr")), big);
+    writeNrrd(file("big.nrrd"), big);
+    convertVolume(file("big.nrrd"), file("big.raw"), VolumeFormat::Raw);
+    expectSameSamples(readNrrd(file("big.nhdr")), big);
 }
 
 TEST_F(WriterTest, ConvertFailuresLeaveNothingBehind) {
     Volume v = analytic({5, 4, 30}, ScalarType::Float32);
     v.setValueAt({1, 2, 25}, std::numeric_limits<double>::quiet_NaN());
-    writeNrrd(path("nan.nrrd"), v);
+    writeNrrd(file("nan.nrrd"), v);
     const std::set<std::string> before = listing();
-    EXPECT_THROW_WITH(convertVolume(path("nan.nrrd"), path("out.mhd"), VolumeFormat::MetaImage),
-                      FormatError, path("nan.nrrd"), "voxel (1,2,25)", "NaN");
+    EXPECT_THROW_WITH(convertVolume(file("nan.nrrd"), file("out.mhd"), VolumeFormat::MetaImage),
+                      FormatError, file("nan.nrrd"), "voxel (1,2,25)", "NaN");
     EXPECT_EQ(listing(), before);
 
-    EXPECT_THROW_WITH(convertVolume(path("none.nrrd"), path("out.nrrd"), VolumeFormat::Nrrd),
-                      IoError, path("none.nrrd"), "no such file");
-    writeNrrd(path("ok.nrrd"), analytic({3, 3, 3}, ScalarType::UInt8));
-    EXPECT_THROW_WITH(convertVolume(path("ok.nrrd"), (mDir / "nodir" / "o.nrrd").string(),
+    EXPECT_THROW_WITH(convertVolume(file("none.nrrd"), file("out.nrrd"), VolumeFormat::Nrrd),
+                      IoError, file("none.nrrd"), "no such file");
+    writeNrrd(file("ok.nrrd"), analytic({3, 3, 3}, ScalarType::UInt8));
+    EXPECT_THROW_WITH(convertVolume(file("ok.nrrd"), (mDir / "nodir" / "o.nrrd").string(),
                                     VolumeFormat::Nrrd),
                       IoError, "o.nrrd", "does not exist");
     EXPECT_EQ(listing(), (std::set<std::string>{"nan.nrrd", "ok.nrrd"}));
@@ -312,20 +300,20 @@ TEST_F(WriterTest, ConvertFailuresLeaveNothingBehind) {
 // the dispatch reaches them and convertVolume carries the samples through.
 TEST_F(WriterTest, ConvertThroughHdf5AndTiff) {
     Volume v = analytic({10, 8, 6}, ScalarType::UInt16);
-    writeNrrd(path("in.nrrd"), v);
+    writeNrrd(file("in.nrrd"), v);
 
-    convertVolume(path("in.nrrd"), path("v.h5"), formatFromPath(path("v.h5")));
-    for (const std::string& spec : {path("v.h5"), path("v.h5") + ":/volume"}) {
+    convertVolume(file("in.nrrd"), file("v.h5"), formatFromPath(file("v.h5")));
+    for (const std::string& spec : {file("v.h5"), file("v.h5") + ":/volume"}) {
         SCOPED_TRACE(spec);
         auto r = openVolume(spec);
         EXPECT_EQ(r->info().format, "hdf5");
         expectSameSamples(readWholeVolume(*r), v);
     }
-    convertVolume(path("v.h5"), path("back.nrrd"), VolumeFormat::Nrrd);
-    expectSameSamples(readNrrd(path("back.nrrd")), v);
+    convertVolume(file("v.h5"), file("back.nrrd"), VolumeFormat::Nrrd);
+    expectSameSamples(readNrrd(file("back.nrrd")), v);
 
-    convertVolume(path("in.nrrd"), path("v.tif"), formatFromName("tiff"));
-    auto t = openVolume(path("v.tif"));
+    convertVolume(file("in.nrrd"), file("v.tif"), formatFromName("tiff"));
+    auto t = openVolume(file("v.tif"));
     EXPECT_EQ(t->info().format, "tiff");
     EXPECT_EQ(t->info().type, v.scalarType());
     EXPECT_EQ(t->info().geometry.dims, v.dims());
