@@ -158,24 +158,14 @@ template <class T>
 void writeField(const std::string& path, const VolumeInfo& info,
                 const std::vector<Index>& slabs = {1, 5, 13, 2}) {
     auto w = createHdf5Writer(path, info);
-    const Index3 d = info.geometry.dims;
-    for (Index z0 = 0, i = 0; z0 < d.z; ++i) {
-        const Index z1 =
-            std::min<Index>(d.z, z0 + slabs[static_cast<std::size_t>(i) % slabs.size()]);
-        const std::vector<T> v = field<T>(Box{{0, 0, z0}, {d.x, d.y, z1}});
-        w->writeSlab(z0, z1, v.data());
-        z0 = z1;
-    }
-    w->close();
+    sharpct_test::writeFieldInSlabs<T>(*w, info.geometry.dims, slabs);
 }
 
 // ---- Round trips through the writer, every sample type ----------------------------------
 
 template <class T>
 class Hdf5RoundTrip : public Hdf5VolumeTest {};
-using SampleTypes = ::testing::Types<std::uint8_t, std::int8_t, std::uint16_t, std::int16_t,
-                                     std::uint32_t, std::int32_t, float, double>;
-TYPED_TEST_SUITE(Hdf5RoundTrip, SampleTypes);
+TYPED_TEST_SUITE(Hdf5RoundTrip, sharpct_test::AllSampleTypes);
 
 TYPED_TEST(Hdf5RoundTrip, WriterOutputReadsBackExactly) {
     using T = TypeParam;

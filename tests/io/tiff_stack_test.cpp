@@ -191,25 +191,14 @@ VolumeInfo makeInfo(const Index3& dims, ScalarType type) {
 template <class T>
 void writeField(const std::string& path, const VolumeInfo& info) {
     auto w = createTiffWriter(path, info);
-    const Index3 d = info.geometry.dims;
-    const std::vector<Index> slabs = {1, 5, 13, 2};
-    for (Index z0 = 0, i = 0; z0 < d.z; ++i) {
-        const Index z1 =
-            std::min<Index>(d.z, z0 + slabs[static_cast<std::size_t>(i) % slabs.size()]);
-        const std::vector<T> v = field<T>(Box{{0, 0, z0}, {d.x, d.y, z1}});
-        w->writeSlab(z0, z1, v.data());
-        z0 = z1;
-    }
-    w->close();
+    sharpct_test::writeFieldInSlabs<T>(*w, info.geometry.dims);
 }
 
 // ---- Round trips through the writer, every sample type ----------------------------------
 
 template <class T>
 class TiffRoundTrip : public TiffStackTest {};
-using SampleTypes = ::testing::Types<std::uint8_t, std::int8_t, std::uint16_t, std::int16_t,
-                                     std::uint32_t, std::int32_t, float, double>;
-TYPED_TEST_SUITE(TiffRoundTrip, SampleTypes);
+TYPED_TEST_SUITE(TiffRoundTrip, sharpct_test::AllSampleTypes);
 
 TYPED_TEST(TiffRoundTrip, FolderReadsBackExactly) {
     using T = TypeParam;

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <random>
@@ -48,6 +49,24 @@ std::vector<T> field(const Box& b) {
     v.reserve(static_cast<std::size_t>(b.count()));
     sharpct::forEach(b, [&](const Index3& p) { v.push_back(sampleValue<T>(p)); });
     return v;
+}
+
+/// Every sample type, for typed suites.
+using AllSampleTypes = ::testing::Types<std::uint8_t, std::int8_t, std::uint16_t, std::int16_t,
+                                        std::uint32_t, std::int32_t, float, double>;
+
+/// Writes field<T> over the writer's grid `dims` in slabs of uneven thickness (cycling
+/// through `slabs`), then closes the writer.
+template <class T, class Writer>
+void writeFieldInSlabs(Writer& w, const Index3& dims, const std::vector<Index>& slabs = {1, 5, 13, 2}) {
+    for (Index z0 = 0, i = 0; z0 < dims.z; ++i) {
+        const Index z1 =
+            std::min<Index>(dims.z, z0 + slabs[static_cast<std::size_t>(i) % slabs.size()]);
+        const std::vector<T> v = field<T>(Box{{0, 0, z0}, {dims.x, dims.y, z1}});
+        w.writeSlab(z0, z1, v.data());
+        z0 = z1;
+    }
+    w.close();
 }
 
 std::string boxText(const Box& b) {
