@@ -9,10 +9,10 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
-#include <exception>
-#include <mutex>
 #include <cmath>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <string>
 #include <type_traits>
 
