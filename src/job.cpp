@@ -14,7 +14,9 @@
 #include <chrono>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <sstream>
+#include <tuple>
 
 namespace sharpct {
 
@@ -165,6 +167,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
 
     // Everything that can fail on bad input happens before the first output file exists:
     // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
+    // Without that pass (see below) they fail in the main pass, whose outputs stay temporary.
     const Source source(options);
     const std::string inputName = source.name();
     std::unique_ptr<io::VolumeReader> reader = source.open();
@@ -176,6 +179,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     auto t0 = Clock::now();
     Volume volume;
     VolumeStats stats;
+    // The statistics pass finds what the defaults need: ISO-50 for the isovalue, the value
+    // range for the minimum gradient. With both given it is skipped, saving a whole read of
+    // the volume; the isovalue is then checked against the range after the main pass.
+    const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
+    const bool statsPass = options.inCore || !isovalueKnown || !options.minGradient;
     std::uint64_t parallelStatsBytes = 0;
     double readSeconds = 0.0;
     if (options.inCore) {
@@ -183,9 +191,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         readSeconds = since(t0);
         t0 = Clock::now();
         stats = computeStats(volume);
+    } else if (!statsPass) {
+        // Nothing to find before the main pass: it finds the value range as it goes.
     } else {
         // With the isovalue given (option or header), ISO-50 is not needed: one range pass.
-        const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
         // Slabs of about 2 MiB: the reduction then reads what the read just wrote from cache
         // (16-plane slabs made this pass twice as slow).
         const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) *
@@ -201,8 +210,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
     }
     const std::uint64_t statsBytes = reader->bytesRead() + parallelStatsBytes;
-    const IsovalueChoice iso = chooseIsovalue(inputName, info.isovalueHint, options.isovalue,
-                                              stats.minValue, stats.maxValue, stats.iso50);
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    const IsovalueChoice iso = statsPass
+        ? chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
+                         stats.maxValue, stats.iso50)
+        : chooseIsovalue(inputName, info.isovalueHint, options.isovalue, -kInf, kInf, 0.0);
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     params.isovalue = iso.value;
@@ -224,6 +236,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
 
     StreamOptions streamOptions = options.stream;
     streamOptions.writesGradients = options.writeGradients;
+    streamOptions.findValueRange = !statsPass;
     if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
 
     io::OutputSet outputs(options.outputDir);
@@ -280,6 +293,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         r.features = std::move(streamed.features);
         r.counts = streamed.counts;
         r.nearIsosurface = streamed.nearIsosurface;
+        if (!statsPass) {  // the check the statistics pass would have made, before any commit
+            std::tie(stats.minValue, stats.maxValue) = streamed.valueRange.value();
+            chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
+                           stats.maxValue, stats.iso50);
+        }
     }
     t0 = Clock::now();
     {

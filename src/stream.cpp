@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <mutex>
 #include <tuple>
 
 namespace sharpct {
@@ -172,6 +173,33 @@ Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std:
     return n;
 }
 
+/// Smallest and largest sample of a box: eight independent lanes, which the compiler
+/// vectorises (the samples are finite: the readers reject NaN and infinities).
+template <class T>
+std::pair<T, T> sampleRange(const BoxView<T>& s, const Box& box) {
+    constexpr Index kLanes = 8;
+    T lo[kLanes], hi[kLanes];
+    std::fill_n(lo, kLanes, s(box.lo));
+    std::fill_n(hi, kLanes, s(box.lo));
+    const Index width = box.hi.x - box.lo.x;
+    for (Index z = box.lo.z; z < box.hi.z; ++z)
+        for (Index y = box.lo.y; y < box.hi.y; ++y) {
+            const T* row = s.data() + s.offset({box.lo.x, y, z});
+            Index x = 0;
+            for (; x + kLanes <= width; x += kLanes)
+                for (Index j = 0; j < kLanes; ++j) {
+                    const T v = row[x + j];
+                    lo[j] = v < lo[j] ? v : lo[j];
+                    hi[j] = v > hi[j] ? v : hi[j];
+                }
+            for (; x < width; ++x) {
+                lo[0] = row[x] < lo[0] ? row[x] : lo[0];
+                hi[0] = row[x] > hi[0] ? row[x] : hi[0];
+            }
+        }
+    return {*std::min_element(lo, lo + kLanes), *std::max_element(hi, hi + kLanes)};
+}
+
 /// Copy a box of a (ring) array into a contiguous buffer.
 template <class T>
 void gather(const BoxArray<T>& a, const Box& box, T* out) {
@@ -295,6 +323,7 @@ public:
             mResult.stageSeconds[mLayout.stages[s].name] = mSeconds[s];
         mResult.stageSeconds["collect"] = mSeconds.back();
         if (!mLayout.singlePass) mResult.features = sparsify(mCandidates, mParams.sparsify);
+        mResult.valueRange = mRange;
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
     }
 
@@ -335,6 +364,13 @@ private:
             case StageKind::Classify:
                 forTiles(t, st.name, [&](const Box& b) {
                     classifyInto(scalars, mGeom, b, mParams.isovalue, mGradients.flags);
+                    if (mOptions.findValueRange) {  // while the tile is in cache
+                        const auto [lo, hi] = sampleRange(scalars, b);
+                        const std::lock_guard<std::mutex> lock(mRangeGuard);
+                        mRange = mRange ? std::pair(std::min(mRange->first, double(lo)),
+                                                    std::max(mRange->second, double(hi)))
+                                        : std::pair(double(lo), double(hi));
+                    }
                 });
                 if (mParams.bandLimited)
                     oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
@@ -483,6 +519,8 @@ private:
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
     std::vector<IsoVertex> mCandidates;
     std::vector<double> mSeconds;
+    std::mutex mRangeGuard;                          // classify tiles merge their ranges
+    std::optional<std::pair<double, double>> mRange;
 };
 
 }  // namespace

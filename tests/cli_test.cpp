@@ -144,6 +144,48 @@ TEST_F(Cli, SinglePassBaselineReadsAndDifferentiatesOnly) {
     EXPECT_TRUE(emptyOrMissing(mDir / "x"));
 }
 
+namespace {
+
+/// The text after `"key": ` in a summary, up to the next comma or newline.
+std::string summaryField(const std::string& summary, const std::string& key) {
+    const std::size_t a = summary.find("\"" + key + "\": ");
+    if (a == std::string::npos) return {};
+    const std::size_t b = a + key.size() + 4;
+    return summary.substr(b, summary.find_first_of(",\n", b) - b);
+}
+
+}  // namespace
+
+TEST_F(Cli, GivenIsovalueAndMinGradientSkipTheStatisticsPass) {
+    // The header gives the isovalue; the default minimum gradient needs the value range, so
+    // the default run reads the volume twice. Given the same minimum gradient, one pass finds
+    // the same range and the same outputs.
+    const fs::path in = smallCube();
+    const std::string common = "run " + in.string() + " --write features,vertices -q -o ";
+    ASSERT_EQ(run(common + (mDir / "two").string()).exitCode, 0);
+    const std::string two = slurp(mDir / "two" / "summary.json");
+    const std::string minGradient = summaryField(two, "min_gradient");
+    ASSERT_FALSE(minGradient.empty()) << two;
+    EXPECT_EQ(summaryField(two, "bytes_read"), std::to_string(2 * 40 * 40 * 40 * 4));
+
+    ASSERT_EQ(run(common + (mDir / "one").string() + " --min-gradient " + minGradient).exitCode, 0);
+    const std::string one = slurp(mDir / "one" / "summary.json");
+    EXPECT_EQ(summaryField(one, "bytes_read"), std::to_string(40 * 40 * 40 * 4));
+    EXPECT_EQ(summaryField(one, "min_gradient"), minGradient);
+    const std::size_t range = two.find("\"value_range\"");
+    ASSERT_NE(range, std::string::npos);
+    EXPECT_EQ(one.substr(one.find("\"value_range\""), 80), two.substr(range, 80));
+    expectSameFiles(mDir / "two", {mDir / "one"}, {"features.ply", "vertices.ply"});
+
+    // An isovalue outside the range is still refused, after the pass, and nothing is left.
+    const Result r = run(common + (mDir / "bad").string() + " --min-gradient " + minGradient +
+                         " --isovalue 1e6");
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("outside the data range"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(in.string()), std::string::npos) << r.err;
+    EXPECT_TRUE(emptyOrMissing(mDir / "bad"));
+}
+
 TEST_F(Cli, DemoRunsWithoutInputAndIsovalueFallsBackToIso50) {
     const Result demo = run("run -q -o " + (mDir / "demo").string());
     ASSERT_EQ(demo.exitCode, 0) << demo.err;

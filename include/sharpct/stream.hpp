@@ -37,7 +37,9 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace sharpct {
@@ -58,6 +60,9 @@ struct StreamOptions {
     /// The throughput baseline: read and central differences only (no other stage, no
     /// results), through the same graph, chunks and threads.
     bool singlePass = false;
+    /// Also find the samples' range (StreamResult::valueRange): for runs that skip the
+    /// statistics pass.
+    bool findValueRange = false;
 };
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
@@ -77,6 +82,8 @@ struct StreamResult {
     Index chunks = 0, bricks = 0;
     Index ringPlanes = 0;                        ///< planes of the largest ring
     std::uint64_t estimatedBytes = 0;            ///< resident estimate the limit was checked on
+    /// Smallest and largest sample, with StreamOptions::findValueRange.
+    std::optional<std::pair<double, double>> valueRange;
 };
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
