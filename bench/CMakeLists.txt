@@ -4,3 +4,9 @@ find_package(benchmark REQUIRED)
 add_executable(stage_bench stage_bench.cpp)
 target_link_libraries(stage_bench PRIVATE sharpct::sharpct benchmark::benchmark)
 target_compile_options(stage_bench PRIVATE ${SHARPCT_WARNINGS})
+
+# How much of the band the feature stage depends on (bench/README.md, "dependency cone"):
+#   build/bench/band_census VOLUME ISOVALUE MIN_GRADIENT
+add_executable(band_census band_census.cpp)
+target_link_libraries(band_census PRIVATE sharpct::sharpct)
+target_compile_options(band_census PRIVATE ${SHARPCT_WARNINGS})
