@@ -21,12 +21,11 @@ VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double is
         const PlaneSample& s = samples[i];
         const Eigen::Vector3d g(s.gradient[0], s.gradient[1], s.gradient[2]);
         const Eigen::Vector3d p(s.pointMm[0], s.pointMm[1], s.pointMm[2]);
-        const double len = g.norm();
-        const Eigen::Vector3d row = g / len;
-        // g.(x - p) + s = sigma  <=>  (g/|g|).x = (sigma - s + g.p)/|g|
-        const double b = (isovalue - s.scalar + g.dot(p)) / len;
-        a.noalias() += row * row.transpose();
-        bp.noalias() += row * b;
+        // g.(x - p) + s = sigma  <=>  (g/|g|).x = (sigma - s + g.p)/|g|: row r = g/|g|, so
+        // r r^T = w g g^T and r b = w (sigma - s + g.p) g with w = 1/|g|^2 (no square root).
+        const double w = 1.0 / g.squaredNorm();
+        a.noalias() += (w * g) * g.transpose();
+        bp.noalias() += (w * (isovalue - s.scalar + g.dot(p))) * g;
     }
 
     // A is symmetric positive semi-definite: its SVD is its eigendecomposition (U = V, the
