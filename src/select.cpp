@@ -231,7 +231,83 @@ void GradientSelector::load(int i) {
     mRowBox[3] = std::max(mRowBox[3], pz);
 }
 
+namespace {
+
+// A region plane (pz fixed) as one 128-bit word: bit py * side + px. Fits for side <= 11
+// (regionRadius <= 4, the paper's 9x9x9 region).
+__extension__ using PlaneBits = unsigned __int128;
+constexpr int kMaxPlaneSide = 11;
+
+/// The in-plane grid neighbours of g's vertices (x +- 1 inside their row, y +- 1), within
+/// `inPlane` (the side x side bits).
+inline PlaneBits planeNeighbours(PlaneBits g, int side, PlaneBits firstColumn, PlaneBits lastColumn,
+                                 PlaneBits inPlane) {
+    return (((g << 1) & ~firstColumn) | ((g >> 1) & ~lastColumn) | (g << side) | (g >> side)) &
+           inPlane;
+}
+
+}  // namespace
+
+bool GradientSelector::growComponentInPlanes() {
+    const int side = mSide, r = mParams.regionRadius;
+    if (side > kMaxPlaneSide) return false;
+    nextStamp();
+    // The whole region, a plane at a time: its unreliable vertices U and candidates C.
+    PlaneBits u[kMaxPlaneSide] = {}, c[kMaxPlaneSide] = {}, g[kMaxPlaneSide] = {};
+    PlaneBits firstColumn = 0, lastColumn = 0;
+    for (int py = 0; py < side; ++py) {
+        firstColumn |= PlaneBits(1) << (py * side);
+        lastColumn |= PlaneBits(1) << (py * side + side - 1);
+    }
+    const PlaneBits inPlane = (PlaneBits(1) << (side * side)) - 1;
+    for (int pz = 0; pz < side; ++pz)
+        for (int py = 0; py < side; ++py) {
+            const RowPointers& p = rowPointers(py + side * pz);
+            if (!p.inGrid) continue;  // outside the grid: not in the graph
+            u[pz] |= PlaneBits(mInGridX & ~window(p.reliable)) << (py * side);
+            if (p.anyCandidate) c[pz] |= PlaneBits(window(p.candidate)) << (py * side);
+        }
+    // Seeds: the cube's 8 vertices, bits r and r+1 of rows (r|r+1, r|r+1), whatever their marks.
+    const PlaneBits seed = (PlaneBits(3) << (r + r * side)) | (PlaneBits(3) << (r + (r + 1) * side));
+    g[r] = g[r + 1] = seed;
+    // G' grows through U: each plane to its own fixed point (in-plane steps are a few word
+    // operations), sweeping up and down the planes until none changes.
+    for (bool changed = true; changed;) {
+        changed = false;
+        for (int pass = 0; pass < 2; ++pass)
+            for (int k = 0; k < side; ++k) {
+                const int pz = pass == 0 ? k : side - 1 - k;
+                PlaneBits from = (pz > 0 ? g[pz - 1] : 0) | (pz + 1 < side ? g[pz + 1] : 0);
+                PlaneBits next = g[pz] | (from & u[pz]);
+                for (PlaneBits last = 0; next != last;) {
+                    last = next;
+                    next |= planeNeighbours(next, side, firstColumn, lastColumn, inPlane) & u[pz];
+                }
+                if (next != g[pz]) {
+                    g[pz] = next;
+                    changed = true;
+                }
+            }
+    }
+    // Candidates: reliable near vertices in G' or one grid step from it.
+    const std::uint64_t rowMask = (std::uint64_t(1) << side) - 1;
+    for (int pz = 0; pz < side; ++pz) {
+        const PlaneBits reach = g[pz] | planeNeighbours(g[pz], side, firstColumn, lastColumn, inPlane) |
+                                (pz > 0 ? g[pz - 1] : 0) | (pz + 1 < side ? g[pz + 1] : 0);
+        const PlaneBits found = reach & c[pz];
+        for (int py = 0; py < side; ++py) {
+            const std::size_t k = static_cast<std::size_t>(py + side * pz);
+            mLoaded[k] = mStamp;
+            mFound[k] = static_cast<std::uint64_t>(found >> (py * side)) & rowMask;
+        }
+    }
+    mRowBox[0] = mRowBox[2] = 0;
+    mRowBox[1] = mRowBox[3] = side - 1;
+    return true;
+}
+
 void GradientSelector::growComponent() {
+    if (growComponentInPlanes()) return;
     nextStamp();
     const int side = mSide, r = mParams.regionRadius;
     mRows.clear();

@@ -119,6 +119,10 @@ private:
     /// Grows G' from the cube's vertices; afterwards mFound[i] holds the candidates of region
     /// row i (G' dilated, reliable and near) for every loaded row.
     void growComponent();
+    /// growComponent for regions of at most 11 vertices a side, the paper's included: the
+    /// whole region as 128-bit planes, filled by word operations rather than a search; false
+    /// for larger regions.
+    bool growComponentInPlanes();
     /// Region row i = (py, pz): its window of reliable / candidate bits, read once per cube.
     void load(int i);
     /// Where region row i's bits are, cached for a row of cubes (same region rows).
