@@ -2,6 +2,7 @@
 
 #include <sys/mman.h>
 
+#include <cstdint>
 #include <cstdlib>
 #include <new>
 
@@ -22,9 +23,17 @@ void* allocateZeroedBytes(std::size_t bytes) {
         if (!p) throw std::bad_alloc();
         return p;
     }
+    // Aligned to a huge page, so that every 2 MiB of the array can be one: map a huge page
+    // more than needed and give back the ends.
     const std::size_t size = mappedSize(bytes);
-    void* p = ::mmap(nullptr, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-    if (p == MAP_FAILED) throw std::bad_alloc();
+    void* m = ::mmap(nullptr, size + kHugePage, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS,
+                     -1, 0);
+    if (m == MAP_FAILED) throw std::bad_alloc();
+    auto* base = static_cast<char*>(m);
+    const std::size_t lead = (kHugePage - reinterpret_cast<std::uintptr_t>(base) % kHugePage) % kHugePage;
+    if (lead) ::munmap(base, lead);
+    if (kHugePage - lead) ::munmap(base + lead + size, kHugePage - lead);
+    void* p = base + lead;
 #ifdef MADV_HUGEPAGE
     ::madvise(p, size, MADV_HUGEPAGE);  // advice only: fine if the system says no
 #endif

@@ -1,5 +1,6 @@
 #include "sharpct/stats.hpp"
 
+#include "sharpct/detail/page_buffer.hpp"
 #include "sharpct/error.hpp"
 
 #include <tbb/blocked_range.h>
@@ -371,7 +372,7 @@ VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeR
         // One reader and one slab buffer per thread; the first thread to ask takes `first`.
         struct Local {
             std::unique_ptr<io::VolumeReader> reader;
-            std::vector<T> buffer;
+            detail::PageBuffer<T> buffer;  // zeroed huge pages: no 4 KiB first-touch faults
         };
         std::mutex guard;
         std::vector<std::unique_ptr<Local>> locals;
@@ -383,7 +384,7 @@ VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeR
                 locals.push_back(std::make_unique<Local>());
                 l = locals.back().get();
                 l->reader = first ? std::move(first) : open();
-                l->buffer.resize(static_cast<std::size_t>(n.x * n.y * slabPlanes));
+                l->buffer = detail::PageBuffer<T>(static_cast<std::size_t>(n.x * n.y * slabPlanes), T{});
             }
             return *l;
         };
@@ -422,7 +423,7 @@ VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins, b
     slabPlanes = checkedSlabPlanes(info, slabPlanes, bins);
     return visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
-        std::vector<T> buffer(static_cast<std::size_t>(n.x * n.y * slabPlanes));
+        detail::PageBuffer<T> buffer(static_cast<std::size_t>(n.x * n.y * slabPlanes), T{});
         auto slabs = [&](auto&& f) {
             for (Index z = 0; z < n.z; z += slabPlanes) {
                 const Box box{{0, 0, z}, {n.x, n.y, std::min(z + slabPlanes, n.z)}};
