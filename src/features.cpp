@@ -58,13 +58,10 @@ private:
 }  // namespace
 
 template <class T>
-std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
-                                          const BoxArray<std::uint8_t>& flags,
-                                          const MarkBits& marks, const GridGeometry& geom,
-                                          const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* rowFlags) {
-    std::vector<IsoVertex> vertices;
+void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& flags,
+                       const MarkBits& marks, const GridGeometry& geom, const Box& cubeBox,
+                       double isovalue, const FeatureParams& params, FeatureCounts& counts,
+                       std::vector<IsoVertex>& vertices, const BoxArray<std::uint8_t>* rowFlags) {
     GradientSelector selector(marks, geom, params.select);
     std::vector<GradientSelector::Selected> selected;
     std::vector<PlaneSample> planes;
@@ -204,13 +201,13 @@ std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                 if (count[i] != 0 && count[i] != 32) activeInRow.push_back(x0 + i);
             for (const Index cx : activeInRow) vertexOf({cx, y, z});
         }
-    return vertices;
 }
 
 #define SHARPCT_INSTANTIATE(T)                                                               \
-    template std::vector<IsoVertex> computeIsoVertices<T>(                                   \
-        const BoxView<T>&, const BoxArray<std::uint8_t>&, const MarkBits&, const GridGeometry&, \
-        const Box&, double, const FeatureParams&, FeatureCounts&, const BoxArray<std::uint8_t>*);
+    template void appendIsoVertices<T>(const BoxView<T>&, const BoxArray<std::uint8_t>&,      \
+                                       const MarkBits&, const GridGeometry&, const Box&, double, \
+                                       const FeatureParams&, FeatureCounts&,                   \
+                                       std::vector<IsoVertex>&, const BoxArray<std::uint8_t>*);
 SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 

@@ -14,7 +14,6 @@
 #include <cstdio>
 #include <memory>
 #include <mutex>
-#include <tuple>
 
 namespace sharpct {
 
@@ -468,26 +467,48 @@ private:
         const Box cubes = mGeom.cubeBox();
         const Box chunk = chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi);
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
-        std::vector<std::vector<IsoVertex>> parts(t.size());
+        // Per-tile vertex lists kept from chunk to chunk: their memory is reused, not faulted
+        // in again.
+        if (mTileVertices.size() < t.size()) mTileVertices.resize(t.size());
         std::vector<FeatureCounts> counts(t.size());
         const BoxView<T> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
             located("feature", t[i], [&] {
                 if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
-                parts[i] = computeIsoVertices(scalars, mGradients.flags, mMarkBits, mGeom, t[i],
-                                              mParams.isovalue, mParams.features, counts[i],
-                                              rowFlags());
+                mTileVertices[i].clear();
+                appendIsoVertices(scalars, mGradients.flags, mMarkBits, mGeom, t[i],
+                                  mParams.isovalue, mParams.features, counts[i],
+                                  mTileVertices[i], rowFlags());
             });
         });
+        std::size_t total = 0;
         for (std::size_t i = 0; i < t.size(); ++i) {
-            out.insert(out.end(), parts[i].begin(), parts[i].end());
+            total += mTileVertices[i].size();
             mResult.counts += counts[i];
         }
-        // Global output order is cube order (z, y, x), whatever the tiling.
-        std::sort(out.begin(), out.end(), [](const IsoVertex& a, const IsoVertex& b) {
-            return std::tie(a.cube.z, a.cube.y, a.cube.x) < std::tie(b.cube.z, b.cube.y, b.cube.x);
-        });
+        out.reserve(total);
+        mergeInCubeOrder(t, chunk, out);
+    }
+
+    /// Global output order is cube order (z, y, x), whatever the tiling. Each tile's vertices
+    /// are in that order and the tiles come in (y, x) order, so a row of cubes (z, y) is the
+    /// same row of each tile of its band of tiles, taken in x order.
+    void mergeInCubeOrder(const std::vector<Box>& t, const Box& chunk, std::vector<IsoVertex>& out) {
+        std::vector<std::size_t> next(t.size(), 0);
+        for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
+            for (std::size_t band = 0; band < t.size();) {
+                std::size_t bandEnd = band;
+                while (bandEnd < t.size() && t[bandEnd].lo.y == t[band].lo.y) ++bandEnd;
+                for (Index y = t[band].lo.y; y < t[band].hi.y; ++y)
+                    for (std::size_t i = band; i < bandEnd; ++i) {
+                        const std::vector<IsoVertex>& v = mTileVertices[i];
+                        while (next[i] < v.size() && v[next[i]].cube.z == z && v[next[i]].cube.y == y)
+                            out.push_back(v[next[i]++]);
+                    }
+                band = bandEnd;
+            }
+        for (std::size_t i = 0; i < t.size(); ++i) SHARPCT_ASSERT(next[i] == mTileVertices[i].size());
     }
 
     /// The per-chunk sparsify node: stream the vertices out and keep the sharp candidates for
@@ -517,6 +538,7 @@ private:
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
+    std::vector<std::vector<IsoVertex>> mTileVertices;  // the feature stage's, per tile
     std::vector<IsoVertex> mCandidates;
     std::vector<double> mSeconds;
     std::mutex mRangeGuard;                          // classify tiles merge their ranges

@@ -44,14 +44,27 @@ struct FeatureCounts {
 /// cubes' selection regions: vertices from cubeBox.lo - regionRadius to cubeBox.hi +
 /// regionRadius (inclusive), clipped to the grid; `scalars` one voxel more (the physical
 /// gradients are recomputed from them). With `rowFlags` (band.hpp RowFlag bits), a row of cubes
-/// whose four vertex rows lack kRowHasNear is skipped: it has no active cube.
+/// whose four vertex rows lack kRowHasNear is skipped: it has no active cube. The vertices are
+/// appended to `out` (a caller that keeps it keeps its memory).
+template <class T>
+void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& flags,
+                       const MarkBits& marks, const GridGeometry& geom, const Box& cubeBox,
+                       double isovalue, const FeatureParams& params, FeatureCounts& counts,
+                       std::vector<IsoVertex>& out,
+                       const BoxArray<std::uint8_t>* rowFlags = nullptr);
+
+/// As appendIsoVertices, into a new vector.
 template <class T>
 std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
                                           const BoxArray<std::uint8_t>& flags,
                                           const MarkBits& marks, const GridGeometry& geom,
                                           const Box& cubeBox, double isovalue,
                                           const FeatureParams& params, FeatureCounts& counts,
-                                          const BoxArray<std::uint8_t>* rowFlags = nullptr);
+                                          const BoxArray<std::uint8_t>* rowFlags = nullptr) {
+    std::vector<IsoVertex> out;
+    appendIsoVertices(scalars, flags, marks, geom, cubeBox, isovalue, params, counts, out, rowFlags);
+    return out;
+}
 
 /// Type-dispatching entry for an in-memory volume.
 class Volume;
