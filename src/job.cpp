@@ -191,9 +191,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         readSeconds = since(t0);
         t0 = Clock::now();
         stats = computeStats(volume);
-    } else if (!statsPass) {
-        // Nothing to find before the main pass: it finds the value range as it goes.
-    } else {
+    } else if (statsPass) {  // (else the main pass finds the value range as it goes)
         // With the isovalue given (option or header), ISO-50 is not needed: one range pass.
         // Slabs of about 2 MiB: the reduction then reads what the read just wrote from cache
         // (16-plane slabs made this pass twice as slow).

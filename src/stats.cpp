@@ -21,52 +21,37 @@ namespace sharpct {
 
 namespace {
 
-// Samples per task: large enough that the per-task histogram (a few KiB) is noise.
-constexpr std::size_t kGrainSamples = std::size_t{1} << 16;
-// Peak rule constants; see the file comment of stats.hpp.
-constexpr double kValleyFraction = 0.5;
-constexpr double kMinPeakMassFraction = 2e-3;
-constexpr double kMinPeakMassSamples = 64.0;
-constexpr double kPeakSignificance = 4.0;
-
-struct Range {
-    double lo = std::numeric_limits<double>::infinity();
-    double hi = -std::numeric_limits<double>::infinity();
-    double sum = 0.0;
-    bool nonFinite = false;
-};
-
-/// Range and sum of p[begin, end): eight independent lanes (the compiler vectorises them; a
-/// single running double sum would be one long dependency chain). NaN or infinity makes the
-/// sum non-finite, which sends the block through an exact check.
-template <class T>
-Range blockRange(const T* p, std::size_t begin, std::size_t end) {
+// Eight independent lanes (the compiler vectorises them; a single running double sum would be
+// one long dependency chain). NaN or infinity makes the sum non-finite, which sends the block
+// through an exact check; without the sum the caller's samples must be finite.
+template <bool kWithSum, class T>
+SampleRange laneRange(const T* p, std::size_t n) {
     constexpr std::size_t kLanes = 8;
     T lo[kLanes], hi[kLanes];
     double sum[kLanes] = {};
-    for (std::size_t j = 0; j < kLanes; ++j) lo[j] = hi[j] = p[begin];
-    std::size_t i = begin;
-    for (; i + kLanes <= end; i += kLanes)
+    for (std::size_t j = 0; j < kLanes; ++j) lo[j] = hi[j] = p[0];
+    std::size_t i = 0;
+    for (; i + kLanes <= n; i += kLanes)
         for (std::size_t j = 0; j < kLanes; ++j) {
             const T v = p[i + j];
             lo[j] = v < lo[j] ? v : lo[j];
             hi[j] = v > hi[j] ? v : hi[j];
-            sum[j] += static_cast<double>(v);
+            if constexpr (kWithSum) sum[j] += static_cast<double>(v);
         }
-    for (; i < end; ++i) {
+    for (; i < n; ++i) {
         lo[0] = p[i] < lo[0] ? p[i] : lo[0];
         hi[0] = p[i] > hi[0] ? p[i] : hi[0];
-        sum[0] += static_cast<double>(p[i]);
+        if constexpr (kWithSum) sum[0] += static_cast<double>(p[i]);
     }
-    Range r;
+    SampleRange r;
     for (std::size_t j = 0; j < kLanes; ++j) {
         r.lo = std::min(r.lo, static_cast<double>(lo[j]));
         r.hi = std::max(r.hi, static_cast<double>(hi[j]));
         r.sum += sum[j];
     }
-    if constexpr (std::is_floating_point_v<T>) {
+    if constexpr (kWithSum && std::is_floating_point_v<T>) {
         if (!std::isfinite(r.sum)) {  // a NaN or infinity (or a sum beyond double): look
-            for (std::size_t k = begin; k < end; ++k)
+            for (std::size_t k = 0; k < n; ++k)
                 if (!std::isfinite(p[k])) {
                     r.nonFinite = true;
                     return r;  // the caller rejects the volume anyway
@@ -76,19 +61,48 @@ Range blockRange(const T* p, std::size_t begin, std::size_t end) {
     return r;
 }
 
+}  // namespace
+
 template <class T>
-Range valueRange(const T* p, std::size_t n) {
+SampleRange sampleRange(const T* p, std::size_t n) {
+    return laneRange<true>(p, n);
+}
+
+template <class T>
+SampleRange sampleMinMax(const T* p, std::size_t n) {
+    return laneRange<false>(p, n);
+}
+
+#define SHARPCT_INSTANTIATE(T)                                             \
+    template SampleRange sampleRange<T>(const T*, std::size_t);            \
+    template SampleRange sampleMinMax<T>(const T*, std::size_t);
+SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
+#undef SHARPCT_INSTANTIATE
+
+namespace {
+
+// Samples per task: large enough that the per-task histogram (a few KiB) is noise.
+constexpr std::size_t kGrainSamples = std::size_t{1} << 16;
+// Peak rule constants; see the file comment of stats.hpp.
+constexpr double kValleyFraction = 0.5;
+constexpr double kMinPeakMassFraction = 2e-3;
+constexpr double kMinPeakMassSamples = 64.0;
+constexpr double kPeakSignificance = 4.0;
+
+
+template <class T>
+SampleRange valueRange(const T* p, std::size_t n) {
     return tbb::parallel_reduce(
-        tbb::blocked_range<std::size_t>(0, n, kGrainSamples), Range{},
-        [p](const tbb::blocked_range<std::size_t>& r, Range acc) {
-            const Range part = blockRange(p, r.begin(), r.end());
+        tbb::blocked_range<std::size_t>(0, n, kGrainSamples), SampleRange{},
+        [p](const tbb::blocked_range<std::size_t>& r, SampleRange acc) {
+            const SampleRange part = sampleRange(p + r.begin(), r.size());
             acc.lo = std::min(acc.lo, part.lo);
             acc.hi = std::max(acc.hi, part.hi);
             acc.sum += part.sum;
             acc.nonFinite = acc.nonFinite || part.nonFinite;
             return acc;
         },
-        [](Range a, const Range& b) {
+        [](SampleRange a, const SampleRange& b) {
             a.lo = std::min(a.lo, b.lo);
             a.hi = std::max(a.hi, b.hi);
             a.sum += b.sum;
@@ -226,7 +240,7 @@ private:
 template <class T, class ForEachSlab>
 VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source,
                         bool withHistogram = true) {
-    Range r;
+    SampleRange r;
     std::uint64_t n = 0;
     if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
         // 8/16-bit samples: one pass counting every value gives the range, the (exact) mean
@@ -262,7 +276,7 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
     }
     std::mutex merge;  // forEachSlab may hand slabs over from several threads at once
     forEachSlab([&](const T* p, std::size_t count) {
-        const Range part = valueRange(p, count);
+        const SampleRange part = valueRange(p, count);
         const std::lock_guard<std::mutex> lock(merge);
         r.lo = std::min(r.lo, part.lo);
         r.hi = std::max(r.hi, part.hi);

@@ -3,6 +3,7 @@
 #include "sharpct/stream.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/stats.hpp"
 
 #include <oneapi/tbb/flow_graph.h>
 #include <oneapi/tbb/parallel_for.h>
@@ -172,31 +173,18 @@ Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std:
     return n;
 }
 
-/// Smallest and largest sample of a box: eight independent lanes, which the compiler
-/// vectorises (the samples are finite: the readers reject NaN and infinities).
+/// Smallest and largest sample of a box, a row at a time (stats.hpp's kernel).
 template <class T>
-std::pair<T, T> sampleRange(const BoxView<T>& s, const Box& box) {
-    constexpr Index kLanes = 8;
-    T lo[kLanes], hi[kLanes];
-    std::fill_n(lo, kLanes, s(box.lo));
-    std::fill_n(hi, kLanes, s(box.lo));
-    const Index width = box.hi.x - box.lo.x;
+std::pair<double, double> boxRange(const BoxView<T>& s, const Box& box) {
+    SampleRange r;
+    const auto width = static_cast<std::size_t>(box.hi.x - box.lo.x);
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            const T* row = s.data() + s.offset({box.lo.x, y, z});
-            Index x = 0;
-            for (; x + kLanes <= width; x += kLanes)
-                for (Index j = 0; j < kLanes; ++j) {
-                    const T v = row[x + j];
-                    lo[j] = v < lo[j] ? v : lo[j];
-                    hi[j] = v > hi[j] ? v : hi[j];
-                }
-            for (; x < width; ++x) {
-                lo[0] = row[x] < lo[0] ? row[x] : lo[0];
-                hi[0] = row[x] > hi[0] ? row[x] : hi[0];
-            }
+            const SampleRange row = sampleMinMax(s.data() + s.offset({box.lo.x, y, z}), width);
+            r.lo = std::min(r.lo, row.lo);
+            r.hi = std::max(r.hi, row.hi);
         }
-    return {*std::min_element(lo, lo + kLanes), *std::max_element(hi, hi + kLanes)};
+    return {r.lo, r.hi};
 }
 
 /// Copy a box of a (ring) array into a contiguous buffer.
@@ -364,11 +352,11 @@ private:
                 forTiles(t, st.name, [&](const Box& b) {
                     classifyInto(scalars, mGeom, b, mParams.isovalue, mGradients.flags);
                     if (mOptions.findValueRange) {  // while the tile is in cache
-                        const auto [lo, hi] = sampleRange(scalars, b);
+                        const auto [lo, hi] = boxRange(scalars, b);
                         const std::lock_guard<std::mutex> lock(mRangeGuard);
-                        mRange = mRange ? std::pair(std::min(mRange->first, double(lo)),
-                                                    std::max(mRange->second, double(hi)))
-                                        : std::pair(double(lo), double(hi));
+                        mRange = mRange ? std::pair(std::min(mRange->first, lo),
+                                                    std::max(mRange->second, hi))
+                                        : std::pair(lo, hi);
                     }
                 });
                 if (mParams.bandLimited)

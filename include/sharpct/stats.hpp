@@ -29,6 +29,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -81,6 +82,20 @@ VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins = 
 VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
                                  Index slabPlanes, int bins, bool withHistogram,
                                  std::uint64_t& bytesRead);
+
+/// Smallest, largest and sum of p[0, n) (n > 0), in one vectorised pass (eight independent
+/// lanes). NaN or infinity among float samples sets nonFinite.
+struct SampleRange {
+    double lo = std::numeric_limits<double>::infinity();
+    double hi = -std::numeric_limits<double>::infinity();
+    double sum = 0.0;
+    bool nonFinite = false;
+};
+template <class T>
+SampleRange sampleRange(const T* p, std::size_t n);
+/// The same without the sum (sum 0), for finite samples (what the readers hand out).
+template <class T>
+SampleRange sampleMinMax(const T* p, std::size_t n);
 
 /// Range, mean and sample count only (one pass; 8/16-bit samples get the histogram anyway,
 /// it is free): what a run needs when the isovalue is given. iso50 is the range midpoint and
