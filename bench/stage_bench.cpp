@@ -17,7 +17,7 @@ struct Brick {
     SynthField field;
     GradientField gradients;
     ReligradResult marks;
-    BoxArray<std::uint8_t> band;
+    BandSpans band;
     std::vector<IsoVertex> vertices;
 
     /// `ctNoise` > 0: the CT-like uint16 form with that much uniform noise (stored units).
@@ -33,7 +33,7 @@ struct Brick {
         const GridGeometry& g = field.scalar.geometry();
         gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, 1e-3);
         marks = religrad(gradients, g, ReliableParams{});
-        band = computeBand(gradients.flags, g, BandRadii(4, 2).cap());
+        band = computeBand(gradients.flags, g, BandRadii(4, 2).levels());
         FeatureCounts c;
         vertices = computeIsoVertices(field.scalar, gradients, marks.reliable, g.cubeBox(),
                                       field.isovalue, FeatureParams{}, c);
@@ -88,7 +88,7 @@ void BM_Classify(benchmark::State& state) {
 void BM_BandDistance(benchmark::State& state) {  // both passes (parallel over planes)
     const Brick& b = brick();
     const GridGeometry& g = b.field.scalar.geometry();
-    for (auto _ : state) benchmark::DoNotOptimize(computeBand(b.gradients.flags, g, BandRadii(4, 2).cap()));
+    for (auto _ : state) benchmark::DoNotOptimize(computeBand(b.gradients.flags, g, BandRadii(4, 2).levels()));
     state.SetItemsProcessed(state.iterations() * b.voxels());
 }
 

@@ -1,10 +1,10 @@
 #include "sharpct/band.hpp"
-#include "sharpct/detail/row_scan.hpp"
 
 #include <oneapi/tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <type_traits>
 #include <vector>
@@ -17,6 +17,28 @@ BandRadii::BandRadii(int regionRadius, int iterations)
       normals(regionRadius + 4 + 3 * iterations),
       extendIterations(iterations) {
     SHARPCT_ASSERT(normals < 255);
+}
+
+std::vector<int> BandRadii::levels() const {
+    std::vector<int> r{feature, findReliable, normals};
+    for (int i = 1; i <= extendIterations; ++i) r.push_back(extend(i));
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
+    return r;
+}
+
+BandSpans::BandSpans(const GridGeometry& geom, std::vector<int> levels, Index ringPlanes)
+    : mLevels(std::move(levels)) {
+    SHARPCT_ASSERT(!mLevels.empty() && std::is_sorted(mLevels.begin(), mLevels.end()));
+    const Box rows{{0, 0, 0}, {static_cast<Index>(mLevels.size()), geom.dims.y, geom.dims.z}};
+    mSpans = ringPlanes > 0 ? BoxArray<RowSpan>(rows, ringPlanes, RowSpan{})
+                            : BoxArray<RowSpan>(rows, RowSpan{});
+}
+
+int BandSpans::level(int radius) const {
+    const auto it = std::find(mLevels.begin(), mLevels.end(), radius);
+    SHARPCT_ASSERT(it != mLevels.end());
+    return static_cast<int>(it - mLevels.begin());
 }
 
 namespace {
@@ -69,17 +91,46 @@ private:
     T mLimit{};
 };
 
-/// o[i] = min(o[i], max(k, r[i])): one step of a distance pass. Whole rows, cloned for the
-/// wider vector units (integer bytes: every clone gives the same result).
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void lowerByRow(
-    std::uint8_t* __restrict o, const std::uint8_t* __restrict r, std::uint8_t k, Index n) {
-    for (Index i = 0; i < n; ++i) o[i] = std::min(o[i], std::max(k, r[i]));
+/// First and last x of the row with kNearIsosurface, 8 flag bytes at a time (most rows have
+/// none, or a few near their ends): the hull [lo, hi) of the row's part of S.
+RowSpan nearSpan(const std::uint8_t* f, Index n) {
+    static_assert(kNearIsosurface == 2, "the mask below");
+    constexpr std::uint64_t kNearBytes = 0x0202020202020202ull;
+    auto word = [&](Index i) {
+        std::uint64_t w;
+        std::memcpy(&w, f + i, sizeof w);
+        return w & kNearBytes;
+    };
+    RowSpan s;
+    Index i = 0;
+    for (; i + 8 <= n; i += 8)
+        if (const std::uint64_t w = word(i)) {
+            s.lo = static_cast<std::int32_t>(i + __builtin_ctzll(w) / 8);
+            break;
+        }
+    if (i + 8 > n) {  // none in the whole words: the tail
+        for (; i < n && !(f[i] & kNearIsosurface); ++i) {
+        }
+        if (i == n) return {};
+        s.lo = static_cast<std::int32_t>(i);
+    }
+    Index j = n;
+    for (; j - 8 >= s.lo; j -= 8)  // whole words down to the first: the last one is found
+        if (const std::uint64_t w = word(j - 8)) {
+            s.hi = static_cast<std::int32_t>(j - 8 + (63 - __builtin_clzll(w)) / 8 + 1);
+            return s;
+        }
+    for (--j; !(f[j] & kNearIsosurface); --j) {
+    }
+    s.hi = static_cast<std::int32_t>(j + 1);
+    return s;
 }
-/// Both steps k of a z pass at once: min(max(k, a), max(k, b)) = max(k, min(a, b)).
-__attribute__((target_clones("arch=x86-64-v4", "avx2", "default"))) void lowerByPair(
-    std::uint8_t* __restrict o, const std::uint8_t* __restrict a, const std::uint8_t* __restrict b,
-    std::uint8_t k, Index n) {
-    for (Index i = 0; i < n; ++i) o[i] = std::min(o[i], std::max(k, std::min(a[i], b[i])));
+
+/// The hull of two spans.
+inline RowSpan hull(const RowSpan& a, const RowSpan& b) {
+    if (a.empty()) return b;
+    if (b.empty()) return a;
+    return {std::min(a.lo, b.lo), std::max(a.hi, b.hi)};
 }
 
 }  // namespace
@@ -132,96 +183,48 @@ void classifyInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
     }
 }
 
-void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
-                       int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear) {
+void planeSpansInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
+                    BandSpans& out, BoxArray<std::uint8_t>& rowNear) {
     const Index nx = geom.dims.x, ny = geom.dims.y;
-    const auto far = static_cast<std::uint8_t>(cap + 1);
-    // Per-thread scratch: a plane of row distances is about a megabyte, too big to allocate
-    // (and page-fault) once per plane.
-    thread_local std::vector<std::uint8_t> rowDistance, rowHasNear;
-    thread_local std::vector<Index> near;  // x of the row's vertices of S
-    rowDistance.resize(static_cast<std::size_t>(nx * ny));
-    rowHasNear.assign(static_cast<std::size_t>(ny), 0);
-    // x: distance along the row, two sweeps.
+    thread_local std::vector<RowSpan> rows;  // the hull of S in each row of the plane
+    rows.resize(static_cast<std::size_t>(ny));
     for (Index y = 0; y < ny; ++y) {
-        const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
-        std::uint8_t* d = rowDistance.data() + y * nx;
-        const bool any = (detail::rowOr(f, nx) & kNearIsosurface) != 0;
-        rowHasNear[y] = any;
-        if (!any) {
-            std::fill_n(d, nx, far);
-            continue;
-        }
-        // Few vertices of S in the row (the usual case): stamp a cone of radius cap around
-        // each. Many: two serial sweeps, whose cost does not depend on the count.
-        near.clear();
-        for (Index x = 0; x < nx; ++x)
-            if (f[x] & kNearIsosurface) near.push_back(x);
-        if (static_cast<Index>(near.size()) * (2 * cap + 1) <= 4 * nx) {
-            std::fill_n(d, nx, far);
-            for (const Index x0 : near) {
-                const Index lo = std::max<Index>(0, x0 - cap), hi = std::min<Index>(nx - 1, x0 + cap);
-                for (Index x = lo; x <= hi; ++x) {
-                    const auto k = static_cast<std::uint8_t>(x < x0 ? x0 - x : x - x0);
-                    d[x] = std::min(d[x], k);
-                }
-            }
-            continue;
-        }
-        std::uint8_t run = far;
-        for (Index x = 0; x < nx; ++x) {
-            run = (f[x] & kNearIsosurface) ? 0 : static_cast<std::uint8_t>(std::min<int>(run + 1, far));
-            d[x] = run;
-        }
-        run = far;
-        for (Index x = nx - 1; x >= 0; --x) {
-            run = (f[x] & kNearIsosurface) ? 0 : static_cast<std::uint8_t>(std::min<int>(run + 1, far));
-            d[x] = std::min(d[x], run);
-        }
+        rows[static_cast<std::size_t>(y)] = nearSpan(flags.data() + flags.offset({0, y, z}), nx);
+        rowNear({0, y, z}) = rows[static_cast<std::size_t>(y)].empty() ? 0 : kRowHasNear;
     }
-    // y: min over rows y+-k of max(k, row distance); whole rows at a time (vectorised). A row
-    // without a near vertex is all `far` and cannot lower anything: skipped.
+    // Rows y +- k, k growing: level R takes the hull at k = R.
+    const std::vector<int>& levels = out.levels();
     for (Index y = 0; y < ny; ++y) {
-        std::uint8_t* o = out.data() + out.offset({0, y, z});
-        std::copy_n(rowDistance.data() + y * nx, nx, o);
-        bool any = rowHasNear[y] != 0;
-        for (int k = 1; k <= cap; ++k) {
-            const auto kk = static_cast<std::uint8_t>(k);
-            for (Index yy : {y - k, y + k}) {
-                if (yy < 0 || yy >= ny || !rowHasNear[yy]) continue;
-                any = true;
-                lowerByRow(o, rowDistance.data() + yy * nx, kk, nx);
+        RowSpan h = rows[static_cast<std::size_t>(y)];
+        int k = 0;
+        for (std::size_t i = 0; i < levels.size(); ++i) {
+            while (k < levels[i]) {
+                ++k;
+                if (y - k >= 0) h = hull(h, rows[static_cast<std::size_t>(y - k)]);
+                if (y + k < ny) h = hull(h, rows[static_cast<std::size_t>(y + k)]);
             }
+            out.span(static_cast<int>(i), y, z) = h;
         }
-        rowNear({0, y, z}) =
-            static_cast<std::uint8_t>((any ? kRowInReach : 0) | (rowHasNear[y] ? kRowHasNear : 0));
     }
 }
 
-void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
-                      const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
-                      const Box& box, int cap, BoxArray<std::uint8_t>& band) {
-    const Index w = box.hi.x - box.lo.x;
-    auto inReach = [&](Index y, Index zz) {
-        return zz >= 0 && zz < geom.dims.z && (rowNear({0, y, zz}) & kRowInReach);
-    };
-    auto distances = [&](Index y, Index zz) {
-        return planeDistance.data() + planeDistance.offset({box.lo.x, y, zz});
-    };
-    for (Index z = box.lo.z; z < box.hi.z; ++z) {
-        for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            std::uint8_t* o = band.data() + band.offset({box.lo.x, y, z});
-            std::copy_n(distances(y, z), w, o);
-            // Both sides of step k in one loop where both rows are in reach (a row out of
-            // reach is all `far` and cannot lower anything).
-            for (int k = 1; k <= cap; ++k) {
-                const auto kk = static_cast<std::uint8_t>(k);
-                const bool below = inReach(y, z - k), above = inReach(y, z + k);
-                if (below && above)
-                    lowerByPair(o, distances(y, z - k), distances(y, z + k), kk, w);
-                else if (below || above)
-                    lowerByRow(o, distances(y, below ? z - k : z + k), kk, w);
-            }
+void bandSpansInto(const BandSpans& planes, const GridGeometry& geom, Index z, BandSpans& band) {
+    const Index nx = geom.dims.x, ny = geom.dims.y, nz = geom.dims.z;
+    const std::vector<int>& levels = band.levels();
+    SHARPCT_ASSERT(planes.levels() == levels);
+    thread_local std::vector<RowSpan> rows;
+    for (std::size_t i = 0; i < levels.size(); ++i) {
+        const int l = static_cast<int>(i), r = levels[i];
+        rows.assign(static_cast<std::size_t>(ny), RowSpan{});
+        for (Index zz = std::max<Index>(0, z - r); zz <= std::min<Index>(nz - 1, z + r); ++zz)
+            for (Index y = 0; y < ny; ++y)
+                rows[static_cast<std::size_t>(y)] = hull(rows[static_cast<std::size_t>(y)], planes.span(l, y, zz));
+        for (Index y = 0; y < ny; ++y) {
+            const RowSpan& h = rows[static_cast<std::size_t>(y)];
+            band.span(l, y, z) =
+                h.empty() ? RowSpan{}
+                          : RowSpan{std::max<std::int32_t>(0, h.lo - r),
+                                    static_cast<std::int32_t>(std::min<Index>(nx, Index(h.hi) + r))};
         }
     }
 }
@@ -231,16 +234,14 @@ BoxArray<std::uint8_t> rowFlagArray(const GridGeometry& geom, Index ringPlanes) 
     return ringPlanes > 0 ? BoxArray<std::uint8_t>(rows, ringPlanes, 0) : BoxArray<std::uint8_t>(rows, 0);
 }
 
-BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
-                                   int cap) {
-    const Box all = geom.vertexBox();
-    BoxArray<std::uint8_t> planes(all), band(all), rows = rowFlagArray(geom);
+BandSpans computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
+                      const std::vector<int>& levels) {
+    BandSpans planes(geom, levels), band(geom, levels);
+    BoxArray<std::uint8_t> rows = rowFlagArray(geom);
     oneapi::tbb::parallel_for(Index(0), geom.dims.z,
-                              [&](Index z) { planeDistanceInto(flags, geom, z, cap, planes, rows); });
-    oneapi::tbb::parallel_for(Index(0), geom.dims.z, [&](Index z) {
-        bandDistanceInto(planes, rows, geom, {{0, 0, z}, {geom.dims.x, geom.dims.y, z + 1}}, cap,
-                         band);
-    });
+                              [&](Index z) { planeSpansInto(flags, geom, z, planes, rows); });
+    oneapi::tbb::parallel_for(Index(0), geom.dims.z,
+                              [&](Index z) { bandSpansInto(planes, geom, z, band); });
     return band;
 }
 

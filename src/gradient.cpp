@@ -1,5 +1,4 @@
 #include "sharpct/gradient.hpp"
-#include "sharpct/detail/row_scan.hpp"
 
 #include "sharpct/band.hpp"
 
@@ -51,24 +50,23 @@ struct StencilRows {
     }
 };
 
-/// Normals of a run of n vertices of a row (each with both x neighbours in the grid) in the
-/// band (near <= radius), branch-free so that it vectorises: StencilRows::at's expressions,
-/// then the same double operations as the scalar loop (IEEE division and square root, no
-/// contraction), so the bits are the same. Vertices out of the band or below the minimum
-/// magnitude get a zero normal and no kGradientDefined.
+/// Normals of a run of n vertices of a row (each with both x neighbours in the grid),
+/// branch-free so that it vectorises: StencilRows::at's expressions, then the same double
+/// operations as the scalar loop (IEEE division and square root, no contraction), so the bits
+/// are the same. Vertices below the minimum magnitude get a zero normal and no
+/// kGradientDefined.
 template <class T>
 __attribute__((target_clones("avx2", "default"))) void normalsRun(
     Index n, const T* __restrict c, const T* __restrict ym, const T* __restrict yp,
-    const T* __restrict zm, const T* __restrict zp, const std::uint8_t* __restrict near,
-    std::uint8_t radius, double den0, double den1, double den2, double minMag2,
-    float* __restrict nx, float* __restrict ny, float* __restrict nz,
+    const T* __restrict zm, const T* __restrict zp, double den0, double den1, double den2,
+    double minMag2, float* __restrict nx, float* __restrict ny, float* __restrict nz,
     std::uint8_t* __restrict flags) {
     for (Index i = 0; i < n; ++i) {
         const double g0 = (static_cast<double>(c[i + 1]) - static_cast<double>(c[i - 1])) / den0;
         const double g1 = (static_cast<double>(yp[i]) - static_cast<double>(ym[i])) / den1;
         const double g2 = (static_cast<double>(zp[i]) - static_cast<double>(zm[i])) / den2;
         const double mag2 = g0 * g0 + g1 * g1 + g2 * g2;
-        const int ok = (mag2 > 0.0) & (mag2 >= minMag2) & (near[i] <= radius);
+        const int ok = (mag2 > 0.0) & (mag2 >= minMag2);
         // Arithmetic selects (no branches): inv is finite either way, x * 1.0f is exact.
         const double inv = 1.0 / std::sqrt(mag2 + static_cast<double>(1 - ok));
         const float keep = static_cast<float>(ok);
@@ -83,13 +81,14 @@ __attribute__((target_clones("avx2", "default"))) void normalsRun(
 
 template <class T>
 void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box& box,
-                        double minMagnitude, const BoxArray<std::uint8_t>* band, int radius,
+                        double minMagnitude, const BandSpans* band, int radius,
                         GradientField& out) {
     const Index3 n = geom.dims;
     const double minMag2 = minMagnitude * minMagnitude;
     const double den[3] = {2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1],
                            2.0 * geom.spacingMm[2]};
     const bool storeGradient = out.gradient.size() != 0;
+    const int level = band ? band->level(radius) : 0;
     const Index w = box.hi.x - box.lo.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
@@ -100,35 +99,31 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
             Vec3f* gradient =
                 storeGradient ? out.gradient.data() + out.gradient.offset({box.lo.x, y, z}) : nullptr;
             std::uint8_t* flags = out.flags.data() + out.flags.offset({box.lo.x, y, z});
-            const std::uint8_t* near =
-                band ? band->data() + band->offset({box.lo.x, y, z}) : nullptr;
             // Ring slots are reused: every stored gradient is written; a normal is read only
             // where kGradientDefined is set, so an undefined one may keep a stale value.
             if (gradient) std::fill_n(gradient, w, Vec3f{});
             if (z <= 0 || z >= n.z - 1 || y <= 0 || y >= n.y - 1) continue;
-            if (!gradient && near) {  // skip rows with no vertex in the band (vectorised scan)
-                if (detail::rowMin(near, w) > radius) continue;
-            }
             const StencilRows<T> r(s, geom, box, y, z);
-            if (!gradient && near) {  // the streaming case: a vector kernel over the band's run
-                Index i0 = r.i0, i1 = r.i1;
-                while (i0 < i1 && near[i0] > radius) ++i0;
-                while (i1 > i0 && near[i1 - 1] > radius) --i1;
-                if (i1 > i0)
-                    normalsRun<T>(i1 - i0, r.c + i0, r.ym + i0, r.yp + i0, r.zm + i0, r.zp + i0,
-                                  near + i0, static_cast<std::uint8_t>(radius), den[0], den[1],
-                                  den[2], minMag2, nx + i0, ny + i0, nz + i0, flags + i0);
+            // Normals on [b0, b1): the row's interior, within the band's span.
+            Index b0 = r.i0, b1 = r.i1;
+            if (band) {
+                const RowSpan& span = band->span(level, y, z);
+                b0 = std::max<Index>(b0, span.lo - box.lo.x);
+                b1 = std::min<Index>(b1, span.hi - box.lo.x);
+            }
+            if (!gradient) {  // the streaming case: the vector kernel
+                if (b1 > b0)
+                    normalsRun<T>(b1 - b0, r.c + b0, r.ym + b0, r.yp + b0, r.zm + b0, r.zp + b0,
+                                  den[0], den[1], den[2], minMag2, nx + b0, ny + b0, nz + b0,
+                                  flags + b0);
                 continue;
             }
             for (Index i = r.i0; i < r.i1; ++i) {
                 // Stored gradients (the in-memory path) cover every vertex; normals the band.
-                if (!gradient && near && near[i] > radius) continue;
                 double g0, g1, g2;
                 r.at(i, den, g0, g1, g2);
-                if (gradient) {
-                    gradient[i] = {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
-                    if (near && near[i] > radius) continue;
-                }
+                gradient[i] = {static_cast<float>(g0), static_cast<float>(g1), static_cast<float>(g2)};
+                if (i < b0 || i >= b1) continue;
                 const double mag2 = g0 * g0 + g1 * g1 + g2 * g2;
                 if (mag2 > 0.0 && mag2 >= minMag2) {
                     const double inv = 1.0 / std::sqrt(mag2);
@@ -170,7 +165,7 @@ void centralDifferencesInto(const BoxView<T>& s, const GridGeometry& geom, const
     template void computeGradientsInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
                                           double, double, GradientField&);                  \
     template void computeNormalsInto<T>(const BoxView<T>&, const GridGeometry&, const Box&,   \
-                                        double, const BoxArray<std::uint8_t>*, int,          \
+                                        double, const BandSpans*, int,                        \
                                         GradientField&);                                     \
     template void centralDifferencesInto<T>(const BoxView<T>&, const GridGeometry&, const Box&, \
                                             BoxArray<Vec3f>&);

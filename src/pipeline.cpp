@@ -88,9 +88,9 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         r.stageSeconds["classify"] = secondsSince(t0);
 
         t0 = Clock::now();
-        BoxArray<std::uint8_t> bandArray;
-        if (params.bandLimited) bandArray = computeBand(r.gradients.flags, geom, radii.cap());
-        const BoxArray<std::uint8_t>* band = params.bandLimited ? &bandArray : nullptr;
+        BandSpans bandSpans;
+        if (params.bandLimited) bandSpans = computeBand(r.gradients.flags, geom, radii.levels());
+        const BandSpans* band = params.bandLimited ? &bandSpans : nullptr;
         r.stageSeconds["band"] = secondsSince(t0);
 
         t0 = Clock::now();

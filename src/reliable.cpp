@@ -1,4 +1,6 @@
 #include "sharpct/reliable.hpp"
+
+#include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
 
 #include <algorithm>
@@ -219,19 +221,16 @@ __attribute__((target_clones("avx2", "default"))) void orSequence(
     for (Index i = 0; i < n; ++i) acc[i] = static_cast<std::uint8_t>(acc[i] | (a[i] & b[i] & c[i]));
 }
 
-/// out[i] = previous mark (0 beyond the band); test[i] = 1 where EXTEND must look closer: not
-/// reliable before, gradient defined, in the band, and some sequence of 3 reliable vertices
-/// along an axis (acc). Returns whether any vertex needs the test.
+/// out[i] = previous mark; test[i] = 1 where EXTEND must look closer: not reliable before,
+/// gradient defined, and some sequence of 3 reliable vertices along an axis (acc). Returns
+/// whether any vertex needs the test.
 __attribute__((target_clones("avx2", "default"))) bool extendCandidates(
     Index n, const std::uint8_t* __restrict previous, const std::uint8_t* __restrict flags,
-    const std::uint8_t* __restrict near, int radius, std::uint8_t* __restrict acc,
-    std::uint8_t* __restrict out) {
+    std::uint8_t* __restrict acc, std::uint8_t* __restrict out) {
     std::uint8_t any = 0;
-    const std::uint8_t r = static_cast<std::uint8_t>(radius);
     for (Index i = 0; i < n; ++i) {
-        const std::uint8_t inBand = near[i] <= r ? 1 : 0;
-        out[i] = static_cast<std::uint8_t>(previous[i] & inBand);
-        acc[i] = static_cast<std::uint8_t>(acc[i] & (previous[i] ^ 1) & flags[i] & inBand);
+        out[i] = previous[i];
+        acc[i] = static_cast<std::uint8_t>(acc[i] & (previous[i] ^ 1) & flags[i]);
         any = static_cast<std::uint8_t>(any | acc[i]);
     }
     return any != 0;
@@ -258,19 +257,30 @@ bool extendsTo(const RowReader& r, const MarkRows& prev, const Index3& v, const 
     return false;
 }
 
-/// Calls row(y, z, out, near) for every row of `box` with a vertex within `radius` of the
-/// isosurface (every row without a band); rows with none, or for which row() returns false
-/// (nothing can be marked), get all-zero marks.
+/// Calls row(y, z, out, x0, x1) for every row of `box` whose band span for `radius` meets the
+/// box (every row without a band), [x0, x1) being that part of the row (offsets from
+/// box.lo.x); row() writes the marks of [x0, x1). The rest of the row, and rows for which
+/// row() returns false (nothing can be marked), get zero marks.
 template <class RowFn>
-void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks,
-                    const BoxArray<std::uint8_t>* band, int radius, RowFn&& row) {
+void forEachBandRow(const Box& box, BoxArray<std::uint8_t>& marks, const BandSpans* band,
+                    int radius, RowFn&& row) {
     const Index w = box.hi.x - box.lo.x;
+    const int level = band ? band->level(radius) : 0;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             std::uint8_t* out = marks.data() + marks.offset({box.lo.x, y, z});
-            const std::uint8_t* near = band ? band->data() + band->offset({box.lo.x, y, z}) : nullptr;
-            const bool inBand = !near || detail::rowMin(near, w) <= radius;
-            if (!inBand || !row(y, z, out, near)) std::fill_n(out, w, std::uint8_t{0});
+            Index x0 = 0, x1 = w;
+            if (band) {
+                const RowSpan& span = band->span(level, y, z);
+                x0 = std::max<Index>(0, span.lo - box.lo.x);
+                x1 = std::min<Index>(w, span.hi - box.lo.x);
+            }
+            if (x1 <= x0 || !row(y, z, out, x0, x1)) {
+                std::fill_n(out, w, std::uint8_t{0});
+                continue;
+            }
+            std::fill(out, out + x0, std::uint8_t{0});
+            std::fill(out + x1, out + w, std::uint8_t{0});
         }
 }
 
@@ -501,8 +511,7 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
 
 void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
                       const ReliableParams& params, ReliabilityTest test,
-                      BoxArray<std::uint8_t>& marks, const BoxArray<std::uint8_t>* band,
-                      int radius) {
+                      BoxArray<std::uint8_t>& marks, const BandSpans* band, int radius) {
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     RowReader reader(gradients, geom);
     const Thresholds t(params);
@@ -510,13 +519,12 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
     std::vector<Index> exact;
     const Index3 dims = geom.dims;
     forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
-                                                    const std::uint8_t* near) {
+                                                    Index x0, Index x1) {
         reader.setRow(outBox.lo.x, y, z);
-        const Index lo = outBox.lo.x, w = outBox.hi.x - lo;
+        const Index lo = outBox.lo.x;
         auto scalar = [&](Index i) {
             const Index3 v{lo + i, y, z};
             out[i] = 0;
-            if (near && near[i] > radius) return;
             if (!(reader.flags(v) & kGradientDefined)) return;
             const Vec3d n = reader.normal(v);
             bool ok = false;
@@ -529,26 +537,17 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
         };
         // The vector kernel needs all of a vertex's sequences inside the grid: rows 3 clear of
         // the y and z faces, vertices 3 clear of the x faces. The rest go one at a time.
-        Index v0 = 0, v1 = 0;  // vertices [v0, v1) of the row take the kernel
-        Index s0 = 0, s1 = 0;  // [0, s0) and [s1, w) go one at a time; the rest is out of the band
+        Index v0 = x1, v1 = x1;  // vertices [v0, v1) take the kernel, the rest of [x0, x1) not
         if (test == ReliabilityTest::FindReliable && y >= 3 && y + 3 < dims.y && z >= 3 &&
             z + 3 < dims.z) {
-            v0 = s0 = std::max<Index>(0, 3 - lo);
-            v1 = s1 = std::max(v0, std::min<Index>(w, dims.x - 3 - lo));
-            if (near) {  // only the run between the first and last vertex in the band
-                while (v0 < v1 && near[v0] > radius) ++v0;
-                while (v1 > v0 && near[v1 - 1] > radius) --v1;
-            }
+            v0 = std::clamp<Index>(3 - lo, x0, x1);
+            v1 = std::clamp<Index>(dims.x - 3 - lo, v0, x1);
         }
-        for (Index i = 0; i < s0; ++i) scalar(i);
-        std::fill(out + s0, out + v0, std::uint8_t{0});
-        std::fill(out + v1, out + s1, std::uint8_t{0});
-        for (Index i = s1; i < w; ++i) scalar(i);
+        for (Index i = x0; i < v0; ++i) scalar(i);
+        for (Index i = v1; i < x1; ++i) scalar(i);
         if (v1 > v0) {
             exact.clear();
             rows.run(reader, lo, lo + v0, lo + v1, out, exact);
-            if (near)
-                for (Index i = v0; i < v1; ++i) out[i] = near[i] > radius ? 0 : out[i];
             for (const Index i : exact) scalar(i);
         }
         return true;
@@ -567,24 +566,22 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
 void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
                             const GridGeometry& geom, const Box& outBox,
                             const ReliableParams& params, BoxArray<std::uint8_t>& marks,
-                            const BoxArray<std::uint8_t>* band, int radius) {
+                            const BandSpans* band, int radius) {
     SHARPCT_ASSERT(previous.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     RowReader reader(gradients, geom);
     MarkRows prev(previous, geom);
     const Thresholds t(params);
     const Index3 dims = geom.dims;
-    std::vector<std::uint8_t> test, noBand;
+    std::vector<std::uint8_t> test;
     forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
-                                                    const std::uint8_t* near) {
-        const Index lo = outBox.lo.x, w = outBox.hi.x - lo;
+                                                    Index x0, Index x1) {
+        const Index lo = outBox.lo.x;
         prev.setRow(lo, y, z);
-        if (!prev.anyWithinReach(lo, outBox.hi.x)) return false;  // common in noise
+        if (!prev.anyWithinReach(lo + x0, lo + x1)) return false;  // common in noise
         reader.setRow(lo, y, z);
         auto scalar = [&](Index i) {
             const Index3 v{lo + i, y, z};
             std::uint8_t& m = out[i];
-            m = 0;
-            if (near && near[i] > radius) return;
             m = prev.at(v) ? 1 : 0;
             if (m || !(reader.flags(v) & kGradientDefined)) return;
             m = extendsTo(reader, prev, v, reader.normal(v), t) ? 1 : 0;
@@ -592,13 +589,13 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
         // Inside the grid by 3 (every sequence in it), byte kernels copy the marks and find
         // the few vertices that have a reliable sequence to be tested by; the rest one vertex
         // at a time.
-        Index v0 = 0, v1 = 0;
+        Index v0 = x1, v1 = x1;
         if (y >= 3 && y + 3 < dims.y && z >= 3 && z + 3 < dims.z) {
-            v0 = std::max<Index>(0, 3 - lo);
-            v1 = std::max(v0, std::min<Index>(w, dims.x - 3 - lo));
+            v0 = std::clamp<Index>(3 - lo, x0, x1);
+            v1 = std::clamp<Index>(dims.x - 3 - lo, v0, x1);
         }
-        for (Index i = 0; i < v0; ++i) scalar(i);
-        for (Index i = v1; i < w; ++i) scalar(i);
+        for (Index i = x0; i < v0; ++i) scalar(i);
+        for (Index i = v1; i < x1; ++i) scalar(i);
         if (v1 == v0) return true;
         const Index n = v1 - v0;
         test.assign(static_cast<std::size_t>(n), 0);
@@ -609,9 +606,7 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
             for (Index k : {-1, 1})
                 orSequence(n, prev.row(d, k) + v0, prev.row(d, 2 * k) + v0,
                            prev.row(d, 3 * k) + v0, test.data());
-        if (!near) noBand.resize(static_cast<std::size_t>(n), 0);  // every vertex in "the band"
-        if (!extendCandidates(n, self, reader.flagRow(0, 0) + v0, near ? near + v0 : noBand.data(),
-                              near ? radius : 0, test.data(), out + v0))
+        if (!extendCandidates(n, self, reader.flagRow(0, 0) + v0, test.data(), out + v0))
             return true;
         // The candidates are few: skip 8 test bytes at a time while they are all zero.
         const std::uint8_t* tests = test.data();

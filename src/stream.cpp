@@ -46,7 +46,7 @@ struct StageLayout {
     Index gradientOffset = 0, featureOffset = 0, lastMarksOffset = 0;
 
     /// Arrays kept in rings.
-    enum Array { Scalars, Flags, PlaneDistance, Band, Normals, Marks0 };
+    enum Array { Scalars, Flags, PlaneSpans, Band, Normals, Marks0 };
 
     StageLayout(const Parameters& p, bool singlePassBaseline)
         : regionRadius(p.features.select.regionRadius),
@@ -56,8 +56,7 @@ struct StageLayout {
             stages = {{"read", StageKind::Read, 0}, {"gradient", StageKind::CentralDifference, 1}};
             return;
         }
-        // classify reads scalars +1; the z pass of the band distance reads in-plane distances
-        // +cap; FINDRELIABLE reads normals +3; each EXTEND marks +3; a cube's region reaches
+        // classify reads scalars +1; the band's z pass reads in-plane spans +cap; FINDRELIABLE reads normals +3; each EXTEND marks +3; a cube's region reaches
         // c + r + 1.
         const Index cap = radii.cap();
         gradientOffset = 1 + cap;
@@ -84,8 +83,8 @@ struct StageLayout {
         switch (a) {
             case Scalars: return twoChunks + F + r + 1;  // physical gradients at c-r
             case Flags: return twoChunks + F + r - 1;
-            // In-plane distances: the band's z pass; their row flags: also the feature stage.
-            case PlaneDistance: return twoChunks + std::max(G + radii.cap(), F) - 1;
+            // In-plane spans: the band's z pass; their row flags: also the feature stage.
+            case PlaneSpans: return twoChunks + std::max(G + radii.cap(), F) - 1;
             case Band: return twoChunks + E - G;
             case Normals: return twoChunks + E + 3 - G;  // read by the EXTEND stages last
             default: {
@@ -95,13 +94,18 @@ struct StageLayout {
             }
         }
     }
-    /// Bytes per x,y plane of every ring, for chunks of bz planes.
-    std::uint64_t ringBytesPerPlane(Index bz, ScalarType type) const {
+    /// Bytes of every ring, for chunks of bz planes of nx x ny vertices.
+    std::uint64_t ringBytes(Index bz, ScalarType type, Index nx, Index ny) const {
         const auto planes = [&](int a) { return static_cast<std::uint64_t>(ringPlanes(a, bz)); };
-        if (singlePass) return planes(Scalars) * (scalarSize(type) + sizeof(Vec3f));
-        std::uint64_t bytes = planes(Scalars) * scalarSize(type) + planes(Flags) +
-                              planes(PlaneDistance) + planes(Band) + planes(Normals) * sizeof(Vec3f);
-        for (Index i = 0; i < marksArrays(); ++i) bytes += planes(Marks0 + static_cast<int>(i));
+        const auto plane = static_cast<std::uint64_t>(nx * ny);
+        if (singlePass) return planes(Scalars) * (scalarSize(type) + sizeof(Vec3f)) * plane;
+        std::uint64_t bytes = (planes(Scalars) * scalarSize(type) + planes(Flags) +
+                               planes(Normals) * sizeof(Vec3f)) * plane;
+        for (Index i = 0; i < marksArrays(); ++i) bytes += planes(Marks0 + static_cast<int>(i)) * plane;
+        // Row spans and row flags: a few words a row.
+        const std::size_t levels = radii.levels().size();
+        bytes += planes(PlaneSpans) * (BandSpans::planeBytes(ny, levels) + static_cast<std::uint64_t>(ny)) +
+                 planes(Band) * BandSpans::planeBytes(ny, levels);
         return bytes;
     }
     /// The ring the automatic chunk thickness keeps within kMaxAutoRingPlanes: the largest.
@@ -240,9 +244,9 @@ public:
         } else {
             mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
             mGradients.normal = NormalArray(all, ring(StageLayout::Normals));
-            mPlaneDistance = BoxArray<std::uint8_t>(all, ring(StageLayout::PlaneDistance), 0);
-            mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneDistance));
-            mBand = BoxArray<std::uint8_t>(all, ring(StageLayout::Band), 0);
+            mPlaneSpans = BandSpans(mGeom, mLayout.radii.levels(), ring(StageLayout::PlaneSpans));
+            mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneSpans));
+            mBand = BandSpans(mGeom, mLayout.radii.levels(), ring(StageLayout::Band));
             mMarkBits = MarkBits(
                 mGeom, ring(StageLayout::Marks0 + static_cast<int>(mLayout.marksArrays() - 1)));
             // One ring of marks for FINDRELIABLE and one per EXTEND iteration.
@@ -322,7 +326,7 @@ private:
         mSeconds[s] += std::chrono::duration<double>(Clock::now() - t0).count();
     }
 
-    const BoxArray<std::uint8_t>* band() const { return mParams.bandLimited ? &mBand : nullptr; }
+    const BandSpans* band() const { return mParams.bandLimited ? &mBand : nullptr; }
     /// Per-row flags of the band (RowFlag), when it is computed.
     const BoxArray<std::uint8_t>* rowFlags() const { return mParams.bandLimited ? &mRowNear : nullptr; }
 
@@ -361,18 +365,15 @@ private:
                 });
                 if (mParams.bandLimited)
                     oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
-                        planeDistanceInto(mGradients.flags, mGeom, z, radii.cap(), mPlaneDistance,
-                                          mRowNear);
+                        planeSpansInto(mGradients.flags, mGeom, z, mPlaneSpans, mRowNear);
                     });
                 break;
             case StageKind::Gradient:
-                // The band's z pass a whole plane at a time (long rows vectorise well), then
-                // the normals brick by brick.
+                // The band's z pass a plane at a time (a few words a row), then the normals
+                // brick by brick.
                 if (mParams.bandLimited)
-                    oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
-                        bandDistanceInto(mPlaneDistance, mRowNear, mGeom,
-                                         {{0, 0, z}, {n.x, n.y, z + 1}}, radii.cap(), mBand);
-                    });
+                    for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
+                        bandSpansInto(mPlaneSpans, mGeom, z, mBand);
                 forTiles(t, st.name, [&](const Box& b) {
                     computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
                                        radii.normals, mGradients);
@@ -521,7 +522,8 @@ private:
 
     BoxArray<T> mScalars;
     GradientField mGradients;                    // flags and normals (no stored gradients)
-    BoxArray<std::uint8_t> mPlaneDistance, mRowNear, mBand;
+    BandSpans mPlaneSpans, mBand;
+    BoxArray<std::uint8_t> mRowNear;
     MarkBits mMarkBits;                          // the final marks as bits, for the selection
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
@@ -542,7 +544,7 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
     // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
     // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
     // 64 MiB each: see io/gradients_h5.cpp).
-    std::uint64_t bytes = layout.ringBytesPerPlane(chunkPlanes, type) * plane;
+    std::uint64_t bytes = layout.ringBytes(chunkPlanes, type, geom.dims.x, geom.dims.y);
     if (!singlePass)  // the final marks as bits (MarkBits): two words per 64 vertices, a flag a row
         bytes += static_cast<std::uint64_t>(layout.ringPlanes(StageLayout::Marks0 +
                                                               static_cast<int>(layout.marksArrays() - 1),

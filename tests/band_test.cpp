@@ -33,58 +33,79 @@ TEST(Band, RadiiFollowTheDependencyCone) {
     EXPECT_EQ(r.findReliable, 11);
     EXPECT_EQ(r.normals, 14);
     EXPECT_EQ(r.cap(), 14);
+    EXPECT_EQ(r.levels(), (std::vector<int>{5, 8, 11, 14}));
     const BandRadii none(3, 0);
     EXPECT_EQ(none.findReliable, 4);
     EXPECT_EQ(none.normals, 7);
+    EXPECT_EQ(none.levels(), (std::vector<int>{4, 7}));
 }
 
-TEST(Band, DistanceEqualsBruteForceChebyshevDistance) {
-    const GridGeometry geom{{23, 19, 17}, {1, 1, 1}, {0, 0, 0}};
+namespace {
+
+/// Every row's span for every level against brute force: the hull of the row's vertices whose
+/// Chebyshev distance to the nearest of `near` is at most the level.
+void expectSpansAreRowHulls(const GridGeometry& geom, const std::vector<Index3>& near,
+                            const std::vector<int>& levels) {
     BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
-    const std::vector<Index3> near = {{0, 0, 0}, {11, 9, 8}, {22, 3, 16}, {5, 18, 2}, {12, 10, 9}};
     for (const Index3& p : near) flags(p) = kNearIsosurface;
-    flags({3, 3, 3}) = kBelowIsovalue;  // other bits do not count
-    for (int cap : {1, 4, 14}) {
-        const BoxArray<std::uint8_t> band = computeBand(flags, geom, cap);
-        forEach(geom.vertexBox(), [&](const Index3& v) {
-            Index d = 1000;
-            for (const Index3& p : near)
-                d = std::min(d, std::max({std::abs(v.x - p.x), std::abs(v.y - p.y), std::abs(v.z - p.z)}));
-            ASSERT_EQ(int(band(v)), int(std::min<Index>(d, cap + 1)))
-                << "cap " << cap << " at " << v.x << "," << v.y << "," << v.z;
-        });
-    }
+    flags({3, 3, 3}) |= kBelowIsovalue;  // other bits do not count
+    const BandSpans band = computeBand(flags, geom, levels);
+    ASSERT_EQ(band.levels(), levels);
+    for (Index z = 0; z < geom.dims.z; ++z)
+        for (Index y = 0; y < geom.dims.y; ++y)
+            for (std::size_t l = 0; l < levels.size(); ++l) {
+                Index lo = geom.dims.x, hi = 0;
+                for (Index x = 0; x < geom.dims.x; ++x) {
+                    Index d = 1000;
+                    for (const Index3& p : near)
+                        d = std::min(d, std::max({std::abs(x - p.x), std::abs(y - p.y), std::abs(z - p.z)}));
+                    if (d <= levels[l]) {
+                        lo = std::min(lo, x);
+                        hi = x + 1;
+                    }
+                }
+                const RowSpan& s = band.span(static_cast<int>(l), y, z);
+                if (hi == 0) {
+                    ASSERT_TRUE(s.empty()) << "level " << levels[l] << " row " << y << "," << z;
+                } else {
+                    ASSERT_EQ(s.lo, lo) << "level " << levels[l] << " row " << y << "," << z;
+                    ASSERT_EQ(s.hi, hi) << "level " << levels[l] << " row " << y << "," << z;
+                }
+            }
 }
 
-TEST(Band, DenseSetsTakeTheSweepPathAndAgreeToo) {
-    // Rows with many vertices of S use the two-sweep x pass, sparse rows the cones: both exact.
+}  // namespace
+
+TEST(Band, SpansAreTheRowHullsOfTheChebyshevBand) {
+    const GridGeometry geom{{23, 19, 17}, {1, 1, 1}, {0, 0, 0}};
+    const std::vector<Index3> near = {{0, 0, 0}, {11, 9, 8}, {22, 3, 16}, {5, 18, 2}, {12, 10, 9}};
+    expectSpansAreRowHulls(geom, near, {1});
+    expectSpansAreRowHulls(geom, near, {0, 2, 5, 9});
+    expectSpansAreRowHulls(geom, near, BandRadii(4, 2).levels());
+    // Wider than the grid: every row within reach spans it all.
+    expectSpansAreRowHulls(geom, near, {30});
+}
+
+TEST(Band, DenseSetsAgreeToo) {
+    // Rows with many vertices of S and rows with a few, across word boundaries of the row scan.
     const GridGeometry geom{{41, 13, 11}, {1, 1, 1}, {0, 0, 0}};
-    BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
     std::vector<Index3> near;
     std::uint32_t state = 12345;
     forEach(geom.vertexBox(), [&](const Index3& p) {
         state = state * 1664525u + 1013904223u;
         const bool denseRow = p.y % 3 == 0;  // every third row dense, the others sparse
-        if ((state >> 24) < (denseRow ? 100u : 3u)) {
-            flags(p) = kNearIsosurface;
-            near.push_back(p);
-        }
+        if ((state >> 24) < (denseRow ? 100u : 3u)) near.push_back(p);
     });
-    const int cap = 9;
-    const BoxArray<std::uint8_t> band = computeBand(flags, geom, cap);
-    forEach(geom.vertexBox(), [&](const Index3& v) {
-        Index d = 1000;
-        for (const Index3& p : near)
-            d = std::min(d, std::max({std::abs(v.x - p.x), std::abs(v.y - p.y), std::abs(v.z - p.z)}));
-        ASSERT_EQ(int(band(v)), int(std::min<Index>(d, cap + 1))) << v.x << "," << v.y << "," << v.z;
-    });
+    expectSpansAreRowHulls(geom, near, {0, 3, 9});
 }
 
-TEST(Band, EmptySetIsFarEverywhere) {
+TEST(Band, EmptySetHasEmptySpans) {
     const GridGeometry geom{{9, 8, 7}, {1, 1, 1}, {0, 0, 0}};
-    const BoxArray<std::uint8_t> flags(geom.vertexBox(), kBelowIsovalue);
-    const BoxArray<std::uint8_t> band = computeBand(flags, geom, 6);
-    EXPECT_TRUE(std::all_of(band.data(), band.data() + band.size(), [](std::uint8_t d) { return d == 7; }));
+    const BoxArray<std::uint8_t> flags(geom.vertexBox(), 0);
+    const BandSpans band = computeBand(flags, geom, {2, 6});
+    for (Index z = 0; z < 7; ++z)
+        for (Index y = 0; y < 8; ++y)
+            for (int l = 0; l < 2; ++l) EXPECT_TRUE(band.span(l, y, z).empty());
 }
 
 TEST(Band, ClassifyMarksBipolarEdgeEndpoints) {

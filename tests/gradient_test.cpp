@@ -1,6 +1,8 @@
 // Tests of gradient.hpp: central differences (eq. 1) and the vertex flags.
 #include "sharpct/gradient.hpp"
 
+#include "sharpct/band.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -114,8 +116,8 @@ TEST(Gradient, BrickResultsEqualWholeVolumeResults) {
 }
 
 TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
-    // The streaming normals (a vector kernel over each row's band run) against the stored-
-    // gradient path, bit for bit, for float and uint16 samples; outside the band: undefined.
+    // The streaming normals (a vector kernel over each row's band span) against the stored-
+    // gradient path, bit for bit, for float and uint16 samples; outside the spans: undefined.
     const GridGeometry g{{85, 17, 13}, {0.4, 0.5, 0.7}, {0, 0, 0}};
     for (const ScalarType t : {ScalarType::Float32, ScalarType::UInt16}) {
         const Volume v = makeVolume(g, t, [](double x, double y, double z) {
@@ -123,11 +125,18 @@ TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
         });
         const double iso = 250.0, minMag = 1.0;
         const GradientField full = computeGradients(v, g.vertexBox(), iso, minMag);
-        BoxArray<std::uint8_t> band(g.vertexBox(), 0);
-        // Short gaps and stretches of 20 out of the band (long enough to split a kernel run).
-        forEach(g.vertexBox(), [&](const Index3& p) {
-            band(p) = (p.x / 20) % 2 ? std::uint8_t(9) : std::uint8_t((p.x * 7 + p.y * 3 + p.z) % 9);
-        });
+        // Spans of every kind: empty, short, from the row's start, to its end, the whole row.
+        BandSpans band(g, {4});
+        for (Index z = 0; z < g.dims.z; ++z)
+            for (Index y = 0; y < g.dims.y; ++y) {
+                const auto lo = static_cast<std::int32_t>((y * 13 + z * 7) % 60);
+                const std::int32_t hi[] = {lo, lo + 5, 85, lo + 25, 85};
+                band.span(0, y, z) = {(y + z) % 5 == 4 ? 0 : lo, hi[(y + z) % 5]};
+            }
+        auto inSpan = [&](const Index3& p) {
+            const RowSpan& s = band.span(0, p.y, p.z);
+            return p.x >= s.lo && p.x < s.hi;
+        };
         GradientField banded;
         banded.flags = BoxArray<std::uint8_t>(g.vertexBox(), 0);
         banded.normal = NormalArray(g.vertexBox());
@@ -139,7 +148,7 @@ TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
         });
         Index inside = 0;
         forEach(g.vertexBox(), [&](const Index3& p) {
-            if (band(p) > 4) {
+            if (!inSpan(p)) {
                 EXPECT_FALSE(banded.defined(p));
                 return;
             }

@@ -9,19 +9,27 @@
 /// c-r .. c+r+1 (r = regionRadius): every one has d <= r+1. EXTENDRELIABLE iteration i reads the
 /// previous marks and normals at +-1..3 along the axes, so iteration i is needed where
 /// d <= r+1 + 3(n-i) (n iterations), FINDRELIABLE where d <= r+1 + 3n, and normals where
-/// d <= r+4 + 3n. Outside its radius a stage writes 0 (not reliable, no normal): no stage that
-/// needs the value reads it there.
+/// d <= r+4 + 3n.
 ///
-/// d is computed separably (max of per-axis offsets is min-max separable): within each plane
-/// (x, then y), then across planes (z), capped at `cap` (values above the cap store cap+1).
-/// The in-plane pass needs only its own plane's flags, the z pass the in-plane distances of
-/// the `cap` planes on either side: the streaming engine runs them as two stages.
+/// A stage is needed only within its radius, but computing it at more vertices changes nothing
+/// that is read: by induction over the stages, a stage's values within its radius depend only
+/// on values within the previous stage's radius. So the band is kept as row spans: for each
+/// row and radius, the x range from the row's first to its last vertex within that distance
+/// (the hull of the row's part of the band). Stages run on whole spans with the row kernels,
+/// and write 0 (not reliable, no normal) outside them; inside a span, vertices beyond the
+/// radius get values that nothing reads.
+///
+/// The spans are separable: the hull of {x : d <= R} in row (y, z) is the hull of the x of S
+/// in the rows (y', z') with |y - y'| <= R, |z - z'| <= R, widened by R. Per plane, the
+/// rows' hulls over y +- R (planeSpansInto); then over z +- R, widened (bandSpansInto): the
+/// streaming engine runs them as two stages.
 #pragma once
 
 #include "sharpct/brick.hpp"
 #include "sharpct/gradient.hpp"
 
 #include <cstdint>
+#include <vector>
 
 namespace sharpct {
 
@@ -35,8 +43,40 @@ struct BandRadii {
     BandRadii(int regionRadius, int extendIterations);
     /// Radius of EXTENDRELIABLE iteration i (1-based); the last one is `feature`.
     int extend(int i) const { return feature + 3 * (extendIterations - i); }
-    /// The largest distance any stage asks for: the cap of the distance transform.
+    /// The largest distance any stage asks for.
     int cap() const { return normals; }
+    /// Every radius a stage asks for, ascending, each once: the band's levels.
+    std::vector<int> levels() const;
+};
+
+/// The x range [lo, hi) of a grid row; empty when lo >= hi.
+struct RowSpan {
+    std::int32_t lo = 0, hi = 0;
+    bool empty() const { return lo >= hi; }
+};
+
+/// Row spans for a few radii (levels): span(level, y, z) for every row of the grid, or of a
+/// z-ring of planes. Holds the band's spans (bandSpansInto) and the in-plane hulls they are
+/// made from (planeSpansInto).
+class BandSpans {
+public:
+    BandSpans() = default;
+    /// `levels` ascending and distinct, each in [0, 254].
+    BandSpans(const GridGeometry& geom, std::vector<int> levels, Index ringPlanes = 0);
+
+    const std::vector<int>& levels() const { return mLevels; }
+    /// Index of `radius` among the levels (it must be one).
+    int level(int radius) const;
+    RowSpan& span(int level, Index y, Index z) { return mSpans({level, y, z}); }
+    const RowSpan& span(int level, Index y, Index z) const { return mSpans({level, y, z}); }
+    /// Bytes per plane of rows.
+    static std::uint64_t planeBytes(Index ny, std::size_t levels) {
+        return static_cast<std::uint64_t>(ny) * levels * sizeof(RowSpan);
+    }
+
+private:
+    std::vector<int> mLevels;
+    BoxArray<RowSpan> mSpans;  // x: the level
 };
 
 /// Flags kBelowIsovalue and kNearIsosurface of every vertex in `box` (kGradientDefined cleared).
@@ -45,29 +85,28 @@ template <class T>
 void classifyInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& box,
                   double isovalue, BoxArray<std::uint8_t>& flags);
 
-/// Bits of the per-row flags planeDistanceInto writes.
+/// Bits of the per-row flags planeSpansInto writes.
 enum RowFlag : std::uint8_t {
-    kRowInReach = 1,  ///< some in-plane distance of the row is <= cap (else the z pass skips it)
     kRowHasNear = 2,  ///< the row holds a vertex of S (else per-row counts of S skip it)
 };
 
-/// In-plane distance to S (x then y pass) for every vertex of plane z, capped: `flags` and
-/// `out` must hold the whole plane. rowNear(0, y, z) gets the RowFlag bits of row y.
-void planeDistanceInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
-                       int cap, BoxArray<std::uint8_t>& out, BoxArray<std::uint8_t>& rowNear);
+/// In-plane hulls of plane z, for each level R of `out`: span(R, y, z) is the hull of the x of
+/// S in rows y-R .. y+R of the plane (not widened). `flags` must hold the whole plane;
+/// rowNear(0, y, z) gets the RowFlag bits of row y.
+void planeSpansInto(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom, Index z,
+                    BandSpans& out, BoxArray<std::uint8_t>& rowNear);
 
-/// d on `box` from in-plane distances (and their rowNear) covering box's columns over planes
-/// z-cap .. z+cap (clipped to the grid).
-void bandDistanceInto(const BoxArray<std::uint8_t>& planeDistance,
-                      const BoxArray<std::uint8_t>& rowNear, const GridGeometry& geom,
-                      const Box& box, int cap, BoxArray<std::uint8_t>& band);
+/// The band's spans of plane z, for each level R: the hull of the in-plane hulls of planes
+/// z-R .. z+R (clipped to the grid), widened by R and clipped to the row. `planes` and `band`
+/// have the same levels.
+void bandSpansInto(const BandSpans& planes, const GridGeometry& geom, Index z, BandSpans& band);
 
-/// A per-row flag array (planeDistanceInto's RowFlag bits): box
-/// x [0,1) y [0,ny) z [0,nz), a z-ring of `ringPlanes` planes when > 0.
+/// A per-row flag array (planeSpansInto's RowFlag bits): box x [0,1) y [0,ny) z [0,nz), a
+/// z-ring of `ringPlanes` planes when > 0.
 BoxArray<std::uint8_t> rowFlagArray(const GridGeometry& geom, Index ringPlanes = 0);
 
-/// d over the whole grid from whole-grid flags (the in-memory path and tests).
-BoxArray<std::uint8_t> computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
-                                   int cap);
+/// The band's spans over the whole grid from whole-grid flags (the in-memory path and tests).
+BandSpans computeBand(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
+                      const std::vector<int>& levels);
 
 }  // namespace sharpct

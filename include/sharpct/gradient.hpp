@@ -16,6 +16,8 @@
 
 namespace sharpct {
 
+class BandSpans;  // band.hpp
+
 using Vec3f = std::array<float, 3>;
 
 /// Per-vertex flag bits of GradientField::flags.
@@ -108,11 +110,11 @@ void computeGradientsInto(const BoxView<T>& scalars, const GridGeometry& geom, c
 
 /// The second half of the gradient stage: unit normals (and physical gradients, if
 /// `out.gradient` is allocated) on `box`, setting kGradientDefined in flags that classifyInto
-/// (band.hpp) wrote before. With a band (band.hpp), only vertices with band distance <= radius
-/// get a normal; the others are written as undefined. Cost: 6 reads per computed vertex.
+/// (band.hpp) wrote before. With a band (band.hpp), only the vertices of each row's span for
+/// `radius` get a normal; the others stay undefined. Cost: 6 reads per computed vertex.
 template <class T>
 void computeNormalsInto(const BoxView<T>& scalars, const GridGeometry& geom, const Box& box,
-                        double minMagnitude, const BoxArray<std::uint8_t>* band, int radius,
+                        double minMagnitude, const BandSpans* band, int radius,
                         GradientField& out);
 
 /// Central differences only (physical units, zero on the grid boundary) on `box`: the

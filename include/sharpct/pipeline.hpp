@@ -29,7 +29,7 @@ struct Parameters {
     SparsifyParams sparsify;
     int threads = 0;           ///< 0: all hardware threads
     /// Skip the vertices that cannot influence an active cube (band.hpp): the same vertices
-    /// and features; marks are 0 (normals undefined) outside the band. Off when every
+    /// and features; marks are 0 (normals undefined) outside the band's spans. Off when every
     /// vertex's marks are wanted (gradients.h5).
     bool bandLimited = true;
 };

@@ -76,10 +76,11 @@ BoxArray<std::uint8_t> findReliable(const GradientField& gradients, const GridGe
                                     ReliabilityTest test = ReliabilityTest::FindReliable);
 
 /// As findReliable, writing into `out` (which must cover outBox; may be a z-ring). With a band
-/// (band.hpp), vertices whose band distance exceeds `radius` are not tested and marked 0.
+/// (band.hpp), only the vertices of each row's span for `radius` are tested; the rest are
+/// marked 0.
 void findReliableInto(const GradientField& gradients, const GridGeometry& geom, const Box& outBox,
                       const ReliableParams& params, ReliabilityTest test,
-                      BoxArray<std::uint8_t>& out, const BoxArray<std::uint8_t>* band = nullptr,
+                      BoxArray<std::uint8_t>& out, const BandSpans* band = nullptr,
                       int radius = 0);
 
 /// One iteration of EXTENDRELIABLE on `outBox`: reads only `previous` marks (covering outBox
@@ -90,11 +91,11 @@ BoxArray<std::uint8_t> extendReliableOnce(const GradientField& gradients,
                                           const ReliableParams& params);
 
 /// As extendReliableOnce, writing into `out` (covering outBox; never the same array as
-/// previous). With a band, vertices beyond `radius` are marked 0.
+/// previous). With a band, vertices outside each row's span for `radius` are marked 0.
 void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::uint8_t>& previous,
                             const GridGeometry& geom, const Box& outBox,
                             const ReliableParams& params, BoxArray<std::uint8_t>& out,
-                            const BoxArray<std::uint8_t>* band = nullptr, int radius = 0);
+                            const BandSpans* band = nullptr, int radius = 0);
 
 /// RELIGRAD (Algorithm 7) on a gradient field covering the whole grid.
 struct ReligradResult {

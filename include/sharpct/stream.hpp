@@ -7,7 +7,7 @@
 /// of brick.x x brick.y (the bricks). Every stage keeps its results in a z-ring (brick.hpp)
 /// spanning the whole x,y extent, so a brick reads its halo straight from the neighbouring
 /// bricks' results of the previous stage (the wavefront), with no copies and no recomputation.
-/// Stages: read (O = 0), classify (below/near flags and the in-plane band distance, O = 1),
+/// Stages: read (O = 0), classify (below/near flags and the band's in-plane spans, O = 1),
 /// gradient (the band's z pass and the normals, O = 1 + cap), reliability (+3), each EXTEND
 /// iteration (+3), feature (+regionRadius+1), then collect. Chunk k of stage s covers planes
 /// [k*bz - O_s, (k+1)*bz - O_s): shifted back by what the stages before it read ahead, so
@@ -19,8 +19,8 @@
 /// the x,y cross-section, not with the length of the scan. Gradients are not kept: the
 /// feature stage and the gradients sink recompute them from the scalars (physicalGradient).
 ///
-/// Band-limited work (band.hpp): normals, FINDRELIABLE and EXTEND run only within their
-/// radius of the isosurface; rows and bricks with no vertex in reach are skipped whole. Off
+/// Band-limited work (band.hpp): normals, FINDRELIABLE and EXTEND run only on each row's span
+/// of the band for their radius; rows with an empty span are skipped whole. Off
 /// when Parameters::bandLimited is false (gradients.h5 wants every vertex's marks).
 ///
 /// `StreamOptions::singlePass` runs only read and central differences through the same graph:
