@@ -16,6 +16,27 @@ using namespace sharpct;
 
 namespace {
 
+/// 1 where the Chebyshev distance to S (kNearIsosurface) is at most r: S dilated by r along x,
+/// then y, then z (the L-infinity ball is the product of the three intervals).
+BoxArray<std::uint8_t> withinDistance(const BoxArray<std::uint8_t>& flags, const GridGeometry& geom,
+                                      int r) {
+    const Box grid = geom.vertexBox();
+    BoxArray<std::uint8_t> in(grid, 0);
+    forEach(grid, [&](const Index3& v) { in(v) = (flags(v) & kNearIsosurface) ? 1 : 0; });
+    for (int axis = 0; axis < 3; ++axis) {
+        BoxArray<std::uint8_t> out(grid, 0);
+        forEach(grid, [&](const Index3& v) {
+            for (Index k = -r; k <= r && !out(v); ++k) {
+                Index3 u = v;
+                u[axis] += k;
+                if (grid.contains(u) && in(u)) out(v) = 1;
+            }
+        });
+        in = std::move(out);
+    }
+    return in;
+}
+
 bool sameVertex(const IsoVertex& a, const IsoVertex& b) {
     return a.cube == b.cube && a.type == b.type && a.selectedCount == b.selectedCount &&
            a.fallback == b.fallback &&
@@ -125,9 +146,10 @@ TEST(Band, ClassifyMarksBipolarEdgeEndpoints) {
 
 // The claim band limiting rests on: skipping every vertex outside the band changes no vertex,
 // no feature and no near-isosurface count, for the Table 1 fields, noisy input and other
-// region radii and iteration counts (which move the radii). The radii are worst-case bounds;
-// real fields rarely need the last one or two planes of them, so this catches a cone that is
-// too narrow by two or more (checked by mutation), not by one.
+// region radii and iteration counts (which move the radii). The radii are worst-case bounds
+// that real fields rarely need in full, so the outputs alone miss a cone too narrow by one;
+// the marks checked within each radius catch it (checked by mutation: FINDRELIABLE run to
+// radius 10).
 TEST(Band, BandLimitedWorkGivesIdenticalResults) {
     struct Case {
         const char* name;
@@ -166,6 +188,20 @@ TEST(Band, BandLimitedWorkGivesIdenticalResults) {
         EXPECT_EQ(full.nearIsosurface.vertices, band.nearIsosurface.vertices) << what;
         EXPECT_EQ(full.nearIsosurface.findReliable, band.nearIsosurface.findReliable) << what;
         EXPECT_EQ(full.nearIsosurface.reliable, band.nearIsosurface.reliable) << what;
+        // Each stage's marks are exact within its radius (the induction the band rests on),
+        // whatever it computed beyond.
+        const BandRadii radii(c.regionRadius, c.iterations);
+        const BoxArray<std::uint8_t> nearFR = withinDistance(full.gradients.flags, f.scalar.geometry(), radii.findReliable);
+        const BoxArray<std::uint8_t> nearFeature = withinDistance(full.gradients.flags, f.scalar.geometry(), radii.feature);
+        Index checked = 0;
+        forEach(f.scalar.geometry().vertexBox(), [&](const Index3& v) {
+            if (nearFR(v)) {
+                ASSERT_EQ(band.findReliable(v), full.findReliable(v)) << what << " FINDRELIABLE";
+                ++checked;
+            }
+            if (nearFeature(v)) ASSERT_EQ(band.reliable(v), full.reliable(v)) << what << " final";
+        });
+        EXPECT_GT(checked, 10000) << what;
         // And the work really was skipped somewhere: fewer marks overall.
         const auto marked = [](const BoxArray<std::uint8_t>& m) {
             return std::count(m.data(), m.data() + m.size(), 1);
