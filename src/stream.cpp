@@ -56,8 +56,8 @@ struct StageLayout {
             stages = {{"read", StageKind::Read, 0}, {"gradient", StageKind::CentralDifference, 1}};
             return;
         }
-        // classify reads scalars +1; the band's z pass reads in-plane spans +cap; FINDRELIABLE reads normals +3; each EXTEND marks +3; a cube's region reaches
-        // c + r + 1.
+        // classify reads scalars +1; the band's z pass reads in-plane spans +cap; FINDRELIABLE
+        // reads normals +3; each EXTEND marks +3; a cube's region reaches c + r + 1.
         const Index cap = radii.cap();
         gradientOffset = 1 + cap;
         stages = {{"read", StageKind::Read, 0},
