@@ -109,7 +109,9 @@ GradientSelector::GradientSelector(const MarkBits& bits, const GridGeometry& geo
     mLoaded.assign(rows, 0);
     mQueued.assign(rows, 0);
     mRowPointers.assign(rows, RowPointers{});
-    mPointerStamp.assign(rows, 0);
+    mRegionRows.assign(rows, RegionRow{});
+    mColumns.assign(static_cast<std::size_t>(MarkBits::words(geom.dims.x)), 0);
+    mColumnStamp.assign(mColumns.size(), 0);
 }
 
 std::uint64_t GradientSelector::window(const std::uint64_t* row) const {
@@ -121,16 +123,16 @@ std::uint64_t GradientSelector::window(const std::uint64_t* row) const {
 }
 
 const GradientSelector::RowPointers& GradientSelector::rowPointers(int i) {
-    const std::size_t k = static_cast<std::size_t>(i);
-    RowPointers& p = mRowPointers[k];
-    if (mPointerStamp[k] == mPointerEpoch) return p;
-    mPointerStamp[k] = mPointerEpoch;
-    const Index y = mOrigin.y + i % mSide, z = mOrigin.z + i / mSide;
-    p.inGrid = y >= 0 && y < mGeom.dims.y && z >= 0 && z < mGeom.dims.z;
+    const RegionRow& row = mRegionRows[static_cast<std::size_t>(i)];
+    RowPointers& p = mRowPointers[static_cast<std::size_t>(row.slot)];
+    if (p.y == row.y && p.z == row.z) return p;
+    p.y = row.y;
+    p.z = row.z;
+    p.inGrid = row.y >= 0 && row.y < mGeom.dims.y && row.z >= 0 && row.z < mGeom.dims.z;
     if (p.inGrid) {
-        p.reliable = rowOf(mBits.reliable, y, z);
-        p.candidate = rowOf(mBits.candidate, y, z);
-        p.anyCandidate = mBits.anyCandidate({0, y, z}) != 0;
+        p.reliable = rowOf(mBits.reliable, row.y, row.z);
+        p.candidate = rowOf(mBits.candidate, row.y, row.z);
+        p.anyCandidate = mBits.anyCandidate({0, row.y, row.z}) != 0;
     }
     return p;
 }
@@ -142,15 +144,25 @@ void GradientSelector::beginCube(const Index3& cube) {
     const Index lo = std::max<Index>(0, -mOrigin.x);
     const Index hi = std::min<Index>(mSide, mGeom.dims.x - mOrigin.x);
     mInGridX = ((hi >= 64 ? ~0ull : (1ull << hi) - 1)) & ~((1ull << lo) - 1);
-    // Cubes along a row share their region's rows: their pointers are found once per row of
-    // cubes (ring offsets cost a few multiplications each).
+    // Cubes along a row share their region's rows: which grid row each region row is, and its
+    // slot, are set once per row of cubes (without divisions: the slots wrap by subtraction).
     if (mOrigin.y != mPointerY || mOrigin.z != mPointerZ || mPointerEpoch == 0) {
         if (++mPointerEpoch == 0) {  // wrapped: clear once every 2^32 rows of cubes
-            std::fill(mPointerStamp.begin(), mPointerStamp.end(), 0);
+            std::fill(mColumnStamp.begin(), mColumnStamp.end(), 0);
             mPointerEpoch = 1;
         }
         mPointerY = mOrigin.y;
         mPointerZ = mOrigin.z;
+        const Index side = mSide;
+        auto slotOf = [side](Index v) { return static_cast<int>(((v % side) + side) % side); };
+        const int sy0 = slotOf(mOrigin.y), sz0 = slotOf(mOrigin.z);
+        for (int pz = 0, sz = sz0; pz < mSide; ++pz, sz = sz + 1 == mSide ? 0 : sz + 1)
+            for (int py = 0, sy = sy0; py < mSide; ++py, sy = sy + 1 == mSide ? 0 : sy + 1) {
+                RegionRow& row = mRegionRows[static_cast<std::size_t>(py + mSide * pz)];
+                row.y = mOrigin.y + py;
+                row.z = mOrigin.z + pz;
+                row.slot = sy + mSide * sz;
+            }
     }
 }
 
@@ -207,9 +219,24 @@ bool GradientSelector::regionHasCandidate() {
     for (int pz = r; pz <= r + 1; ++pz)
         for (int py = r; py <= r + 1; ++py)
             if (rowHasCandidate(py + side * pz)) return true;
-    for (int i = 0; i < side * side; ++i)
-        if (rowHasCandidate(i)) return true;
-    return false;
+    // The whole region: the or of its rows, kept for the row of cubes (most cubes of a noisy
+    // row of cubes ask, over the same words).
+    const Index w = mBit0 >> 6;  // the two words window() reads
+    refreshColumn(w);
+    refreshColumn(w + 1);
+    return window(mColumns.data()) != 0;
+}
+
+void GradientSelector::refreshColumn(Index w) {
+    const std::size_t k = static_cast<std::size_t>(w);
+    if (mColumnStamp[k] == mPointerEpoch) return;
+    std::uint64_t any = 0;
+    for (int i = 0; i < mSide * mSide; ++i) {
+        const RowPointers& p = rowPointers(i);
+        if (p.inGrid && p.anyCandidate) any |= p.candidate[w];
+    }
+    mColumnStamp[k] = mPointerEpoch;
+    mColumns[k] = any;
 }
 
 void GradientSelector::load(int i) {

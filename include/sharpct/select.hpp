@@ -22,6 +22,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace sharpct {
@@ -116,6 +117,9 @@ private:
     /// False if no vertex of the region is a candidate: nothing can be selected, and the
     /// search (which would flood an unreliable region) is skipped. Noisy data hits this often.
     bool regionHasCandidate();
+    /// Makes word w of mColumns the or of the candidate bits of the region's rows (MarkBits
+    /// layout), once per row of cubes (the rows are the same along it).
+    void refreshColumn(Index w);
     /// Grows G' from the cube's vertices; afterwards mFound[i] holds the candidates of region
     /// row i (G' dilated, reliable and near) for every loaded row.
     void growComponent();
@@ -125,11 +129,19 @@ private:
     bool growComponentInPlanes();
     /// Region row i = (py, pz): its window of reliable / candidate bits, read once per cube.
     void load(int i);
-    /// Where region row i's bits are, cached for a row of cubes (same region rows).
+    /// Where a grid row's bits are. Kept in a slot per (y mod side, z mod side), so that the
+    /// next row of cubes, whose region shares all but a row or plane of rows with this one,
+    /// finds them again.
     struct RowPointers {
         const std::uint64_t* reliable = nullptr;
         const std::uint64_t* candidate = nullptr;
         bool anyCandidate = false, inGrid = false;
+        Index y = std::numeric_limits<Index>::min(), z = 0;  // the grid row held
+    };
+    /// Region row i's grid row and its slot, set once per row of cubes.
+    struct RegionRow {
+        Index y = 0, z = 0;
+        int slot = 0;
     };
     const RowPointers& rowPointers(int i);
     const std::uint64_t* rowOf(const BoxArray<std::uint64_t>& a, Index y, Index z) const {
@@ -151,10 +163,12 @@ private:
     std::vector<int> mQueue, mRows;  // work list; rows loaded, in load order
     int mRowBox[4] = {};             // loaded rows' py min, max, pz min, max
     std::vector<Selected> mScratch;
-    std::vector<RowPointers> mRowPointers;  // valid where mPointerStamp == mPointerEpoch
-    std::vector<std::uint32_t> mPointerStamp;
-    std::uint32_t mPointerEpoch = 0;
-    Index mPointerY = 0, mPointerZ = 0;     // the region origin they were found for
+    std::vector<RowPointers> mRowPointers;  // by slot
+    std::vector<RegionRow> mRegionRows;     // by region row, for the row of cubes of
+    std::uint32_t mPointerEpoch = 0;        // this epoch:
+    Index mPointerY = 0, mPointerZ = 0;     // its region origin
+    std::vector<std::uint64_t> mColumns;      // refreshColumn's words, valid where
+    std::vector<std::uint32_t> mColumnStamp;  // mColumnStamp == mPointerEpoch
 };
 
 namespace detail {
