@@ -1,4 +1,5 @@
 #include "sharpct/pipeline.hpp"
+#include "sharpct/detail/row_scan.hpp"
 
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/parallel_for.h>
@@ -39,6 +40,8 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 
 }  // namespace
 
+static_assert(kNearIsosurface == 2 && kGradientDefined == 1, "the bits detail::countNear reads");
+
 NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
                                          const BoxArray<std::uint8_t>& findReliable,
                                          const BoxArray<std::uint8_t>& reliable, const Box& box) {
@@ -47,15 +50,13 @@ NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             const Index3 row{box.lo.x, y, z};
             const std::uint8_t* f = flags.data() + flags.offset(row);
-            const std::uint8_t* m0 = findReliable.data() + findReliable.offset(row);
-            const std::uint8_t* m1 = reliable.data() + reliable.offset(row);
-            for (Index i = 0; i < box.hi.x - box.lo.x; ++i) {
-                if (!(f[i] & kNearIsosurface)) continue;
-                ++c.vertices;
-                c.gradientsDefined += (f[i] & kGradientDefined) ? 1 : 0;
-                c.findReliable += m0[i] ? 1 : 0;
-                c.reliable += m1[i] ? 1 : 0;
-            }
+            const Index w = box.hi.x - box.lo.x;
+            const detail::RowNearCounts first =
+                detail::countNear(f, findReliable.data() + findReliable.offset(row), w);
+            c.vertices += first.near;
+            c.gradientsDefined += first.defined;
+            c.findReliable += first.marked;
+            c.reliable += detail::countNear(f, reliable.data() + reliable.offset(row), w).marked;
         }
     return c;
 }

@@ -3,6 +3,7 @@
 #include "sharpct/stream.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/detail/row_scan.hpp"
 #include "sharpct/stats.hpp"
 
 #include <oneapi/tbb/flow_graph.h>
@@ -163,16 +164,17 @@ void forTiles(const std::vector<Box>& t, const std::string& stage, F&& f) {
 }
 
 /// Marked vertices of a box that are endpoints of bipolar edges.
+static_assert(kNearIsosurface == 2 && kGradientDefined == 1, "the bits detail::countNear reads");
+
 Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
                         const Box& box, const BoxArray<std::uint8_t>* rowFlags) {
     Index n = 0;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             if (rowFlags && !((*rowFlags)({0, y, z}) & kRowHasNear)) continue;
-            const std::uint8_t* f = flags.data() + flags.offset({box.lo.x, y, z});
-            const std::uint8_t* m = marks.data() + marks.offset({box.lo.x, y, z});
-            for (Index x = 0; x < box.hi.x - box.lo.x; ++x)
-                n += ((f[x] & kNearIsosurface) && m[x]) ? 1 : 0;
+            n += detail::countNear(flags.data() + flags.offset({box.lo.x, y, z}),
+                                   marks.data() + marks.offset({box.lo.x, y, z}), box.hi.x - box.lo.x)
+                     .marked;
         }
     return n;
 }
@@ -424,20 +426,12 @@ private:
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
                 if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
-                const std::uint8_t* f = mGradients.flags.data() + mGradients.flags.offset({0, y, z});
-                const std::uint8_t* m = marks.data() + marks.offset({0, y, z});
-                // Local sums: stores to `c` could alias the byte rows, which keeps the loop
-                // from vectorising.
-                Index vertices = 0, defined = 0, reliable = 0;
-                for (Index x = 0; x < chunk.hi.x; ++x) {
-                    const Index near = (f[x] & kNearIsosurface) != 0;
-                    vertices += near;
-                    defined += near & ((f[x] & kGradientDefined) != 0);
-                    reliable += near & (m[x] != 0);
-                }
-                c.vertices += vertices;
-                c.gradientsDefined += defined;
-                c.reliable += reliable;
+                const detail::RowNearCounts row =
+                    detail::countNear(mGradients.flags.data() + mGradients.flags.offset({0, y, z}),
+                                      marks.data() + marks.offset({0, y, z}), chunk.hi.x);
+                c.vertices += row.near;
+                c.gradientsDefined += row.defined;
+                c.reliable += row.marked;
             }
         if (!mSinks.gradients) return;
         const std::size_t count = static_cast<std::size_t>(chunk.count());
