@@ -99,15 +99,15 @@ public:
     /// Whether any mark is set within reach of the row's vertices x0 .. x1-1: the row itself
     /// +-3 along x, and the rows +-1..3 along y and z. If not, no vertex can become reliable.
     bool anyWithinReach(Index x0, Index x1) const {
+        // Row by row, stopping at the first mark: in clean data the row itself has one.
         const Index lo = std::max<Index>(0, x0 - 3), hi = std::min<Index>(mDims.x, x1 + 3);
-        std::uint8_t any = detail::rowOr(mRows[0][3] + (lo - mX0), hi - lo);
+        if (detail::rowOr(mRows[0][3] + (lo - mX0), hi - lo)) return true;
         for (int d = 1; d <= 2; ++d)
             for (int k = 0; k < 7; ++k) {
                 const std::uint8_t* r = mRows[d][k];
-                if (!r || k == 3) continue;
-                any = static_cast<std::uint8_t>(any | detail::rowOr(r + (x0 - mX0), x1 - x0));
+                if (r && k != 3 && detail::rowOr(r + (x0 - mX0), x1 - x0)) return true;
             }
-        return any != 0;
+        return false;
     }
     /// Mark at v + k*step*e_d, false outside the grid.
     bool reliableAt(const Index3& v, int d, int step, Index k) const {
