@@ -109,15 +109,17 @@ TEST(Band, SpansAreTheRowHullsOfTheChebyshevBand) {
 
 TEST(Band, DenseSetsAgreeToo) {
     // Rows with many vertices of S and rows with a few, across word boundaries of the row scan.
-    const GridGeometry geom{{41, 13, 11}, {1, 1, 1}, {0, 0, 0}};
-    std::vector<Index3> near;
-    std::uint32_t state = 12345;
-    forEach(geom.vertexBox(), [&](const Index3& p) {
-        state = state * 1664525u + 1013904223u;
-        const bool denseRow = p.y % 3 == 0;  // every third row dense, the others sparse
-        if ((state >> 24) < (denseRow ? 100u : 3u)) near.push_back(p);
-    });
-    expectSpansAreRowHulls(geom, near, {0, 3, 9});
+    for (const Index nx : {Index(41), Index(130)}) {  // whole 8-byte words and tails
+        const GridGeometry geom{{nx, 13, 11}, {1, 1, 1}, {0, 0, 0}};
+        std::vector<Index3> near;
+        std::uint32_t state = 12345;
+        forEach(geom.vertexBox(), [&](const Index3& p) {
+            state = state * 1664525u + 1013904223u;
+            const bool denseRow = p.y % 3 == 0;  // every third row dense, the others sparse
+            if ((state >> 24) < (denseRow ? 100u : 3u)) near.push_back(p);
+        });
+        expectSpansAreRowHulls(geom, near, {0, 3, 9});
+    }
 }
 
 TEST(Band, EmptySetHasEmptySpans) {
