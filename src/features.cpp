@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace sharpct {
 
@@ -67,30 +68,30 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
     std::vector<PlaneSample> planes;
     const Vec3d& sp = geom.spacingMm;
     // Gradients are recomputed from the scalars (the streaming engine does not keep them).
-    // The sample rows of a cube's region are the same for a whole row of cubes: kept, and
-    // made again when the row of cubes changes.
+    // A grid row's ScalarRow is kept in a slot of a table indexed by (y, z) modulo a power
+    // of two at least the region's side: cubes along a row share their region's rows, and
+    // the next row of cubes shares all but a row or plane of them.
     const Index r = params.select.regionRadius, side = 2 * r + 2;
-    std::vector<ScalarRow<T>> sampleRows(static_cast<std::size_t>(side * side));
-    std::vector<std::uint32_t> rowStamp(sampleRows.size(), 0);
-    std::uint32_t stamp = 0;
-    Index rowsY = 0, rowsZ = 0;  // the cube row they are for
+    Index tableSide = 1;
+    while (tableSide < side) tableSide *= 2;
+    const Index mask = tableSide - 1;
+    struct Slot {
+        ScalarRow<T> row;
+        Index y = std::numeric_limits<Index>::min(), z = 0;
+    };
+    std::vector<Slot> sampleRows(static_cast<std::size_t>(tableSide * tableSide));
     auto scalarRow = [&](Index y, Index z) -> const ScalarRow<T>& {
-        const auto i = static_cast<std::size_t>((y - rowsY + r) + side * (z - rowsZ + r));
-        if (rowStamp[i] != stamp) {
-            sampleRows[i] = ScalarRow<T>(scalars, geom, y, z, isovalue);
-            rowStamp[i] = stamp;
+        Slot& slot = sampleRows[static_cast<std::size_t>((y & mask) + tableSide * (z & mask))];
+        if (slot.y != y || slot.z != z) {
+            slot.row = ScalarRow<T>(scalars, geom, y, z, isovalue);
+            slot.y = y;
+            slot.z = z;
         }
-        return sampleRows[i];
+        return slot.row;
     };
 
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
-
-        if (stamp == 0 || c.y != rowsY || c.z != rowsZ) {
-            ++stamp;  // (2^32 rows of cubes in one call would wrap it: beyond any volume)
-            rowsY = c.y;
-            rowsZ = c.z;
-        }
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
         // cube centre (a local frame keeps the solve accurate far from the origin).
         Vec3d q{0.0, 0.0, 0.0};
