@@ -85,7 +85,7 @@ void BM_Classify(benchmark::State& state) {
     state.SetItemsProcessed(state.iterations() * b.voxels());
 }
 
-void BM_BandDistance(benchmark::State& state) {  // both passes (parallel over planes)
+void BM_Band(benchmark::State& state) {  // both passes (parallel over planes)
     const Brick& b = brick();
     const GridGeometry& g = b.field.scalar.geometry();
     for (auto _ : state) benchmark::DoNotOptimize(computeBand(b.gradients.flags, g, BandRadii(4, 2).levels()));
@@ -145,7 +145,7 @@ void BM_Sparsify(benchmark::State& state) {
 BENCHMARK(BM_CentralDifferences)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Gradient)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Classify)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_BandDistance)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Band)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliable)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliableInBand)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliableInBandNoisy)->Unit(benchmark::kMillisecond);
