@@ -322,6 +322,9 @@ public:
             for (Index i = 0; i < w; ++i) mAlive[static_cast<std::size_t>(i)] = selfFlags[i0 + i] & kGradientDefined;
             bool settled = false;  // the block's marks are written (or left to the exact path)
             for (int d = 0; d < 3 && !settled; ++d) {
+                // Only a vertex whose own axis d is orthogonal reads the axis's DOESORTHMATCH
+                // tests: a block without one takes the tangent tests alone.
+                const bool orthogonal = anyAbove(w, n[d], mCosTangent);
                 for (int s = 0; s < 2; ++s) {
                     const Index step = s ? 1 : -1;
                     const float* seq[3][3];
@@ -334,7 +337,7 @@ public:
                         for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0 + shift;
                         seqFlags[k - 1] = f + i0 + shift;
                     }
-                    sequenceTests(w, n, seq, seqFlags, d,
+                    sequenceTests(w, n, seq, seqFlags, d, orthogonal,
                                   mTests[static_cast<std::size_t>(2 * d + s)].data());
                 }
                 // Few vertices left (noisy data): the exact path decides them one by one,
@@ -364,7 +367,9 @@ private:
     /// the tangent test (phi and phi2 within alpha2: lines 1-5, and DOESORTHMATCHA's first
     /// form), bit 1 direct agreement of v' and v'' with v within alpha1 (DOESORTHMATCHA's
     /// second form), bit 2 DOESORTHMATCHB's test of v', bit 3 one of bit 1's or 2's tests
-    /// inside the margin, bit 4 one of bit 0's.
+    /// inside the margin, bit 4 one of bit 0's. Without kOrthogonal only bits 0 and 4 (the
+    /// bits a vertex whose axis d is tangent reads).
+    template <bool kOrthogonal>
     __attribute__((target_clones("avx2", "default"))) static void sequenceTestsImpl(Index w, const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
                                   const float* __restrict a0, const float* __restrict a1, const float* __restrict a2,
                                   const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
@@ -392,26 +397,40 @@ private:
             const float dR = cb * (cb * dB - dC) - dB;
             const float fP = dP * std::fabs(dP) - k2;
             const float fR = dR * std::fabs(dR) - k2;
-            const float fA = dA * std::fabs(dA) - k1;
-            const float fB = dB * std::fabs(dB) - k1;
             const int hA = fa[i] & kGradientDefined;
             const int hB = hA & fb[i];
             const int hC = hB & fc[i];
-            const int ortA = std::fabs(ad[i]) > cosT;
             const int tangent = hC & (fP >= 0.0f) & (fR >= 0.0f);
-            const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
-            const int matchB = hA & ortA & (fA >= 0.0f);
             const int unsureT = hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin));
-            const int unsure = (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
-            out[i] = static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
-                                               (unsure << 3) | (unsureT << 4));
+            if constexpr (kOrthogonal) {
+                const float fA = dA * std::fabs(dA) - k1;
+                const float fB = dB * std::fabs(dB) - k1;
+                const int ortA = std::fabs(ad[i]) > cosT;
+                const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
+                const int matchB = hA & ortA & (fA >= 0.0f);
+                const int unsure =
+                    (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
+                out[i] = static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
+                                                   (unsure << 3) | (unsureT << 4));
+            } else {
+                out[i] = static_cast<std::uint8_t>(tangent | (unsureT << 4));
+            }
         }
     }
     void sequenceTests(Index w, const float* const n[3], const float* const seq[3][3],
-                       const std::uint8_t* const seqFlags[3], int d, std::uint8_t* out) const {
-        sequenceTestsImpl(w, n[0], n[1], n[2], seq[0][0], seq[0][1], seq[0][2], seq[1][0],
-                          seq[1][1], seq[1][2], seq[2][0], seq[2][1], seq[2][2], seq[0][d],
-                          seqFlags[0], seqFlags[1], seqFlags[2], mK1, mK2, mCosTangent, out);
+                       const std::uint8_t* const seqFlags[3], int d, bool orthogonal,
+                       std::uint8_t* out) const {
+        auto impl = orthogonal ? &sequenceTestsImpl<true> : &sequenceTestsImpl<false>;
+        impl(w, n[0], n[1], n[2], seq[0][0], seq[0][1], seq[0][2], seq[1][0], seq[1][1],
+             seq[1][2], seq[2][0], seq[2][1], seq[2][2], seq[0][d], seqFlags[0], seqFlags[1],
+             seqFlags[2], mK1, mK2, mCosTangent, out);
+    }
+    /// Whether |v[i]| > c for some i < w.
+    __attribute__((target_clones("avx2", "default"))) static bool anyAbove(
+        Index w, const float* __restrict v, float c) {
+        int any = 0;
+        for (Index i = 0; i < w; ++i) any |= std::fabs(v[i]) > c;
+        return any != 0;
     }
 
     /// 1 if the tangent test of a sequence failed outside the margin.
