@@ -163,9 +163,9 @@ void forTiles(const std::vector<Box>& t, const std::string& stage, F&& f) {
     });
 }
 
-/// Marked vertices of a box that are endpoints of bipolar edges.
 static_assert(kNearIsosurface == 2 && kGradientDefined == 1, "the bits detail::countNear reads");
 
+/// Marked vertices of a box that are endpoints of bipolar edges.
 Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
                         const Box& box, const BoxArray<std::uint8_t>* rowFlags) {
     Index n = 0;
