@@ -9,6 +9,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+
 using namespace sharpct;
 
 namespace {
@@ -21,17 +23,23 @@ struct Brick {
     std::vector<IsoVertex> vertices;
 
     /// `ctNoise` > 0: the CT-like uint16 form with that much uniform noise (stored units).
-    explicit Brick(double ctNoise = 0.0) : field(synthesize([ctNoise] {
-                  SynthSpec s = defaultSynthSpec("flange");
-                  s.dims = {128, 128, 128};
-                  if (ctNoise > 0) {
-                      s.type = ScalarType::UInt16;
-                      s.noise = ctNoise;
-                  }
-                  return s;
-              }())) {
+    /// `fullSize`: the whole 500 x 500 x 196 flange of the end-to-end case (a), with the
+    /// minimum gradient its run uses.
+    explicit Brick(double ctNoise = 0.0, bool fullSize = false)
+        : field(synthesize([ctNoise, fullSize] {
+              SynthSpec s = defaultSynthSpec("flange");
+              s.dims = fullSize ? Index3{500, 500, 196} : Index3{128, 128, 128};
+              if (ctNoise > 0) {
+                  s.type = ScalarType::UInt16;
+                  s.noise = ctNoise;
+              }
+              return s;
+          }())) {
         const GridGeometry& g = field.scalar.geometry();
-        gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, 1e-3);
+        const float* v = field.scalar.data<float>();
+        const auto [lo, hi] = std::minmax_element(v, v + g.vertexCount());
+        const double minGradient = fullSize ? defaultMinGradient(*lo, *hi, g) : 1e-3;
+        gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, minGradient);
         marks = religrad(gradients, g, ReliableParams{});
         band = computeBand(gradients.flags, g, BandRadii(4, 2).levels());
         FeatureCounts c;
@@ -43,6 +51,12 @@ struct Brick {
 
 const Brick& brick() {
     static const Brick b;
+    return b;
+}
+
+// Case (a) in memory: its feature stage sees the same planes (1 MB apart) as a run's.
+const Brick& flange() {
+    static const Brick b(0.0, true);
     return b;
 }
 
@@ -134,6 +148,27 @@ void BM_Feature(benchmark::State& state) {
     state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s
 }
 
+// The feature stage alone (selection and solve; the marks' bitsets made once).
+void BM_FeatureFlange(benchmark::State& state) {
+    const Brick& b = flange();
+    const GridGeometry& g = b.field.scalar.geometry();
+    MarkBits bits(g);
+    markBitsInto(b.gradients.flags, b.marks.reliable, g.vertexBox(), bits);
+    BandSpans planeSpans(g, BandRadii(4, 2).levels());
+    BoxArray<std::uint8_t> rowFlags = rowFlagArray(g);
+    for (Index z = 0; z < g.dims.z; ++z) planeSpansInto(b.gradients.flags, g, z, planeSpans, rowFlags);
+    const BoxView<float> view(b.field.scalar.data<float>(), g.vertexBox());
+    std::vector<IsoVertex> vertices;  // kept, as the streaming engine keeps its tiles' lists
+    for (auto _ : state) {
+        FeatureCounts c;
+        vertices.clear();
+        appendIsoVertices(view, b.gradients.flags, bits, g, g.cubeBox(), b.field.isovalue,
+                          FeatureParams{}, c, vertices, &rowFlags);
+        benchmark::DoNotOptimize(vertices.data());
+    }
+    state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s
+}
+
 void BM_Sparsify(benchmark::State& state) {
     const Brick& b = brick();
     for (auto _ : state) benchmark::DoNotOptimize(sparsify(b.vertices));
@@ -151,5 +186,6 @@ BENCHMARK(BM_FindReliableInBand)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliableInBandNoisy)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ExtendOnce)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FeatureFlange)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sparsify)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();
