@@ -1,6 +1,7 @@
 #include "sharpct/gradient.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/detail/vector_clones.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -56,7 +57,7 @@ struct StencilRows {
 /// are the same. Vertices below the minimum magnitude get a zero normal and no
 /// kGradientDefined.
 template <class T>
-__attribute__((target_clones("avx2", "default"))) void normalsRun(
+SHARPCT_VECTOR_CLONES void normalsRun(
     Index n, const T* __restrict c, const T* __restrict ym, const T* __restrict yp,
     const T* __restrict zm, const T* __restrict zp, double den0, double den1, double den2,
     double minMag2, float* __restrict nx, float* __restrict ny, float* __restrict nz,

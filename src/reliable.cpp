@@ -2,6 +2,7 @@
 
 #include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
+#include "sharpct/detail/vector_clones.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -215,7 +216,7 @@ bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresho
 }
 
 /// acc[i] |= a[i] & b[i] & c[i]: marks of a whole sequence, a run at a time.
-__attribute__((target_clones("avx2", "default"))) void orSequence(
+SHARPCT_VECTOR_CLONES void orSequence(
     Index n, const std::uint8_t* __restrict a, const std::uint8_t* __restrict b,
     const std::uint8_t* __restrict c, std::uint8_t* __restrict acc) {
     for (Index i = 0; i < n; ++i) acc[i] = static_cast<std::uint8_t>(acc[i] | (a[i] & b[i] & c[i]));
@@ -224,7 +225,7 @@ __attribute__((target_clones("avx2", "default"))) void orSequence(
 /// out[i] = previous mark; test[i] = 1 where EXTEND must look closer: not reliable before,
 /// gradient defined, and some sequence of 3 reliable vertices along an axis (acc). Returns
 /// whether any vertex needs the test.
-__attribute__((target_clones("avx2", "default"))) bool extendCandidates(
+SHARPCT_VECTOR_CLONES bool extendCandidates(
     Index n, const std::uint8_t* __restrict previous, const std::uint8_t* __restrict flags,
     std::uint8_t* __restrict acc, std::uint8_t* __restrict out) {
     std::uint8_t any = 0;
@@ -370,13 +371,14 @@ private:
     /// inside the margin, bit 4 one of bit 0's. Without kOrthogonal only bits 0 and 4 (the
     /// bits a vertex whose axis d is tangent reads).
     template <bool kOrthogonal>
-    __attribute__((target_clones("avx2", "default"))) static void sequenceTestsImpl(Index w, const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
-                                  const float* __restrict a0, const float* __restrict a1, const float* __restrict a2,
-                                  const float* __restrict b0, const float* __restrict b1, const float* __restrict b2,
-                                  const float* __restrict c0, const float* __restrict c1, const float* __restrict c2,
-                                  const float* __restrict ad, const std::uint8_t* __restrict fa,
-                                  const std::uint8_t* __restrict fb, const std::uint8_t* __restrict fc, float k1,
-                                  float k2, float cosT, std::uint8_t* __restrict out) {
+    SHARPCT_VECTOR_CLONES static void sequenceTestsImpl(
+        Index w, const float* __restrict n0, const float* __restrict n1,
+        const float* __restrict n2, const float* __restrict a0, const float* __restrict a1,
+        const float* __restrict a2, const float* __restrict b0, const float* __restrict b1,
+        const float* __restrict b2, const float* __restrict c0, const float* __restrict c1,
+        const float* __restrict c2, const float* __restrict ad, const std::uint8_t* __restrict fa,
+        const std::uint8_t* __restrict fb, const std::uint8_t* __restrict fc, float k1, float k2,
+        float cosT, std::uint8_t* __restrict out) {
         const float margin = kMargin;
         for (Index i = 0; i < w; ++i) {
             const float x0 = n0[i], x1 = n1[i], x2 = n2[i];
@@ -426,7 +428,7 @@ private:
              seqFlags[2], mK1, mK2, mCosTangent, out);
     }
     /// Whether |v[i]| > c for some i < w.
-    __attribute__((target_clones("avx2", "default"))) static bool anyAbove(
+    SHARPCT_VECTOR_CLONES static bool anyAbove(
         Index w, const float* __restrict v, float c) {
         int any = 0;
         for (Index i = 0; i < w; ++i) any |= std::fabs(v[i]) > c;
@@ -440,7 +442,7 @@ private:
     /// Clears alive[i] for the vertices of the block that fail for sure on axis d (d is
     /// tangent for them and one of its two sequences fails outside the margin); returns how
     /// many stay alive.
-    __attribute__((target_clones("avx2", "default"))) static Index keepAliveImpl(
+    SHARPCT_VECTOR_CLONES static Index keepAliveImpl(
         Index w, const float* __restrict nd, const std::uint8_t* __restrict minus,
         const std::uint8_t* __restrict plus, float cosT, std::uint8_t* __restrict alive) {
         std::uint32_t count = 0;
@@ -461,13 +463,13 @@ private:
 
     /// Algorithm 5's logic over the six sequences' test bits (xm: x, step -1; ...); returns
     /// whether any vertex is unsure.
-    __attribute__((target_clones("avx2", "default"))) static bool combineImpl(Index w, const float* __restrict n0, const float* __restrict n1,
-                            const float* __restrict n2, const std::uint8_t* __restrict xm,
-                            const std::uint8_t* __restrict xp, const std::uint8_t* __restrict ym,
-                            const std::uint8_t* __restrict yp, const std::uint8_t* __restrict zm,
-                            const std::uint8_t* __restrict zp, const std::uint8_t* __restrict flags,
-                            float cosT, std::uint8_t* __restrict marks,
-                            std::uint8_t* __restrict unsureOut) {
+    SHARPCT_VECTOR_CLONES static bool combineImpl(
+        Index w, const float* __restrict n0, const float* __restrict n1,
+        const float* __restrict n2, const std::uint8_t* __restrict xm,
+        const std::uint8_t* __restrict xp, const std::uint8_t* __restrict ym,
+        const std::uint8_t* __restrict yp, const std::uint8_t* __restrict zm,
+        const std::uint8_t* __restrict zp, const std::uint8_t* __restrict flags, float cosT,
+        std::uint8_t* __restrict marks, std::uint8_t* __restrict unsureOut) {
         using Byte = std::uint8_t;  // one lane type throughout: the loop vectorises 16 wide
         Byte unsureAny = 0;
         for (Index i = 0; i < w; ++i) {
