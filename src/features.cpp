@@ -170,6 +170,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
     static_assert(kBelowIsovalue == 4, "bit 2 read below");
     std::vector<Index> activeInRow;
     std::vector<std::uint8_t> belowCount;
+    const T* prefetchRows[36];  // rows y-2 .. y+3, z-2 .. z+3 of a row of cubes, at x = viewX0
+    const Index viewX0 = scalars.box().lo.x;
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
             if (rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
@@ -200,7 +202,25 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
             activeInRow.clear();
             for (Index i = 0; i < width; ++i)
                 if (count[i] != 0 && count[i] != 32) activeInRow.push_back(x0 + i);
-            for (const Index cx : activeInRow) vertexOf({cx, y, z});
+            // The samples of a cube's rows come from planes written long before (L3 or
+            // memory): prefetch those of the active cube two ahead while this one is solved.
+            for (int dz = 0; dz < 6; ++dz)
+                for (int dy = 0; dy < 6; ++dy) {
+                    const Index py = y - 2 + dy, pz = z - 2 + dz;
+                    const bool corner = (dy == 0 || dy == 5) && (dz == 0 || dz == 5);
+                    const bool inGrid = py >= 0 && py < geom.dims.y && pz >= 0 && pz < geom.dims.z;
+                    prefetchRows[dy + 6 * dz] =
+                        !corner && inGrid ? scalars.data() + scalars.offset({viewX0, py, pz}) : nullptr;
+                }
+            const std::size_t n = activeInRow.size();
+            for (std::size_t k = 0; k < n; ++k) {
+                if (k + 2 < n) {
+                    const Index px = activeInRow[k + 2] - viewX0;
+                    for (const T* row : prefetchRows)
+                        if (row) __builtin_prefetch(row + px);
+                }
+                vertexOf({activeInRow[k], y, z});
+            }
         }
 }
 
