@@ -90,6 +90,9 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
         return slot.row;
     };
 
+    // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
+    const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
+                            params.farLimitCubes * sp[2]};
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
@@ -125,7 +128,14 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
             p.scalar = v.value;
         }
         const VertexSolve solve =
-            solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold);
+            params.smoothVertices
+                ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
+                : solveVertexUnlessSmooth(planes.data(), planes.size(), isovalue, q,
+                                          params.eigenThreshold, nearReachMm);
+        if (!solve.solved) {  // certainly smooth and not far: counted, not placed
+            ++counts.smooth;
+            return;
+        }
 
         IsoVertex v;
         v.cube = c;
@@ -163,7 +173,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
             case VertexType::Edge: ++counts.edge; break;
             case VertexType::Corner: ++counts.corner; break;
         }
-        vertices.push_back(v);
+        if (v.type != VertexType::Smooth || params.smoothVertices) vertices.push_back(v);
     };
 
     // Active cubes, found a row of cubes at a time from the four vertex rows around it.

@@ -215,6 +215,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         : chooseIsovalue(inputName, info.isovalueHint, options.isovalue, -kInf, kInf, 0.0);
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
+    params.features.smoothVertices = options.writeVertices;  // else only sharp ones are written
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient

@@ -117,3 +117,35 @@ TEST(Features, EdgesCarryTheirDirectionAndBricksMatchTheWhole) {
     }
     EXPECT_EQ(k, sub.size());
 }
+
+// A run that writes no vertices.ply keeps only the sharp vertices and settles most smooth
+// cubes without the eigensolve: the sharp vertices and every count must not change.
+TEST(Features, WithoutSmoothVerticesTheSharpOnesAndTheCountsAreTheSame) {
+    for (const char* name : {"flange", "planeedge", "corner"}) {
+        Field f = make(name, 48);
+        const GridGeometry& g = f.synth.scalar.geometry();
+        FeatureCounts all, sharpOnly;
+        const auto full = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, g.cubeBox(),
+                                             f.synth.isovalue, FeatureParams{}, all);
+        FeatureParams params;
+        params.smoothVertices = false;
+        const auto sharp = computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, g.cubeBox(),
+                                              f.synth.isovalue, params, sharpOnly);
+        std::vector<IsoVertex> expected;
+        for (const IsoVertex& v : full)
+            if (v.type != VertexType::Smooth) expected.push_back(v);
+        ASSERT_EQ(sharp.size(), expected.size()) << name;
+        EXPECT_GT(expected.size(), 0u) << name;
+        for (std::size_t i = 0; i < sharp.size(); ++i) {
+            EXPECT_EQ(sharp[i].cube, expected[i].cube) << name;
+            EXPECT_EQ(sharp[i].positionMm, expected[i].positionMm) << name;
+            EXPECT_EQ(sharp[i].type, expected[i].type) << name;
+        }
+        EXPECT_EQ(sharpOnly.activeCubes, all.activeCubes) << name;
+        EXPECT_EQ(sharpOnly.smooth, all.smooth) << name;
+        EXPECT_EQ(sharpOnly.edge, all.edge) << name;
+        EXPECT_EQ(sharpOnly.corner, all.corner) << name;
+        EXPECT_EQ(sharpOnly.fallbackFar, all.fallbackFar) << name;
+        EXPECT_EQ(sharpOnly.fallbackNoGradient, all.fallbackNoGradient) << name;
+    }
+}

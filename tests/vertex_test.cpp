@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 #include <vector>
 
 using namespace sharpct;
@@ -97,4 +98,69 @@ TEST(Vertex, NoSamplesReturnsQ) {
     const VertexSolve r = solveVertex(nullptr, 0, 0.0, {0.25, 0.5, 0.75}, 0.1);
     EXPECT_EQ(r.largeValues, 0);
     EXPECT_EQ(r.x, (Vec3d{0.25, 0.5, 0.75}));
+}
+
+// The shortcut may only settle a solve the full solve classifies smooth with x within reach of
+// q. Random bundles of planes from almost parallel to a real edge, at random offsets and
+// magnitudes: every settled one is checked against solveVertex, and both outcomes occur.
+TEST(Vertex, TheSmoothShortcutSettlesOnlyWhatTheSolveWouldCallSmoothAndNear) {
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(-1.0, 1.0), mag(0.2, 5.0);
+    const Vec3d reach{0.2, 0.2, 0.4};
+    int settled = 0, solved = 0;
+    for (int trial = 0; trial < 20000; ++trial) {
+        const double spread = std::pow(10.0, -3.0 + 3.0 * (u(rng) + 1.0) / 2.0);  // 1e-3 .. 1
+        const Vec3d axis = unit({u(rng), u(rng), u(rng)});
+        const double offsetScale = std::pow(10.0, -2.0 + 2.0 * (u(rng) + 1.0) / 2.0);  // .01 .. 1
+        const double eps = trial % 3 == 0 ? 0.02 : 0.1;
+        std::vector<PlaneSample> s;
+        const int n = 1 + static_cast<int>(trial % 24);
+        for (int i = 0; i < n; ++i) {
+            const Vec3d nrm = unit({axis[0] + spread * u(rng), axis[1] + spread * u(rng),
+                                    axis[2] + spread * u(rng)});
+            const Vec3d c{offsetScale * u(rng), offsetScale * u(rng), offsetScale * u(rng)};
+            const Vec3d p{0.3 * u(rng), 0.3 * u(rng), 0.6 * u(rng)};
+            s.push_back(sampleOfPlane(nrm, c, p, mag(rng), 1.5));
+        }
+        const Vec3d q{0.05 * u(rng), 0.05 * u(rng), 0.1 * u(rng)};
+        const VertexSolve quick = solveVertexUnlessSmooth(s.data(), s.size(), 1.5, q, eps, reach);
+        const VertexSolve full = solveVertex(s.data(), s.size(), 1.5, q, eps);
+        if (quick.solved) {
+            ++solved;
+            EXPECT_EQ(quick.largeValues, full.largeValues);
+            EXPECT_EQ(quick.x, full.x);  // the same solve, bit for bit
+            continue;
+        }
+        ++settled;
+        EXPECT_EQ(quick.largeValues, 1);
+        EXPECT_EQ(quick.x, q);
+        ASSERT_EQ(full.largeValues, 1) << "trial " << trial << " spread " << spread;
+        for (int d = 0; d < 3; ++d) EXPECT_LE(std::fabs(full.x[d] - q[d]), reach[d]) << trial;
+    }
+    EXPECT_GT(settled, 2000);
+    EXPECT_GT(solved, 2000);
+}
+
+TEST(Vertex, TheSmoothShortcutLeavesEdgesFarSolutionsAndTinyThresholdsToTheSolve) {
+    const double a = 3.0 * M_PI / 180.0;
+    const Vec3d n1{0, 0, 1}, n2{std::sin(a), 0, std::cos(a)};
+    // Planes 3 degrees apart through the origin, q on them: smooth and near, settled.
+    std::vector<PlaneSample> s{sampleOfPlane(n1, {0, 0, 0}, {0, 0, 1}, 1, 0),
+                               sampleOfPlane(n2, {0, 0, 0}, {1, 0, 1}, 1, 0)};
+    const Vec3d reach{0.2, 0.2, 0.4};
+    EXPECT_FALSE(solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, 0}, 0.1, reach).solved);
+    // Below the smallest threshold it takes: solved (and an edge, as solveVertex says).
+    const VertexSolve tiny = solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, 0}, 1e-5, reach);
+    EXPECT_TRUE(tiny.solved);
+    EXPECT_EQ(tiny.largeValues, 2);
+    // The same planes 1 mm from q: smooth, but x may be beyond reach, so solved.
+    const VertexSolve far = solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, -1.0}, 0.1, reach);
+    EXPECT_TRUE(far.solved);
+    EXPECT_EQ(far.largeValues, 1);
+    // Two planes at right angles: an edge, solved.
+    std::vector<PlaneSample> e{sampleOfPlane({1, 0, 0}, {0, 0, 0}, {0.1, 0, 0}, 1, 0),
+                               sampleOfPlane({0, 1, 0}, {0, 0, 0}, {0, 0.1, 0}, 1, 0)};
+    const VertexSolve edge = solveVertexUnlessSmooth(e.data(), e.size(), 0.0, {0, 0, 0}, 0.1, reach);
+    EXPECT_TRUE(edge.solved);
+    EXPECT_EQ(edge.largeValues, 2);
 }

@@ -21,6 +21,10 @@ struct FeatureParams {
     SelectParams select;
     double eigenThreshold = 0.1;  ///< epsilon: singular values <= eps * sigma_1 are dropped
     double farLimitCubes = 1.0;   ///< solutions farther than this outside the cube fall back
+    /// false (a run that writes no vertices.ply): smooth vertices are counted but not kept, and
+    /// not placed where solveVertexUnlessSmooth settles them without the eigensolve. Edge and
+    /// corner vertices, and every count, are the same either way.
+    bool smoothVertices = true;
 };
 
 struct FeatureCounts {

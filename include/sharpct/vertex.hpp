@@ -39,6 +39,7 @@ struct VertexSolve {
     int largeValues = 0;     ///< singular values of A above eps * sigma_1 (0 when no samples)
     Vec3d singularValues{};  ///< of A = M^T M, decreasing
     Vec3d edgeDirection{};   ///< u1 x u2, unit, when largeValues == 2; else zero
+    bool solved = true;      ///< false: settled without the eigensolve (x = q, values zero)
 };
 
 /// Solve M x = b in the least-squares sense (Appendix B): rows g_i/|g_i|, right-hand sides
@@ -50,5 +51,15 @@ struct VertexSolve {
 /// semi-definite, so its SVD is its eigendecomposition: cost, one closed-form 3x3 eigensolve.
 VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
                         const Vec3d& q, double eps);
+
+/// As solveVertex, for a caller that needs the position of edge and corner vertices only.
+/// Where A and b' alone show that the solve gives one large singular value and an x within
+/// reachMm[d] of q on every axis d, returns largeValues = 1, solved = false and x = q without
+/// the eigensolve. The bounds, for the largest eigenvalue l0 and any m: l0 >= R = m.Am / m.m
+/// (Rayleigh), l1 <= trace(A) - l0 (A is semi-definite), |x - q| <= |b' - A q| / l0; they are
+/// applied with a 1 % margin, far beyond the eigensolve's error (about 1e-8 trace(A)).
+VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count,
+                                    double isovalue, const Vec3d& q, double eps,
+                                    const Vec3d& reachMm);
 
 }  // namespace sharpct
