@@ -148,9 +148,12 @@ void BM_Feature(benchmark::State& state) {
     state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s
 }
 
-// The feature stage alone (selection and solve; the marks' bitsets made once).
+// The feature stage alone (selection and solve; the marks' bitsets made once). Argument 1:
+// smooth vertices not kept (a run without vertices.ply), 0: every vertex placed.
 void BM_FeatureFlange(benchmark::State& state) {
     const Brick& b = flange();
+    FeatureParams params;
+    params.smoothVertices = state.range(0) == 0;
     const GridGeometry& g = b.field.scalar.geometry();
     MarkBits bits(g);
     markBitsInto(b.gradients.flags, b.marks.reliable, g.vertexBox(), bits);
@@ -162,8 +165,8 @@ void BM_FeatureFlange(benchmark::State& state) {
     for (auto _ : state) {
         FeatureCounts c;
         vertices.clear();
-        appendIsoVertices(view, b.gradients.flags, bits, g, g.cubeBox(), b.field.isovalue,
-                          FeatureParams{}, c, vertices, &rowFlags);
+        appendIsoVertices(view, b.gradients.flags, bits, g, g.cubeBox(), b.field.isovalue, params,
+                          c, vertices, &rowFlags);
         benchmark::DoNotOptimize(vertices.data());
     }
     state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s
@@ -186,6 +189,6 @@ BENCHMARK(BM_FindReliableInBand)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FindReliableInBandNoisy)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_ExtendOnce)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Feature)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_FeatureFlange)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_FeatureFlange)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Sparsify)->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

@@ -93,6 +93,9 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
     // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
     const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
                             params.farLimitCubes * sp[2]};
+    const SmoothCone cone = params.smoothVertices ? SmoothCone{}
+                                                  : smoothCone(params.eigenThreshold, nearReachMm);
+    const double maxDistance2 = cone.maxDistanceMm * cone.maxDistanceMm;
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
@@ -115,7 +118,30 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
-        selector.select(c, scalarRow, selected);
+        if (cone.usable) {
+            // Features only: the selected planes' cone settles most smooth cubes, no solve.
+            bool inCone = true;
+            double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
+            selector.select(c, scalarRow, selected, [&](double g0, double g1, double g2,
+                                                        double atCentre) {
+                if (mm < 0.0) {
+                    m0 = g0;
+                    m1 = g1;
+                    m2 = g2;
+                    mm = g0 * g0 + g1 * g1 + g2 * g2;
+                }
+                const double gm = g0 * m0 + g1 * m1 + g2 * m2, gg = g0 * g0 + g1 * g1 + g2 * g2;
+                // atCentre + g.q: minus the plane's signed distance from q, times |g|.
+                const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
+                inCone = inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
+            });
+            if (inCone && !selected.empty()) {
+                ++counts.smooth;
+                return;
+            }
+        } else {
+            selector.select(c, scalarRow, selected);
+        }
         planes.clear();
         for (const GradientSelector::Selected& v : selected) {
             const Index3& w = v.w;

@@ -89,6 +89,15 @@ VertexSolve solveSystem(const PlaneSystem& sys, const Eigen::Vector3d& qv, doubl
 
 }  // namespace
 
+SmoothCone smoothCone(double eps, const Vec3d& reachMm) {
+    SmoothCone c;
+    if (!(eps >= kMinShortcutEps && eps < 1.0)) return c;
+    c.minCos2 = 1.0 / (1.0 + kShortcutMargin * eps);  // l1 / l0 <= 0.99 eps
+    c.maxDistanceMm = kShortcutMargin * std::min({reachMm[0], reachMm[1], reachMm[2]}) * c.minCos2;
+    c.usable = c.maxDistanceMm > 0.0;
+    return c;
+}
+
 VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
                         const Vec3d& q, double eps) {
     const Eigen::Vector3d qv(q[0], q[1], q[2]);

@@ -20,6 +20,8 @@ PlaneSample sampleOfPlane(const Vec3d& n, const Vec3d& c, const Vec3d& p, double
     return {p, {k * n[0], k * n[1], k * n[2]}, sigma + k * dist};
 }
 
+double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
 Vec3d unit(Vec3d v) {
     const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     return {v[0] / l, v[1] / l, v[2] / l};
@@ -163,4 +165,54 @@ TEST(Vertex, TheSmoothShortcutLeavesEdgesFarSolutionsAndTinyThresholdsToTheSolve
     const VertexSolve edge = solveVertexUnlessSmooth(e.data(), e.size(), 0.0, {0, 0, 0}, 0.1, reach);
     EXPECT_TRUE(edge.solved);
     EXPECT_EQ(edge.largeValues, 2);
+}
+
+// smoothCone's promise: planes inside the cone and near q give, whatever subset of them is
+// solved, one large value and x within reach. Bundles are drawn around the cone's edges (up
+// to about 20 degrees and 0.3 mm), and every subset that passes is checked by solveVertex.
+// (With m one of the planes the cone bound is about twice what the worst bundle reaches: this
+// catches a cone 2.5 times too wide, and a distance 1.5 times too large.)
+TEST(Vertex, PlanesInsideTheSmoothConeSolveSmoothAndNear) {
+    const Vec3d reach{0.2, 0.2, 0.4};
+    for (const double eps : {0.1, 0.02}) {
+        const SmoothCone cone = smoothCone(eps, reach);
+        ASSERT_TRUE(cone.usable);
+        std::mt19937 rng(11);
+        std::uniform_real_distribution<double> u(-1.0, 1.0), mag(0.2, 5.0);
+        int inside = 0;
+        for (int trial = 0; trial < 20000; ++trial) {
+            const double spread = 0.4 * (u(rng) + 1.0) / 2.0;   // normal tilt up to ~22 deg
+            const double offset = 0.3 * (u(rng) + 1.0) / 2.0;   // plane offsets up to 0.3 mm
+            const Vec3d axis = unit({u(rng), u(rng), u(rng)});
+            const Vec3d q{0.05 * u(rng), 0.05 * u(rng), 0.1 * u(rng)};
+            std::vector<PlaneSample> s;
+            const int n = 1 + static_cast<int>(trial % 12);
+            for (int i = 0; i < n; ++i) {
+                const Vec3d nrm = unit({axis[0] + spread * u(rng), axis[1] + spread * u(rng),
+                                        axis[2] + spread * u(rng)});
+                const double h = offset * u(rng);
+                const Vec3d c{q[0] + h * nrm[0], q[1] + h * nrm[1], q[2] + h * nrm[2]};
+                const Vec3d p{0.3 * u(rng), 0.3 * u(rng), 0.6 * u(rng)};
+                s.push_back(sampleOfPlane(nrm, c, p, mag(rng), 1.5));
+            }
+            // The cone test as the feature stage makes it: m the first plane's gradient, the
+            // distance from g.(q - p) + s - sigma.
+            const Vec3d& m = s[0].gradient;
+            bool ok = true;
+            for (const PlaneSample& p : s) {
+                const Vec3d& g = p.gradient;
+                const double gm = dot(g, m), gg = dot(g, g), mm = dot(m, m);
+                const double h = p.scalar - 1.5 + g[0] * (q[0] - p.pointMm[0]) +
+                                 g[1] * (q[1] - p.pointMm[1]) + g[2] * (q[2] - p.pointMm[2]);
+                ok = ok && gm * gm >= cone.minCos2 * gg * mm &&
+                     h * h <= cone.maxDistanceMm * cone.maxDistanceMm * gg;
+            }
+            if (!ok) continue;
+            ++inside;
+            const VertexSolve full = solveVertex(s.data(), s.size(), 1.5, q, eps);
+            ASSERT_EQ(full.largeValues, 1) << "trial " << trial << " eps " << eps;
+            for (int d = 0; d < 3; ++d) EXPECT_LE(std::fabs(full.x[d] - q[d]), reach[d]) << trial;
+        }
+        EXPECT_GT(inside, 2000) << eps;
+    }
 }

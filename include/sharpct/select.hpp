@@ -81,9 +81,15 @@ public:
     /// Appends the selected vertices of `cube` to `out` in memory order (z, y, x). Samples
     /// come a grid row at a time: rowAt(y, z) returns an object whose sample(x) gives the
     /// Sample of vertex (x, y, z) (by value or reference), called for candidates only
-    /// (reliable, near the isosurface, and in G' dilated).
+    /// (reliable, near the isosurface, and in G' dilated). onSelected(g0, g1, g2, atCentre)
+    /// sees each selected vertex's gradient and its plane's value at the cube centre.
+    template <class RowFn, class OnSelected>
+    void select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out,
+                OnSelected&& onSelected);
     template <class RowFn>
-    void select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out);
+    void select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out) {
+        select(cube, rowAt, out, [](double, double, double, double) {});
+    }
 
     /// As above from per-vertex functions offsetAt(w) and gradientAt(w) (tests, tools);
     /// appends the vertices only.
@@ -175,8 +181,9 @@ namespace detail {
 inline int lowestBit(std::uint64_t v) { return __builtin_ctzll(v); }
 }  // namespace detail
 
-template <class RowFn>
-void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out) {
+template <class RowFn, class OnSelected>
+void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Selected>& out,
+                              OnSelected&& onSelected) {
     beginCube(cube);
     if (!reliableNeighbourhood()) {
         if (!regionHasCandidate()) return;
@@ -213,6 +220,7 @@ void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Sel
                 support += std::fabs(g1) * halfWidth * s[1];
                 support += std::fabs(g2) * halfWidth * s[2];
                 if (std::fabs(atCentre) > support) continue;
+                onSelected(g0, g1, g2, atCentre);
                 // Field by field: a braced temporary is built on the stack and copied back in
                 // wider loads than it was stored with, which stalls.
                 Selected& o = out.emplace_back();
