@@ -75,19 +75,35 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
     Index tableSide = 1;
     while (tableSide < side) tableSide *= 2;
     const Index mask = tableSide - 1;
+    // Each slot also keeps the last samples it made, by x modulo kCachedSamples: a candidate
+    // is tested by the dozen or so cubes around it, which then skip its five row reads and
+    // three divisions (feature stage -5 % on (a)).
+    constexpr Index kCachedSamples = 16;
     struct Slot {
         ScalarRow<T> row;
         Index y = std::numeric_limits<Index>::min(), z = 0;
+        Index cachedX[kCachedSamples];
+        GradientSelector::Sample cached[kCachedSamples];
+        const GradientSelector::Sample& sample(Index x) {
+            const std::size_t k = static_cast<std::size_t>(x & (kCachedSamples - 1));
+            if (cachedX[k] != x) {
+                cached[k] = row.sample(x);
+                cachedX[k] = x;
+            }
+            return cached[k];
+        }
+        double value(Index x) const { return row.value(x); }
     };
     std::vector<Slot> sampleRows(static_cast<std::size_t>(tableSide * tableSide));
-    auto scalarRow = [&](Index y, Index z) -> const ScalarRow<T>& {
+    auto scalarRow = [&](Index y, Index z) -> Slot& {
         Slot& slot = sampleRows[static_cast<std::size_t>((y & mask) + tableSide * (z & mask))];
         if (slot.y != y || slot.z != z) {
             slot.row = ScalarRow<T>(scalars, geom, y, z, isovalue);
             slot.y = y;
             slot.z = z;
+            std::fill_n(slot.cachedX, kCachedSamples, std::numeric_limits<Index>::min());
         }
-        return slot.row;
+        return slot;
     };
 
     // A solution within farLimitCubes cube widths of q (inside the cube) is not far.

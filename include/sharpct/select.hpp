@@ -201,7 +201,7 @@ void GradientSelector::select(const Index3& cube, RowFn&& rowAt, std::vector<Sel
             std::uint64_t found = mFound[static_cast<std::size_t>(i)];
             if (!found) continue;
             const Index y = mOrigin.y + py, z = mOrigin.z + pz;
-            const auto& row = rowAt(y, z);
+            auto&& row = rowAt(y, z);
             const double toY = (static_cast<double>(cube.y - y) + 0.5) * s[1];
             const double toZ = (static_cast<double>(cube.z - z) + 0.5) * s[2];
             for (; found; found &= found - 1) {
