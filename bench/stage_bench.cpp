@@ -36,9 +36,12 @@ struct Brick {
               return s;
           }())) {
         const GridGeometry& g = field.scalar.geometry();
-        const float* v = field.scalar.data<float>();
-        const auto [lo, hi] = std::minmax_element(v, v + g.vertexCount());
-        const double minGradient = fullSize ? defaultMinGradient(*lo, *hi, g) : 1e-3;
+        double minGradient = 1e-3;
+        if (fullSize) {  // float samples
+            const float* v = field.scalar.data<float>();
+            const auto [lo, hi] = std::minmax_element(v, v + g.vertexCount());
+            minGradient = defaultMinGradient(*lo, *hi, g);
+        }
         gradients = computeGradients(field.scalar, g.vertexBox(), field.isovalue, minGradient);
         marks = religrad(gradients, g, ReliableParams{});
         band = computeBand(gradients.flags, g, BandRadii(4, 2).levels());
