@@ -52,19 +52,14 @@ struct VertexSolve {
 VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double isovalue,
                         const Vec3d& q, double eps);
 
-/// As solveVertex, for a caller that needs the position of edge and corner vertices only.
-/// Where A and b' alone show that the solve gives one large singular value and an x within
-/// reachMm[d] of q on every axis d, returns largeValues = 1, solved = false and x = q without
-/// the eigensolve. The bounds, for the largest eigenvalue l0 and any m: l0 >= R = m.Am / m.m
-/// (Rayleigh), l1 <= trace(A) - l0 (A is semi-definite), |x - q| <= |b' - A q| / l0; they are
-/// applied with a 1 % margin, far beyond the eigensolve's error (about 1e-8 trace(A)).
-/// The same test in a form checked plane by plane, before any solve. If every plane's unit
-/// normal r has (r.m)^2 >= minCos2 for one unit m, and q lies within maxDistanceMm of every
-/// plane, then any nonempty set of them gives one large singular value and |x - q| <=
-/// maxDistanceMm / minCos2: with l0 >= m.Am >= minCos2 N and l1 <= N - l0 (N planes),
-/// l1 / l0 <= 1 / minCos2 - 1; and b' - Aq = sum r h over the planes' signed distances h
-/// from q, so |x - q| <= |b' - Aq| / l0 <= N max|h| / l0. Both are set 1 % inside the
-/// limits; `usable` is false where solveVertexUnlessSmooth takes no shortcut either.
+/// The test of solveVertexUnlessSmooth (below) in a form checked plane by plane, before any
+/// solve. If every plane's unit normal r has (r.m)^2 >= minCos2 for one unit m, and q lies
+/// within maxDistanceMm of every plane, then any nonempty set of them gives one large singular
+/// value and |x - q| <= maxDistanceMm / minCos2: with l0 >= m.Am >= minCos2 N and
+/// l1 <= N - l0 (N planes), l1 / l0 <= 1 / minCos2 - 1; and b' - Aq = sum r h over the
+/// planes' signed distances h from q, so |x - q| <= |b' - Aq| / l0 <= N max|h| / l0. Both are
+/// set 1 % inside the limits; `usable` is false where solveVertexUnlessSmooth takes no
+/// shortcut either.
 struct SmoothCone {
     double minCos2 = 1.0;
     double maxDistanceMm = 0.0;
@@ -72,6 +67,12 @@ struct SmoothCone {
 };
 SmoothCone smoothCone(double eps, const Vec3d& reachMm);
 
+/// As solveVertex, for a caller that needs the position of edge and corner vertices only.
+/// Where A and b' alone show that the solve gives one large singular value and an x within
+/// reachMm[d] of q on every axis d, returns largeValues = 1, solved = false and x = q without
+/// the eigensolve. The bounds, for the largest eigenvalue l0 and any m: l0 >= R = m.Am / m.m
+/// (Rayleigh), l1 <= trace(A) - l0 (A is semi-definite), |x - q| <= |b' - A q| / l0; they are
+/// applied with a 1 % margin, far beyond the eigensolve's error (about 1e-8 trace(A)).
 VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count,
                                     double isovalue, const Vec3d& q, double eps,
                                     const Vec3d& reachMm);
