@@ -162,14 +162,15 @@ void BM_FeatureFlange(benchmark::State& state) {
     markBitsInto(b.gradients.flags, b.marks.reliable, g.vertexBox(), bits);
     BandSpans planeSpans(g, BandRadii(4, 2).levels());
     BoxArray<std::uint8_t> rowFlags = rowFlagArray(g);
-    for (Index z = 0; z < g.dims.z; ++z) planeSpansInto(b.gradients.flags, g, z, planeSpans, rowFlags);
+    for (Index z = 0; z < g.dims.z; ++z)
+        planeSpansInto(b.gradients.flags, g, z, planeSpans, rowFlags);
     const BoxView<float> view(b.field.scalar.data<float>(), g.vertexBox());
     std::vector<IsoVertex> vertices;  // kept, as the streaming engine keeps its tiles' lists
     for (auto _ : state) {
         FeatureCounts c;
         vertices.clear();
-        appendIsoVertices(view, b.gradients.flags, bits, g, g.cubeBox(), b.field.isovalue, params,
-                          c, vertices, &rowFlags);
+        appendIsoVertices(view, bits, g, g.cubeBox(), b.field.isovalue, params, c, vertices,
+                          &rowFlags);
         benchmark::DoNotOptimize(vertices.data());
     }
     state.SetItemsProcessed(state.iterations() * Index(b.vertices.size()));  // active cubes/s

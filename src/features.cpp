@@ -59,10 +59,10 @@ private:
 }  // namespace
 
 template <class T>
-void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& flags,
-                       const MarkBits& marks, const GridGeometry& geom, const Box& cubeBox,
-                       double isovalue, const FeatureParams& params, FeatureCounts& counts,
-                       std::vector<IsoVertex>& vertices, const BoxArray<std::uint8_t>* rowFlags) {
+void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
+                       const Box& cubeBox, double isovalue, const FeatureParams& params,
+                       FeatureCounts& counts, std::vector<IsoVertex>& vertices,
+                       const BoxArray<std::uint8_t>* rowFlags) {
     GradientSelector selector(marks, geom, params.select);
     std::vector<GradientSelector::Selected> selected;
     std::vector<PlaneSample> planes;
@@ -109,8 +109,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
     // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
     const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
                             params.farLimitCubes * sp[2]};
-    const SmoothCone cone = params.smoothVertices ? SmoothCone{}
-                                                  : smoothCone(params.eigenThreshold, nearReachMm);
+    const SmoothCone cone =
+        params.smoothVertices ? SmoothCone{} : smoothCone(params.eigenThreshold, nearReachMm);
     const double maxDistance2 = cone.maxDistanceMm * cone.maxDistanceMm;
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
@@ -138,19 +138,20 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
             // Features only: the selected planes' cone settles most smooth cubes, no solve.
             bool inCone = true;
             double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
-            selector.select(c, scalarRow, selected, [&](double g0, double g1, double g2,
-                                                        double atCentre) {
-                if (mm < 0.0) {
-                    m0 = g0;
-                    m1 = g1;
-                    m2 = g2;
-                    mm = g0 * g0 + g1 * g1 + g2 * g2;
-                }
-                const double gm = g0 * m0 + g1 * m1 + g2 * m2, gg = g0 * g0 + g1 * g1 + g2 * g2;
-                // atCentre + g.q: minus the plane's signed distance from q, times |g|.
-                const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
-                inCone = inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
-            });
+            selector.select(
+                c, scalarRow, selected, [&](double g0, double g1, double g2, double atCentre) {
+                    if (mm < 0.0) {
+                        m0 = g0;
+                        m1 = g1;
+                        m2 = g2;
+                        mm = g0 * g0 + g1 * g1 + g2 * g2;
+                    }
+                    const double gm = g0 * m0 + g1 * m1 + g2 * m2, gg = g0 * g0 + g1 * g1 + g2 * g2;
+                    // atCentre + g.q: minus the plane's signed distance from q, times |g|.
+                    const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
+                    inCone =
+                        inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
+                });
             if (inCone && !selected.empty()) {
                 ++counts.smooth;
                 return;
@@ -218,12 +219,15 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
         if (v.type != VertexType::Smooth || params.smoothVertices) vertices.push_back(v);
     };
 
-    // Active cubes, found a row of cubes at a time from the four vertex rows around it.
-    static_assert(kBelowIsovalue == 4, "bit 2 read below");
+    // Active cubes, found a row of cubes at a time from the below-isovalue bits of its four
+    // vertex rows (MarkBits layout: vertex x is bit kPad + x): cube x is active unless its
+    // eight corners, bits x and x + 1 of each row, are all below or all above.
+    static_assert(MarkBits::kPad == 64, "vertex x in word 1 + x / 64");
     std::vector<Index> activeInRow;
-    std::vector<std::uint8_t> belowCount;
     const T* prefetchRows[36];  // rows y-2 .. y+3, z-2 .. z+3 of a row of cubes, at x = viewX0
     const Index viewX0 = scalars.box().lo.x;
+    const Index wordLo = (MarkBits::kPad + cubeBox.lo.x) / 64;
+    const Index wordHi = (MarkBits::kPad + cubeBox.hi.x + 63) / 64;  // past the last cube's word
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
             if (rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
@@ -232,28 +236,28 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
                                          rf({0, y + 1, z + 1});
                 if (!(any & kRowHasNear)) continue;
             }
-            const Index x0 = cubeBox.lo.x, width = cubeBox.hi.x - x0;
-            const std::uint8_t* rows[4] = {flags.data() + flags.offset({x0, y, z}),
-                                           flags.data() + flags.offset({x0, y + 1, z}),
-                                           flags.data() + flags.offset({x0, y, z + 1}),
-                                           flags.data() + flags.offset({x0, y + 1, z + 1})};
-            // Below-isovalue corners per cube, 4 (kBelowIsovalue) each: a byte loop the
-            // compiler vectorises; then the active cubes (neither 0 nor 8 corners below).
-            belowCount.resize(static_cast<std::size_t>(width));
-            std::uint8_t* count = belowCount.data();
-            const std::uint8_t *r0 = rows[0], *r1 = rows[1], *r2 = rows[2], *r3 = rows[3];
-            std::uint8_t anyActive = 0;
-            for (Index i = 0; i < width; ++i) {
-                const std::uint8_t c = static_cast<std::uint8_t>(
-                    (r0[i] & 4) + (r0[i + 1] & 4) + (r1[i] & 4) + (r1[i + 1] & 4) + (r2[i] & 4) +
-                    (r2[i + 1] & 4) + (r3[i] & 4) + (r3[i + 1] & 4));
-                count[i] = c;
-                anyActive |= static_cast<std::uint8_t>((c != 0) & (c != 32));
-            }
-            if (!anyActive) continue;
+            const BoxArray<std::uint64_t>& below = marks.below;
+            const std::uint64_t* rows[4] = {below.data() + below.offset({0, y, z}),
+                                            below.data() + below.offset({0, y + 1, z}),
+                                            below.data() + below.offset({0, y, z + 1}),
+                                            below.data() + below.offset({0, y + 1, z + 1})};
             activeInRow.clear();
-            for (Index i = 0; i < width; ++i)
-                if (count[i] != 0 && count[i] != 32) activeInRow.push_back(x0 + i);
+            for (Index w = wordLo; w < wordHi; ++w) {
+                std::uint64_t allBelow = ~std::uint64_t{0}, anyBelow = 0;
+                for (const std::uint64_t* bits : rows) {
+                    const std::uint64_t atX = bits[w], atX1 = (bits[w] >> 1) | (bits[w + 1] << 63);
+                    allBelow &= atX & atX1;
+                    anyBelow |= atX | atX1;
+                }
+                std::uint64_t active = anyBelow & ~allBelow;
+                const Index bit0 = 64 * w - MarkBits::kPad;  // the cube x of bit 0
+                if (bit0 < cubeBox.lo.x) active &= ~std::uint64_t{0} << (cubeBox.lo.x - bit0);
+                if (bit0 + 64 > cubeBox.hi.x)
+                    active &= ~(~std::uint64_t{0} << (cubeBox.hi.x - bit0));
+                for (; active; active &= active - 1)
+                    activeInRow.push_back(bit0 + detail::lowestBit(active));
+            }
+            if (activeInRow.empty()) continue;
             // The samples of a cube's rows come from planes written long before (L3 or
             // memory): prefetch those of the active cube two ahead while this one is solved.
             for (int dz = 0; dz < 6; ++dz)
@@ -262,7 +266,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
                     const bool corner = (dy == 0 || dy == 5) && (dz == 0 || dz == 5);
                     const bool inGrid = py >= 0 && py < geom.dims.y && pz >= 0 && pz < geom.dims.z;
                     prefetchRows[dy + 6 * dz] =
-                        !corner && inGrid ? scalars.data() + scalars.offset({viewX0, py, pz}) : nullptr;
+                        !corner && inGrid ? scalars.data() + scalars.offset({viewX0, py, pz})
+                                          : nullptr;
                 }
             const std::size_t n = activeInRow.size();
             for (std::size_t k = 0; k < n; ++k) {
@@ -276,24 +281,21 @@ void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& 
         }
 }
 
-#define SHARPCT_INSTANTIATE(T)                                                               \
-    template void appendIsoVertices<T>(const BoxView<T>&, const BoxArray<std::uint8_t>&,      \
-                                       const MarkBits&, const GridGeometry&, const Box&, double, \
-                                       const FeatureParams&, FeatureCounts&,                   \
+#define SHARPCT_INSTANTIATE(T)                                                                   \
+    template void appendIsoVertices<T>(const BoxView<T>&, const MarkBits&, const GridGeometry&,  \
+                                       const Box&, double, const FeatureParams&, FeatureCounts&, \
                                        std::vector<IsoVertex>&, const BoxArray<std::uint8_t>*);
 SHARPCT_FOR_EACH_SCALAR_TYPE(SHARPCT_INSTANTIATE)
 #undef SHARPCT_INSTANTIATE
 
-std::vector<IsoVertex> computeIsoVertices(const Volume& volume,
-                                          const BoxArray<std::uint8_t>& flags,
-                                          const MarkBits& marks, const Box& cubeBox,
-                                          double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts) {
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const MarkBits& marks,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts) {
     return visitScalarType(volume.scalarType(), [&](auto tag) {
         using T = decltype(tag);
         const BoxView<T> view(volume.data<T>(), volume.geometry().vertexBox());
-        return computeIsoVertices(view, flags, marks, volume.geometry(), cubeBox, isovalue,
-                                  params, counts);
+        return computeIsoVertices(view, marks, volume.geometry(), cubeBox, isovalue, params,
+                                  counts);
     });
 }
 
@@ -304,7 +306,7 @@ std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientFi
     const GridGeometry& geom = volume.geometry();
     MarkBits bits(geom);
     markBitsInto(gradients.flags, reliable, geom.vertexBox(), bits);
-    return computeIsoVertices(volume, gradients.flags, bits, cubeBox, isovalue, params, counts);
+    return computeIsoVertices(volume, bits, cubeBox, isovalue, params, counts);
 }
 
 }  // namespace sharpct

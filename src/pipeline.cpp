@@ -135,8 +135,8 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         MarkBits bits(geom);
         markBitsInto(r.gradients.flags, r.reliable, all, bits);
         tbb::parallel_for(std::size_t(0), cubeSlabs.size(), [&](std::size_t i) {
-            parts[i] = computeIsoVertices(volume, r.gradients.flags, bits, cubeSlabs[i],
-                                          params.isovalue, params.features, counts[i]);
+            parts[i] = computeIsoVertices(volume, bits, cubeSlabs[i], params.isovalue,
+                                          params.features, counts[i]);
         });
         for (std::size_t i = 0; i < parts.size(); ++i) {
             r.vertices.insert(r.vertices.end(), parts[i].begin(), parts[i].end());

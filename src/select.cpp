@@ -25,10 +25,12 @@ MarkBits::MarkBits(const GridGeometry& geom, Index ringPlanes) {
     if (ringPlanes > 0) {
         reliable = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
         candidate = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
+        below = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
         anyCandidate = BoxArray<std::uint8_t>(flags, ringPlanes, 0);
     } else {
         reliable = BoxArray<std::uint64_t>(rows, 0);
         candidate = BoxArray<std::uint64_t>(rows, 0);
+        below = BoxArray<std::uint64_t>(rows, 0);
         anyCandidate = BoxArray<std::uint8_t>(flags, 0);
     }
 }
@@ -36,25 +38,29 @@ MarkBits::MarkBits(const GridGeometry& geom, Index ringPlanes) {
 namespace {
 
 /// Bits of 64 bytes: bit i of `rel` set iff marks[i] != 0, of `near` iff also flags[i] has
-/// kNearIsosurface.
+/// kNearIsosurface, of `below` iff flags[i] has kBelowIsovalue.
 inline void packWord(const std::uint8_t* marks, const std::uint8_t* flags, std::uint64_t& rel,
-                     std::uint64_t& near) {
-    rel = near = 0;
+                     std::uint64_t& near, std::uint64_t& below) {
+    rel = near = below = 0;
 #if defined(__SSE2__)
     const __m128i zero = _mm_setzero_si128(), nearBit = _mm_set1_epi8(kNearIsosurface);
+    const __m128i belowBit = _mm_set1_epi8(kBelowIsovalue);
     for (int k = 0; k < 4; ++k) {
         const __m128i m = _mm_loadu_si128(reinterpret_cast<const __m128i*>(marks + 16 * k));
         const __m128i f = _mm_loadu_si128(reinterpret_cast<const __m128i*>(flags + 16 * k));
         const __m128i isRel = _mm_xor_si128(_mm_cmpeq_epi8(m, zero), _mm_set1_epi8(-1));
         const __m128i isNear = _mm_cmpeq_epi8(_mm_and_si128(f, nearBit), nearBit);
+        const __m128i isBelow = _mm_cmpeq_epi8(_mm_and_si128(f, belowBit), belowBit);
         rel |= static_cast<std::uint64_t>(_mm_movemask_epi8(isRel)) << (16 * k);
         near |= static_cast<std::uint64_t>(_mm_movemask_epi8(_mm_and_si128(isRel, isNear)))
                 << (16 * k);
+        below |= static_cast<std::uint64_t>(_mm_movemask_epi8(isBelow)) << (16 * k);
     }
 #else
     for (int i = 0; i < 64; ++i) {
         rel |= static_cast<std::uint64_t>(marks[i] != 0) << i;
         near |= static_cast<std::uint64_t>(marks[i] != 0 && (flags[i] & kNearIsosurface)) << i;
+        below |= static_cast<std::uint64_t>((flags[i] & kBelowIsovalue) != 0) << i;
     }
 #endif
 }
@@ -75,8 +81,10 @@ void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8
             const std::uint8_t* fr = flags.data() + flags.offset({0, y, z});
             std::uint64_t* rel = bits.reliable.data() + bits.reliable.offset({0, y, z});
             std::uint64_t* cand = bits.candidate.data() + bits.candidate.offset({0, y, z});
+            std::uint64_t* below = bits.below.data() + bits.below.offset({0, y, z});
             std::fill_n(rel, words, 0);
             std::fill_n(cand, words, 0);
+            std::fill_n(below, words, 0);
             std::uint64_t any = 0;
             for (Index x0 = 0; x0 < nx; x0 += 64) {
                 const Index n = std::min<Index>(64, nx - x0);
@@ -90,7 +98,7 @@ void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8
                     fp = f;
                 }
                 const std::size_t w = static_cast<std::size_t>(1 + x0 / 64);
-                packWord(mp, fp, rel[w], cand[w]);
+                packWord(mp, fp, rel[w], cand[w], below[w]);
                 any |= cand[w];
             }
             bits.anyCandidate({0, y, z}) = any != 0;

@@ -460,9 +460,8 @@ private:
                 if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
                 mTileVertices[i].clear();
-                appendIsoVertices(scalars, mGradients.flags, mMarkBits, mGeom, t[i],
-                                  mParams.isovalue, mParams.features, counts[i],
-                                  mTileVertices[i], rowFlags());
+                appendIsoVertices(scalars, mMarkBits, mGeom, t[i], mParams.isovalue,
+                                  mParams.features, counts[i], mTileVertices[i], rowFlags());
             });
         });
         std::size_t total = 0;
@@ -539,12 +538,13 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
     // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
     // 64 MiB each: see io/gradients_h5.cpp).
     std::uint64_t bytes = layout.ringBytes(chunkPlanes, type, geom.dims.x, geom.dims.y);
-    if (!singlePass)  // the final marks as bits (MarkBits): two words per 64 vertices, a flag a row
-        bytes += static_cast<std::uint64_t>(layout.ringPlanes(StageLayout::Marks0 +
-                                                              static_cast<int>(layout.marksArrays() - 1),
-                                                              chunkPlanes)) *
-                 static_cast<std::uint64_t>(geom.dims.y) *
-                 (2 * sizeof(std::uint64_t) * static_cast<std::uint64_t>(MarkBits::words(geom.dims.x)) + 1);
+    if (!singlePass) {  // the final marks as bits (MarkBits): 3 words per 64 vertices, a flag a row
+        const int finalMarks = StageLayout::Marks0 + static_cast<int>(layout.marksArrays() - 1);
+        const std::uint64_t rowBytes =
+            3 * sizeof(std::uint64_t) * static_cast<std::uint64_t>(MarkBits::words(geom.dims.x)) + 1;
+        bytes += static_cast<std::uint64_t>(layout.ringPlanes(finalMarks, chunkPlanes)) *
+                 static_cast<std::uint64_t>(geom.dims.y) * rowBytes;
+    }
     if (writesGradients && !singlePass) {
         const std::uint64_t row = 32 * plane;
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +

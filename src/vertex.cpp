@@ -109,9 +109,8 @@ VertexSolve solveVertex(const PlaneSample* samples, std::size_t count, double is
     return solveSystem(accumulate(samples, count, isovalue), qv, eps);
 }
 
-VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count,
-                                    double isovalue, const Vec3d& q, double eps,
-                                    const Vec3d& reachMm) {
+VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count, double isovalue,
+                                    const Vec3d& q, double eps, const Vec3d& reachMm) {
     VertexSolve out;
     out.x = q;
     if (count == 0) return out;

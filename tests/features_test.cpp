@@ -3,6 +3,7 @@
 
 #include "sharpct/reliable.hpp"
 #include "sharpct/synth.hpp"
+#include "sharpct/volume.hpp"
 
 #include <gtest/gtest.h>
 
@@ -147,5 +148,66 @@ TEST(Features, WithoutSmoothVerticesTheSharpOnesAndTheCountsAreTheSame) {
         EXPECT_EQ(sharpOnly.corner, all.corner) << name;
         EXPECT_EQ(sharpOnly.fallbackFar, all.fallbackFar) << name;
         EXPECT_EQ(sharpOnly.fallbackNoGradient, all.fallbackNoGradient) << name;
+    }
+}
+
+// Active cubes are found from the below-isovalue bits a 64-cube word at a time. For rows of
+// cubes crossing the surface, boxes of one row that start and end at each active cube (and
+// one off it), on word edges and at the grid's faces must find exactly the cubes with a
+// bipolar edge (isActiveCube), in memory order.
+TEST(Features, ActiveCubesAreFoundWordByWordForAnyBox) {
+    Field f = make("flange", 140);
+    const GridGeometry& g = f.synth.scalar.geometry();
+    MarkBits bits(g);
+    markBitsInto(f.gradients.flags, f.reliable, g.vertexBox(), bits);
+    const Index nx = g.cubeBox().hi.x;
+    int rowsTried = 0, boxesWithCubes = 0;
+    for (Index z = 20; z < g.cubeBox().hi.z && rowsTried < 4; z += 23)
+        for (Index y = 20; y < g.cubeBox().hi.y && rowsTried < 4; y += 17) {
+            std::vector<Index> active;
+            for (Index x = 0; x < nx; ++x)
+                if (isActiveCube(f.gradients, {x, y, z})) active.push_back(x);
+            if (active.size() < 4) continue;
+            ++rowsTried;
+            std::vector<Index> edges{0, 1, 62, 63, 64, 65, 127, 128, 129, nx - 1, nx};
+            for (const Index x : active)
+                for (const Index e : {x - 1, x, x + 1, x + 2})
+                    if (e >= 0 && e <= nx) edges.push_back(e);
+            for (const Index lo : edges)
+                for (const Index hi : edges) {
+                    if (hi <= lo) continue;
+                    const Box box{{lo, y, z}, {hi, y + 1, z + 1}};
+                    FeatureCounts counts;
+                    const auto v = computeIsoVertices(f.synth.scalar, bits, box, f.synth.isovalue,
+                                                      FeatureParams{}, counts);
+                    std::vector<Index> expected;
+                    for (const Index x : active)
+                        if (x >= lo && x < hi) expected.push_back(x);
+                    ASSERT_EQ(v.size(), expected.size()) << y << " " << z << " " << lo << ".." << hi;
+                    for (std::size_t i = 0; i < v.size(); ++i) EXPECT_EQ(v[i].cube.x, expected[i]);
+                    boxesWithCubes += expected.empty() ? 0 : 1;
+                }
+        }
+    EXPECT_EQ(rowsTried, 4);
+    EXPECT_GT(boxesWithCubes, 100);
+}
+
+// A cube's corner x + 1 lies in the next word for x = 63 mod 64: a wall of the isosurface
+// between vertex columns 63 | 64 (and 127 | 128) makes those cubes active through that corner
+// alone.
+TEST(Features, ActiveCubesSeeTheCornerInTheNextWord) {
+    for (const double wall : {63.5, 127.5, 64.5}) {
+        const GridGeometry g{{200, 6, 5}, {1, 1, 1}, {0, 0, 0}};
+        Volume v(g, ScalarType::Float32);
+        forEach(g.vertexBox(), [&](const Index3& p) { v.setValueAt(p, double(p.x) - wall); });
+        const GradientField grads = computeGradients(v, g.vertexBox(), 0.0, 1e-3);
+        const BoxArray<std::uint8_t> none(g.vertexBox(), 0);
+        FeatureCounts counts;
+        const auto vertices =
+            computeIsoVertices(v, grads, none, g.cubeBox(), 0.0, FeatureParams{}, counts);
+        const Index wallCube = static_cast<Index>(wall);  // the cube between the two columns
+        const Index cubesPerColumn = (g.dims.y - 1) * (g.dims.z - 1);
+        ASSERT_EQ(counts.activeCubes, cubesPerColumn) << wall;
+        for (const IsoVertex& iv : vertices) EXPECT_EQ(iv.cube.x, wallCube) << wall;
     }
 }

@@ -118,8 +118,8 @@ TEST(Vertex, TheSmoothShortcutSettlesOnlyWhatTheSolveWouldCallSmoothAndNear) {
         std::vector<PlaneSample> s;
         const int n = 1 + static_cast<int>(trial % 24);
         for (int i = 0; i < n; ++i) {
-            const Vec3d nrm = unit({axis[0] + spread * u(rng), axis[1] + spread * u(rng),
-                                    axis[2] + spread * u(rng)});
+            const Vec3d nrm = unit(
+                {axis[0] + spread * u(rng), axis[1] + spread * u(rng), axis[2] + spread * u(rng)});
             const Vec3d c{offsetScale * u(rng), offsetScale * u(rng), offsetScale * u(rng)};
             const Vec3d p{0.3 * u(rng), 0.3 * u(rng), 0.6 * u(rng)};
             s.push_back(sampleOfPlane(nrm, c, p, mag(rng), 1.5));
@@ -152,17 +152,20 @@ TEST(Vertex, TheSmoothShortcutLeavesEdgesFarSolutionsAndTinyThresholdsToTheSolve
     const Vec3d reach{0.2, 0.2, 0.4};
     EXPECT_FALSE(solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, 0}, 0.1, reach).solved);
     // Below the smallest threshold it takes: solved (and an edge, as solveVertex says).
-    const VertexSolve tiny = solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, 0}, 1e-5, reach);
+    const VertexSolve tiny =
+        solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, 0}, 1e-5, reach);
     EXPECT_TRUE(tiny.solved);
     EXPECT_EQ(tiny.largeValues, 2);
     // The same planes 1 mm from q: smooth, but x may be beyond reach, so solved.
-    const VertexSolve far = solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, -1.0}, 0.1, reach);
+    const VertexSolve far =
+        solveVertexUnlessSmooth(s.data(), s.size(), 0.0, {0, 0, -1.0}, 0.1, reach);
     EXPECT_TRUE(far.solved);
     EXPECT_EQ(far.largeValues, 1);
     // Two planes at right angles: an edge, solved.
     std::vector<PlaneSample> e{sampleOfPlane({1, 0, 0}, {0, 0, 0}, {0.1, 0, 0}, 1, 0),
                                sampleOfPlane({0, 1, 0}, {0, 0, 0}, {0, 0.1, 0}, 1, 0)};
-    const VertexSolve edge = solveVertexUnlessSmooth(e.data(), e.size(), 0.0, {0, 0, 0}, 0.1, reach);
+    const VertexSolve edge =
+        solveVertexUnlessSmooth(e.data(), e.size(), 0.0, {0, 0, 0}, 0.1, reach);
     EXPECT_TRUE(edge.solved);
     EXPECT_EQ(edge.largeValues, 2);
 }
@@ -181,8 +184,8 @@ TEST(Vertex, PlanesInsideTheSmoothConeSolveSmoothAndNear) {
         std::uniform_real_distribution<double> u(-1.0, 1.0), mag(0.2, 5.0);
         int inside = 0;
         for (int trial = 0; trial < 20000; ++trial) {
-            const double spread = 0.4 * (u(rng) + 1.0) / 2.0;   // normal tilt up to ~22 deg
-            const double offset = 0.3 * (u(rng) + 1.0) / 2.0;   // plane offsets up to 0.3 mm
+            const double spread = 0.4 * (u(rng) + 1.0) / 2.0;  // normal tilt up to ~22 deg
+            const double offset = 0.3 * (u(rng) + 1.0) / 2.0;  // plane offsets up to 0.3 mm
             const Vec3d axis = unit({u(rng), u(rng), u(rng)});
             const Vec3d q{0.05 * u(rng), 0.05 * u(rng), 0.1 * u(rng)};
             std::vector<PlaneSample> s;

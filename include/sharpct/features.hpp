@@ -44,39 +44,35 @@ struct FeatureCounts {
 };
 
 /// Isosurface vertices of the active cubes in `cubeBox`, in cube memory order (z, y, x).
-/// `flags` (classify's bits) and `marks` (the final reliable marks as bits) must cover the
-/// cubes' selection regions: vertices from cubeBox.lo - regionRadius to cubeBox.hi +
-/// regionRadius (inclusive), clipped to the grid; `scalars` one voxel more (the physical
-/// gradients are recomputed from them). With `rowFlags` (band.hpp RowFlag bits), a row of cubes
-/// whose four vertex rows lack kRowHasNear is skipped: it has no active cube. The vertices are
-/// appended to `out` (a caller that keeps it keeps its memory).
+/// `marks` (markBitsInto's bits: the final reliable marks, and classify's near and below
+/// flags) must cover the cubes' selection regions: vertices from cubeBox.lo - regionRadius to
+/// cubeBox.hi + regionRadius (inclusive), clipped to the grid; `scalars` one voxel more (the
+/// physical gradients are recomputed from them). With `rowFlags` (band.hpp RowFlag bits), a row of
+/// cubes whose four vertex rows lack kRowHasNear is skipped: it has no active cube. The vertices
+/// are appended to `out` (a caller that keeps it keeps its memory).
 template <class T>
-void appendIsoVertices(const BoxView<T>& scalars, const BoxArray<std::uint8_t>& flags,
-                       const MarkBits& marks, const GridGeometry& geom, const Box& cubeBox,
-                       double isovalue, const FeatureParams& params, FeatureCounts& counts,
-                       std::vector<IsoVertex>& out,
+void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
+                       const Box& cubeBox, double isovalue, const FeatureParams& params,
+                       FeatureCounts& counts, std::vector<IsoVertex>& out,
                        const BoxArray<std::uint8_t>* rowFlags = nullptr);
 
 /// As appendIsoVertices, into a new vector.
 template <class T>
-std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars,
-                                          const BoxArray<std::uint8_t>& flags,
-                                          const MarkBits& marks, const GridGeometry& geom,
-                                          const Box& cubeBox, double isovalue,
-                                          const FeatureParams& params, FeatureCounts& counts,
+std::vector<IsoVertex> computeIsoVertices(const BoxView<T>& scalars, const MarkBits& marks,
+                                          const GridGeometry& geom, const Box& cubeBox,
+                                          double isovalue, const FeatureParams& params,
+                                          FeatureCounts& counts,
                                           const BoxArray<std::uint8_t>* rowFlags = nullptr) {
     std::vector<IsoVertex> out;
-    appendIsoVertices(scalars, flags, marks, geom, cubeBox, isovalue, params, counts, out, rowFlags);
+    appendIsoVertices(scalars, marks, geom, cubeBox, isovalue, params, counts, out, rowFlags);
     return out;
 }
 
 /// Type-dispatching entry for an in-memory volume.
 class Volume;
-std::vector<IsoVertex> computeIsoVertices(const Volume& volume,
-                                          const BoxArray<std::uint8_t>& flags,
-                                          const MarkBits& marks, const Box& cubeBox,
-                                          double isovalue, const FeatureParams& params,
-                                          FeatureCounts& counts);
+std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const MarkBits& marks,
+                                          const Box& cubeBox, double isovalue,
+                                          const FeatureParams& params, FeatureCounts& counts);
 
 /// As above from byte marks covering the whole grid (builds the bits; tests and tools).
 std::vector<IsoVertex> computeIsoVertices(const Volume& volume, const GradientField& gradients,

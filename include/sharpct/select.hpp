@@ -43,6 +43,7 @@ struct MarkBits {
     static constexpr Index kPad = 64;
     BoxArray<std::uint64_t> reliable;      ///< the mark is set
     BoxArray<std::uint64_t> candidate;     ///< the mark is set and the vertex is near the isosurface
+    BoxArray<std::uint64_t> below;         ///< the sample is below the isovalue (kBelowIsovalue)
     BoxArray<std::uint8_t> anyCandidate;   ///< x [0,1): 1 if the row holds a candidate
 
     MarkBits() = default;
@@ -53,7 +54,7 @@ struct MarkBits {
 };
 
 /// The bits of the whole rows of `box` (box.lo.x = 0, box.hi.x = nx) from the flags
-/// (kNearIsosurface) and the marks (non-zero: reliable).
+/// (kNearIsosurface, kBelowIsovalue) and the marks (non-zero: reliable).
 void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
                   const Box& box, MarkBits& bits);
 

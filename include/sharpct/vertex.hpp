@@ -73,8 +73,7 @@ SmoothCone smoothCone(double eps, const Vec3d& reachMm);
 /// the eigensolve. The bounds, for the largest eigenvalue l0 and any m: l0 >= R = m.Am / m.m
 /// (Rayleigh), l1 <= trace(A) - l0 (A is semi-definite), |x - q| <= |b' - A q| / l0; they are
 /// applied with a 1 % margin, far beyond the eigensolve's error (about 1e-8 trace(A)).
-VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count,
-                                    double isovalue, const Vec3d& q, double eps,
-                                    const Vec3d& reachMm);
+VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count, double isovalue,
+                                    const Vec3d& q, double eps, const Vec3d& reachMm);
 
 }  // namespace sharpct
