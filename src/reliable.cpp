@@ -311,6 +311,7 @@ public:
     void run(const RowReader& r, Index rowX0, Index x0, Index x1, std::uint8_t* marks,
              std::vector<Index>& uncertain) {
         for (auto& v : mTests) v.resize(static_cast<std::size_t>(kBlock));
+        for (auto& v : mPairs) v.resize(static_cast<std::size_t>(kBlock + 6));
         mUnsure.resize(static_cast<std::size_t>(kBlock));
         mAlive.resize(static_cast<std::size_t>(kBlock));
         // Blocks of kBlock vertices, an axis at a time: in noisy data most vertices fail a
@@ -326,6 +327,10 @@ public:
                 // Only a vertex whose own axis d is orthogonal reads the axis's DOESORTHMATCH
                 // tests: a block without one takes the tangent tests alone.
                 const bool orthogonal = anyAbove(w, n[d], mCosTangent);
+                if (d == 0) {  // along x every product is a pair product of the row itself
+                    alongX(w, self, selfFlags, i0, orthogonal);
+                    continue;
+                }
                 for (int s = 0; s < 2; ++s) {
                     const Index step = s ? 1 : -1;
                     const float* seq[3][3];
@@ -364,6 +369,43 @@ private:
         return t;
     }
 
+    /// The bits of one vertex's sequence from its five dot products: dA = n.n', dB = n.n'',
+    /// dC = n.n3, BA = n''.n', CB = n3.n''.
+    /// The reflections are never formed, only their dot products with n:
+    /// P = phi(n'', n') = ba n' - n'' with ba = 2 (n''.n'), so n.P = ba (n.n') - n.n'';
+    /// R = phi2(n3, n'') = phi(n'', Q) = bq Q - n'' with Q = phi(n3, n'') = cb n'' - n3,
+    /// cb = 2 (n3.n''), bq = 2 (n''.Q) = cb (2 n''.n'' - 1) = cb (n'' is unit to 1e-7),
+    /// and n.Q = cb (n.n'') - n.n3.
+    template <bool kOrthogonal>
+    __attribute__((always_inline)) static inline std::uint8_t sequenceBits(
+        float dA, float dB, float dC, float BA, float CB, float ad, std::uint8_t fa,
+        std::uint8_t fb, std::uint8_t fc, float k1, float k2, float cosT) {
+        const float margin = kMargin;
+        const float ba = 2.0f * BA;
+        const float cb = 2.0f * CB;
+        const float dP = ba * dA - dB;
+        const float dR = cb * (cb * dB - dC) - dB;
+        const float fP = dP * std::fabs(dP) - k2;
+        const float fR = dR * std::fabs(dR) - k2;
+        const int hA = fa & kGradientDefined;
+        const int hB = hA & fb;
+        const int hC = hB & fc;
+        const int tangent = hC & (fP >= 0.0f) & (fR >= 0.0f);
+        const int unsureT = hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin));
+        if constexpr (kOrthogonal) {
+            const float fA = dA * std::fabs(dA) - k1;
+            const float fB = dB * std::fabs(dB) - k1;
+            const int ortA = std::fabs(ad) > cosT;
+            const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
+            const int matchB = hA & ortA & (fA >= 0.0f);
+            const int unsure = (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
+            return static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
+                                             (unsure << 3) | (unsureT << 4));
+        } else {
+            return static_cast<std::uint8_t>(tangent | (unsureT << 4));
+        }
+    }
+
     /// Per vertex of a run, the tests of the sequence v + k*step*e_d (k = 1, 2, 3): bit 0
     /// the tangent test (phi and phi2 within alpha2: lines 1-5, and DOESORTHMATCHA's first
     /// form), bit 1 direct agreement of v' and v'' with v within alpha1 (DOESORTHMATCHA's
@@ -379,45 +421,42 @@ private:
         const float* __restrict c2, const float* __restrict ad, const std::uint8_t* __restrict fa,
         const std::uint8_t* __restrict fb, const std::uint8_t* __restrict fc, float k1, float k2,
         float cosT, std::uint8_t* __restrict out) {
-        const float margin = kMargin;
         for (Index i = 0; i < w; ++i) {
             const float x0 = n0[i], x1 = n1[i], x2 = n2[i];
             const float A0 = a0[i], A1 = a1[i], A2 = a2[i];
             const float B0 = b0[i], B1 = b1[i], B2 = b2[i];
             const float C0 = c0[i], C1 = c1[i], C2 = c2[i];
-            // The reflections are never formed, only their dot products with n:
-            // P = phi(n'', n') = ba n' - n'' with ba = 2 (n''.n'), so n.P = ba (n.n') - n.n'';
-            // R = phi2(n3, n'') = phi(n'', Q) = bq Q - n'' with Q = phi(n3, n'') = cb n'' - n3,
-            // cb = 2 (n3.n''), bq = 2 (n''.Q) = cb (2 n''.n'' - 1) = cb (n'' is unit to 1e-7),
-            // and n.Q = cb (n.n'') - n.n3.
             const float dA = x0 * A0 + x1 * A1 + x2 * A2;
             const float dB = x0 * B0 + x1 * B1 + x2 * B2;
             const float dC = x0 * C0 + x1 * C1 + x2 * C2;
-            const float ba = 2.0f * (B0 * A0 + B1 * A1 + B2 * A2);
-            const float cb = 2.0f * (C0 * B0 + C1 * B1 + C2 * B2);
-            const float dP = ba * dA - dB;
-            const float dR = cb * (cb * dB - dC) - dB;
-            const float fP = dP * std::fabs(dP) - k2;
-            const float fR = dR * std::fabs(dR) - k2;
-            const int hA = fa[i] & kGradientDefined;
-            const int hB = hA & fb[i];
-            const int hC = hB & fc[i];
-            const int tangent = hC & (fP >= 0.0f) & (fR >= 0.0f);
-            const int unsureT = hC & ((std::fabs(fP) <= margin) | (std::fabs(fR) <= margin));
-            if constexpr (kOrthogonal) {
-                const float fA = dA * std::fabs(dA) - k1;
-                const float fB = dB * std::fabs(dB) - k1;
-                const int ortA = std::fabs(ad[i]) > cosT;
-                const int direct = hB & (fA >= 0.0f) & (fB >= 0.0f);
-                const int matchB = hA & ortA & (fA >= 0.0f);
-                const int unsure =
-                    (hB & (std::fabs(fB) <= margin)) | (hA & (std::fabs(fA) <= margin));
-                out[i] = static_cast<std::uint8_t>(tangent | (direct << 1) | (matchB << 2) |
-                                                   (unsure << 3) | (unsureT << 4));
-            } else {
-                out[i] = static_cast<std::uint8_t>(tangent | (unsureT << 4));
-            }
+            const float BA = B0 * A0 + B1 * A1 + B2 * A2;
+            const float CB = C0 * B0 + C1 * B1 + C2 * B2;
+            out[i] = sequenceBits<kOrthogonal>(dA, dB, dC, BA, CB, ad[i], fa[i], fb[i], fc[i], k1,
+                                               k2, cosT);
         }
+    }
+    /// The same tests from precomputed dot products (the sequences along x, whose products
+    /// are pair products of the row: pairDots).
+    template <bool kOrthogonal>
+    SHARPCT_VECTOR_CLONES static void sequenceTestsFromDots(
+        Index w, const float* __restrict dA, const float* __restrict dB,
+        const float* __restrict dC, const float* __restrict BA, const float* __restrict CB,
+        const float* __restrict ad, const std::uint8_t* __restrict fa,
+        const std::uint8_t* __restrict fb, const std::uint8_t* __restrict fc, float k1, float k2,
+        float cosT, std::uint8_t* __restrict out) {
+        for (Index i = 0; i < w; ++i)
+            out[i] = sequenceBits<kOrthogonal>(dA[i], dB[i], dC[i], BA[i], CB[i], ad[i], fa[i],
+                                               fb[i], fc[i], k1, k2, cosT);
+    }
+    /// out[j] = n(j).n(j + k) over a row's normal components, for j in [0, count): the same
+    /// float operations, in the same order, as the sequence kernel's dot products (products
+    /// commute exactly), so a kernel reading them gives the same bits.
+    SHARPCT_VECTOR_CLONES static void pairDots(Index count, const float* __restrict n0,
+                                               const float* __restrict n1,
+                                               const float* __restrict n2, Index k,
+                                               float* __restrict out) {
+        for (Index j = 0; j < count; ++j)
+            out[j] = n0[j] * n0[j + k] + n1[j] * n1[j + k] + n2[j] * n2[j + k];
     }
     void sequenceTests(Index w, const float* const n[3], const float* const seq[3][3],
                        const std::uint8_t* const seqFlags[3], int d, bool orthogonal,
@@ -426,6 +465,33 @@ private:
         impl(w, n[0], n[1], n[2], seq[0][0], seq[0][1], seq[0][2], seq[1][0], seq[1][1],
              seq[1][2], seq[2][0], seq[2][1], seq[2][2], seq[0][d], seqFlags[0], seqFlags[1],
              seqFlags[2], mK1, mK2, mCosTangent, out);
+    }
+    /// Both sequences along x of the block's w vertices from i0 (row offsets): P_k[j] =
+    /// n(j).n(j + k) for j from i0 - 3 (P_k[3 + i] belongs to vertex i0 + i), then each
+    /// sequence reads its five products: step +1 n.n' = P1(i), n.n'' = P2(i), n.n3 = P3(i),
+    /// n''.n' = P1(i + 1), n3.n'' = P1(i + 2); step -1 the same at i - 1, i - 2, i - 3. Every
+    /// read stays within the x +- 3 the kernel's vertices have inside the grid.
+    void alongX(Index w, const float* const* self, const std::uint8_t* selfFlags, Index i0,
+                bool orthogonal) {
+        const Index j0 = i0 - 3;
+        float* p1 = mPairs[0].data();
+        float* p2 = mPairs[1].data();
+        float* p3 = mPairs[2].data();
+        pairDots(w + 5, self[0] + j0, self[1] + j0, self[2] + j0, 1, p1);          // j0 .. i0+w+1
+        pairDots(w + 2, self[0] + j0 + 1, self[1] + j0 + 1, self[2] + j0 + 1, 2, p2 + 1);
+        pairDots(w + 3, self[0] + j0, self[1] + j0, self[2] + j0, 3, p3);          // j0 .. i0+w-1
+        auto impl = orthogonal ? &sequenceTestsFromDots<true> : &sequenceTestsFromDots<false>;
+        for (int s = 0; s < 2; ++s) {
+            const Index step = s ? 1 : -1;
+            const std::uint8_t* f = selfFlags + i0;
+            std::uint8_t* out = mTests[static_cast<std::size_t>(s)].data();
+            if (step > 0)
+                impl(w, p1 + 3, p2 + 3, p3 + 3, p1 + 4, p1 + 5, self[0] + i0 + 1, f + 1, f + 2,
+                     f + 3, mK1, mK2, mCosTangent, out);
+            else
+                impl(w, p1 + 2, p2 + 1, p3, p1 + 1, p1, self[0] + i0 - 1, f - 1, f - 2, f - 3,
+                     mK1, mK2, mCosTangent, out);
+        }
     }
     /// Whether |v[i]| > c for some i < w.
     SHARPCT_VECTOR_CLONES static bool anyAbove(
@@ -512,6 +578,7 @@ private:
 
     float mK1, mK2, mCosTangent;
     std::vector<std::uint8_t> mTests[6];
+    std::vector<float> mPairs[3];  // alongX's P1, P2, P3
     std::vector<std::uint8_t> mUnsure, mAlive;
 };
 
