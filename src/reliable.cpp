@@ -215,24 +215,39 @@ bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresho
     return true;
 }
 
-/// acc[i] |= a[i] & b[i] & c[i]: marks of a whole sequence, a run at a time.
-SHARPCT_VECTOR_CLONES void orSequence(
-    Index n, const std::uint8_t* __restrict a, const std::uint8_t* __restrict b,
-    const std::uint8_t* __restrict c, std::uint8_t* __restrict acc) {
-    for (Index i = 0; i < n; ++i) acc[i] = static_cast<std::uint8_t>(acc[i] | (a[i] & b[i] & c[i]));
-}
+/// The previous marks of the six sequences of a run of vertices: seq[q][k] points at the
+/// marks of the k+1-th vertex of sequence q (x -, x +, y -, y +, z -, z +) for the run's
+/// first vertex.
+struct SequenceMarks {
+    const std::uint8_t* seq[6][3];
+};
 
 /// out[i] = previous mark; test[i] = 1 where EXTEND must look closer: not reliable before,
-/// gradient defined, and some sequence of 3 reliable vertices along an axis (acc). Returns
-/// whether any vertex needs the test.
-SHARPCT_VECTOR_CLONES bool extendCandidates(
-    Index n, const std::uint8_t* __restrict previous, const std::uint8_t* __restrict flags,
-    std::uint8_t* __restrict acc, std::uint8_t* __restrict out) {
+/// gradient defined, and some sequence of 3 reliable vertices along an axis. One pass over
+/// the 18 rows of marks (it was six or-passes and a seventh). Returns whether any vertex
+/// needs the test.
+SHARPCT_VECTOR_CLONES bool extendCandidates(Index n, const SequenceMarks& m,
+                                            const std::uint8_t* __restrict previous,
+                                            const std::uint8_t* __restrict flags,
+                                            std::uint8_t* __restrict test,
+                                            std::uint8_t* __restrict out) {
+    const std::uint8_t *__restrict a0 = m.seq[0][0], *__restrict b0 = m.seq[0][1],
+                       *__restrict c0 = m.seq[0][2], *__restrict a1 = m.seq[1][0],
+                       *__restrict b1 = m.seq[1][1], *__restrict c1 = m.seq[1][2],
+                       *__restrict a2 = m.seq[2][0], *__restrict b2 = m.seq[2][1],
+                       *__restrict c2 = m.seq[2][2], *__restrict a3 = m.seq[3][0],
+                       *__restrict b3 = m.seq[3][1], *__restrict c3 = m.seq[3][2],
+                       *__restrict a4 = m.seq[4][0], *__restrict b4 = m.seq[4][1],
+                       *__restrict c4 = m.seq[4][2], *__restrict a5 = m.seq[5][0],
+                       *__restrict b5 = m.seq[5][1], *__restrict c5 = m.seq[5][2];
     std::uint8_t any = 0;
     for (Index i = 0; i < n; ++i) {
+        const std::uint8_t acc = static_cast<std::uint8_t>(
+            (a0[i] & b0[i] & c0[i]) | (a1[i] & b1[i] & c1[i]) | (a2[i] & b2[i] & c2[i]) |
+            (a3[i] & b3[i] & c3[i]) | (a4[i] & b4[i] & c4[i]) | (a5[i] & b5[i] & c5[i]));
         out[i] = previous[i];
-        acc[i] = static_cast<std::uint8_t>(acc[i] & (previous[i] ^ 1) & flags[i]);
-        any = static_cast<std::uint8_t>(any | acc[i]);
+        test[i] = static_cast<std::uint8_t>(acc & (previous[i] ^ 1) & flags[i]);
+        any = static_cast<std::uint8_t>(any | test[i]);
     }
     return any != 0;
 }
@@ -686,15 +701,18 @@ void extendReliableOnceInto(const GradientField& gradients, const BoxArray<std::
         for (Index i = v1; i < x1; ++i) scalar(i);
         if (v1 == v0) return true;
         const Index n = v1 - v0;
-        test.assign(static_cast<std::size_t>(n), 0);
+        test.resize(static_cast<std::size_t>(n));
         const std::uint8_t* self = prev.row(0, 0) + v0;
-        for (Index k : {-1, 1})  // along x: the row itself, shifted
-            orSequence(n, self + k, self + 2 * k, self + 3 * k, test.data());
-        for (int d = 1; d <= 2; ++d)
-            for (Index k : {-1, 1})
-                orSequence(n, prev.row(d, k) + v0, prev.row(d, 2 * k) + v0,
-                           prev.row(d, 3 * k) + v0, test.data());
-        if (!extendCandidates(n, self, reader.flagRow(0, 0) + v0, test.data(), out + v0))
+        SequenceMarks m;
+        for (int s = 0; s < 2; ++s) {
+            const Index k = s ? 1 : -1;
+            for (Index j = 1; j <= 3; ++j) {
+                m.seq[s][j - 1] = self + j * k;  // along x: the row itself, shifted
+                m.seq[2 + s][j - 1] = prev.row(1, j * k) + v0;
+                m.seq[4 + s][j - 1] = prev.row(2, j * k) + v0;
+            }
+        }
+        if (!extendCandidates(n, m, self, reader.flagRow(0, 0) + v0, test.data(), out + v0))
             return true;
         // The candidates are few: skip 8 test bytes at a time while they are all zero.
         const std::uint8_t* tests = test.data();
