@@ -344,22 +344,19 @@ public:
                 const bool orthogonal = anyAbove(w, n[d], mCosTangent);
                 if (d == 0) {  // along x every product is a pair product of the row itself
                     alongX(w, self, selfFlags, i0, orthogonal);
-                    continue;
-                }
-                for (int s = 0; s < 2; ++s) {
-                    const Index step = s ? 1 : -1;
-                    const float* seq[3][3];
-                    const std::uint8_t* seqFlags[3];
-                    for (Index k = 1; k <= 3; ++k) {
-                        // Along x the sequence is the row itself shifted; along y, z other rows.
-                        const Index shift = d == 0 ? step * k : 0;
-                        const float* const* row = d == 0 ? self : r.normalRow(d, step * k);
-                        const std::uint8_t* f = d == 0 ? selfFlags : r.flagRow(d, step * k);
-                        for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0 + shift;
-                        seqFlags[k - 1] = f + i0 + shift;
+                } else {
+                    for (int s = 0; s < 2; ++s) {  // along y and z the sequences are other rows
+                        const Index step = s ? 1 : -1;
+                        const float* seq[3][3];
+                        const std::uint8_t* seqFlags[3];
+                        for (Index k = 1; k <= 3; ++k) {
+                            const float* const* row = r.normalRow(d, step * k);
+                            for (int c = 0; c < 3; ++c) seq[k - 1][c] = row[c] + i0;
+                            seqFlags[k - 1] = r.flagRow(d, step * k) + i0;
+                        }
+                        sequenceTests(w, n, seq, seqFlags, d, orthogonal,
+                                      mTests[static_cast<std::size_t>(2 * d + s)].data());
                     }
-                    sequenceTests(w, n, seq, seqFlags, d, orthogonal,
-                                  mTests[static_cast<std::size_t>(2 * d + s)].data());
                 }
                 // Few vertices left (noisy data): the exact path decides them one by one,
                 // with its early exits, cheaper than the remaining axes for the whole block.
