@@ -260,7 +260,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             if (activeInRow.empty()) continue;
             // The samples of a cube's rows come from planes written long before (L3 or
             // memory): prefetch those of the active cube two ahead while this one is solved.
-            for (int dz = 0; dz < 6; ++dz)
+            const std::size_t n = activeInRow.size();
+            for (int dz = 0; dz < 6 && n > 2; ++dz)
                 for (int dy = 0; dy < 6; ++dy) {
                     const Index py = y - 2 + dy, pz = z - 2 + dz;
                     const bool corner = (dy == 0 || dy == 5) && (dz == 0 || dz == 5);
@@ -269,7 +270,6 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                         !corner && inGrid ? scalars.data() + scalars.offset({viewX0, py, pz})
                                           : nullptr;
                 }
-            const std::size_t n = activeInRow.size();
             for (std::size_t k = 0; k < n; ++k) {
                 if (k + 2 < n) {
                     const Index px = activeInRow[k + 2] - viewX0;
