@@ -260,8 +260,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
         writeSeconds = since(t0);
     } else {
-        // A fresh reader for the main pass (forward-only formats restart from the top).
+        // A fresh reader for the main pass (forward-only formats restart from the top). After
+        // the statistics pass every sample has been checked for NaN/Inf already.
         reader = source.open();
+        if (statsPass) reader->skipSampleCheck();
         std::unique_ptr<io::PlyPointWriter> vertices;
         std::unique_ptr<io::GradientH5Writer> gradients;
         if (options.writeVertices)

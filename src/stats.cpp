@@ -89,13 +89,13 @@ constexpr double kMinPeakMassFraction = 2e-3;
 constexpr double kMinPeakMassSamples = 64.0;
 constexpr double kPeakSignificance = 4.0;
 
-
-template <class T>
+/// Without the sum the samples must be finite (a reader's, which checks them).
+template <bool kWithSum, class T>
 SampleRange valueRange(const T* p, std::size_t n) {
     return tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, n, kGrainSamples), SampleRange{},
         [p](const tbb::blocked_range<std::size_t>& r, SampleRange acc) {
-            const SampleRange part = sampleRange(p + r.begin(), r.size());
+            const SampleRange part = laneRange<kWithSum>(p + r.begin(), r.size());
             acc.lo = std::min(acc.lo, part.lo);
             acc.hi = std::max(acc.hi, part.hi);
             acc.sum += part.sum;
@@ -275,8 +275,11 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
         return st;
     }
     std::mutex merge;  // forEachSlab may hand slabs over from several threads at once
+    // Range only: no sum, so no mean. Only reader passes ask for that, and readers hand out
+    // finite samples; the sum's conversions made up most of the kernel's work.
     forEachSlab([&](const T* p, std::size_t count) {
-        const SampleRange part = valueRange(p, count);
+        const SampleRange part =
+            withHistogram ? valueRange<true>(p, count) : valueRange<false>(p, count);
         const std::lock_guard<std::mutex> lock(merge);
         r.lo = std::min(r.lo, part.lo);
         r.hi = std::max(r.hi, part.hi);
@@ -291,7 +294,8 @@ VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::
     st.minValue = r.lo;
     st.maxValue = r.hi;
     st.sampleCount = n;
-    st.meanValue = r.sum / static_cast<double>(n);
+    st.meanValue =
+        withHistogram ? r.sum / static_cast<double>(n) : std::numeric_limits<double>::quiet_NaN();
     if (!withHistogram) {  // range only: no second pass
         st.iso50 = 0.5 * (st.minValue + st.maxValue);
         return st;

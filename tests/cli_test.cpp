@@ -266,20 +266,27 @@ TEST_F(Cli, BadInputsFailCleanlyWithoutOutputs) {
         {"encoding", "NRRD0004\ntype: float\ndimension: 3\nsizes: 3 3 3\nendian: little\nencoding: bzip2\n",
          floatBytes(okBody), "bzip2"},
     };
-    for (const BadCase& c : cases) {
-        const fs::path in = writeRaw(c.label + ".nrrd", c.header, c.body);
-        const fs::path out = mDir / ("out-" + c.label);
-        const Result r = run("run " + in.string() + " -o " + out.string());
-        EXPECT_EQ(r.exitCode, 2) << c.label << ": " << r.err;
-        EXPECT_NE(r.err.find(in.string()), std::string::npos) << c.label << ": " << r.err;
-        EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.label << ": " << r.err;
-        EXPECT_TRUE(emptyOrMissing(out)) << c.label;
-        // One error line (a warning about the missing spacing may precede it).
-        std::istringstream lines(r.err);
-        int errors = 0;
-        for (std::string line; std::getline(lines, line);) errors += line.rfind("sharpct: error: ", 0) == 0;
-        EXPECT_EQ(errors, 1) << c.label << ": " << r.err;
-    }
+    // With the defaults the statistics pass meets the bad samples; with the isovalue given it
+    // reads the range only; with the minimum gradient given too there is no such pass.
+    const std::vector<std::string> modes = {"", " --isovalue 1",
+                                            " --isovalue 1 --min-gradient 0.01"};
+    for (const BadCase& c : cases)
+        for (const std::string& mode : modes) {
+            const fs::path in = writeRaw(c.label + ".nrrd", c.header, c.body);
+            const fs::path out = mDir / ("out-" + c.label);
+            SCOPED_TRACE(c.label + mode);
+            const Result r = run("run " + in.string() + mode + " -o " + out.string());
+            EXPECT_EQ(r.exitCode, 2) << c.label << ": " << r.err;
+            EXPECT_NE(r.err.find(in.string()), std::string::npos) << c.label << ": " << r.err;
+            EXPECT_NE(r.err.find(c.expect), std::string::npos) << c.label << ": " << r.err;
+            EXPECT_TRUE(emptyOrMissing(out)) << c.label;
+            // One error line (a warning about the missing spacing may precede it).
+            std::istringstream lines(r.err);
+            int errors = 0;
+            for (std::string line; std::getline(lines, line);)
+                errors += line.rfind("sharpct: error: ", 0) == 0;
+            EXPECT_EQ(errors, 1) << c.label << ": " << r.err;
+        }
 }
 
 TEST_F(Cli, MissingFileUnsupportedFormatAndBadIsovalueFailCleanly) {

@@ -233,7 +233,12 @@ void expectReaderStatsEqual(const Volume& v) {
     EXPECT_EQ(range.minValue, ref.minValue);
     EXPECT_EQ(range.maxValue, ref.maxValue);
     EXPECT_EQ(range.sampleCount, ref.sampleCount);
-    EXPECT_NEAR(range.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+    // The range alone has a mean where counting the values gave it for free.
+    constexpr bool kCounted = std::is_integral_v<T> && sizeof(T) <= 2;
+    if (kCounted)
+        EXPECT_NEAR(range.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+    else
+        EXPECT_TRUE(std::isnan(range.meanValue));
     // Slabs read on every thread, a reader each: the same statistics.
     for (const bool withHistogram : {true, false}) {
         std::uint64_t bytes = 0;
@@ -242,7 +247,11 @@ void expectReaderStatsEqual(const Volume& v) {
         EXPECT_EQ(par.minValue, ref.minValue);
         EXPECT_EQ(par.maxValue, ref.maxValue);
         EXPECT_EQ(par.sampleCount, ref.sampleCount);
-        EXPECT_NEAR(par.meanValue, ref.meanValue, 1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+        if (withHistogram || kCounted)
+            EXPECT_NEAR(par.meanValue, ref.meanValue,
+                        1e-9 * std::max(1.0, std::fabs(ref.meanValue)));
+        else
+            EXPECT_TRUE(std::isnan(par.meanValue));
         if (withHistogram || sizeof(T) <= 2) {
             EXPECT_EQ(par.histogram, ref.histogram);
             EXPECT_EQ(par.iso50, ref.iso50);

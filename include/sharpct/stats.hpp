@@ -97,9 +97,10 @@ SampleRange sampleRange(const T* p, std::size_t n);
 template <class T>
 SampleRange sampleMinMax(const T* p, std::size_t n);
 
-/// Range, mean and sample count only (one pass; 8/16-bit samples get the histogram anyway,
-/// it is free): what a run needs when the isovalue is given. iso50 is the range midpoint and
-/// bimodal false unless the histogram was computed.
+/// Range and sample count only (one pass; 8/16-bit samples get the histogram and the mean
+/// anyway, they are free): what a run needs when the isovalue is given. iso50 is the range
+/// midpoint and bimodal false unless the histogram was computed; the mean of samples wider than
+/// 16 bits is NaN (summing them made up most of the pass's arithmetic).
 VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes);
 
 }  // namespace sharpct

@@ -617,7 +617,7 @@ void Hdf5VolumeReader::readBox(const Box& box, void* out) {
     if (H5Dread(mData.get(), mMemType, memSpace.get(), mFileSpace.get(), H5P_DEFAULT, out) < 0)
         ioFail(mWho, "cannot read box " + boxText(box));
     mBytesRead += static_cast<std::uint64_t>(box.count()) * mFileSampleBytes;
-    checkFiniteSamples(box, out, mInfo.type, mPath + ":" + mDataset);
+    checkSamples(box, out, mPath + ":" + mDataset);
 }
 
 // ------------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ void MemoryReader::readBox(const Box& box, void* out) {
             dst += row;
         }
     mBytesRead += static_cast<std::uint64_t>(box.count()) * size;
+    checkSamples(box, out, mInfo.sourcePath);  // as every reader: finite samples only
 }
 
 }  // namespace sharpct::io

@@ -140,7 +140,7 @@ public:
         const auto count = static_cast<std::size_t>(box.count());
         detail::toHostOrder(static_cast<std::byte*>(out), count, static_cast<std::size_t>(size),
                             mBigEndian);
-        checkFiniteSamples(box, out, mInfo.type, mSource);
+        checkSamples(box, out, mSource);
     }
 
 private:
@@ -221,7 +221,7 @@ public:
                 std::memcpy(dst, plane + static_cast<std::size_t>(box.lo.x + n.x * y) * size,
                             rowBytes);
         }
-        checkFiniteSamples(box, out, mInfo.type, mSource);
+        checkSamples(box, out, mSource);
     }
 
 private:
@@ -351,6 +351,10 @@ const char* const kSupportedFormats =
     "--raw-dims/--raw-type (raw)";
 
 }  // namespace
+
+void VolumeReader::checkSamples(const Box& box, const void* data, const std::string& source) const {
+    if (mCheckSamples) checkFiniteSamples(box, data, mInfo.type, source);
+}
 
 void checkFiniteSamples(const Box& box, const void* data, ScalarType type,
                         const std::string& source) {

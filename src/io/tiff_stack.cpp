@@ -406,7 +406,7 @@ void TiffStackReader::readBox(const Box& box, void* out) {
         else
             readStrips(z, box, plane);
         const Box planeBox{{box.lo.x, box.lo.y, z}, {box.hi.x, box.hi.y, z + 1}};
-        checkFiniteSamples(planeBox, plane, mInfo.type, mSlices[static_cast<std::size_t>(z)].file);
+        checkSamples(planeBox, plane, mSlices[static_cast<std::size_t>(z)].file);
     }
 }
 

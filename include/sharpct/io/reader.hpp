@@ -50,9 +50,17 @@ public:
     /// Replace the spacing the file gave (or did not give: TIFF stacks) by the user's.
     void overrideSpacing(const Vec3d& spacingMm) { mInfo.geometry.spacingMm = spacingMm; }
 
+    /// Stop checking float samples for NaN/Inf, for a pass over a file whose every sample an
+    /// earlier pass has checked (the job's main pass after its statistics pass).
+    void skipSampleCheck() { mCheckSamples = false; }
+
 protected:
+    /// checkFiniteSamples(box, data, mInfo.type, source) unless skipSampleCheck() was called.
+    void checkSamples(const Box& box, const void* data, const std::string& source) const;
+
     VolumeInfo mInfo;
     std::uint64_t mBytesRead = 0;
+    bool mCheckSamples = true;
 };
 
 /// Options for headerless raw input (`--raw-dims X,Y,Z --raw-type uint16 ...`).
