@@ -1,10 +1,12 @@
 #include "sharpct/gradient.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/detail/assert.hpp"
 #include "sharpct/detail/vector_clones.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace sharpct {
 
@@ -25,6 +27,84 @@ void computeGradientsInto(const BoxView<T>& s, const GridGeometry& geom, const B
                           double isovalue, double minMagnitude, GradientField& out) {
     classifyInto(s, geom, outBox, isovalue, out.flags);
     computeNormalsInto(s, geom, outBox, minMagnitude, nullptr, 0, out);
+}
+
+namespace {
+
+constexpr Index roundUp16(Index n) { return (n + 15) / 16 * 16; }
+
+}  // namespace
+
+// Band ring layout: each plane's rows packed into blocks of at least 16 rows of the widest
+// kind (3 components, each padded to 16 floats), a plane's rows never sharing a block with
+// another plane's. So a plane needs at most ceil(ny / 16) blocks and the ring at most
+// ringPlanes times that, and blocks freed by the plane leaving the ring are the next taken.
+std::uint64_t NormalArray::bandRingBytes(Index nx, Index ny, Index ringPlanes) {
+    const auto rowMax = static_cast<std::uint64_t>(3 * roundUp16(nx));
+    const auto blocksPerPlane = static_cast<std::uint64_t>((ny + 15) / 16);
+    return (static_cast<std::uint64_t>(ringPlanes) * blocksPerPlane * 16 * rowMax +
+            2 * static_cast<std::uint64_t>(roundUp16(nx))) *
+           sizeof(float);
+}
+
+NormalArray NormalArray::bandRing(const Box& box, Index ringPlanes) {
+    SHARPCT_ASSERT(box.lo.x == 0 && box.lo.y == 0 && ringPlanes > 0);
+    NormalArray a;
+    BandRingState& r = a.mRing;
+    r.banded = true;
+    r.nx = box.hi.x;
+    r.ny = box.hi.y;
+    r.planes = ringPlanes;
+    r.blockFloats = static_cast<std::size_t>(16 * 3 * roundUp16(r.nx));
+    r.blockCount = static_cast<std::size_t>(ringPlanes * ((r.ny + 15) / 16));
+    // Slack of a row either side: row pointers are formed for any x of the row.
+    r.storage =
+        detail::PageBuffer<float>(bandRingBytes(r.nx, r.ny, ringPlanes) / sizeof(float), 0.0f);
+    BandRow empty;
+    empty.start = static_cast<std::size_t>(roundUp16(r.nx));
+    r.rows.assign(static_cast<std::size_t>(ringPlanes * r.ny), empty);
+    r.blocksOfSlot.assign(static_cast<std::size_t>(ringPlanes), {});
+    return a;
+}
+
+void NormalArray::beginPlane(Index z) {
+    BandRingState& r = mRing;
+    SHARPCT_ASSERT(r.banded && z >= 0);
+    std::vector<std::size_t>& mine = r.blocksOfSlot[static_cast<std::size_t>(z % r.planes)];
+    // Plane z - planes leaves: its blocks, last one first, are taken again before fresh ones.
+    r.freeBlocks.insert(r.freeBlocks.end(), mine.begin(), mine.end());
+    mine.clear();
+    r.cursor = r.blockEnd = 0;
+}
+
+void NormalArray::placeRow(Index z, Index y, Index lo, Index hi) {
+    BandRingState& r = mRing;
+    lo = std::max<Index>(lo, 0);
+    hi = std::min(hi, r.nx);
+    BandRow& row = r.rows[bandRow({0, y, z})];
+    if (hi <= lo) {
+        row = BandRow{static_cast<std::size_t>(roundUp16(r.nx)), 0, 0};
+        return;
+    }
+    const Index stride = roundUp16(hi - lo);
+    const auto need = static_cast<std::size_t>(3 * stride);
+    if (r.cursor + need > r.blockEnd) {  // a new block
+        std::size_t block;
+        if (!r.freeBlocks.empty()) {
+            block = r.freeBlocks.back();
+            r.freeBlocks.pop_back();
+        } else {
+            // A hard check: past the bound the storage would overflow.
+            if (r.freshBlock >= r.blockCount)
+                throw std::logic_error("NormalArray: band ring needs more blocks than its bound");
+            block = r.freshBlock++;
+        }
+        r.blocksOfSlot[static_cast<std::size_t>(z % r.planes)].push_back(block);
+        r.cursor = static_cast<std::size_t>(roundUp16(r.nx)) + block * r.blockFloats;
+        r.blockEnd = r.cursor + r.blockFloats;
+    }
+    row = BandRow{r.cursor, lo, stride};
+    r.cursor += need;
 }
 
 namespace {
@@ -93,10 +173,9 @@ void computeNormalsInto(const BoxView<T>& s, const GridGeometry& geom, const Box
     const Index w = box.hi.x - box.lo.x;
     for (Index z = box.lo.z; z < box.hi.z; ++z) {
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            const std::size_t at = out.normal.offset({box.lo.x, y, z});
-            float* nx = out.normal.component(0) + at;
-            float* ny = out.normal.component(1) + at;
-            float* nz = out.normal.component(2) + at;
+            float* nx = out.normal.rowPointer(0, {box.lo.x, y, z});
+            float* ny = out.normal.rowPointer(1, {box.lo.x, y, z});
+            float* nz = out.normal.rowPointer(2, {box.lo.x, y, z});
             Vec3f* gradient =
                 storeGradient ? out.gradient.data() + out.gradient.offset({box.lo.x, y, z}) : nullptr;
             std::uint8_t* flags = out.flags.data() + out.flags.offset({box.lo.x, y, z});

@@ -68,10 +68,9 @@ public:
 private:
     static Vec3d at(const float* const* n, Index i) { return {n[0][i], n[1][i], n[2][i]}; }
     void set(int d, Index k, bool inGrid, const Index3& p) {
-        const std::size_t o = inGrid ? mG.normal.offset(p) : 0;
         mFlags[d][k + 3] = inGrid ? mG.flags.data() + mG.flags.offset(p) : nullptr;
         for (int c = 0; c < 3; ++c)
-            mNormals[d][k + 3][c] = inGrid ? mG.normal.component(c) + o : nullptr;
+            mNormals[d][k + 3][c] = inGrid ? mG.normal.rowPointer(c, p) : nullptr;
     }
 
     const GradientField& mG;

@@ -44,6 +44,7 @@ struct StageLayout {
     Index regionRadius = 4;
     BandRadii radii;
     bool singlePass = false;
+    bool bandLimited = true;  // normals in a band ring
     Index gradientOffset = 0, featureOffset = 0, lastMarksOffset = 0;
 
     /// Arrays kept in rings.
@@ -52,7 +53,8 @@ struct StageLayout {
     StageLayout(const Parameters& p, bool singlePassBaseline)
         : regionRadius(p.features.select.regionRadius),
           radii(p.features.select.regionRadius, p.reliable.extendIterations),
-          singlePass(singlePassBaseline) {
+          singlePass(singlePassBaseline),
+          bandLimited(p.bandLimited) {
         if (singlePass) {
             stages = {{"read", StageKind::Read, 0}, {"gradient", StageKind::CentralDifference, 1}};
             return;
@@ -100,8 +102,10 @@ struct StageLayout {
         const auto planes = [&](int a) { return static_cast<std::uint64_t>(ringPlanes(a, bz)); };
         const auto plane = static_cast<std::uint64_t>(nx * ny);
         if (singlePass) return planes(Scalars) * (scalarSize(type) + sizeof(Vec3f)) * plane;
-        std::uint64_t bytes = (planes(Scalars) * scalarSize(type) + planes(Flags) +
-                               planes(Normals) * sizeof(Vec3f)) * plane;
+        std::uint64_t bytes =
+            (planes(Scalars) * scalarSize(type) + planes(Flags)) * plane +
+            (bandLimited ? NormalArray::bandRingBytes(nx, ny, ringPlanes(Normals, bz))
+                         : planes(Normals) * sizeof(Vec3f) * plane);
         for (Index i = 0; i < marksArrays(); ++i) bytes += planes(Marks0 + static_cast<int>(i)) * plane;
         // Row spans and row flags: a few words a row.
         const std::size_t levels = radii.levels().size();
@@ -245,7 +249,11 @@ public:
             mBaselineGradients = BoxArray<Vec3f>(all, ring(StageLayout::Scalars), Vec3f{});
         } else {
             mGradients.flags = BoxArray<std::uint8_t>(all, ring(StageLayout::Flags), 0);
-            mGradients.normal = NormalArray(all, ring(StageLayout::Normals));
+            // With a band, each plane keeps its rows' band spans only (a fifth of the planes
+            // on (a)): fewer first touches, the same values where anything reads them.
+            mGradients.normal = mParams.bandLimited
+                                    ? NormalArray::bandRing(all, ring(StageLayout::Normals))
+                                    : NormalArray(all, ring(StageLayout::Normals));
             mPlaneSpans = BandSpans(mGeom, mLayout.radii.levels(), ring(StageLayout::PlaneSpans));
             mRowNear = rowFlagArray(mGeom, ring(StageLayout::PlaneSpans));
             mBand = BandSpans(mGeom, mLayout.radii.levels(), ring(StageLayout::Band));
@@ -373,9 +381,18 @@ private:
             case StageKind::Gradient:
                 // The band's z pass a plane at a time (a few words a row), then the normals
                 // brick by brick.
-                if (mParams.bandLimited)
-                    for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
+                if (mParams.bandLimited) {
+                    const int level = mBand.level(radii.normals);
+                    for (Index z = chunk.lo.z; z < chunk.hi.z; ++z) {
                         bandSpansInto(mPlaneSpans, mGeom, z, mBand);
+                        // Every read of normals stays in the normals' spans (each stage's
+                        // radius is the next one's plus what it reads around a vertex).
+                        mGradients.normal.placePlane(z, [&](Index y) {
+                            const RowSpan& span = mBand.span(level, y, z);
+                            return std::pair<Index, Index>(span.lo, span.hi);
+                        });
+                    }
+                }
                 forTiles(t, st.name, [&](const Box& b) {
                     computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
                                        radii.normals, mGradients);

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <utility>
+#include <vector>
 
 using namespace sharpct;
 
@@ -159,4 +161,57 @@ TEST(Gradient, BandLimitedNormalsAreTheFullNormalsInsideTheBand) {
         });
         EXPECT_GT(inside, 1000);
     }
+}
+
+TEST(Gradient, BandRingKeepsEveryLivePlanesRowsApartWithinItsBound) {
+    // Planes of random row spans (empty, whole, clipped, tiny next to whole rows: the most
+    // blocks) placed one after another; after each, every value written into the planes still
+    // in the ring must be there. A row overlapping another, or a block reused too early,
+    // overwrites one; a plane needing more blocks than the bound trips an assertion.
+    const Index nx = 37, ny = 23, planes = 5;
+    NormalArray ring = NormalArray::bandRing({{0, 0, 0}, {nx, ny, 60}}, planes);
+    std::uint32_t seed = 12345;
+    auto next = [&] { return seed = seed * 1664525u + 1013904223u; };
+    std::vector<std::vector<std::pair<Index, Index>>> spans(60);
+    auto value = [](int d, Index x, Index y, Index z) {
+        return float(d + 4 * (x + 64 * (y + 64 * z)));
+    };
+    auto check = [&](const NormalArray& a, Index z) {
+        for (Index y = 0; y < ny; ++y) {
+            const auto [lo, hi] = spans[static_cast<std::size_t>(z)][static_cast<std::size_t>(y)];
+            for (int d = 0; d < 3; ++d)
+                for (Index x = std::max<Index>(lo, 0); x < std::min(hi, nx); ++x)
+                    ASSERT_EQ(a.rowPointer(d, {x, y, z})[0], value(d, x, y, z))
+                        << x << " " << y << " " << z;
+        }
+    };
+    for (Index z = 0; z < 60; ++z) {
+        auto& s = spans[static_cast<std::size_t>(z)];
+        for (Index y = 0; y < ny; ++y) {
+            const std::uint32_t kind = z >= 40 && z < 50 ? 1 : next() % 5;  // whole planes too
+            const Index a = Index(next() % nx), b = Index(next() % nx);
+            s.emplace_back(kind == 0   ? std::pair<Index, Index>(0, 0)
+                           : kind == 1 ? std::pair<Index, Index>(-3, nx + 5)
+                           : kind == 2
+                               ? std::pair<Index, Index>(a, a + 1)
+                               : std::pair<Index, Index>(std::min(a, b), std::max(a, b) + 1));
+        }
+        ring.placePlane(z, [&](Index y) { return s[static_cast<std::size_t>(y)]; });
+        for (Index y = 0; y < ny; ++y)
+            for (int d = 0; d < 3; ++d)
+                for (Index x = std::max<Index>(s[static_cast<std::size_t>(y)].first, 0);
+                     x < std::min(s[static_cast<std::size_t>(y)].second, nx); ++x)
+                    ring.rowPointer(d, {x, y, z})[0] = value(d, x, y, z);
+        for (Index live = std::max<Index>(0, z - planes + 1); live <= z; ++live) check(ring, live);
+    }
+    // A copy holds the same values in storage of its own.
+    NormalArray copy = ring;
+    for (Index live = 60 - planes; live < 60; ++live) check(copy, live);
+    for (Index y = 0; y < ny; ++y) {
+        const auto [lo, hi] = spans[59][static_cast<std::size_t>(y)];
+        if (std::max<Index>(lo, 0) < std::min(hi, nx))
+            for (int d = 0; d < 3; ++d)
+                copy.rowPointer(d, {std::max<Index>(lo, 0), y, 59})[0] = -1.0f;
+    }
+    for (Index live = 60 - planes; live < 60; ++live) check(ring, live);
 }

@@ -8,11 +8,14 @@
 #pragma once
 
 #include "sharpct/brick.hpp"
+#include "sharpct/detail/page_buffer.hpp"
 #include "sharpct/grid.hpp"
 #include "sharpct/volume.hpp"
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
+#include <vector>
 
 namespace sharpct {
 
@@ -29,7 +32,8 @@ enum VertexFlag : std::uint8_t {
 
 /// Unit gradient directions stored a component at a time (structure of arrays): the
 /// reliability kernels read them as contiguous floats along x, several vertices per
-/// instruction. Same box and ring model as BoxArray.
+/// instruction. Same box and ring model as BoxArray, or (bandRing) a ring that keeps only
+/// part of each row.
 class NormalArray {
 public:
     NormalArray() = default;
@@ -39,6 +43,41 @@ public:
         : mC{BoxArray<float>(box, ringPlanes, 0.0f), BoxArray<float>(box, ringPlanes, 0.0f),
              BoxArray<float>(box, ringPlanes, 0.0f)} {}
 
+    /// A z-ring over `box` (whole planes, lo.x = 0) in which each plane keeps the x range of
+    /// each row that placePlane() gave it, rows packed one after another. Only what is placed
+    /// is ever touched: for a band a fifth of the dense ring's memory, which matters where
+    /// first touches are dear. Its storage is cut in blocks of whole rows, reused as planes
+    /// leave the ring, so it never needs more than bandRingBytes.
+    static NormalArray bandRing(const Box& box, Index ringPlanes);
+    /// Upper bound of a band ring's storage.
+    static std::uint64_t bandRingBytes(Index nx, Index ny, Index ringPlanes);
+
+    /// Band ring: make plane z (z >= 0, planes placed in increasing order) keep x in
+    /// [lo(y), hi(y)) of row y, spanOf(y) giving {lo, hi} (clipped to the row; empty allowed).
+    /// Plane z - ringPlanes leaves the ring. Every later read of plane z must stay in these
+    /// ranges. The values are stale until written.
+    template <class SpanOf>
+    void placePlane(Index z, SpanOf&& spanOf) {
+        beginPlane(z);
+        for (Index y = 0; y < mRing.ny; ++y) {
+            const auto [lo, hi] = spanOf(y);
+            placeRow(z, y, static_cast<Index>(lo), static_cast<Index>(hi));
+        }
+    }
+
+    /// Component d at vertex p, and the vertices after it along x (as far as the row keeps).
+    float* rowPointer(int d, const Index3& p) {
+        if (mRing.banded) {
+            const BandRow& r = mRing.rows[bandRow(p)];
+            return mRing.storage.data() + r.start + d * r.stride + (p.x - r.lo);
+        }
+        return mC[d].data() + mC[d].offset(p);
+    }
+    const float* rowPointer(int d, const Index3& p) const {
+        return const_cast<NormalArray*>(this)->rowPointer(d, p);
+    }
+
+    /// The dense forms (not for a band ring).
     const Box& box() const { return mC[0].box(); }
     std::size_t size() const { return mC[0].size(); }
     std::size_t offset(const Index3& p) const { return mC[0].offset(p); }
@@ -46,15 +85,43 @@ public:
     float* component(int d) { return mC[d].data(); }
     const float* component(int d) const { return mC[d].data(); }
 
-    Vec3f operator()(const Index3& p) const { return at(offset(p)); }
+    Vec3f operator()(const Index3& p) const {
+        return {*rowPointer(0, p), *rowPointer(1, p), *rowPointer(2, p)};
+    }
     Vec3f at(std::size_t i) const { return {mC[0].data()[i], mC[1].data()[i], mC[2].data()[i]}; }
     void set(std::size_t i, const Vec3f& n) {
         for (int d = 0; d < 3; ++d) mC[d].data()[i] = n[static_cast<std::size_t>(d)];
     }
-    void set(const Index3& p, const Vec3f& n) { set(offset(p), n); }
+    void set(const Index3& p, const Vec3f& n) {
+        for (int d = 0; d < 3; ++d) *rowPointer(d, p) = n[static_cast<std::size_t>(d)];
+    }
 
 private:
+    /// A row of a band ring: component d of vertex x at storage[start + d * stride + x - lo]
+    /// (an offset, not a pointer, so that copies stay right).
+    struct BandRow {
+        std::size_t start = 0;
+        Index lo = 0, stride = 0;
+    };
+    struct BandRingState {
+        bool banded = false;
+        Index nx = 0, ny = 0, planes = 0;
+        std::size_t blockFloats = 0;              // a block: rows packed, never split
+        detail::PageBuffer<float> storage;        // blocks, with a row of slack either side
+        std::vector<BandRow> rows;                // planes x ny, by slot
+        std::vector<std::vector<std::size_t>> blocksOfSlot;
+        std::vector<std::size_t> freeBlocks;      // last freed first: its pages are warm
+        std::size_t freshBlock = 0, blockCount = 0;
+        std::size_t cursor = 0, blockEnd = 0;     // the current block's free part
+    };
+    std::size_t bandRow(const Index3& p) const {
+        return static_cast<std::size_t>((p.z % mRing.planes) * mRing.ny + p.y);
+    }
+    void beginPlane(Index z);
+    void placeRow(Index z, Index y, Index lo, Index hi);
+
     BoxArray<float> mC[3];
+    BandRingState mRing;
 };
 
 /// Result of the gradient stage on a box.
