@@ -179,35 +179,47 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     auto t0 = Clock::now();
     Volume volume;
     VolumeStats stats;
-    // The statistics pass finds what the defaults need: ISO-50 for the isovalue, the value
-    // range for the minimum gradient. With both given it is skipped, saving a whole read of
-    // the volume; the isovalue is then checked against the range after the main pass.
+    // The statistics pass finds ISO-50 for the default isovalue. With the isovalue known
+    // (option or header) it is skipped, saving a whole read of the volume; the isovalue is
+    // then checked against the range the main pass finds as it goes. The default minimum
+    // gradient takes the value range of a fixed sample of planes (rangeSamplePlanes), read
+    // on its own: a fixed share of the volume, not a pass.
     const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
-    const bool statsPass = options.inCore || !isovalueKnown || !options.minGradient;
-    std::uint64_t parallelStatsBytes = 0;
+    const bool statsPass = options.inCore || !isovalueKnown;
+    std::uint64_t sideBytes = 0;  // read by the statistics pass and the range sample
     double readSeconds = 0.0;
+    // Formats read by offset take the passes on every thread, each with its own reader.
+    const bool byOffset = info.format == "nrrd" || info.format == "raw" || info.format == "vgi";
     if (options.inCore) {
         volume = io::readWholeVolume(*reader);
         readSeconds = since(t0);
         t0 = Clock::now();
         stats = computeStats(volume);
-    } else if (statsPass) {  // (else the main pass finds the value range as it goes)
-        // With the isovalue given (option or header), ISO-50 is not needed: one range pass.
+    } else if (statsPass) {
         // Slabs of about 2 MiB: the reduction then reads what the read just wrote from cache
         // (16-plane slabs made this pass twice as slow).
         const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) *
                                          scalarSize(info.type);
         const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
-        // Formats read by offset take the pass on every thread, each with its own reader.
-        const bool byOffset = info.format == "nrrd" || info.format == "raw" || info.format == "vgi";
         if (byOffset && threads > 1) {  // (this runs in the job's arena of `threads`)
-            stats = computeStatsParallel([&] { return source.open(); }, slabPlanes, 256,
-                                         !isovalueKnown, parallelStatsBytes);
+            std::uint64_t bytes = 0;
+            stats = computeStatsParallel([&] { return source.open(); }, slabPlanes, 256, true, bytes);
+            sideBytes += bytes;
         } else {
-            stats = isovalueKnown ? computeRange(*reader, slabPlanes) : computeStats(*reader, slabPlanes);
+            stats = computeStats(*reader, slabPlanes);
         }
     }
-    const std::uint64_t statsBytes = reader->bytesRead() + parallelStatsBytes;
+    sideBytes += reader->bytesRead();
+    std::optional<std::pair<double, double>> sampledRange;
+    if (!options.minGradient) {
+        if (options.inCore) {
+            sampledRange = sampledValueRange(volume);
+        } else {
+            std::uint64_t bytes = 0;
+            sampledRange = sampledValueRange([&] { return source.open(); }, byOffset && threads > 1, bytes);
+            sideBytes += bytes;
+        }
+    }
     constexpr double kInf = std::numeric_limits<double>::infinity();
     const IsovalueChoice iso = statsPass
         ? chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
@@ -219,7 +231,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient
-                             : defaultMinGradient(stats.minValue, stats.maxValue, geom);
+                             : defaultMinGradient(sampledRange->first, sampledRange->second, geom);
     params.threads = threads;
     validateParameters(params);
     const double statsSeconds = since(t0);
@@ -241,7 +253,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     io::OutputSet outputs(options.outputDir);
     RunResult r;                // in-core results
     StreamResult streamed;      // streaming results
-    std::uint64_t bytesRead = statsBytes;
+    std::uint64_t bytesRead = sideBytes;
     double writeSeconds = 0.0;
     std::map<std::string, double> stageSeconds;
     if (options.inCore) {
@@ -324,6 +336,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["isovalue"] = iso.value;
     j["isovalue_source"] = iso.source;
     j["parameters"] = parametersJson(params, params.minGradient);
+    if (sampledRange)  // where the default minimum gradient came from
+        j["min_gradient_sample"] = {
+            {"planes", rangeSamplePlanes(geom.dims.z).size()},
+            {"range", {sampledRange->first, sampledRange->second}}};
     j["counts"] = {{"voxels", geom.vertexCount()},
                    {"near_isosurface_vertices", r.nearIsosurface.vertices},
                    {"near_isosurface_gradients_defined", r.nearIsosurface.gradientsDefined},

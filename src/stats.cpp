@@ -1,6 +1,7 @@
 #include "sharpct/stats.hpp"
 
 #include "sharpct/detail/page_buffer.hpp"
+#include "sharpct/detail/vector_clones.hpp"
 #include "sharpct/error.hpp"
 
 #include <tbb/blocked_range.h>
@@ -11,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <limits>
 #include <mutex>
@@ -21,11 +23,10 @@ namespace sharpct {
 
 namespace {
 
-// Eight independent lanes (the compiler vectorises them; a single running double sum would be
-// one long dependency chain). NaN or infinity makes the sum non-finite, which sends the block
-// through an exact check; without the sum the caller's samples must be finite.
-template <bool kWithSum, class T>
-SampleRange laneRange(const T* p, std::size_t n) {
+// Eight independent lanes (a single running double sum would be one long dependency chain).
+// NaN or infinity makes the sum non-finite, which sends the block through an exact check.
+template <class T>
+SHARPCT_VECTOR_CLONES SampleRange laneRange(const T* p, std::size_t n) {
     constexpr std::size_t kLanes = 8;
     T lo[kLanes], hi[kLanes];
     double sum[kLanes] = {};
@@ -36,12 +37,12 @@ SampleRange laneRange(const T* p, std::size_t n) {
             const T v = p[i + j];
             lo[j] = v < lo[j] ? v : lo[j];
             hi[j] = v > hi[j] ? v : hi[j];
-            if constexpr (kWithSum) sum[j] += static_cast<double>(v);
+            sum[j] += static_cast<double>(v);
         }
     for (; i < n; ++i) {
         lo[0] = p[i] < lo[0] ? p[i] : lo[0];
         hi[0] = p[i] > hi[0] ? p[i] : hi[0];
-        if constexpr (kWithSum) sum[0] += static_cast<double>(p[i]);
+        sum[0] += static_cast<double>(p[i]);
     }
     SampleRange r;
     for (std::size_t j = 0; j < kLanes; ++j) {
@@ -49,7 +50,7 @@ SampleRange laneRange(const T* p, std::size_t n) {
         r.hi = std::max(r.hi, static_cast<double>(hi[j]));
         r.sum += sum[j];
     }
-    if constexpr (kWithSum && std::is_floating_point_v<T>) {
+    if constexpr (std::is_floating_point_v<T>) {
         if (!std::isfinite(r.sum)) {  // a NaN or infinity (or a sum beyond double): look
             for (std::size_t k = 0; k < n; ++k)
                 if (!std::isfinite(p[k])) {
@@ -61,16 +62,47 @@ SampleRange laneRange(const T* p, std::size_t n) {
     return r;
 }
 
+/// Min and max of finite samples in 32-byte vectors (GCC's vector extension): the lane loop
+/// above is not vectorised for min and max alone (GCC 12 keeps its lanes on the stack), and
+/// this is what the one-pass runs compute over every sample.
+template <class T>
+SHARPCT_VECTOR_CLONES SampleRange vectorMinMax(const T* p, std::size_t n) {
+    constexpr std::size_t kLanes = 32 / sizeof(T);
+    typedef T Vector __attribute__((vector_size(32)));
+    SampleRange r;
+    std::size_t i = 0;
+    if (n >= kLanes) {
+        Vector lo, hi;
+        std::memcpy(&lo, p, sizeof lo);
+        hi = lo;
+        for (i = kLanes; i + kLanes <= n; i += kLanes) {
+            Vector v;
+            std::memcpy(&v, p + i, sizeof v);
+            lo = v < lo ? v : lo;
+            hi = v > hi ? v : hi;
+        }
+        for (std::size_t j = 0; j < kLanes; ++j) {
+            r.lo = std::min(r.lo, static_cast<double>(lo[j]));
+            r.hi = std::max(r.hi, static_cast<double>(hi[j]));
+        }
+    }
+    for (; i < n; ++i) {
+        r.lo = std::min(r.lo, static_cast<double>(p[i]));
+        r.hi = std::max(r.hi, static_cast<double>(p[i]));
+    }
+    return r;
+}
+
 }  // namespace
 
 template <class T>
 SampleRange sampleRange(const T* p, std::size_t n) {
-    return laneRange<true>(p, n);
+    return laneRange(p, n);
 }
 
 template <class T>
 SampleRange sampleMinMax(const T* p, std::size_t n) {
-    return laneRange<false>(p, n);
+    return vectorMinMax(p, n);
 }
 
 #define SHARPCT_INSTANTIATE(T)                                             \
@@ -95,7 +127,8 @@ SampleRange valueRange(const T* p, std::size_t n) {
     return tbb::parallel_reduce(
         tbb::blocked_range<std::size_t>(0, n, kGrainSamples), SampleRange{},
         [p](const tbb::blocked_range<std::size_t>& r, SampleRange acc) {
-            const SampleRange part = laneRange<kWithSum>(p + r.begin(), r.size());
+            const SampleRange part = kWithSum ? laneRange(p + r.begin(), r.size())
+                                              : vectorMinMax(p + r.begin(), r.size());
             acc.lo = std::min(acc.lo, part.lo);
             acc.hi = std::max(acc.hi, part.hi);
             acc.sum += part.sum;
@@ -432,6 +465,95 @@ VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeR
             statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath, withHistogram);
         for (const auto& l : locals) bytesRead += l->reader->bytesRead();
         return st;
+    });
+}
+
+std::vector<Index> rangeSamplePlanes(Index nz) {
+    std::vector<Index> planes;
+    if (nz <= kRangeSamplePlanes) {
+        for (Index z = 0; z < nz; ++z) planes.push_back(z);
+        return planes;
+    }
+    for (Index i = 0; i < kRangeSamplePlanes; ++i)
+        planes.push_back((2 * i + 1) * nz / (2 * kRangeSamplePlanes));
+    return planes;
+}
+
+std::pair<double, double> sampledValueRange(
+    const std::function<std::unique_ptr<io::VolumeReader>()>& open, bool parallel,
+    std::uint64_t& bytesRead) {
+    std::unique_ptr<io::VolumeReader> first = open();
+    const io::VolumeInfo info = first->info();
+    const Index3 n = info.geometry.dims;
+    if (info.geometry.vertexCount() <= 0)
+        throw ValueError("sampledValueRange: the volume is empty");
+    const std::vector<Index> planes = rangeSamplePlanes(n.z);
+    return visitScalarType(info.type, [&](auto tag) {
+        using T = decltype(tag);
+        struct Local {
+            std::unique_ptr<io::VolumeReader> reader;
+            detail::PageBuffer<T> plane;
+        };
+        std::mutex guard;
+        std::vector<std::unique_ptr<Local>> locals;
+        tbb::enumerable_thread_specific<Local*> mine(nullptr);
+        SampleRange total;
+        Index failed = n.z;  // the lowest failing plane's error is reported
+        std::exception_ptr failure;
+        auto planeRange = [&](std::size_t i) {
+            const Index z = planes[i];
+            try {
+                Local*& l = mine.local();
+                if (!l) {
+                    const std::lock_guard<std::mutex> lock(guard);
+                    locals.push_back(std::make_unique<Local>());
+                    l = locals.back().get();
+                    l->reader = first ? std::move(first) : open();
+                    l->plane = detail::PageBuffer<T>(static_cast<std::size_t>(n.x * n.y), T{});
+                }
+                l->reader->readBox({{0, 0, z}, {n.x, n.y, z + 1}}, l->plane.data());
+                const SampleRange r = sampleMinMax(l->plane.data(), l->plane.size());
+                const std::lock_guard<std::mutex> lock(guard);
+                total.lo = std::min(total.lo, r.lo);
+                total.hi = std::max(total.hi, r.hi);
+            } catch (...) {
+                const std::lock_guard<std::mutex> lock(guard);
+                if (z < failed) {
+                    failed = z;
+                    failure = std::current_exception();
+                }
+            }
+        };
+        if (parallel)
+            tbb::parallel_for(std::size_t(0), planes.size(), planeRange);
+        else
+            for (std::size_t i = 0; i < planes.size(); ++i) planeRange(i);
+        if (failure) std::rethrow_exception(failure);
+        bytesRead = 0;
+        for (const auto& l : locals) bytesRead += l->reader->bytesRead();
+        return std::pair<double, double>(total.lo, total.hi);
+    });
+}
+
+std::pair<double, double> sampledValueRange(const Volume& volume) {
+    if (volume.components() != 1) throw ValueError("sampledValueRange: needs a scalar volume");
+    if (volume.geometry().vertexCount() <= 0)
+        throw ValueError("sampledValueRange: the volume is empty");
+    const Index3 n = volume.dims();
+    return visitScalarType(volume.scalarType(), [&](auto tag) {
+        using T = decltype(tag);
+        SampleRange total;
+        const auto planeSize = static_cast<std::size_t>(n.x * n.y);
+        for (const Index z : rangeSamplePlanes(n.z)) {
+            const SampleRange r =
+                sampleRange(volume.data<T>() + static_cast<std::size_t>(z) * planeSize, planeSize);
+            if (r.nonFinite)
+                throw ValueError("sampledValueRange: volume '" + volume.sourcePath +
+                                 "' holds NaN or infinite samples");
+            total.lo = std::min(total.lo, r.lo);
+            total.hi = std::max(total.hi, r.hi);
+        }
+        return std::pair<double, double>(total.lo, total.hi);
     });
 }
 

@@ -183,16 +183,20 @@ Index countReliableNear(const BoxArray<std::uint8_t>& flags, const BoxArray<std:
     return n;
 }
 
-/// Smallest and largest sample of a box, a row at a time (stats.hpp's kernel).
+/// Smallest and largest sample of a box (stats.hpp's kernel): a plane's rows at once where
+/// they are whole rows of the view (then contiguous), else a row at a time.
 template <class T>
 std::pair<double, double> boxRange(const BoxView<T>& s, const Box& box) {
     SampleRange r;
+    const bool wholeRows = box.lo.x == s.box().lo.x && box.hi.x == s.box().hi.x;
     const auto width = static_cast<std::size_t>(box.hi.x - box.lo.x);
+    const Index rowsAtOnce = wholeRows ? box.hi.y - box.lo.y : 1;
     for (Index z = box.lo.z; z < box.hi.z; ++z)
-        for (Index y = box.lo.y; y < box.hi.y; ++y) {
-            const SampleRange row = sampleMinMax(s.data() + s.offset({box.lo.x, y, z}), width);
-            r.lo = std::min(r.lo, row.lo);
-            r.hi = std::max(r.hi, row.hi);
+        for (Index y = box.lo.y; y < box.hi.y; y += rowsAtOnce) {
+            const SampleRange part = sampleMinMax(s.data() + s.offset({box.lo.x, y, z}),
+                                                  width * static_cast<std::size_t>(rowsAtOnce));
+            r.lo = std::min(r.lo, part.lo);
+            r.hi = std::max(r.hi, part.hi);
         }
     return {r.lo, r.hi};
 }

@@ -156,17 +156,18 @@ std::string summaryField(const std::string& summary, const std::string& key) {
 
 }  // namespace
 
-TEST_F(Cli, GivenIsovalueAndMinGradientSkipTheStatisticsPass) {
-    // The header gives the isovalue; the default minimum gradient needs the value range, so
-    // the default run reads the volume twice. Given the same minimum gradient, one pass finds
-    // the same range and the same outputs.
+TEST_F(Cli, GivenIsovalueTheVolumeIsReadOnce) {
+    // The header gives the isovalue, so there is no statistics pass: the default minimum
+    // gradient reads its 32 sample planes of the 40, then the main pass reads the volume once
+    // and finds the value range as it goes. Given the same minimum gradient, the run reads
+    // the volume alone, and finds the same range and the same outputs.
     const fs::path in = smallCube();
     const std::string common = "run " + in.string() + " --write features,vertices -q -o ";
     ASSERT_EQ(run(common + (mDir / "two").string()).exitCode, 0);
     const std::string two = slurp(mDir / "two" / "summary.json");
     const std::string minGradient = summaryField(two, "min_gradient");
     ASSERT_FALSE(minGradient.empty()) << two;
-    EXPECT_EQ(summaryField(two, "bytes_read"), std::to_string(2 * 40 * 40 * 40 * 4));
+    EXPECT_EQ(summaryField(two, "bytes_read"), std::to_string((40 + 32) * 40 * 40 * 4));
 
     ASSERT_EQ(run(common + (mDir / "one").string() + " --min-gradient " + minGradient).exitCode, 0);
     const std::string one = slurp(mDir / "one" / "summary.json");

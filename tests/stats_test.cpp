@@ -11,6 +11,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -19,6 +20,7 @@
 #include <random>
 #include <string>
 #include <type_traits>
+#include <vector>
 
 using namespace sharpct;
 
@@ -317,3 +319,79 @@ TEST(Stats, RejectsBadInput) {
 }
 
 }  // namespace
+
+namespace {
+
+// sampleMinMax against a plain scan: every length up to a few vectors of every type, the
+// smallest and the largest value at every position (vector lanes, the vector tail, the
+// scalar tail).
+template <class T>
+void expectMinMaxFoundAnywhere() {
+    std::mt19937 rng(7);
+    std::uniform_int_distribution<int> mid(10, 100);
+    for (std::size_t n = 1; n <= 3 * 32 + 5; ++n) {
+        std::vector<T> v(n);
+        for (T& x : v) x = static_cast<T>(mid(rng));
+        for (std::size_t at = 0; at < n; ++at) {
+            std::vector<T> w = v;
+            w[at] = static_cast<T>(3);
+            w[n - 1 - at] = static_cast<T>(120);
+            const SampleRange r = sampleMinMax(w.data(), n);
+            const auto [lo, hi] = std::minmax_element(w.begin(), w.end());
+            ASSERT_EQ(r.lo, static_cast<double>(*lo)) << n << " " << at;
+            ASSERT_EQ(r.hi, static_cast<double>(*hi)) << n << " " << at;
+        }
+    }
+}
+
+}  // namespace
+
+TEST(Stats, MinMaxKernelFindsTheExtremesAtEveryPosition) {
+    expectMinMaxFoundAnywhere<float>();
+    expectMinMaxFoundAnywhere<double>();
+    expectMinMaxFoundAnywhere<std::uint8_t>();
+    expectMinMaxFoundAnywhere<std::int8_t>();
+    expectMinMaxFoundAnywhere<std::uint16_t>();
+    expectMinMaxFoundAnywhere<std::int16_t>();
+    expectMinMaxFoundAnywhere<std::uint32_t>();
+    expectMinMaxFoundAnywhere<std::int32_t>();
+}
+
+TEST(Stats, TheMinimumGradientsRangeComesFromAFixedSampleOfPlanes) {
+    // Up to 32 planes, all of them; beyond, 32 evenly spaced ones, plane (2i + 1) nz / 64.
+    for (Index nz = 1; nz <= 32; ++nz) {
+        std::vector<Index> all(static_cast<std::size_t>(nz));
+        std::iota(all.begin(), all.end(), Index(0));
+        EXPECT_EQ(rangeSamplePlanes(nz), all);
+    }
+    const std::vector<Index> planes = rangeSamplePlanes(196);
+    ASSERT_EQ(planes.size(), 32u);
+    EXPECT_EQ(planes.front(), 3);   // 196 / 64
+    EXPECT_EQ(planes.back(), 192);  // 63 * 196 / 64
+    for (std::size_t i = 1; i < planes.size(); ++i) {
+        EXPECT_GE(planes[i] - planes[i - 1], 6);
+        EXPECT_LE(planes[i] - planes[i - 1], 7);
+    }
+
+    // 70 planes: the range of the sampled ones, not of the volume; an extreme in a skipped
+    // plane is not seen. Through readers (one thread or several) and in memory alike.
+    const GridGeometry g{{9, 5, 70}, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}};
+    Volume v(g, ScalarType::Float32);
+    forEach(g.vertexBox(), [&](const Index3& p) { v.setValueAt(p, 0.01 * double(p.x + 9 * p.y)); });
+    const std::vector<Index> sampled = rangeSamplePlanes(70);
+    ASSERT_EQ(sampled[0], 1);
+    v.setValueAt({4, 2, 0}, -50.0);  // plane 0: skipped
+    v.setValueAt({3, 1, 1}, -7.0);   // plane 1: sampled
+    v.setValueAt({8, 4, 69}, 90.0);  // plane 69: skipped (the last sampled is 68)
+    v.setValueAt({0, 3, sampled[20]}, 11.0);
+    ASSERT_EQ(std::find(sampled.begin(), sampled.end(), 69), sampled.end());
+    const std::pair<double, double> expected(-7.0, 11.0);
+    EXPECT_EQ(sampledValueRange(v), expected);
+    for (const bool parallel : {false, true}) {
+        std::uint64_t bytes = 0;
+        EXPECT_EQ(sampledValueRange([&] { return std::make_unique<io::MemoryReader>(v); }, parallel,
+                                    bytes),
+                  expected);
+        EXPECT_EQ(bytes, 32u * 9 * 5 * sizeof(float));
+    }
+}

@@ -205,7 +205,8 @@ GradientField computeGradients(const Volume& volume, const Box& outBox, double i
 /// Default minimum gradient magnitude: 1e-3 of a full-range step over one (largest) voxel
 /// spacing, (max - min) / max(spacing) * 1e-3. It rejects flat or clamped regions
 /// whatever the data's units (unit-scale synthetic fields, uint16 CT), while any real
-/// material boundary, even one blurred over several voxels, is far above it.
+/// material boundary, even one blurred over several voxels, is far above it. Runs take min
+/// and max from a fixed sample of planes (stats.hpp, sampledValueRange).
 double defaultMinGradient(double minValue, double maxValue, const GridGeometry& geom);
 
 }  // namespace sharpct

@@ -31,6 +31,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <utility>
 #include <vector>
 
 namespace sharpct {
@@ -102,5 +103,21 @@ SampleRange sampleMinMax(const T* p, std::size_t n);
 /// midpoint and bimodal false unless the histogram was computed; the mean of samples wider than
 /// 16 bits is NaN (summing them made up most of the pass's arithmetic).
 VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes);
+
+/// The planes whose value range sets the default minimum gradient (defaultMinGradient): all
+/// of a volume of at most kRangeSamplePlanes planes, else kRangeSamplePlanes evenly spaced ones,
+/// plane floor((2i + 1) nz / (2 kRangeSamplePlanes)) for i = 0, 1, ... A fixed sample, so the
+/// threshold depends on the volume alone, and reading it costs a fixed share of a scan rather
+/// than a second pass over it (the isovalue known, a run then reads the volume once).
+constexpr Index kRangeSamplePlanes = 32;
+std::vector<Index> rangeSamplePlanes(Index nz);
+
+/// Smallest and largest sample of the rangeSamplePlanes of a volume read through readers from
+/// `open` (one per thread, several threads when `parallel`; readers reject NaN/Inf), or of an
+/// in-memory scalar volume (ValueError for NaN/Inf).
+std::pair<double, double> sampledValueRange(
+    const std::function<std::unique_ptr<io::VolumeReader>()>& open, bool parallel,
+    std::uint64_t& bytesRead);
+std::pair<double, double> sampledValueRange(const Volume& volume);
 
 }  // namespace sharpct

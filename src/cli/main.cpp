@@ -278,9 +278,13 @@ int evalCommand(const std::vector<std::string>& args) {
     if (vm.count("isovalue")) isoOption = vm["isovalue"].as<double>();
     const IsovalueChoice iso = chooseIsovalue(scalar.sourcePath, scalar.isovalueHint, isoOption,
                                               stats.minValue, stats.maxValue, stats.iso50);
-    const double minGradient = vm.count("min-gradient")
-                                   ? vm["min-gradient"].as<double>()
-                                   : defaultMinGradient(stats.minValue, stats.maxValue, scalar.geometry());
+    double minGradient = 0.0;
+    if (vm.count("min-gradient")) {
+        minGradient = vm["min-gradient"].as<double>();
+    } else {  // as `run` does
+        const auto [lo, hi] = sampledValueRange(scalar);
+        minGradient = defaultMinGradient(lo, hi, scalar.geometry());
+    }
     const EvalReport report = evaluateAll(scalar, exact, iso.value, minGradient, params.reliable);
 
     nlohmann::json j;
