@@ -407,6 +407,55 @@ Index checkedSlabPlanes(const io::VolumeInfo& info, Index slabPlanes, int bins) 
     return std::max<Index>(1, std::min(slabPlanes, info.geometry.dims.z));
 }
 
+/// Reads each of `boxes` and calls f(samples, count) on it (from several threads at once when
+/// `parallel`), with one reader and one buffer per thread: the first thread takes `first`,
+/// the others open their own. Every box is read; the error reported is the lowest box's,
+/// whatever the scheduling (the same message as a sequential pass). Adds what the readers
+/// read to bytesRead.
+template <class T, class F>
+void readBoxesOnThreads(std::unique_ptr<io::VolumeReader> first,
+                        const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                        const std::vector<Box>& boxes, bool parallel, F&& f,
+                        std::uint64_t& bytesRead) {
+    struct Local {
+        std::unique_ptr<io::VolumeReader> reader;
+        detail::PageBuffer<T> buffer;  // zeroed huge pages: no 4 KiB first-touch faults
+    };
+    Index largest = 0;
+    for (const Box& b : boxes) largest = std::max(largest, b.count());
+    std::mutex guard;
+    std::vector<std::unique_ptr<Local>> locals;
+    tbb::enumerable_thread_specific<Local*> mine(nullptr);
+    std::size_t failed = boxes.size();
+    std::exception_ptr failure;
+    auto readOne = [&](std::size_t k) {
+        try {
+            Local*& l = mine.local();
+            if (!l) {
+                const std::lock_guard<std::mutex> lock(guard);
+                locals.push_back(std::make_unique<Local>());
+                l = locals.back().get();
+                l->reader = first ? std::move(first) : open();
+                l->buffer = detail::PageBuffer<T>(static_cast<std::size_t>(largest), T{});
+            }
+            l->reader->readBox(boxes[k], l->buffer.data());
+            f(l->buffer.data(), static_cast<std::size_t>(boxes[k].count()));
+        } catch (...) {
+            const std::lock_guard<std::mutex> lock(guard);
+            if (k < failed) {
+                failed = k;
+                failure = std::current_exception();
+            }
+        }
+    };
+    if (parallel)
+        tbb::parallel_for(std::size_t(0), boxes.size(), readOne);
+    else
+        for (std::size_t k = 0; k < boxes.size(); ++k) readOne(k);
+    for (const auto& l : locals) bytesRead += l->reader->bytesRead();
+    if (failure) std::rethrow_exception(failure);
+}
+
 }  // namespace
 
 VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
@@ -418,53 +467,17 @@ VolumeStats computeStatsParallel(const std::function<std::unique_ptr<io::VolumeR
     slabPlanes = checkedSlabPlanes(info, slabPlanes, bins);
     const Index slabCount = (n.z + slabPlanes - 1) / slabPlanes;
     bytesRead = 0;
+    std::vector<Box> boxes;
+    for (Index k = 0; k < slabCount; ++k) {
+        const Index z = k * slabPlanes;
+        boxes.push_back({{0, 0, z}, {n.x, n.y, std::min(z + slabPlanes, n.z)}});
+    }
     return visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
-        // One reader and one slab buffer per thread; the first thread to ask takes `first`.
-        struct Local {
-            std::unique_ptr<io::VolumeReader> reader;
-            detail::PageBuffer<T> buffer;  // zeroed huge pages: no 4 KiB first-touch faults
-        };
-        std::mutex guard;
-        std::vector<std::unique_ptr<Local>> locals;
-        tbb::enumerable_thread_specific<Local*> mine(nullptr);
-        auto local = [&]() -> Local& {
-            Local*& l = mine.local();
-            if (!l) {
-                const std::lock_guard<std::mutex> lock(guard);
-                locals.push_back(std::make_unique<Local>());
-                l = locals.back().get();
-                l->reader = first ? std::move(first) : open();
-                l->buffer = detail::PageBuffer<T>(static_cast<std::size_t>(n.x * n.y * slabPlanes), T{});
-            }
-            return *l;
-        };
         auto slabs = [&](auto&& f) {
-            // Every slab is read; the error reported is the lowest slab's, whatever the
-            // scheduling (the same message as a sequential pass).
-            Index failedSlab = slabCount;
-            std::exception_ptr failure;
-            tbb::parallel_for(Index(0), slabCount, [&](Index k) {
-                try {
-                    Local& l = local();
-                    const Index z = k * slabPlanes;
-                    const Box box{{0, 0, z}, {n.x, n.y, std::min(z + slabPlanes, n.z)}};
-                    l.reader->readBox(box, l.buffer.data());
-                    f(l.buffer.data(), static_cast<std::size_t>(box.count()));
-                } catch (...) {
-                    const std::lock_guard<std::mutex> lock(guard);
-                    if (k < failedSlab) {
-                        failedSlab = k;
-                        failure = std::current_exception();
-                    }
-                }
-            });
-            if (failure) std::rethrow_exception(failure);
+            readBoxesOnThreads<T>(std::move(first), open, boxes, true, f, bytesRead);
         };
-        VolumeStats st =
-            statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath, withHistogram);
-        for (const auto& l : locals) bytesRead += l->reader->bytesRead();
-        return st;
+        return statsKernel<T>(slabs, static_cast<std::size_t>(bins), info.sourcePath, withHistogram);
     });
 }
 
@@ -487,50 +500,22 @@ std::pair<double, double> sampledValueRange(
     const Index3 n = info.geometry.dims;
     if (info.geometry.vertexCount() <= 0)
         throw ValueError("sampledValueRange: the volume is empty");
-    const std::vector<Index> planes = rangeSamplePlanes(n.z);
+    std::vector<Box> boxes;
+    for (const Index z : rangeSamplePlanes(n.z)) boxes.push_back({{0, 0, z}, {n.x, n.y, z + 1}});
+    bytesRead = 0;
     return visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
-        struct Local {
-            std::unique_ptr<io::VolumeReader> reader;
-            detail::PageBuffer<T> plane;
-        };
         std::mutex guard;
-        std::vector<std::unique_ptr<Local>> locals;
-        tbb::enumerable_thread_specific<Local*> mine(nullptr);
         SampleRange total;
-        Index failed = n.z;  // the lowest failing plane's error is reported
-        std::exception_ptr failure;
-        auto planeRange = [&](std::size_t i) {
-            const Index z = planes[i];
-            try {
-                Local*& l = mine.local();
-                if (!l) {
-                    const std::lock_guard<std::mutex> lock(guard);
-                    locals.push_back(std::make_unique<Local>());
-                    l = locals.back().get();
-                    l->reader = first ? std::move(first) : open();
-                    l->plane = detail::PageBuffer<T>(static_cast<std::size_t>(n.x * n.y), T{});
-                }
-                l->reader->readBox({{0, 0, z}, {n.x, n.y, z + 1}}, l->plane.data());
-                const SampleRange r = sampleMinMax(l->plane.data(), l->plane.size());
+        readBoxesOnThreads<T>(
+            std::move(first), open, boxes, parallel,
+            [&](const T* p, std::size_t count) {
+                const SampleRange r = sampleMinMax(p, count);
                 const std::lock_guard<std::mutex> lock(guard);
                 total.lo = std::min(total.lo, r.lo);
                 total.hi = std::max(total.hi, r.hi);
-            } catch (...) {
-                const std::lock_guard<std::mutex> lock(guard);
-                if (z < failed) {
-                    failed = z;
-                    failure = std::current_exception();
-                }
-            }
-        };
-        if (parallel)
-            tbb::parallel_for(std::size_t(0), planes.size(), planeRange);
-        else
-            for (std::size_t i = 0; i < planes.size(); ++i) planeRange(i);
-        if (failure) std::rethrow_exception(failure);
-        bytesRead = 0;
-        for (const auto& l : locals) bytesRead += l->reader->bytesRead();
+            },
+            bytesRead);
         return std::pair<double, double>(total.lo, total.hi);
     });
 }

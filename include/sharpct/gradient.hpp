@@ -77,7 +77,7 @@ public:
         return const_cast<NormalArray*>(this)->rowPointer(d, p);
     }
 
-    /// The dense forms (not for a band ring).
+    /// The dense forms (box, size, offset, component, at, set(i)): not for a band ring.
     const Box& box() const { return mC[0].box(); }
     std::size_t size() const { return mC[0].size(); }
     std::size_t offset(const Index3& p) const { return mC[0].offset(p); }
