@@ -4,6 +4,8 @@
 
 #include "sharpct/volume.hpp"
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -22,8 +24,10 @@ template <class T>
 class ScalarRow {
 public:
     ScalarRow() = default;
-    ScalarRow(const BoxView<T>& s, const GridGeometry& geom, Index y, Index z, double isovalue)
-        : mIso(isovalue), mNx(geom.dims.x), mX0(s.box().lo.x),
+    ScalarRow(const BoxView<T>& s, const GridGeometry& geom, Index y, Index z, double isovalue,
+              bool crossingAnchors = false)
+        : mIso(isovalue), mNx(geom.dims.x), mX0(s.box().lo.x), mCrossing(crossingAnchors),
+          mSpacing{geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]},
           mInterior(y > 0 && y < geom.dims.y - 1 && z > 0 && z < geom.dims.z - 1),
           mDen{2.0 * geom.spacingMm[0], 2.0 * geom.spacingMm[1], 2.0 * geom.spacingMm[2]} {
         mC = s.data() + s.offset({mX0, y, z});
@@ -37,7 +41,25 @@ public:
     double value(Index x) const { return static_cast<double>(mC[x - mX0]); }
     GradientSelector::Sample sample(Index x) const {
         const double v = value(x);
-        return {gradient(x), v, v - mIso};
+        const Vec3f g = gradient(x);
+        if (!mCrossing || !mInterior || x <= 0 || x >= mNx - 1) return {g, v, v - mIso};
+        // The plane through the mean crossing point c of the vertex's bipolar edges: the
+        // value that puts g.(x - p) + s = sigma there is sigma - g.c (c relative to p).
+        const Index i = x - mX0;
+        const double n[6] = {static_cast<double>(mC[i - 1]), static_cast<double>(mC[i + 1]),
+                             static_cast<double>(mYm[i]), static_cast<double>(mYp[i]),
+                             static_cast<double>(mZm[i]), static_cast<double>(mZp[i])};
+        double c[3] = {0.0, 0.0, 0.0};
+        int crossings = 0;
+        for (int k = 0; k < 6; ++k) {
+            if ((v < mIso) == (n[k] < mIso)) continue;
+            const double t = (mIso - v) / (n[k] - v);
+            c[k / 2] += (k % 2 ? t : -t) * mSpacing[k / 2];
+            ++crossings;
+        }
+        if (crossings == 0) return {g, v, v - mIso};
+        const double atCrossing = mIso - (g[0] * c[0] + g[1] * c[1] + g[2] * c[2]) / crossings;
+        return {g, atCrossing, atCrossing - mIso};
     }
     Vec3f gradient(Index x) const {
         if (!mInterior || x <= 0 || x >= mNx - 1) return Vec3f{};
@@ -52,9 +74,60 @@ private:
     const T *mC = nullptr, *mYm = nullptr, *mYp = nullptr, *mZm = nullptr, *mZp = nullptr;
     double mIso = 0.0;
     Index mNx = 0, mX0 = 0;
+    bool mCrossing = false;
+    double mSpacing[3] = {1.0, 1.0, 1.0};
     bool mInterior = false;
     double mDen[3] = {1.0, 1.0, 1.0};
 };
+
+/// Whether the planes' unit normals, as angles about `edge`, leave a gap of at least gapDeg
+/// between two of them (sorted around the circle the normals lie on).
+bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, double gapDeg) {
+    const Eigen::Vector3d t(edge[0], edge[1], edge[2]);
+    // Angles from the mean normal, so that the normals (all within a half-turn of it) never
+    // straddle the cut of atan2.
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const PlaneSample& p : planes)
+        mean += Eigen::Vector3d(p.gradient[0], p.gradient[1], p.gradient[2]).normalized();
+    Eigen::Vector3d e1 = mean - mean.dot(t) * t;
+    if (e1.norm() == 0.0) return false;
+    e1.normalize();
+    const Eigen::Vector3d e2 = t.cross(e1);
+    std::vector<std::pair<double, double>> angles;  // angle, weight
+    angles.reserve(planes.size());
+    double total = 0.0;
+    for (const PlaneSample& p : planes) {
+        const Eigen::Vector3d g(p.gradient[0], p.gradient[1], p.gradient[2]);
+        angles.emplace_back(std::atan2(g.dot(e2), g.dot(e1)), p.weight);
+        total += p.weight;
+    }
+    std::sort(angles.begin(), angles.end());
+    // A gap between two faces: each side holds a tenth of the planes' weight at least (a
+    // stray plane far off does not make one), and the gap is wider than the spread of the
+    // planes (of a tenth of the largest weight or more) on either side: two faces rather than
+    // one curved surface sampled at grid rows, which leaves gaps too.
+    const double gap = gapDeg * M_PI / 180.0, minSide = 0.1 * total;
+    double maxWeight = 0.0;
+    for (const auto& a : angles) maxWeight = std::max(maxWeight, a.second);
+    auto spread = [&](std::size_t from, std::size_t to) {  // of planes [from, to)
+        double lo = 1e9, hi = -1e9;
+        for (std::size_t k = from; k < to; ++k)
+            if (angles[k].second >= 0.1 * maxWeight) {
+                lo = std::min(lo, angles[k].first);
+                hi = std::max(hi, angles[k].first);
+            }
+        return hi >= lo ? hi - lo : 0.0;
+    };
+    double below = 0.0;
+    for (std::size_t i = 0; i + 1 < angles.size(); ++i) {
+        below += angles[i].second;
+        const double width = angles[i + 1].first - angles[i].first;
+        if (width >= gap && below >= minSide && total - below >= minSide &&
+            width >= std::max(spread(0, i + 1), spread(i + 1, angles.size())))
+            return true;
+    }
+    return false;
+}
 
 }  // namespace
 
@@ -98,7 +171,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
     auto scalarRow = [&](Index y, Index z) -> Slot& {
         Slot& slot = sampleRows[static_cast<std::size_t>((y & mask) + tableSide * (z & mask))];
         if (slot.y != y || slot.z != z) {
-            slot.row = ScalarRow<T>(scalars, geom, y, z, isovalue);
+            slot.row = ScalarRow<T>(scalars, geom, y, z, isovalue, params.crossingAnchors);
             slot.y = y;
             slot.z = z;
             std::fill_n(slot.cachedX, kCachedSamples, std::numeric_limits<Index>::min());
@@ -106,6 +179,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         return slot;
     };
 
+    const double weightRadius = params.planeWeightRadiusVoxels;
     // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
     const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
                             params.farLimitCubes * sp[2]};
@@ -169,17 +243,38 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                          (static_cast<double>(w.z - c.z) - 0.5) * sp[2]};
             p.gradient = {g[0], g[1], g[2]};
             p.scalar = v.value;
+            if (weightRadius > 0.0) {
+                const double gx = p.pointMm[0] / sp[0], gy = p.pointMm[1] / sp[1], gz = p.pointMm[2] / sp[2];
+                p.weight = std::sqrt(gx * gx + gy * gy + gz * gz);  // grid units
+            }
         }
-        const VertexSolve solve =
+        if (weightRadius > 0.0 && !planes.empty()) {
+            // Distances (in weight) relative to the nearest plane's.
+            double nearest = planes[0].weight;
+            for (const PlaneSample& p : planes) nearest = std::min(nearest, p.weight);
+            for (PlaneSample& p : planes) {
+                const double d = (p.weight - nearest) / weightRadius;
+                p.weight = std::exp(-0.5 * d * d);
+            }
+        }
+        const VertexSolve solved =
             params.smoothVertices
                 ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
                 : solveVertexUnlessSmooth(planes.data(), planes.size(), isovalue, q,
                                           params.eigenThreshold, nearReachMm);
-        if (!solve.solved) {  // certainly smooth and not far: counted, not placed
+        if (!solved.solved) {  // certainly smooth and not far: counted, not placed
             ++counts.smooth;
             return;
         }
 
+        VertexSolve solve = solved;
+        if (solve.solved && solve.largeValues == 3 && params.cornerThreshold > params.eigenThreshold &&
+            solve.singularValues[2] <= params.cornerThreshold * solve.singularValues[0])  // an edge
+            solve = solveVertex(planes.data(), planes.size(), isovalue, q,
+                                solve.singularValues[2] / solve.singularValues[0]);
+        if (params.edgeGapDeg > 0.0 && solve.solved && solve.largeValues == 2 &&
+            !hasNormalGap(planes, solve.edgeDirection, params.edgeGapDeg))
+            solve = solveVertex(planes.data(), planes.size(), isovalue, q, 1.0 - 1e-12);
         IsoVertex v;
         v.cube = c;
         v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));

@@ -1,5 +1,6 @@
 #include "sharpct/pipeline.hpp"
 #include "sharpct/detail/row_scan.hpp"
+#include "sharpct/smooth.hpp"
 
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/parallel_for.h>
@@ -61,8 +62,11 @@ NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
     return c;
 }
 
-RunResult runInCore(const Volume& volume, const Parameters& params) {
-    if (volume.components() != 1) throw ValueError(volume.sourcePath + ": not a scalar volume");
+RunResult runInCore(const Volume& input, const Parameters& params) {
+    if (input.components() != 1) throw ValueError(input.sourcePath + ": not a scalar volume");
+    const SmoothKernel smoothing(params.smoothSigmaVoxels);
+    const Volume smoothed = smoothing.active() ? smoothVolume(input, smoothing) : Volume();
+    const Volume& volume = smoothing.active() ? smoothed : input;
     const GridGeometry& geom = volume.geometry();
     const int threads = params.threads > 0 ? params.threads : tbb::this_task_arena::max_concurrency();
     tbb::task_arena arena(threads);
@@ -133,7 +137,7 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         std::vector<std::vector<IsoVertex>> parts(cubeSlabs.size());
         std::vector<FeatureCounts> counts(cubeSlabs.size());
         MarkBits bits(geom);
-        markBitsInto(r.gradients.flags, r.reliable, all, bits);
+        markBitsInto(r.gradients.flags, r.reliable, all, bits, params.features.select.componentNearSurface);
         tbb::parallel_for(std::size_t(0), cubeSlabs.size(), [&](std::size_t i) {
             parts[i] = computeIsoVertices(volume, bits, cubeSlabs[i], params.isovalue,
                                           params.features, counts[i]);
@@ -145,7 +149,7 @@ RunResult runInCore(const Volume& volume, const Parameters& params) {
         r.stageSeconds["feature"] = secondsSince(t0);
 
         t0 = Clock::now();
-        r.features = sparsify(r.vertices, params.sparsify);
+        r.features = sparsify(r.vertices, params.sparsify, geom.spacingMm);
         r.stageSeconds["sparsify"] = secondsSince(t0);
     });
     return r;

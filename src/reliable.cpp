@@ -196,6 +196,35 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
     return false;
 }
 
+/// The curvature model's cosine bounds, per axis and step (index k - 1).
+struct CurvatureBounds {
+    double cosBound[3][3] = {};
+    int steps = 0;
+    CurvatureBounds(const ReliableParams& p, const GridGeometry& geom) : steps(std::clamp(p.curvatureSteps, 1, 3)) {
+        const double h = std::min({geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]});
+        for (int d = 0; d < 3; ++d)
+            for (int k = 1; k <= steps; ++k) {
+                const double step = geom.spacingMm[static_cast<std::size_t>(d)] / h;
+                const double rad = p.alpha0Deg * kPi / 180.0 + k * step / p.curvatureRadiusVoxels;
+                cosBound[d][k - 1] = std::cos(std::min(rad, kPi / 2));
+            }
+    }
+};
+
+/// The curvature model: the normals of the vertices up to `steps` away along every axis, both
+/// ways, within the bound for their distance (a smooth surface of radius >= R, with noise).
+template <class Reader>
+bool boundedCurvature(const Reader& r, const Index3& v, const Vec3d& n, const CurvatureBounds& b) {
+    for (int d = 0; d < 3; ++d)
+        for (int step : {-1, 1})
+            for (int k = 1; k <= b.steps; ++k) {
+                Vec3d nk{};
+                if (!r.normalAt(v, d, step, k, nk)) return false;
+                if (!cosAtLeast(n, nk, b.cosBound[d][k - 1])) return false;
+            }
+    return true;
+}
+
 /// Algorithms 1 and 2: all six neighbours predict n (phi; and phi2 for Algorithm 2).
 template <class Reader>
 bool algorithm12(const Reader& r, const Index3& v, const Vec3d& n, const Thresholds& t,
@@ -614,6 +643,20 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
     SHARPCT_ASSERT(gradients.box().contains(outBox.expanded(3).intersect(geom.vertexBox())));
     RowReader reader(gradients, geom);
     const Thresholds t(params);
+    const CurvatureBounds curvature(params, geom);
+    if (params.model == ReliabilityModel::Curvature && test == ReliabilityTest::FindReliable) {
+        forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
+                                                        Index x0, Index x1) {
+            reader.setRow(outBox.lo.x, y, z);
+            for (Index i = x0; i < x1; ++i) {
+                const Index3 v{outBox.lo.x + i, y, z};
+                out[i] = (reader.flags(v) & kGradientDefined) &&
+                         boundedCurvature(reader, v, reader.normal(v), curvature);
+            }
+            return true;
+        });
+        return;
+    }
     FindReliableRows rows(t);
     std::vector<Index> exact;
     const Index3 dims = geom.dims;

@@ -23,12 +23,12 @@ MarkBits::MarkBits(const GridGeometry& geom, Index ringPlanes) {
     const Box rows{{0, 0, 0}, {words(geom.dims.x), geom.dims.y, geom.dims.z}};
     const Box flags{{0, 0, 0}, {1, geom.dims.y, geom.dims.z}};
     if (ringPlanes > 0) {
-        reliable = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
+        blocked = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
         candidate = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
         below = BoxArray<std::uint64_t>(rows, ringPlanes, 0);
         anyCandidate = BoxArray<std::uint8_t>(flags, ringPlanes, 0);
     } else {
-        reliable = BoxArray<std::uint64_t>(rows, 0);
+        blocked = BoxArray<std::uint64_t>(rows, 0);
         candidate = BoxArray<std::uint64_t>(rows, 0);
         below = BoxArray<std::uint64_t>(rows, 0);
         anyCandidate = BoxArray<std::uint8_t>(flags, 0);
@@ -65,13 +65,47 @@ inline void packWord(const std::uint8_t* marks, const std::uint8_t* flags, std::
 #endif
 }
 
+/// The kNearIsosurface bits of row (y, z) in MarkBits layout (zeros outside the grid).
+void nearWords(const BoxArray<std::uint8_t>& flags, Index y, Index z, Index3 dims, std::uint64_t* out) {
+    const Index words = MarkBits::words(dims.x);
+    std::fill_n(out, words, 0);
+    if (y < 0 || y >= dims.y || z < 0 || z >= dims.z) return;
+    const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
+    for (Index x = 0; x < dims.x; ++x)
+        if (f[x] & kNearIsosurface) out[1 + x / 64] |= std::uint64_t{1} << (x % 64);
+}
+
+/// blocked |= ~(near dilated by one grid step) over row (y, z): G' stays within a step of the
+/// bipolar edges' endpoints.
+void blockOffSurface(const BoxArray<std::uint8_t>& flags, Index y, Index z, Index3 dims,
+                     std::uint64_t* blocked, std::vector<std::uint64_t>& scratch) {
+    const Index words = MarkBits::words(dims.x);
+    scratch.assign(static_cast<std::size_t>(5 * words), 0);
+    std::uint64_t* rows[5];
+    const Index dy[5] = {0, -1, 1, 0, 0}, dz[5] = {0, 0, 0, -1, 1};
+    for (int k = 0; k < 5; ++k) {
+        rows[k] = scratch.data() + k * words;
+        nearWords(flags, y + dy[k], z + dz[k], dims, rows[k]);
+    }
+    for (Index w = 0; w < words; ++w) {
+        const std::uint64_t self = rows[0][w];
+        const std::uint64_t left = w > 0 ? rows[0][w - 1] >> 63 : 0;      // x - 1 of bit 0
+        const std::uint64_t right = w + 1 < words ? rows[0][w + 1] << 63 : 0;  // x + 1 of bit 63
+        const std::uint64_t band = self | (self << 1) | left | (self >> 1) | right | rows[1][w] |
+                                   rows[2][w] | rows[3][w] | rows[4][w];
+        blocked[w] |= ~band;
+    }
+}
+
 }  // namespace
 
 void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
-                  const Box& box, MarkBits& bits) {
+                  const Box& box, MarkBits& bits, bool componentNearSurface) {
+    std::vector<std::uint64_t> scratch;
+    const Index3 dims{box.hi.x, flags.box().hi.y, flags.box().hi.z};
     const Index nx = box.hi.x;
     const Index words = MarkBits::words(nx);
-    SHARPCT_ASSERT(box.lo.x == 0 && bits.reliable.box().hi.x == words);
+    SHARPCT_ASSERT(box.lo.x == 0 && bits.blocked.box().hi.x == words);
     // kPad is a whole word, so vertex x lands in word 1 + x / 64, bit x % 64.
     static_assert(MarkBits::kPad == 64, "one pad word");
     std::uint8_t m[64], f[64];
@@ -79,7 +113,7 @@ void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8
         for (Index y = box.lo.y; y < box.hi.y; ++y) {
             const std::uint8_t* mr = marks.data() + marks.offset({0, y, z});
             const std::uint8_t* fr = flags.data() + flags.offset({0, y, z});
-            std::uint64_t* rel = bits.reliable.data() + bits.reliable.offset({0, y, z});
+            std::uint64_t* rel = bits.blocked.data() + bits.blocked.offset({0, y, z});
             std::uint64_t* cand = bits.candidate.data() + bits.candidate.offset({0, y, z});
             std::uint64_t* below = bits.below.data() + bits.below.offset({0, y, z});
             std::fill_n(rel, words, 0);
@@ -102,6 +136,7 @@ void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8
                 any |= cand[w];
             }
             bits.anyCandidate({0, y, z}) = any != 0;
+            if (componentNearSurface) blockOffSurface(flags, y, z, dims, rel, scratch);
         }
 }
 
@@ -138,7 +173,7 @@ const GradientSelector::RowPointers& GradientSelector::rowPointers(int i) {
     p.z = row.z;
     p.inGrid = row.y >= 0 && row.y < mGeom.dims.y && row.z >= 0 && row.z < mGeom.dims.z;
     if (p.inGrid) {
-        p.reliable = rowOf(mBits.reliable, row.y, row.z);
+        p.blocked = rowOf(mBits.blocked, row.y, row.z);
         p.candidate = rowOf(mBits.candidate, row.y, row.z);
         p.anyCandidate = mBits.anyCandidate({0, row.y, row.z}) != 0;
     }
@@ -199,7 +234,7 @@ bool GradientSelector::reliableNeighbourhood() {
             mFound[k] = 0;
             return true;
         }
-        if (mInGridX & ~window(p.reliable) & neighbours) return false;
+        if (mInGridX & ~window(p.blocked) & neighbours) return false;
         mFound[k] = p.anyCandidate ? window(p.candidate) & reach : 0;
         return true;
     };
@@ -255,7 +290,7 @@ void GradientSelector::load(int i) {
     if (!p.inGrid) {
         mUnreliable[k] = mCandidate[k] = 0;  // outside the grid: not in the graph
     } else {
-        mUnreliable[k] = mInGridX & ~window(p.reliable);
+        mUnreliable[k] = mInGridX & ~window(p.blocked);
         mCandidate[k] = p.anyCandidate ? window(p.candidate) : 0;
     }
     mRows.push_back(i);
@@ -299,7 +334,7 @@ bool GradientSelector::growComponentInPlanes() {
         for (int py = 0; py < side; ++py) {
             const RowPointers& p = rowPointers(py + side * pz);
             if (!p.inGrid) continue;  // outside the grid: not in the graph
-            u[pz] |= PlaneBits(mInGridX & ~window(p.reliable)) << (py * side);
+            u[pz] |= PlaneBits(mInGridX & ~window(p.blocked)) << (py * side);
             if (p.anyCandidate) c[pz] |= PlaneBits(window(p.candidate)) << (py * side);
         }
     // Seeds: the cube's 8 vertices, bits r and r+1 of rows (r|r+1, r|r+1), whatever their marks.

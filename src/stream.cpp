@@ -327,7 +327,7 @@ public:
         for (std::size_t s = 0; s < mLayout.stages.size(); ++s)
             mResult.stageSeconds[mLayout.stages[s].name] = mSeconds[s];
         mResult.stageSeconds["collect"] = mSeconds.back();
-        if (!mLayout.singlePass) mResult.features = sparsify(mCandidates, mParams.sparsify);
+        if (!mLayout.singlePass) mResult.features = sparsify(mCandidates, mParams.sparsify, mGeom.spacingMm);
         mResult.valueRange = mRange;
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
     }
@@ -442,7 +442,7 @@ private:
     /// from the scalars, to the gradients sink.
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
-        markBitsInto(mGradients.flags, marks, chunk, mMarkBits);
+        markBitsInto(mGradients.flags, marks, chunk, mMarkBits, mParams.features.select.componentNearSurface);
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {

@@ -24,7 +24,7 @@ PlaneSystem accumulate(const PlaneSample* samples, std::size_t count, double iso
         const Eigen::Vector3d p(s.pointMm[0], s.pointMm[1], s.pointMm[2]);
         // g.(x - p) + s = sigma  <=>  (g/|g|).x = (sigma - s + g.p)/|g|: row r = g/|g|, so
         // r r^T = w g g^T and r b = w (sigma - s + g.p) g with w = 1/|g|^2 (no square root).
-        const double w = 1.0 / g.squaredNorm();
+        const double w = s.weight / g.squaredNorm();
         sys.a.noalias() += (w * g) * g.transpose();
         sys.bp.noalias() += (w * (isovalue - s.scalar + g.dot(p))) * g;
     }

@@ -4,6 +4,7 @@
 #include "sharpct/synth.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include "support/temp_dir.hpp"
 
@@ -335,4 +336,44 @@ TEST_F(Cli, MissingSpacingDefaultsToOneWithAWarning) {
     ASSERT_EQ(r.exitCode, 0) << r.err;
     EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
     EXPECT_NE(r.out.find("\"spacing\": [\n    1.0,\n    1.0,\n    1.0"), std::string::npos) << r.out;
+}
+
+TEST_F(Cli, PhantomWritesTheScanAndItsTruthAndScoreReadsThemBack) {
+    const fs::path vol = mDir / "box.nrrd", out = mDir / "out";
+    Result r = run("phantom box -o " + vol.string() + " --dims 56,52,48 --axis 1,2,3 --angle 30 --psf 0.8 "
+                   "--noise 0.01");
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    ASSERT_TRUE(fs::exists(vol));
+    ASSERT_TRUE(fs::exists(mDir / "box.truth.json"));
+    EXPECT_NE(r.err.find("12 edges, 8 corners"), std::string::npos) << r.err;
+    r = run("run " + vol.string() + " -q -o " + out.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    r = run("score --truth " + (mDir / "box.truth.json").string() + " " + (out / "features.ply").string() +
+            " -o " + (mDir / "score.json").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const nlohmann::json s = nlohmann::json::parse(slurp(mDir / "score.json"));
+    EXPECT_EQ(s["counts"]["true_corners"], 8);
+    EXPECT_GT(s["counts"]["edge_points"].get<int>(), 0);
+    for (const char* key : {"edge_precision", "edge_recall", "corner_precision", "corner_recall"}) {
+        EXPECT_GE(s[key].get<double>(), 0.0) << key;
+        EXPECT_LE(s[key].get<double>(), 1.0) << key;
+    }
+}
+
+TEST_F(Cli, PhantomAndScoreRejectBadArgumentsByName) {
+    Result r = run("phantom teapot -o " + (mDir / "t.nrrd").string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("teapot"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(mDir / "t.nrrd"));
+    r = run("phantom box --noise 2 -o " + (mDir / "t.nrrd").string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("--noise"), std::string::npos) << r.err;
+    std::ofstream(mDir / "truth.json") << "{\"format\": \"something else\"}";
+    std::ofstream(mDir / "empty.ply") << "";
+    r = run("score --truth " + (mDir / "truth.json").string() + " " + (mDir / "empty.ply").string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("truth.json"), std::string::npos) << r.err;
+    r = run("score --truth " + (mDir / "missing.json").string() + " " + (mDir / "empty.ply").string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("missing.json"), std::string::npos) << r.err;
 }

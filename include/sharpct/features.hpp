@@ -25,6 +25,21 @@ struct FeatureParams {
     /// not placed where solveVertexUnlessSmooth settles them without the eigensolve. Edge and
     /// corner vertices, and every count, are the same either way.
     bool smoothVertices = true;
+    /// Beyond the paper: each plane passes through the isosurface crossings of its vertex's
+    /// bipolar edges (linear interpolation) instead of the vertex's first-order extrapolation
+    /// g.(x - p) + s = sigma, which is off by a fraction of a voxel on a blurred step.
+    bool crossingAnchors = false;
+    /// Beyond the paper: > 0 weights each plane by exp(-d^2 / (2 rho^2)), d its vertex's
+    /// distance from the cube centre in units of the smallest spacing, rho this radius; local
+    /// planes then decide curved surfaces, whose far tangent planes meet off the surface.
+    double planeWeightRadiusVoxels = 0.0;
+    /// Beyond the paper: > 0 keeps an edge only if its planes' normals, as angles about the
+    /// edge direction, leave a gap of at least this many degrees: the two faces of an edge
+    /// (their unreliable blend between them) rather than one curved surface's continuum.
+    double edgeGapDeg = 0.0;
+    /// Beyond the paper: > eigenThreshold, the bound the third singular value must pass for a
+    /// corner (a vertex below it is an edge). 0: eigenThreshold, as in the paper.
+    double cornerThreshold = 0.0;
 };
 
 struct FeatureCounts {

@@ -24,6 +24,7 @@ namespace sharpct {
 struct Parameters {
     double isovalue = 0.0;     ///< sigma (resolved by the caller; see chooseIsovalue)
     double minGradient = 0.0;  ///< gradients below this magnitude are undefined
+    Vec3d smoothSigmaVoxels{0.0, 0.0, 0.0};  ///< Gaussian pre-smoothing (smooth.hpp); 0: off
     ReliableParams reliable;
     FeatureParams features;
     SparsifyParams sparsify;

@@ -17,12 +17,25 @@
 
 namespace sharpct {
 
+/// How FINDRELIABLE decides.
+enum class ReliabilityModel {
+    Paper,      ///< Algorithm 5 (FINDRELIABLE with DOESORTHMATCHA/B)
+    Curvature,  ///< smooth surface: neighbours' normals within a curvature bound (CT)
+};
+
 /// Parameters of RELIGRAD. Angles in degrees; defaults are the paper's (Section 7.6).
 struct ReliableParams {
     double alpha1Deg = 5.0;        ///< agreement of two gradients (DOESORTHMATCHA/B)
     double alpha2Deg = 20.0;       ///< error of a predicted gradient (phi, phi2 tests)
     double tangentAngleDeg = 20.0; ///< N_T / N_O split
     int extendIterations = 2;      ///< numIter of EXTENDRELIABLE
+    ReliabilityModel model = ReliabilityModel::Paper;
+    /// Curvature model: the normal at v + k e_d must be within alpha0 + k h_d / R of v's for
+    /// k = 1 .. curvatureSteps on every axis, both ways (h_d the spacing, R the radius in
+    /// units of the smallest spacing).
+    double curvatureRadiusVoxels = 4.0;
+    double alpha0Deg = 3.0;
+    int curvatureSteps = 2;
 };
 
 inline double dot(const Vec3d& a, const Vec3d& b) {

@@ -31,6 +31,10 @@ namespace sharpct {
 struct SelectParams {
     int regionRadius = 4;    ///< vertices within this L-inf distance of the cube's vertices (<= 16)
     double cubeScale = 1.5;  ///< tangent planes must meet the cube scaled by this factor
+    /// G' grows only through unreliable vertices within one grid step of a bipolar-edge
+    /// endpoint (beyond the paper): in CT data the gradients away from the surface are noise
+    /// and unreliable, and a G' grown through them reaches candidates far along the surface.
+    bool componentNearSurface = false;
 };
 
 /// True if cube c has a bipolar edge (some vertex < sigma and some >= sigma).
@@ -41,7 +45,8 @@ bool isActiveCube(const GradientField& g, const Index3& cube);
 /// grid or ends right of it reads zeros there.
 struct MarkBits {
     static constexpr Index kPad = 64;
-    BoxArray<std::uint64_t> reliable;      ///< the mark is set
+    BoxArray<std::uint64_t> blocked;       ///< G' does not grow here: the mark is set (or,
+                                           ///< with componentNearSurface, off the surface)
     BoxArray<std::uint64_t> candidate;     ///< the mark is set and the vertex is near the isosurface
     BoxArray<std::uint64_t> below;         ///< the sample is below the isovalue (kBelowIsovalue)
     BoxArray<std::uint8_t> anyCandidate;   ///< x [0,1): 1 if the row holds a candidate
@@ -54,9 +59,11 @@ struct MarkBits {
 };
 
 /// The bits of the whole rows of `box` (box.lo.x = 0, box.hi.x = nx) from the flags
-/// (kNearIsosurface, kBelowIsovalue) and the marks (non-zero: reliable).
+/// (kNearIsosurface, kBelowIsovalue) and the marks (non-zero: reliable). With
+/// `componentNearSurface` (SelectParams), `flags` must also cover the rows one step beyond
+/// the box in y and z (clipped to the grid).
 void markBitsInto(const BoxArray<std::uint8_t>& flags, const BoxArray<std::uint8_t>& marks,
-                  const Box& box, MarkBits& bits);
+                  const Box& box, MarkBits& bits, bool componentNearSurface = false);
 
 /// Selects gradients for one cube at a time; owns its scratch space (one per thread).
 /// `bits` must cover the cube's region (cube grown by regionRadius on the low side and
@@ -140,7 +147,7 @@ private:
     /// next row of cubes, whose region shares all but a row or plane of rows with this one,
     /// finds them again.
     struct RowPointers {
-        const std::uint64_t* reliable = nullptr;
+        const std::uint64_t* blocked = nullptr;
         const std::uint64_t* candidate = nullptr;
         bool anyCandidate = false, inGrid = false;
         Index y = std::numeric_limits<Index>::min(), z = 0;  // the grid row held

@@ -19,6 +19,11 @@ namespace sharpct {
 
 struct SparsifyParams {
     bool cornersFirst = true;  ///< false: the paper's plain order (one list by distance)
+    /// > 0 (beyond the paper): delete the candidates closer than this to a kept one instead
+    /// of those in its 27 cubes, in units of the smallest spacing. Kept points are then at
+    /// least this far apart and, along a densely sampled edge, at most twice as far; the
+    /// paper's cube rule leaves gaps of up to about 3.5 voxels along diagonal edges.
+    double minDistanceVoxels = 0.0;
 };
 
 /// The cube containing a vertex: floor of its grid position (may lie just outside the grid).
@@ -27,8 +32,10 @@ Index3 containingCube(const IsoVertex& v);
 /// Squared distance (grid units) from the vertex to the centre of its containing cube.
 double distanceToCubeCentre2(const IsoVertex& v);
 
-/// The sparse feature set, returned in order of producing cube (z, y, x).
+/// The sparse feature set, returned in order of producing cube (z, y, x). `spacingMm` is
+/// the grid's (for SparsifyParams::minDistanceVoxels).
 std::vector<IsoVertex> sparsify(const std::vector<IsoVertex>& vertices,
-                                const SparsifyParams& params = {});
+                                const SparsifyParams& params = {},
+                                const Vec3d& spacingMm = {1.0, 1.0, 1.0});
 
 }  // namespace sharpct

@@ -31,6 +31,7 @@ struct PlaneSample {
     Vec3d pointMm;   ///< p_i, in the caller's frame (the solver is translation-invariant)
     Vec3d gradient;  ///< g_i, physical units (non-zero)
     double scalar;   ///< s_i
+    double weight = 1.0;  ///< the plane's weight in the least squares (1 in the paper)
 };
 
 /// Result of the least-squares solve of Appendix B.

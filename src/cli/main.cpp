@@ -6,7 +6,10 @@
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/nrrd.hpp"
 #include "sharpct/io/writer.hpp"
+#include "sharpct/io/ply.hpp"
 #include "sharpct/job.hpp"
+#include "sharpct/phantom.hpp"
+#include "sharpct/score.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 
@@ -14,6 +17,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <sstream>
 
@@ -25,6 +29,8 @@ constexpr const char* kUsage =
     "commands:\n"
     "  run [INPUT]   sharp edges and corners of an isosurface (built-in demo volume if no INPUT)\n"
     "  synth NAME    write one of the paper's synthetic fields with its exact gradients\n"
+    "  phantom PART  write a simulated CT scan of a machined part and its ground truth\n"
+    "  score         score features.ply against a phantom's ground truth\n"
     "  eval          the paper's Table 2/3 metrics against exact gradients\n"
     "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
     "  convert IN OUT  convert a volume between formats, slab by slab\n"
@@ -211,6 +217,142 @@ int synthCommand(const std::vector<std::string>& args) {
     return 0;
 }
 
+/// Writes `text` to `path` through a temporary name in the same folder.
+void writeTextFile(const std::filesystem::path& path, const std::string& text) {
+    const std::filesystem::path tmp = path.string() + ".tmp";
+    {
+        std::ofstream out(tmp, std::ios::binary);
+        out << text;
+        out.close();
+        if (!out) {
+            std::error_code ec;
+            std::filesystem::remove(tmp, ec);
+            throw IoError(path.string() + ": cannot write");
+        }
+    }
+    std::filesystem::rename(tmp, path);
+}
+
+/// The truth file beside a phantom volume: FILE.nrrd -> FILE.truth.json.
+std::filesystem::path defaultTruthPath(const std::string& volume) {
+    std::filesystem::path p = volume;
+    p.replace_extension();
+    p += ".truth.json";
+    return p;
+}
+
+int phantomCommand(const std::vector<std::string>& args) {
+    po::options_description d("sharpct phantom options");
+    d.add_options()
+        ("help,h", "show this help")
+        ("part", po::value<std::string>(), "part name")
+        ("output,o", po::value<std::string>(), "output volume (any format `convert` writes)")
+        ("truth", po::value<std::string>(), "ground truth JSON (default: <stem>.truth.json)")
+        ("dims", po::value<std::string>()->default_value("160,160,160"), "X,Y,Z vertex counts")
+        ("spacing", po::value<std::string>()->default_value("0.1,0.1,0.1"), "sx,sy,sz in mm")
+        ("origin", po::value<std::string>()->default_value("0,0,0"), "world position of voxel 0, mm")
+        ("axis", po::value<std::string>()->default_value("0,0,1"), "ax,ay,az: the part is rotated about it")
+        ("angle", po::value<double>()->default_value(0.0), "rotation angle, degrees")
+        ("offset", po::value<std::string>()->default_value("0,0,0"), "shift of the part's centre, voxels")
+        ("fill", po::value<double>()->default_value(0.9), "size: share of the room the margin leaves")
+        ("psf", po::value<std::string>()->default_value("0.8"), "Gaussian PSF sigma in voxels: S or sx,sy,sz")
+        ("noise", po::value<double>()->default_value(0.015), "Gaussian noise sigma, fraction of contrast")
+        ("noise-correlation", po::value<double>()->default_value(0.0), "noise blurred over this many voxels")
+        ("cupping", po::value<double>()->default_value(0.0), "material value drop at the scan axis, fraction")
+        ("rings", po::value<double>()->default_value(0.0), "ring artefact amplitude, fraction of contrast")
+        ("seed", po::value<std::uint64_t>()->default_value(1), "noise and ring seed")
+        ("dtype", po::value<std::string>()->default_value("uint16"), "uint16 or float")
+        ("format", po::value<std::string>(), "nrrd, nrrd-gzip, raw, mha, hdf5, tiff (default: from the extension)");
+    po::positional_options_description pos;
+    pos.add("part", 1);
+    const po::variables_map vm = parse(args, d, pos);
+    if (vm.count("help") || !vm.count("part")) {
+        std::ostringstream names;
+        for (const auto& n : phantomPartNames()) names << " " << n;
+        printHelp("usage: sharpct phantom PART -o FILE [options]\nparts:" + names.str(), d);
+        return vm.count("help") ? 0 : 2;
+    }
+    if (!vm.count("output")) throw ValueError("phantom needs -o FILE");
+    PhantomSpec spec;
+    spec.part = vm["part"].as<std::string>();
+    spec.dims = parseIndexTriple(vm["dims"].as<std::string>(), "--dims");
+    spec.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
+    spec.originMm = parseTriple(vm["origin"].as<std::string>(), "--origin");
+    spec.rotationAxis = parseTriple(vm["axis"].as<std::string>(), "--axis");
+    spec.rotationDeg = vm["angle"].as<double>();
+    spec.offsetVoxels = parseTriple(vm["offset"].as<std::string>(), "--offset");
+    spec.fill = vm["fill"].as<double>();
+    const std::string psf = vm["psf"].as<std::string>();
+    spec.psfSigmaVoxels = psf.find(',') == std::string::npos ? parseTriple(psf + "," + psf + "," + psf, "--psf")
+                                                            : parseTriple(psf, "--psf");
+    spec.noise = vm["noise"].as<double>();
+    spec.noiseCorrelationVoxels = vm["noise-correlation"].as<double>();
+    spec.cupping = vm["cupping"].as<double>();
+    spec.rings = vm["rings"].as<double>();
+    spec.seed = vm["seed"].as<std::uint64_t>();
+    spec.type = scalarTypeFromName(vm["dtype"].as<std::string>());
+    validatePhantomSpec(spec);
+    const std::string out = vm["output"].as<std::string>();
+    const std::filesystem::path truthPath = vm.count("truth") ? std::filesystem::path(vm["truth"].as<std::string>())
+                                                              : defaultTruthPath(out);
+    const io::VolumeFormat format = vm.count("format") ? io::formatFromName(vm["format"].as<std::string>())
+                                                       : io::formatFromPath(out);
+    const PhantomTruth truth = phantomTruth(spec);
+    const Volume volume = makePhantom(spec);
+    io::VolumeInfo info;
+    info.geometry = volume.geometry();
+    info.type = volume.scalarType();
+    info.keyValues = volume.keyValues;
+    const std::string tmp = out + ".tmp";
+    try {
+        std::unique_ptr<io::VolumeWriter> writer = io::createVolumeWriter(tmp, info, format);
+        writer->writeSlab(0, spec.dims.z, volume.bytes());
+        writer->close();
+        writeTextFile(truthPath, truthToJson(truth).dump() + "\n");
+        std::filesystem::rename(tmp, out);
+    } catch (...) {
+        std::error_code ec;
+        std::filesystem::remove_all(tmp, ec);
+        throw;
+    }
+    std::cerr << "sharpct: wrote " << out << " and " << truthPath.string() << " (" << truth.edges.size()
+              << " edges, " << truth.corners.size() << " corners)\n";
+    return 0;
+}
+
+int scoreCommand(const std::vector<std::string>& args) {
+    po::options_description d("sharpct score options");
+    d.add_options()
+        ("help,h", "show this help")
+        ("features", po::value<std::string>(), "features.ply of a run")
+        ("truth", po::value<std::string>(), "the phantom's ground truth JSON")
+        ("output,o", po::value<std::string>(), "write the score JSON here (default: stdout)");
+    po::positional_options_description pos;
+    pos.add("features", 1);
+    const po::variables_map vm = parse(args, d, pos);
+    if (vm.count("help") || !vm.count("features") || !vm.count("truth")) {
+        printHelp("usage: sharpct score --truth TRUTH.json FEATURES.ply [-o SCORE.json]", d);
+        return vm.count("help") ? 0 : 2;
+    }
+    const std::string truthPath = vm["truth"].as<std::string>();
+    std::ifstream in(truthPath);
+    if (!in) throw IoError(truthPath + ": cannot open");
+    nlohmann::json j;
+    try {
+        in >> j;
+    } catch (const nlohmann::json::exception& e) {
+        throw FormatError(truthPath + ": not JSON (" + e.what() + ")");
+    }
+    const PhantomTruth truth = truthFromJson(j, truthPath);
+    const std::string featuresPath = vm["features"].as<std::string>();
+    nlohmann::json score = scoreJson(scoreFeatures(truth, io::readPly(featuresPath)));
+    score["features"] = featuresPath;
+    score["truth"] = truthPath;
+    if (vm.count("output")) writeTextFile(vm["output"].as<std::string>(), score.dump(2) + "\n");
+    else std::cout << score.dump(2) << "\n";
+    return 0;
+}
+
 int convertCommand(const std::vector<std::string>& args) {
     po::options_description general("sharpct convert options");
     general.add_options()
@@ -365,6 +507,8 @@ int main(int argc, char** argv) {
     try {
         if (command == "run") return runCommand(args);
         if (command == "synth") return synthCommand(args);
+        if (command == "phantom") return phantomCommand(args);
+        if (command == "score") return scoreCommand(args);
         if (command == "eval") return evalCommand(args);
         if (command == "info") return infoCommand(args);
         if (command == "convert") return convertCommand(args);

@@ -33,7 +33,29 @@ po::options_description algorithmOptions() {
         ("far-limit", po::value<double>()->default_value(p.features.farLimitCubes),
          "solutions farther than this many cube widths outside their cube fall back to q")
         ("sparsify-order", po::value<std::string>()->default_value("corners-first"),
-         "corners-first, or distance (the paper's plain order)");
+         "corners-first, or distance (the paper's plain order)")
+        ("smooth", po::value<std::string>()->default_value("0"),
+         "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off)")
+        ("component-near-surface", po::value<bool>()->default_value(false),
+         "G' grows only through unreliable vertices next to the isosurface")
+        ("crossing-anchors", po::value<bool>()->default_value(false),
+         "planes pass through their vertex's isosurface crossings")
+        ("plane-weight-radius", po::value<double>()->default_value(0.0),
+         "weight planes by exp(-d^2/2r^2), d the distance to the cube (voxels; 0: off)")
+        ("corner-threshold", po::value<double>()->default_value(0.0),
+         "the third singular value must exceed this fraction of the largest for a corner (0: eigen-threshold)")
+        ("edge-gap", po::value<double>()->default_value(0.0),
+         "keep an edge only if its normals leave a gap of this many degrees (0: off)")
+        ("sparsify-distance", po::value<double>()->default_value(0.0),
+         "keep sharp points at least this far apart (voxels) instead of the paper's 27-cube rule")
+        ("reliability", po::value<std::string>()->default_value("paper"),
+         "paper (Algorithm 5) or curvature (smooth-surface bound, for CT)")
+        ("curvature-radius", po::value<double>()->default_value(p.reliable.curvatureRadiusVoxels),
+         "curvature model: smallest surface radius counted smooth, voxels")
+        ("alpha0", po::value<double>()->default_value(p.reliable.alpha0Deg),
+         "curvature model: angle allowance for noise (deg)")
+        ("curvature-steps", po::value<int>()->default_value(p.reliable.curvatureSteps),
+         "curvature model: neighbours compared along each axis (1-3)");
     return d;
 }
 
@@ -46,6 +68,23 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     p.features.select.cubeScale = vm["cube-scale"].as<double>();
     p.features.eigenThreshold = vm["eigen-threshold"].as<double>();
     p.features.farLimitCubes = vm["far-limit"].as<double>();
+    const std::string smooth = vm["smooth"].as<std::string>();
+    p.smoothSigmaVoxels = smooth.find(',') == std::string::npos
+                              ? parseTriple(smooth + "," + smooth + "," + smooth, "--smooth")
+                              : parseTriple(smooth, "--smooth");
+    p.features.select.componentNearSurface = vm["component-near-surface"].as<bool>();
+    p.features.crossingAnchors = vm["crossing-anchors"].as<bool>();
+    p.features.edgeGapDeg = vm["edge-gap"].as<double>();
+    p.features.cornerThreshold = vm["corner-threshold"].as<double>();
+    p.sparsify.minDistanceVoxels = vm["sparsify-distance"].as<double>();
+    p.features.planeWeightRadiusVoxels = vm["plane-weight-radius"].as<double>();
+    const std::string model = vm["reliability"].as<std::string>();
+    if (model == "paper") p.reliable.model = ReliabilityModel::Paper;
+    else if (model == "curvature") p.reliable.model = ReliabilityModel::Curvature;
+    else throw ValueError("--reliability must be paper or curvature, got '" + model + "'");
+    p.reliable.curvatureRadiusVoxels = vm["curvature-radius"].as<double>();
+    p.reliable.alpha0Deg = vm["alpha0"].as<double>();
+    p.reliable.curvatureSteps = vm["curvature-steps"].as<int>();
     const std::string order = vm["sparsify-order"].as<std::string>();
     if (order == "corners-first") p.sparsify.cornersFirst = true;
     else if (order == "distance") p.sparsify.cornersFirst = false;
