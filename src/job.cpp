@@ -1,5 +1,7 @@
 #include "sharpct/job.hpp"
 
+#include "sharpct/smooth.hpp"
+
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/io/output_set.hpp"
@@ -36,7 +38,18 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
             {"cube_scale", p.features.select.cubeScale},
             {"eigen_threshold", p.features.eigenThreshold},
             {"far_limit_cubes", p.features.farLimitCubes},
-            {"sparsify_order", p.sparsify.cornersFirst ? "corners-first" : "distance"}};
+            {"sparsify_order", p.sparsify.cornersFirst ? "corners-first" : "distance"},
+            {"smooth_sigma_voxels", toJson(p.smoothSigmaVoxels)},
+            {"reliability", p.reliable.model == ReliabilityModel::Curvature ? "curvature" : "paper"},
+            {"curvature_radius_voxels", p.reliable.curvatureRadiusVoxels},
+            {"alpha0_deg", p.reliable.alpha0Deg},
+            {"curvature_steps", p.reliable.curvatureSteps},
+            {"component_near_surface", p.features.select.componentNearSurface},
+            {"crossing_anchors", p.features.crossingAnchors},
+            {"plane_weight_radius_voxels", p.features.planeWeightRadiusVoxels},
+            {"edge_gap_deg", p.features.edgeGapDeg},
+            {"corner_threshold", p.features.cornerThreshold},
+            {"sparsify_distance_voxels", p.sparsify.minDistanceVoxels}};
 }
 
 }  // namespace
@@ -68,6 +81,11 @@ IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> h
     return c;
 }
 
+Vec3d chooseSmoothing(const SampledPlanes& sample) {
+    if (sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature) return {0.0, 0.0, 0.0};
+    return Parameters().smoothSigmaVoxels;
+}
+
 void validateParameters(const Parameters& p) {
     auto angle = [](const char* name, double v) {
         if (!(v > 0.0 && v < 90.0))
@@ -86,6 +104,21 @@ void validateParameters(const Parameters& p) {
     if (!(p.features.select.cubeScale >= 1.0 && p.features.select.cubeScale <= 10.0))
         throw ValueError("--cube-scale must be in [1, 10]");
     if (!(p.features.farLimitCubes >= 0.0)) throw ValueError("--far-limit must be >= 0");
+    static_cast<void>(SmoothKernel(p.smoothSigmaVoxels));  // throws for a sigma out of range
+    if (!(p.reliable.curvatureRadiusVoxels > 0.0) || !std::isfinite(p.reliable.curvatureRadiusVoxels))
+        throw ValueError("--curvature-radius must be positive");
+    if (!(p.reliable.alpha0Deg >= 0.0 && p.reliable.alpha0Deg < 90.0))
+        throw ValueError("--alpha0 must be in [0, 90) degrees");
+    if (p.reliable.curvatureSteps < 1 || p.reliable.curvatureSteps > 3)
+        throw ValueError("--curvature-steps must be 1, 2 or 3");
+    if (!(p.features.planeWeightRadiusVoxels >= 0.0) || !std::isfinite(p.features.planeWeightRadiusVoxels))
+        throw ValueError("--plane-weight-radius must be >= 0");
+    if (!(p.features.edgeGapDeg >= 0.0 && p.features.edgeGapDeg < 180.0))
+        throw ValueError("--edge-gap must be in [0, 180) degrees");
+    if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
+        throw ValueError("--corner-threshold must be in [0, 1)");
+    if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
+        throw ValueError("--sparsify-distance must be >= 0");
     if (!(p.minGradient >= 0.0)) throw ValueError("--min-gradient must be >= 0");
     if (p.threads < 0) throw ValueError("--threads must be >= 0");
 }
@@ -210,28 +243,31 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
     }
     sideBytes += reader->bytesRead();
-    std::optional<std::pair<double, double>> sampledRange;
-    if (!options.minGradient) {
-        if (options.inCore) {
-            sampledRange = sampledValueRange(volume);
-        } else {
-            std::uint64_t bytes = 0;
-            sampledRange = sampledValueRange([&] { return source.open(); }, byOffset && threads > 1, bytes);
-            sideBytes += bytes;
-        }
-    }
     constexpr double kInf = std::numeric_limits<double>::infinity();
     const IsovalueChoice iso = statsPass
         ? chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
                          stats.maxValue, stats.iso50)
         : chooseIsovalue(inputName, info.isovalueHint, options.isovalue, -kInf, kInf, 0.0);
+    // The sample planes give the default minimum gradient (their value range) and the default
+    // smoothing (the field's profile across the isovalue).
+    std::optional<SampledPlanes> sample;
+    if (!options.minGradient || !options.smoothSigmaVoxels) {
+        if (options.inCore) {
+            sample = samplePlanes(volume, iso.value);
+        } else {
+            std::uint64_t bytes = 0;
+            sample = samplePlanes([&] { return source.open(); }, byOffset && threads > 1, iso.value, bytes);
+            sideBytes += bytes;
+        }
+    }
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     params.features.smoothVertices = options.writeVertices;  // else only sharp ones are written
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient
-                             : defaultMinGradient(sampledRange->first, sampledRange->second, geom);
+                             : defaultMinGradient(sample->minValue, sample->maxValue, geom);
+    params.smoothSigmaVoxels = options.smoothSigmaVoxels ? *options.smoothSigmaVoxels : chooseSmoothing(*sample);
     params.threads = threads;
     validateParameters(params);
     const double statsSeconds = since(t0);
@@ -336,10 +372,16 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["isovalue"] = iso.value;
     j["isovalue_source"] = iso.source;
     j["parameters"] = parametersJson(params, params.minGradient);
-    if (sampledRange)  // where the default minimum gradient came from
+    j["smoothing"] = {{"sigma_voxels", toJson(params.smoothSigmaVoxels)},
+                      {"source", options.smoothSigmaVoxels ? "option" : "auto"}};
+    if (sample && sample->profilePoints > 0) {
+        j["smoothing"]["profile_curvature"] = sample->profileCurvature;
+        j["smoothing"]["profile_points"] = sample->profilePoints;
+    }
+    if (sample && !options.minGradient)  // where the default minimum gradient came from
         j["min_gradient_sample"] = {
             {"planes", rangeSamplePlanes(geom.dims.z).size()},
-            {"range", {sampledRange->first, sampledRange->second}}};
+            {"range", {sample->minValue, sample->maxValue}}};
     j["counts"] = {{"voxels", geom.vertexCount()},
                    {"near_isosurface_vertices", r.nearIsosurface.vertices},
                    {"near_isosurface_gradients_defined", r.nearIsosurface.gradientsDefined},

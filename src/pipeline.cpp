@@ -41,6 +41,34 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 
 }  // namespace
 
+Parameters::Parameters() {
+    smoothSigmaVoxels = {0.8, 0.8, 0.8};
+    reliable.model = ReliabilityModel::Curvature;
+    reliable.curvatureRadiusVoxels = 10.0;
+    reliable.alpha0Deg = 2.0;
+    reliable.curvatureSteps = 2;
+    reliable.extendIterations = 0;
+    features.select.regionRadius = 6;
+    features.select.cubeScale = 3.0;
+    features.select.componentNearSurface = true;
+    features.eigenThreshold = 0.05;
+    features.cornerThreshold = 0.1;
+    features.farLimitCubes = 1.5;
+    features.crossingAnchors = true;
+    features.planeWeightRadiusVoxels = 1.5;
+    features.edgeGapDeg = 15.0;
+    sparsify.minDistanceVoxels = 1.25;
+}
+
+Parameters Parameters::paper() {
+    Parameters p;
+    p.smoothSigmaVoxels = {0.0, 0.0, 0.0};
+    p.reliable = ReliableParams{};
+    p.features = FeatureParams{};
+    p.sparsify = SparsifyParams{};
+    return p;
+}
+
 static_assert(kNearIsosurface == 2 && kGradientDefined == 1, "the bits detail::countNear reads");
 
 NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,

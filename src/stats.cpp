@@ -492,14 +492,44 @@ std::vector<Index> rangeSamplePlanes(Index nz) {
     return planes;
 }
 
-std::pair<double, double> sampledValueRange(
-    const std::function<std::unique_ptr<io::VolumeReader>()>& open, bool parallel,
-    std::uint64_t& bytesRead) {
+namespace {
+
+/// The profile-curvature ratios of one plane (SampledPlanes): at the samples one step off each
+/// bipolar edge along x (rows) and y (columns), where the first difference is not zero.
+template <class T>
+void profileRatios(const T* plane, Index nx, Index ny, double iso, std::vector<float>& out) {
+    auto along = [&](Index count, Index length, Index lineStride, Index step) {
+        for (Index line = 0; line < count; ++line) {
+            const T* f = plane + line * lineStride;
+            auto at = [&](Index i) { return static_cast<double>(f[i * step]); };
+            for (Index i = 2; i + 3 < length; ++i) {
+                if ((at(i) < iso) == (at(i + 1) < iso)) continue;
+                for (const Index q : {i - 1, i + 2}) {
+                    const double d1 = 0.5 * (at(q + 1) - at(q - 1));
+                    const double d2 = at(q + 1) - 2.0 * at(q) + at(q - 1);
+                    if (d1 != 0.0) out.push_back(static_cast<float>(std::fabs(d2) / std::fabs(d1)));
+                }
+            }
+        }
+    };
+    along(ny, nx, nx, 1);  // rows
+    along(nx, ny, 1, nx);  // columns
+}
+
+float medianOf(std::vector<float>& v) {
+    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return *mid;
+}
+
+}  // namespace
+
+SampledPlanes samplePlanes(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead) {
     std::unique_ptr<io::VolumeReader> first = open();
     const io::VolumeInfo info = first->info();
     const Index3 n = info.geometry.dims;
-    if (info.geometry.vertexCount() <= 0)
-        throw ValueError("sampledValueRange: the volume is empty");
+    if (info.geometry.vertexCount() <= 0) throw ValueError("samplePlanes: the volume is empty");
     std::vector<Box> boxes;
     for (const Index z : rangeSamplePlanes(n.z)) boxes.push_back({{0, 0, z}, {n.x, n.y, z + 1}});
     bytesRead = 0;
@@ -507,39 +537,60 @@ std::pair<double, double> sampledValueRange(
         using T = decltype(tag);
         std::mutex guard;
         SampleRange total;
+        std::vector<float> ratios;
         readBoxesOnThreads<T>(
             std::move(first), open, boxes, parallel,
             [&](const T* p, std::size_t count) {
                 const SampleRange r = sampleMinMax(p, count);
+                std::vector<float> mine;
+                if (isovalue) profileRatios(p, n.x, n.y, *isovalue, mine);
                 const std::lock_guard<std::mutex> lock(guard);
                 total.lo = std::min(total.lo, r.lo);
                 total.hi = std::max(total.hi, r.hi);
+                ratios.insert(ratios.end(), mine.begin(), mine.end());
             },
             bytesRead);
-        return std::pair<double, double>(total.lo, total.hi);
+        SampledPlanes s{total.lo, total.hi, 0.0, static_cast<Index>(ratios.size())};
+        if (!ratios.empty()) s.profileCurvature = medianOf(ratios);
+        return s;
     });
 }
 
-std::pair<double, double> sampledValueRange(const Volume& volume) {
-    if (volume.components() != 1) throw ValueError("sampledValueRange: needs a scalar volume");
-    if (volume.geometry().vertexCount() <= 0)
-        throw ValueError("sampledValueRange: the volume is empty");
+SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue) {
+    if (volume.components() != 1) throw ValueError("samplePlanes: needs a scalar volume");
+    if (volume.geometry().vertexCount() <= 0) throw ValueError("samplePlanes: the volume is empty");
     const Index3 n = volume.dims();
     return visitScalarType(volume.scalarType(), [&](auto tag) {
         using T = decltype(tag);
         SampleRange total;
+        std::vector<float> ratios;
         const auto planeSize = static_cast<std::size_t>(n.x * n.y);
         for (const Index z : rangeSamplePlanes(n.z)) {
-            const SampleRange r =
-                sampleRange(volume.data<T>() + static_cast<std::size_t>(z) * planeSize, planeSize);
+            const T* plane = volume.data<T>() + static_cast<std::size_t>(z) * planeSize;
+            const SampleRange r = sampleRange(plane, planeSize);
             if (r.nonFinite)
-                throw ValueError("sampledValueRange: volume '" + volume.sourcePath +
+                throw ValueError("samplePlanes: volume '" + volume.sourcePath +
                                  "' holds NaN or infinite samples");
             total.lo = std::min(total.lo, r.lo);
             total.hi = std::max(total.hi, r.hi);
+            if (isovalue) profileRatios(plane, n.x, n.y, *isovalue, ratios);
         }
-        return std::pair<double, double>(total.lo, total.hi);
+        SampledPlanes s{total.lo, total.hi, 0.0, static_cast<Index>(ratios.size())};
+        if (!ratios.empty()) s.profileCurvature = medianOf(ratios);
+        return s;
     });
+}
+
+std::pair<double, double> sampledValueRange(
+    const std::function<std::unique_ptr<io::VolumeReader>()>& open, bool parallel,
+    std::uint64_t& bytesRead) {
+    const SampledPlanes s = samplePlanes(open, parallel, std::nullopt, bytesRead);
+    return {s.minValue, s.maxValue};
+}
+
+std::pair<double, double> sampledValueRange(const Volume& volume) {
+    const SampledPlanes s = samplePlanes(volume, std::nullopt);
+    return {s.minValue, s.maxValue};
 }
 
 VolumeStats computeStats(io::VolumeReader& reader, Index slabPlanes, int bins, bool withHistogram) {

@@ -4,6 +4,7 @@
 
 #include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
+#include "sharpct/smooth.hpp"
 #include "sharpct/stats.hpp"
 
 #include <oneapi/tbb/flow_graph.h>
@@ -16,6 +17,7 @@
 #include <cstdio>
 #include <memory>
 #include <mutex>
+#include <type_traits>
 
 namespace sharpct {
 
@@ -27,7 +29,7 @@ namespace flow = oneapi::tbb::flow;
 constexpr Index kMaxAutoRingPlanes = 16;
 constexpr Index kDefaultTileRows = 16;
 
-enum class StageKind { Read, Classify, Gradient, Reliability, Extend, Feature, CentralDifference };
+enum class StageKind { Read, Smooth, Classify, Gradient, Reliability, Extend, Feature, CentralDifference };
 
 struct Stage {
     std::string name;
@@ -45,10 +47,13 @@ struct StageLayout {
     BandRadii radii;
     bool singlePass = false;
     bool bandLimited = true;  // normals in a band ring
+    SmoothKernel smoothing;   // active: a smooth stage between read and classify
+    Index smoothOffset = 0;   // its z radius
     Index gradientOffset = 0, featureOffset = 0, lastMarksOffset = 0;
 
-    /// Arrays kept in rings.
-    enum Array { Scalars, Flags, PlaneSpans, Band, Normals, Marks0 };
+    /// Arrays kept in rings. Scalars: what the stages after read (or smooth) read; with
+    /// smoothing, Raw holds the samples read and SmoothXY the planes smoothed in x and y.
+    enum Array { Scalars, Flags, PlaneSpans, Band, Normals, Raw, SmoothXY, Marks0 };
 
     StageLayout(const Parameters& p, bool singlePassBaseline)
         : regionRadius(p.features.select.regionRadius),
@@ -59,14 +64,19 @@ struct StageLayout {
             stages = {{"read", StageKind::Read, 0}, {"gradient", StageKind::CentralDifference, 1}};
             return;
         }
-        // classify reads scalars +1; the band's z pass reads in-plane spans +cap; FINDRELIABLE
-        // reads normals +3; each EXTEND marks +3; a cube's region reaches c + r + 1.
+        // smooth's z pass reads xy-smoothed planes +R; classify reads scalars +1; the band's
+        // z pass reads in-plane spans +cap; FINDRELIABLE reads normals +3; each EXTEND marks
+        // +3; a cube's region reaches c + r + 1.
+        smoothing = SmoothKernel(p.smoothSigmaVoxels);
+        smoothOffset = smoothing.active() ? smoothing.radius(2) : 0;
         const Index cap = radii.cap();
-        gradientOffset = 1 + cap;
-        stages = {{"read", StageKind::Read, 0},
-                  {"classify", StageKind::Classify, 1},
-                  {"gradient", StageKind::Gradient, gradientOffset},
-                  {"reliability", StageKind::Reliability, gradientOffset + 3}};
+        const Index s = smoothOffset;
+        gradientOffset = s + 1 + cap;
+        stages = {{"read", StageKind::Read, 0}};
+        if (smoothing.active()) stages.push_back({"smooth", StageKind::Smooth, s});
+        stages.push_back({"classify", StageKind::Classify, s + 1});
+        stages.push_back({"gradient", StageKind::Gradient, gradientOffset});
+        stages.push_back({"reliability", StageKind::Reliability, gradientOffset + 3});
         for (int i = 0; i < p.reliable.extendIterations; ++i)
             stages.push_back({"extend" + std::to_string(i + 1), StageKind::Extend,
                               stages.back().offset + 3});
@@ -75,6 +85,8 @@ struct StageLayout {
         stages.push_back({"feature", StageKind::Feature, featureOffset});
     }
     int extendIterations() const { return static_cast<int>(radii.extendIterations); }
+    /// Index of the first EXTEND stage.
+    std::size_t firstExtend() const { return smoothing.active() ? 5 : 4; }
     Index marksArrays() const { return singlePass ? 0 : extendIterations() + 1; }
 
     /// Ring planes of array a (Marks0 + i: marks after i EXTEND iterations) for chunks of bz.
@@ -82,9 +94,13 @@ struct StageLayout {
         const Index twoChunks = kChunksInFlight * bz;
         if (singlePass) return twoChunks + 2;  // scalars (gradient reads +-1), gradients
         const Index r = regionRadius;
-        const Index G = gradientOffset, F = featureOffset, E = lastMarksOffset;
+        const Index G = gradientOffset, F = featureOffset, E = lastMarksOffset, S = smoothOffset;
         switch (a) {
-            case Scalars: return twoChunks + F + r + 1;  // physical gradients at c-r
+            case Scalars: return twoChunks + F + r + 1 - S;  // physical gradients at c-r
+            // Smooth reads each chunk's raw planes as they arrive (the reader fills the next
+            // chunk meanwhile), and its z pass reads the xy planes 2R below the new ones.
+            case Raw: return smoothing.active() ? twoChunks : 0;
+            case SmoothXY: return smoothing.active() ? bz + 2 * S : 0;
             case Flags: return twoChunks + F + r - 1;
             // In-plane spans: the band's z pass; their row flags: also the feature stage.
             case PlaneSpans: return twoChunks + std::max(G + radii.cap(), F) - 1;
@@ -102,8 +118,10 @@ struct StageLayout {
         const auto planes = [&](int a) { return static_cast<std::uint64_t>(ringPlanes(a, bz)); };
         const auto plane = static_cast<std::uint64_t>(nx * ny);
         if (singlePass) return planes(Scalars) * (scalarSize(type) + sizeof(Vec3f)) * plane;
+        const std::uint64_t work = smoothing.active() ? sizeof(float) : scalarSize(type);
         std::uint64_t bytes =
-            (planes(Scalars) * scalarSize(type) + planes(Flags)) * plane +
+            (planes(Scalars) * work + planes(Flags)) * plane +
+            (planes(Raw) * scalarSize(type) + planes(SmoothXY) * sizeof(float)) * plane +
             (bandLimited ? NormalArray::bandRingBytes(nx, ny, ringPlanes(Normals, bz))
                          : planes(Normals) * sizeof(Vec3f) * plane);
         for (Index i = 0; i < marksArrays(); ++i) bytes += planes(Marks0 + static_cast<int>(i)) * plane;
@@ -235,7 +253,9 @@ private:
     Clock::time_point mStart;
 };
 
-template <class T>
+/// The engine over samples of type T, its stages reading scalars of type W: T itself, or
+/// float when the samples are smoothed first (a smooth stage fills a float ring).
+template <class T, class W>
 class Engine {
 public:
     Engine(io::VolumeReader& reader, const Parameters& params, const StreamOptions& options,
@@ -248,7 +268,11 @@ public:
         const Index bz = mBrick.z;
         const Box all = mGeom.vertexBox();
         auto ring = [&](int a) { return mLayout.ringPlanes(a, bz); };
-        mScalars = BoxArray<T>(all, ring(StageLayout::Scalars), T{});
+        mScalars = BoxArray<W>(all, ring(StageLayout::Scalars), W{});
+        if (mLayout.smoothing.active()) {
+            mRaw = BoxArray<T>(all, ring(StageLayout::Raw), T{});
+            mSmoothXY = BoxArray<float>(all, ring(StageLayout::SmoothXY), 0.0f);
+        }
         if (mLayout.singlePass) {
             mBaselineGradients = BoxArray<Vec3f>(all, ring(StageLayout::Scalars), Vec3f{});
         } else {
@@ -352,13 +376,17 @@ private:
             return;
         }
         const Box chunk = chunkBox(k, mBrick.z, st.offset, n.z, n);
+        if (st.kind == StageKind::Smooth) {  // its x, y passes run even when its z pass has no plane
+            located(st.name, chunk, [&] { smooth(k, chunk); });
+            return;
+        }
         if (chunk.empty()) return;
         if (st.kind == StageKind::Read) {
             located(st.name, chunk, [&] { read(chunk); });
             return;
         }
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
-        const BoxView<T> scalars = mScalars.view();
+        const BoxView<W> scalars = mScalars.view();
         const BandRadii& radii = mLayout.radii;
         switch (st.kind) {
             case StageKind::CentralDifference:  // the single-pass baseline
@@ -369,7 +397,7 @@ private:
             case StageKind::Classify:
                 forTiles(t, st.name, [&](const Box& b) {
                     classifyInto(scalars, mGeom, b, mParams.isovalue, mGradients.flags);
-                    if (mOptions.findValueRange) {  // while the tile is in cache
+                    if (mOptions.findValueRange && !mLayout.smoothing.active()) {  // while in cache
                         const auto [lo, hi] = boxRange(scalars, b);
                         const std::lock_guard<std::mutex> lock(mRangeGuard);
                         mRange = mRange ? std::pair(std::min(mRange->first, lo),
@@ -413,7 +441,7 @@ private:
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
-                const int i = static_cast<int>(s) - 3;
+                const int i = static_cast<int>(s - mLayout.firstExtend()) + 1;
                 forTiles(t, st.name, [&](const Box& b) {
                     extendReliableOnceInto(mGradients, mMarks[i - 1], mGeom, b, mParams.reliable,
                                            mMarks[i], band(), radii.extend(i));
@@ -426,15 +454,51 @@ private:
             finalMarks(chunk);
     }
 
-    /// Read a chunk straight into the scalar ring: at most two runs of contiguous planes.
+    /// Where the reader's samples go: the scalar ring itself, or (smoothing) the raw ring.
+    BoxArray<T>& readTarget() {
+        if constexpr (std::is_same_v<T, W>) {
+            return mLayout.smoothing.active() ? mRaw : mScalars;
+        } else {
+            return mRaw;
+        }
+    }
+
+    /// Read a chunk straight into its ring: at most two runs of contiguous planes.
     void read(const Box& chunk) {
-        const Index planes = mScalars.ringPlanes();
+        BoxArray<T>& target = readTarget();
+        const Index planes = target.ringPlanes();
         for (Index z = chunk.lo.z; z < chunk.hi.z;) {
             const Index slot = z % planes;
             const Index z1 = std::min(chunk.hi.z, z + (planes - slot));
             const Box run{{0, 0, z}, {chunk.hi.x, chunk.hi.y, z1}};
-            mReader.readBox(run, mScalars.data() + mScalars.offset(run.lo));
+            mReader.readBox(run, target.data() + target.offset(run.lo));
             z = z1;
+        }
+    }
+
+    /// The smooth stage for chunk k (covering `chunk`, R planes behind the reader's): the x
+    /// and y passes of the planes chunk k read, then the z pass of the chunk's planes, whose
+    /// last reads the newest xy plane. Planes in parallel; the raw samples' range, if asked
+    /// for, from the planes as they are smoothed.
+    void smooth(Index k, const Box& chunk) {
+        const SmoothKernel& kernel = mLayout.smoothing;
+        const Box raw = chunkBox(k, mBrick.z, 0, mGeom.dims.z, mGeom.dims);
+        const BoxView<T> samples = mRaw.view();
+        oneapi::tbb::parallel_for(raw.lo.z, raw.hi.z, [&](Index z) {
+            thread_local std::vector<float> scratch;
+            smoothPlaneXYInto(samples, mGeom, z, kernel, mSmoothXY, scratch);
+            if (mOptions.findValueRange) {
+                const auto [lo, hi] = boxRange(samples, {{0, 0, z}, {mGeom.dims.x, mGeom.dims.y, z + 1}});
+                const std::lock_guard<std::mutex> lock(mRangeGuard);
+                mRange = mRange ? std::pair(std::min(mRange->first, lo), std::max(mRange->second, hi))
+                                : std::pair(lo, hi);
+            }
+        });
+        if constexpr (std::is_same_v<W, float>) {
+            const BoxView<float> xy = mSmoothXY.view();
+            oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
+                smoothPlaneZInto(xy, mGeom, z, 0, mGeom.dims.y, kernel, mScalars);
+            });
         }
     }
 
@@ -458,7 +522,7 @@ private:
         const std::size_t count = static_cast<std::size_t>(chunk.count());
         std::vector<Vec3f> g(count);
         std::vector<std::uint8_t> r(count);
-        const BoxView<T> scalars = mScalars.view();
+        const BoxView<W> scalars = mScalars.view();
         std::size_t i = 0;
         forEach(chunk, [&](const Index3& p) { g[i++] = physicalGradient(scalars, mGeom, p); });
         gather(marks, chunk, r.data());
@@ -475,7 +539,7 @@ private:
         // in again.
         if (mTileVertices.size() < t.size()) mTileVertices.resize(t.size());
         std::vector<FeatureCounts> counts(t.size());
-        const BoxView<T> scalars = mScalars.view();
+        const BoxView<W> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
             located("feature", t[i], [&] {
                 if (k == mOptions.injectFailureAtChunk && i == 0)
@@ -534,7 +598,9 @@ private:
     Index3 mBrick;
     StreamResult& mResult;
 
-    BoxArray<T> mScalars;
+    BoxArray<W> mScalars;                        // what the stages after read / smooth read
+    BoxArray<T> mRaw;                            // smoothing: the samples read
+    BoxArray<float> mSmoothXY;                   // smoothing: planes smoothed in x and y
     GradientField mGradients;                    // flags and normals (no stored gradients)
     BandSpans mPlaneSpans, mBand;
     BoxArray<std::uint8_t> mRowNear;
@@ -629,7 +695,9 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
     result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params,
                                                options.writesGradients, options.singlePass);
     visitScalarType(info.type, [&](auto tag) {
-        Engine<decltype(tag)>(reader, params, options, sinks, layout, brick, result).run();
+        using T = decltype(tag);
+        if (layout.smoothing.active()) Engine<T, float>(reader, params, options, sinks, layout, brick, result).run();
+        else Engine<T, T>(reader, params, options, sinks, layout, brick, result).run();
         return 0;
     });
     return result;

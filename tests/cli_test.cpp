@@ -159,9 +159,10 @@ std::string summaryField(const std::string& summary, const std::string& key) {
 
 TEST_F(Cli, GivenIsovalueTheVolumeIsReadOnce) {
     // The header gives the isovalue, so there is no statistics pass: the default minimum
-    // gradient reads its 32 sample planes of the 40, then the main pass reads the volume once
-    // and finds the value range as it goes. Given the same minimum gradient, the run reads
-    // the volume alone, and finds the same range and the same outputs.
+    // gradient and smoothing read their 32 sample planes of the 40, then the main pass reads
+    // the volume once and finds the value range as it goes. Given the same minimum gradient and
+    // smoothing (none: the field is a distance function), the run reads the volume alone, and
+    // finds the same range and the same outputs.
     const fs::path in = smallCube();
     const std::string common = "run " + in.string() + " --write features,vertices -q -o ";
     ASSERT_EQ(run(common + (mDir / "two").string()).exitCode, 0);
@@ -170,7 +171,8 @@ TEST_F(Cli, GivenIsovalueTheVolumeIsReadOnce) {
     ASSERT_FALSE(minGradient.empty()) << two;
     EXPECT_EQ(summaryField(two, "bytes_read"), std::to_string((40 + 32) * 40 * 40 * 4));
 
-    ASSERT_EQ(run(common + (mDir / "one").string() + " --min-gradient " + minGradient).exitCode, 0);
+    EXPECT_NE(two.find("\"sigma_voxels\": [\n      0.0,\n      0.0,\n      0.0\n    ]"), std::string::npos) << two;
+    ASSERT_EQ(run(common + (mDir / "one").string() + " --min-gradient " + minGradient + " --smooth 0").exitCode, 0);
     const std::string one = slurp(mDir / "one" / "summary.json");
     EXPECT_EQ(summaryField(one, "bytes_read"), std::to_string(40 * 40 * 40 * 4));
     EXPECT_EQ(summaryField(one, "min_gradient"), minGradient);
@@ -216,12 +218,17 @@ TEST_F(Cli, ConfigFileSetsParametersAndCommandLineWins) {
     const std::string s = slurp(mDir / "o" / "summary.json");
     EXPECT_NE(s.find("\"alpha2_deg\": 30.0"), std::string::npos) << s;
     EXPECT_NE(s.find("\"extend_iterations\": 3"), std::string::npos) << s;
-    // The shipped configs parse.
-    for (const char* cfg : {"default.ini", "noisy-ct.ini"}) {
-        const Result c = run("run " + in.string() + " -q -o " + (mDir / cfg).string() +
+    // The shipped configs parse; default.ini is the defaults, paper.ini the paper's values.
+    for (const char* cfg : {"default.ini", "paper.ini"}) {
+        const Result c = run("run " + in.string() + " --write features,vertices -q -o " + (mDir / cfg).string() +
                              " --config " + std::string(SHARPCT_SOURCE_DIR) + "/configs/" + cfg);
         EXPECT_EQ(c.exitCode, 0) << cfg << ": " << c.err;
     }
+    ASSERT_EQ(run("run " + in.string() + " --write features,vertices -q -o " + (mDir / "none").string()).exitCode, 0);
+    expectSameFiles(mDir / "none", {mDir / "default.ini"}, {"features.ply", "vertices.ply"});
+    const std::string paper = slurp(mDir / "paper.ini" / "summary.json");
+    EXPECT_NE(paper.find("\"reliability\": \"paper\""), std::string::npos) << paper;
+    EXPECT_NE(paper.find("\"extend_iterations\": 2"), std::string::npos) << paper;
 }
 
 TEST_F(Cli, SynthWritesTheFieldAndItsExactGradients) {

@@ -2,6 +2,7 @@
 // their true sharp features (synth.hpp knows them exactly).
 #include "sharpct/pipeline.hpp"
 
+#include "sharpct/job.hpp"
 #include "sharpct/synth.hpp"
 
 #include <gtest/gtest.h>
@@ -20,6 +21,25 @@ Parameters defaultParameters(const SynthField& f) {
     p.isovalue = f.isovalue;
     p.minGradient = 1e-3;
     return p;
+}
+
+Parameters paperParameters(const SynthField& f) {
+    Parameters p = Parameters::paper();
+    p.isovalue = f.isovalue;
+    p.minGradient = 1e-3;
+    return p;
+}
+
+/// The CT defaults' sparsification: kept sharp points at least 1.25 smallest spacings apart.
+void expectFeaturesApart(const std::vector<IsoVertex>& features, double minDistanceMm) {
+    for (std::size_t i = 0; i < features.size(); ++i)
+        for (std::size_t j = i + 1; j < features.size(); ++j) {
+            const Vec3d& a = features[i].positionMm;
+            const Vec3d& b = features[j].positionMm;
+            const double d = std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                                       (a[2] - b[2]) * (a[2] - b[2]));
+            EXPECT_GE(d, minDistanceMm - 1e-9) << "features " << i << " and " << j;
+        }
 }
 
 double dist(const Vec3d& a, const Vec3d& b) {
@@ -51,12 +71,44 @@ double largestGapAlongTrueEdges(const SynthSpec& spec, const std::vector<IsoVert
 
 }  // namespace
 
-TEST(Pipeline, TiltedCubeHasExactlyEightAccurateCornersAndEdgesOnTheTrueEdges) {
-    // Table 1 row "Cube": 100^3, spacing 1, faces orthogonal/parallel to (1,1,1).
+TEST(Pipeline, TiltedCubeWithTheDefaultsHasEightExactCornersAndEdgesOnTheTrueEdges) {
+    // Table 1 row "Cube": 100^3, spacing 1, faces orthogonal/parallel to (1,1,1). A distance
+    // field: linear across its isosurface, so a run's default is no smoothing (job.hpp,
+    // chooseSmoothing), and the reliable planes are the faces' exactly.
     const SynthSpec spec = defaultSynthSpec("cube");
     const SynthField field = synthesize(spec);
     const SharpFeatures truth = sharpFeatures(spec);
-    const RunResult r = runInCore(field.scalar, defaultParameters(field));
+    Parameters p = defaultParameters(field);
+    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(field.scalar, field.isovalue));
+    EXPECT_EQ(p.smoothSigmaVoxels, (Vec3d{0.0, 0.0, 0.0}));
+    const RunResult r = runInCore(field.scalar, p);
+    int corners = 0;
+    double worstCorner = 0.0, worstEdge = 0.0;
+    for (const IsoVertex& v : r.features) {
+        if (v.type == VertexType::Corner) {
+            ++corners;
+            worstCorner = std::max(worstCorner, truth.distanceToCornerMm(v.positionMm));
+        } else {
+            worstEdge = std::max(worstEdge, truth.distanceToEdgeMm(v.positionMm));
+        }
+    }
+    std::printf("tilted cube, defaults: %d corners, worst %.2g voxel; worst edge point %.2g voxel\n",
+                corners, worstCorner, worstEdge);
+    EXPECT_EQ(corners, 8);
+    EXPECT_LT(worstCorner, 0.01);
+    EXPECT_LT(worstEdge, 0.05);
+    expectFeaturesApart(r.features, 1.25);
+    // Kept points lie within 1.25 of each other's neighbours along an edge (sparsify.hpp), and
+    // a fraction of a voxel off it: every point of the edge has one within 1.75.
+    EXPECT_LT(largestGapAlongTrueEdges(spec, r.features, 0.25), 1.75);
+    EXPECT_EQ(r.counts.fallbackNoGradient, 0);
+}
+
+TEST(Pipeline, TiltedCubeWithThePaperHasExactlyEightAccurateCornersAndEdgesOnTheTrueEdges) {
+    const SynthSpec spec = defaultSynthSpec("cube");
+    const SynthField field = synthesize(spec);
+    const SharpFeatures truth = sharpFeatures(spec);
+    const RunResult r = runInCore(field.scalar, paperParameters(field));
 
     int corners = 0;
     for (const IsoVertex& v : r.features) {
@@ -78,13 +130,13 @@ TEST(Pipeline, TiltedCubeHasExactlyEightAccurateCornersAndEdgesOnTheTrueEdges) {
     EXPECT_EQ(r.counts.fallbackNoGradient, 0);
 }
 
-TEST(Pipeline, AnisotropicTwoCubeAndFlangeFindEveryTrueEdge) {
+TEST(Pipeline, AnisotropicTwoCubeAndFlangeFindEveryTrueEdgeWithThePaper) {
     // Table 1 rows TwoCube and Flange: 150^3, spacing (0.2, 0.2, 0.4), axis (1.732, 0.577, 0).
     for (const char* name : {"twocube", "flange"}) {
         const SynthSpec spec = defaultSynthSpec(name);
         const SynthField field = synthesize(spec);
         const SharpFeatures truth = sharpFeatures(spec);
-        const RunResult r = runInCore(field.scalar, defaultParameters(field));
+        const RunResult r = runInCore(field.scalar, paperParameters(field));
         ASSERT_GT(r.features.size(), 100u) << name;
         // Cube diagonal: sqrt(0.2^2 + 0.2^2 + 0.4^2) = 0.49 mm.
         const double cubeDiagonalMm = std::sqrt(0.2 * 0.2 + 0.2 * 0.2 + 0.4 * 0.4);

@@ -5,6 +5,7 @@
 
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
+#include "sharpct/stats.hpp"
 #include "sharpct/stream.hpp"
 #include "sharpct/volume.hpp"
 
@@ -29,6 +30,8 @@ struct JobOptions {
     std::filesystem::path outputDir = "sharpct-out";
     std::optional<double> isovalue;     ///< empty: header hint, else ISO-50
     std::optional<double> minGradient;  ///< empty: defaultMinGradient
+    /// Gaussian pre-smoothing (smooth.hpp); empty: chooseSmoothing's choice from the volume.
+    std::optional<Vec3d> smoothSigmaVoxels;
     Parameters params;                  ///< isovalue and minGradient are filled in by runJob
     bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
     std::function<void(const std::string&)> log;          ///< progress lines; may be empty
@@ -47,6 +50,15 @@ Volume loadVolume(const std::string& spec, const io::RawOptions& raw = {});
 IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
                               std::optional<double> option, double minValue, double maxValue,
                               double iso50);
+
+/// Profile curvature (stats.hpp, SampledPlanes) at or above which a run smooths by default: the
+/// field is not linear across its isosurface (a blurred step, noise). Below it (a distance
+/// field, linear between its creases) central differences are exact and smoothing would only
+/// round its creases off.
+constexpr double kSmoothingProfileCurvature = 0.1;
+/// The default smoothing of a run: Parameters' 0.8 voxel where the sample planes' profile
+/// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
+Vec3d chooseSmoothing(const SampledPlanes& sample);
 
 /// Check parameter ranges before any work; throws ValueError naming the parameter.
 void validateParameters(const Parameters& params);

@@ -20,8 +20,22 @@
 
 namespace sharpct {
 
-/// Every parameter of a run, with the paper's defaults.
+/// Every parameter of a run. Default-constructed: the method for CT (what measured best on
+/// the phantoms of phantom.hpp, see ARCHITECTURE.md and docs/ct-accuracy.md); paper(): the
+/// paper's exact algorithm with its Section 7 values.
 struct Parameters {
+    /// The CT method: Gaussian pre-smoothing of 0.8 voxel; reliability by a curvature bound
+    /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; G' near the
+    /// surface; planes through their vertices' isosurface crossings, weighted by distance
+    /// (1.5 voxels from the nearest); edges with a 15-degree gap in their normals; eigen
+    /// threshold 0.05, corners 0.1; region radius 6, cube scale 3, far limit 1.5; sharp
+    /// points kept 1.25 voxels apart.
+    Parameters();
+    /// The paper's algorithm, exactly: central differences, FINDRELIABLE and two EXTEND
+    /// passes with alpha1 5, alpha2 20, tangent angle 20, region radius 4, cube scale 1.5,
+    /// eigen threshold 0.1, far limit 1, the 27-cube sparsification.
+    static Parameters paper();
+
     double isovalue = 0.0;     ///< sigma (resolved by the caller; see chooseIsovalue)
     double minGradient = 0.0;  ///< gradients below this magnitude are undefined
     Vec3d smoothSigmaVoxels{0.0, 0.0, 0.0};  ///< Gaussian pre-smoothing (smooth.hpp); 0: off

@@ -31,6 +31,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -111,6 +112,21 @@ VolumeStats computeRange(io::VolumeReader& reader, Index slabPlanes);
 /// than a second pass over it (the isovalue known, a run then reads the volume once).
 constexpr Index kRangeSamplePlanes = 32;
 std::vector<Index> rangeSamplePlanes(Index nz);
+
+/// What the rangeSamplePlanes tell of a volume: its value range there and, given an isovalue,
+/// how far the field is from linear across its isosurface. The profile curvature is the
+/// median of |f(p+1) - 2 f(p) + f(p-1)| / |f(p+1) - f(p-1)| / 2 along x and y at the samples p
+/// one voxel off each bipolar grid edge of the planes: 0 for a distance field (linear between
+/// its creases), about d / sigma^2 for a step blurred by sigma at distance d from it (0.5 to
+/// 2 for CT), and noise raises it. Cost: the planes' reading, a pass over each.
+struct SampledPlanes {
+    double minValue = 0.0, maxValue = 0.0;
+    double profileCurvature = 0.0;
+    Index profilePoints = 0;  ///< samples the median is over (0: no isovalue, or no crossing)
+};
+SampledPlanes samplePlanes(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead);
+SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue);
 
 /// Smallest and largest sample of the rangeSamplePlanes of a volume read through readers from
 /// `open` (one per thread, several threads when `parallel`; readers reject NaN/Inf), or of an

@@ -108,6 +108,7 @@ int runCommand(const std::vector<std::string>& args) {
     if (vm.count("isovalue")) job.isovalue = vm["isovalue"].as<double>();
     if (vm.count("min-gradient")) job.minGradient = vm["min-gradient"].as<double>();
     readAlgorithmOptions(vm, job.params);
+    if (vm["smooth"].as<std::string>() != "auto") job.smoothSigmaVoxels = job.params.smoothSigmaVoxels;
     job.params.threads = vm["threads"].as<int>();
     std::istringstream list(vm["write"].as<std::string>());
     for (std::string item; std::getline(list, item, ',');) {
@@ -401,7 +402,7 @@ int evalCommand(const std::vector<std::string>& args) {
         ("isovalue", po::value<double>(), "isovalue (default: header hint, else ISO-50)")
         ("config", po::value<std::string>(), "INI file of options");
     po::options_description all;
-    all.add(general).add(algorithmOptions());
+    all.add(general).add(algorithmOptions(Parameters::paper()));  // the paper's tables
     const po::variables_map vm = parse(args, all, {});
     if (vm.count("help")) {
         printHelp("usage: sharpct eval --input FILE --exact FILE.grad.nrrd [--gradients H5] [--isovalue V]", all);
@@ -413,7 +414,7 @@ int evalCommand(const std::vector<std::string>& args) {
     if (exact.components() != 3 || exact.dims() != scalar.dims())
         throw FormatError(exact.sourcePath + ": expected a 3 x nx x ny x nz gradient field matching " +
                           scalar.sourcePath);
-    Parameters params;
+    Parameters params = Parameters::paper();
     readAlgorithmOptions(vm, params);
     const VolumeStats stats = computeStats(scalar);
     std::optional<double> isoOption;

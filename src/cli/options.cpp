@@ -9,9 +9,8 @@
 
 namespace sharpct::cli {
 
-po::options_description algorithmOptions() {
+po::options_description algorithmOptions(const Parameters& p) {
     po::options_description d("Algorithm parameters (also as INI keys in --config)");
-    const Parameters p;
     d.add_options()
         ("alpha1", po::value<double>()->default_value(p.reliable.alpha1Deg),
          "angle bound (deg) for two gradients to agree (DOESORTHMATCHA/B)")
@@ -34,21 +33,23 @@ po::options_description algorithmOptions() {
          "solutions farther than this many cube widths outside their cube fall back to q")
         ("sparsify-order", po::value<std::string>()->default_value("corners-first"),
          "corners-first, or distance (the paper's plain order)")
-        ("smooth", po::value<std::string>()->default_value("0"),
-         "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off)")
-        ("component-near-surface", po::value<bool>()->default_value(false),
+        ("smooth", po::value<std::string>()->default_value("auto"),
+         "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.8 unless the "
+         "field is linear across its isosurface (a distance field)")
+        ("component-near-surface", po::value<bool>()->default_value(p.features.select.componentNearSurface),
          "G' grows only through unreliable vertices next to the isosurface")
-        ("crossing-anchors", po::value<bool>()->default_value(false),
+        ("crossing-anchors", po::value<bool>()->default_value(p.features.crossingAnchors),
          "planes pass through their vertex's isosurface crossings")
-        ("plane-weight-radius", po::value<double>()->default_value(0.0),
+        ("plane-weight-radius", po::value<double>()->default_value(p.features.planeWeightRadiusVoxels),
          "weight planes by exp(-d^2/2r^2), d the distance to the cube (voxels; 0: off)")
-        ("corner-threshold", po::value<double>()->default_value(0.0),
+        ("corner-threshold", po::value<double>()->default_value(p.features.cornerThreshold),
          "the third singular value must exceed this fraction of the largest for a corner (0: eigen-threshold)")
-        ("edge-gap", po::value<double>()->default_value(0.0),
+        ("edge-gap", po::value<double>()->default_value(p.features.edgeGapDeg),
          "keep an edge only if its normals leave a gap of this many degrees (0: off)")
-        ("sparsify-distance", po::value<double>()->default_value(0.0),
+        ("sparsify-distance", po::value<double>()->default_value(p.sparsify.minDistanceVoxels),
          "keep sharp points at least this far apart (voxels) instead of the paper's 27-cube rule")
-        ("reliability", po::value<std::string>()->default_value("paper"),
+        ("reliability", po::value<std::string>()->default_value(
+             p.reliable.model == ReliabilityModel::Curvature ? "curvature" : "paper"),
          "paper (Algorithm 5) or curvature (smooth-surface bound, for CT)")
         ("curvature-radius", po::value<double>()->default_value(p.reliable.curvatureRadiusVoxels),
          "curvature model: smallest surface radius counted smooth, voxels")
@@ -69,9 +70,10 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     p.features.eigenThreshold = vm["eigen-threshold"].as<double>();
     p.features.farLimitCubes = vm["far-limit"].as<double>();
     const std::string smooth = vm["smooth"].as<std::string>();
-    p.smoothSigmaVoxels = smooth.find(',') == std::string::npos
-                              ? parseTriple(smooth + "," + smooth + "," + smooth, "--smooth")
-                              : parseTriple(smooth, "--smooth");
+    if (smooth != "auto")
+        p.smoothSigmaVoxels = smooth.find(',') == std::string::npos
+                                  ? parseTriple(smooth + "," + smooth + "," + smooth, "--smooth")
+                                  : parseTriple(smooth, "--smooth");
     p.features.select.componentNearSurface = vm["component-near-surface"].as<bool>();
     p.features.crossingAnchors = vm["crossing-anchors"].as<bool>();
     p.features.edgeGapDeg = vm["edge-gap"].as<double>();

@@ -17,9 +17,10 @@ namespace sharpct::cli {
 
 namespace po = boost::program_options;
 
-/// Options of every algorithm parameter, with the paper's defaults. Names are the CLI's and
-/// the INI keys (`alpha2 = 30` in a config file equals `--alpha2 30`).
-po::options_description algorithmOptions();
+/// Options of every algorithm parameter, with the defaults of `defaults` (Parameters(): the
+/// CT method; eval takes Parameters::paper()). Names are the CLI's and the INI keys
+/// (`alpha2 = 30` in a config file equals `--alpha2 30`).
+po::options_description algorithmOptions(const Parameters& defaults = Parameters());
 
 /// Fill `params` from parsed options (after notify).
 void readAlgorithmOptions(const po::variables_map& vm, Parameters& params);
