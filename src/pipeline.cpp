@@ -48,7 +48,7 @@ Parameters::Parameters() {
     reliable.alpha0Deg = 2.0;
     reliable.curvatureSteps = 2;
     reliable.extendIterations = 0;
-    features.select.regionRadius = 6;
+    features.select.regionRadius = 4;
     features.select.cubeScale = 3.0;
     features.select.componentNearSurface = true;
     features.eigenThreshold = 0.05;

@@ -196,9 +196,10 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
     return false;
 }
 
-/// The curvature model's cosine bounds, per axis and step (index k - 1).
+/// The curvature model's cosine bounds, per axis and step (index k - 1), as floats: the model
+/// is defined by the float kernel below (no double path), so every caller gives its bits.
 struct CurvatureBounds {
-    double cosBound[3][3] = {};
+    float cosBound[3][3] = {};
     int steps = 0;
     CurvatureBounds(const ReliableParams& p, const GridGeometry& geom) : steps(std::clamp(p.curvatureSteps, 1, 3)) {
         const double h = std::min({geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]});
@@ -206,23 +207,56 @@ struct CurvatureBounds {
             for (int k = 1; k <= steps; ++k) {
                 const double step = geom.spacingMm[static_cast<std::size_t>(d)] / h;
                 const double rad = p.alpha0Deg * kPi / 180.0 + k * step / p.curvatureRadiusVoxels;
-                cosBound[d][k - 1] = std::cos(std::min(rad, kPi / 2));
+                cosBound[d][k - 1] = static_cast<float>(std::cos(std::min(rad, kPi / 2)));
             }
     }
 };
 
-/// The curvature model: the normals of the vertices up to `steps` away along every axis, both
-/// ways, within the bound for their distance (a smooth surface of radius >= R, with noise).
-template <class Reader>
-bool boundedCurvature(const Reader& r, const Index3& v, const Vec3d& n, const CurvatureBounds& b) {
+/// marks[i] &= neighbour i defined and n(i).m(i) >= bound, over a run of w vertices (normals a
+/// component at a time, unit to float precision). The one expression of the curvature test:
+/// the float products in this order, no contraction, the same bits in every clone.
+SHARPCT_VECTOR_CLONES void curvatureAnd(Index w, const float* __restrict n0, const float* __restrict n1,
+                                        const float* __restrict n2, const float* __restrict m0,
+                                        const float* __restrict m1, const float* __restrict m2,
+                                        const std::uint8_t* __restrict flags, float bound,
+                                        std::uint8_t* __restrict marks) {
+    for (Index i = 0; i < w; ++i) {
+        const float d = n0[i] * m0[i] + n1[i] * m1[i] + n2[i] * m2[i];
+        marks[i] = static_cast<std::uint8_t>(marks[i] & flags[i] & kGradientDefined & (d >= bound));
+    }
+}
+
+/// The curvature model on vertices [x0, x1) of the reader's row (offsets from the row's x0
+/// = rowX0): a vertex is reliable when its normal and those of the vertices 1 .. steps away
+/// along every axis, both ways, are defined, each within the bound for its axis and step of
+/// its own (a smooth surface of radius >= R, with noise). A sequence leaving the grid fails.
+void boundedCurvatureRun(const RowReader& r, Index rowX0, Index x0, Index x1, Index nx,
+                         const CurvatureBounds& b, std::uint8_t* marks) {
+    const Index steps = b.steps;
+    // Vertices with every x neighbour inside the grid; the others fail.
+    const Index v0 = std::clamp<Index>(steps - rowX0, x0, x1), v1 = std::clamp<Index>(nx - steps - rowX0, v0, x1);
+    std::fill(marks + x0, marks + v0, std::uint8_t{0});
+    std::fill(marks + v1, marks + x1, std::uint8_t{0});
+    if (v1 <= v0) return;
+    const Index w = v1 - v0;
+    const float* const* self = r.normalRow(0, 0);
+    const std::uint8_t* selfFlags = r.flagRow(0, 0);
+    for (Index i = v0; i < v1; ++i) marks[i] = selfFlags[i] & kGradientDefined;
+    const float* n[3] = {self[0] + v0, self[1] + v0, self[2] + v0};
     for (int d = 0; d < 3; ++d)
-        for (int step : {-1, 1})
-            for (int k = 1; k <= b.steps; ++k) {
-                Vec3d nk{};
-                if (!r.normalAt(v, d, step, k, nk)) return false;
-                if (!cosAtLeast(n, nk, b.cosBound[d][k - 1])) return false;
+        for (Index k = 1; k <= steps; ++k)
+            for (const Index sign : {-1, 1}) {
+                const Index step = sign * k;
+                const float* const* row = d == 0 ? self : r.normalRow(d, step);
+                const std::uint8_t* rowFlags = d == 0 ? selfFlags : r.flagRow(d, step);
+                if (!rowFlags) {  // beyond the grid's y or z faces
+                    std::fill(marks + v0, marks + v1, std::uint8_t{0});
+                    return;
+                }
+                const Index shift = d == 0 ? step : 0;
+                curvatureAnd(w, n[0], n[1], n[2], row[0] + v0 + shift, row[1] + v0 + shift,
+                             row[2] + v0 + shift, rowFlags + v0 + shift, b.cosBound[d][k - 1], marks + v0);
             }
-    return true;
 }
 
 /// Algorithms 1 and 2: all six neighbours predict n (phi; and phi2 for Algorithm 2).
@@ -648,11 +682,7 @@ void findReliableInto(const GradientField& gradients, const GridGeometry& geom, 
         forEachBandRow(outBox, marks, band, radius, [&](Index y, Index z, std::uint8_t* out,
                                                         Index x0, Index x1) {
             reader.setRow(outBox.lo.x, y, z);
-            for (Index i = x0; i < x1; ++i) {
-                const Index3 v{outBox.lo.x + i, y, z};
-                out[i] = (reader.flags(v) & kGradientDefined) &&
-                         boundedCurvature(reader, v, reader.normal(v), curvature);
-            }
+            boundedCurvatureRun(reader, outBox.lo.x, x0, x1, geom.dims.x, curvature, out);
             return true;
         });
         return;

@@ -65,14 +65,39 @@ inline void packWord(const std::uint8_t* marks, const std::uint8_t* flags, std::
 #endif
 }
 
+/// Bit i set iff f[i] has kNearIsosurface, for 64 bytes.
+inline std::uint64_t nearWord(const std::uint8_t* f) {
+    std::uint64_t near = 0;
+#if defined(__SSE2__)
+    const __m128i nearBit = _mm_set1_epi8(kNearIsosurface);
+    for (int k = 0; k < 4; ++k) {
+        const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(f + 16 * k));
+        const __m128i isNear = _mm_cmpeq_epi8(_mm_and_si128(v, nearBit), nearBit);
+        near |= static_cast<std::uint64_t>(_mm_movemask_epi8(isNear)) << (16 * k);
+    }
+#else
+    for (int i = 0; i < 64; ++i) near |= static_cast<std::uint64_t>((f[i] & kNearIsosurface) != 0) << i;
+#endif
+    return near;
+}
+
 /// The kNearIsosurface bits of row (y, z) in MarkBits layout (zeros outside the grid).
 void nearWords(const BoxArray<std::uint8_t>& flags, Index y, Index z, Index3 dims, std::uint64_t* out) {
     const Index words = MarkBits::words(dims.x);
     std::fill_n(out, words, 0);
     if (y < 0 || y >= dims.y || z < 0 || z >= dims.z) return;
     const std::uint8_t* f = flags.data() + flags.offset({0, y, z});
-    for (Index x = 0; x < dims.x; ++x)
-        if (f[x] & kNearIsosurface) out[1 + x / 64] |= std::uint64_t{1} << (x % 64);
+    std::uint8_t tail[64];
+    for (Index x0 = 0; x0 < dims.x; x0 += 64) {
+        const Index n = std::min<Index>(64, dims.x - x0);
+        const std::uint8_t* p = f + x0;
+        if (n < 64) {  // the row's tail, through a zero-padded copy
+            std::fill_n(tail, 64, 0);
+            std::copy_n(f + x0, n, tail);
+            p = tail;
+        }
+        out[1 + x0 / 64] = nearWord(p);
+    }
 }
 
 /// blocked |= ~(near dilated by one grid step) over row (y, z): G' stays within a step of the

@@ -3,6 +3,9 @@
 #include "sharpct/pipeline.hpp"
 
 #include "sharpct/job.hpp"
+#include "sharpct/phantom.hpp"
+#include "sharpct/score.hpp"
+#include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 
 #include <gtest/gtest.h>
@@ -205,5 +208,57 @@ TEST(Pipeline, UInt16CtLikeVolumeGivesTheSameFeaturesAsFloat) {
         if (v.type == VertexType::Corner) {
             EXPECT_LT(truth.distanceToCornerMm(v.positionMm), 0.05);
         }
+    }
+}
+
+namespace {
+
+/// A run's policy on an in-memory volume: ISO-50, the default minimum gradient and smoothing
+/// from the sample planes.
+RunResult runLikeTheTool(const Volume& v, const Parameters& base) {
+    Parameters p = base;
+    p.isovalue = computeStats(v).iso50;
+    const SampledPlanes s = samplePlanes(v, p.isovalue);
+    p.minGradient = defaultMinGradient(s.minValue, s.maxValue, v.geometry());
+    if (base.smoothSigmaVoxels != Vec3d{0.0, 0.0, 0.0}) p.smoothSigmaVoxels = chooseSmoothing(s);
+    return runInCore(v, p);
+}
+
+}  // namespace
+
+TEST(Pipeline, CtPhantomsMeetTheTargetsWithTheDefaultsAndDefeatThePaper) {
+    // Two of bench/ct_suite.py's cases (160^3): parts off every grid axis, blurred and noisy;
+    // one with cupping and rings.
+    struct Case {
+        const char* part;
+        Vec3d axis;
+        double angle, psf, noise, cupping, rings;
+    };
+    for (const Case& c : {Case{"block", {1, 2, 3}, 37.0, 0.8, 0.015, 0.0, 0.0},
+                          Case{"bracket", {-1, 2, 1}, 65.0, 0.9, 0.02, 0.15, 0.01}}) {
+        PhantomSpec spec;
+        spec.part = c.part;
+        spec.rotationAxis = c.axis;
+        spec.rotationDeg = c.angle;
+        spec.offsetVoxels = {0.3, 0.2, 0.1};
+        spec.psfSigmaVoxels = {c.psf, c.psf, c.psf};
+        spec.noise = c.noise;
+        spec.cupping = c.cupping;
+        spec.rings = c.rings;
+        const Volume v = makePhantom(spec);
+        const PhantomTruth truth = phantomTruth(spec);
+        const FeatureScore ct = scoreFeatures(truth, runLikeTheTool(v, Parameters()).features);
+        std::printf("%s defaults: edge P %.3f R %.3f, corner P %.3f R %.3f, fillet %ld\n", c.part,
+                    ct.edgePrecision, ct.edgeRecall, ct.cornerPrecision, ct.cornerRecall,
+                    static_cast<long>(ct.filletFeatures));
+        EXPECT_GE(ct.edgePrecision, 0.95) << c.part;
+        EXPECT_GE(ct.edgeRecall, 0.95) << c.part;
+        EXPECT_GE(ct.cornerRecall, 0.90) << c.part;
+        EXPECT_EQ(ct.filletFeatures, 0) << c.part;
+        // The paper's algorithm, exactly: noise and blur leave it almost nothing reliable.
+        const FeatureScore paper = scoreFeatures(truth, runLikeTheTool(v, Parameters::paper()).features);
+        std::printf("%s paper: edge P %.3f R %.3f, corner R %.3f\n", c.part, paper.edgePrecision,
+                    paper.edgeRecall, paper.cornerRecall);
+        EXPECT_LT(paper.edgeRecall, 0.5) << c.part;
     }
 }

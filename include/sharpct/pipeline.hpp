@@ -28,7 +28,7 @@ struct Parameters {
     /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; G' near the
     /// surface; planes through their vertices' isosurface crossings, weighted by distance
     /// (1.5 voxels from the nearest); edges with a 15-degree gap in their normals; eigen
-    /// threshold 0.05, corners 0.1; region radius 6, cube scale 3, far limit 1.5; sharp
+    /// threshold 0.05, corners 0.1; region radius 4, cube scale 3, far limit 1.5; sharp
     /// points kept 1.25 voxels apart.
     Parameters();
     /// The paper's algorithm, exactly: central differences, FINDRELIABLE and two EXTEND
