@@ -86,6 +86,39 @@ Vec3d chooseSmoothing(const SampledPlanes& sample) {
     return Parameters().smoothSigmaVoxels;
 }
 
+Diagnosis diagnose(const NearIsosurfaceCounts& counts, const Parameters& params,
+                   const std::optional<SampledPlanes>& sample) {
+    Diagnosis d;
+    if (counts.vertices == 0) return d;  // no isosurface: the summary's counts say so
+    d.reliableShare = static_cast<double>(counts.reliable) / static_cast<double>(counts.vertices);
+    if (sample) {
+        d.noiseSigma = sample->noiseSigma;
+        if (sample->isosurfaceStep > 0.0) d.noiseVoxels = sample->noiseSigma / sample->isosurfaceStep;
+    }
+    d.fewReliable = d.reliableShare < kFewReliableShare;
+    if (!d.fewReliable) return d;
+    const Vec3d& sigma = params.smoothSigmaVoxels;
+    const double smoothing = std::max({sigma[0], sigma[1], sigma[2]});
+    std::ostringstream suggest;
+    if (params.reliable.model == ReliabilityModel::Paper) {
+        suggest << "the defaults (configs/default.ini): the paper's FINDRELIABLE needs gradients "
+                   "nearly free of noise and blur";
+    } else if (smoothing == 0.0) {
+        suggest << "--smooth 0.8";
+    } else {
+        suggest.precision(2);
+        suggest << "--smooth " << smoothing + 0.5 << " --alpha0 " << params.reliable.alpha0Deg + 2.0;
+    }
+    d.suggestion = suggest.str();
+    std::ostringstream m;
+    m.precision(3);
+    m << "only " << 100.0 * d.reliableShare << " % of the isosurface's vertices have reliable gradients";
+    if (sample) m << " (noise " << d.noiseSigma << ", moving the isosurface by " << d.noiseVoxels << " voxel)";
+    m << ": sharp features will be sparse or missing; try " << d.suggestion;
+    d.message = m.str();
+    return d;
+}
+
 void validateParameters(const Parameters& p) {
     auto angle = [](const char* name, double v) {
         if (!(v > 0.0 && v < 90.0))
@@ -382,6 +415,17 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         j["min_gradient_sample"] = {
             {"planes", rangeSamplePlanes(geom.dims.z).size()},
             {"range", {sample->minValue, sample->maxValue}}};
+    const Diagnosis diagnosis = diagnose(r.nearIsosurface, params, sample);
+    j["diagnosis"] = {{"reliable_share", diagnosis.reliableShare}, {"few_reliable", diagnosis.fewReliable}};
+    if (sample && sample->profilePoints > 0) {
+        j["diagnosis"]["noise_sigma"] = diagnosis.noiseSigma;
+        j["diagnosis"]["noise_voxels"] = diagnosis.noiseVoxels;
+    }
+    if (diagnosis.fewReliable) {
+        j["diagnosis"]["suggestion"] = diagnosis.suggestion;
+        j["diagnosis"]["message"] = diagnosis.message;
+        log("sharpct: warning: " + inputName + ": " + diagnosis.message);
+    }
     j["counts"] = {{"voxels", geom.vertexCount()},
                    {"near_isosurface_vertices", r.nearIsosurface.vertices},
                    {"near_isosurface_gradients_defined", r.nearIsosurface.gradientsDefined},

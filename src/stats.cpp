@@ -494,20 +494,44 @@ std::vector<Index> rangeSamplePlanes(Index nz) {
 
 namespace {
 
-/// The profile-curvature ratios of one plane (SampledPlanes): at the samples one step off each
-/// bipolar edge along x (rows) and y (columns), where the first difference is not zero.
+float medianOf(std::vector<float>& v) {
+    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+    std::nth_element(v.begin(), mid, v.end());
+    return *mid;
+}
+
+/// What one plane gives SampledPlanes, along x (rows) and y (columns): the profile-curvature
+/// ratios and first differences at the samples one step off each bipolar edge (where the
+/// first difference is not zero), and the second differences away from the isosurface (every
+/// fourth sample, enough for a median).
+struct PlaneProfiles {
+    std::vector<float> ratios, steps, flat;
+    void append(const PlaneProfiles& o) {
+        ratios.insert(ratios.end(), o.ratios.begin(), o.ratios.end());
+        steps.insert(steps.end(), o.steps.begin(), o.steps.end());
+        flat.insert(flat.end(), o.flat.begin(), o.flat.end());
+    }
+};
+
 template <class T>
-void profileRatios(const T* plane, Index nx, Index ny, double iso, std::vector<float>& out) {
+void profiles(const T* plane, Index nx, Index ny, double iso, PlaneProfiles& out) {
     auto along = [&](Index count, Index length, Index lineStride, Index step) {
         for (Index line = 0; line < count; ++line) {
             const T* f = plane + line * lineStride;
             auto at = [&](Index i) { return static_cast<double>(f[i * step]); };
             for (Index i = 2; i + 3 < length; ++i) {
-                if ((at(i) < iso) == (at(i + 1) < iso)) continue;
-                for (const Index q : {i - 1, i + 2}) {
-                    const double d1 = 0.5 * (at(q + 1) - at(q - 1));
-                    const double d2 = at(q + 1) - 2.0 * at(q) + at(q - 1);
-                    if (d1 != 0.0) out.push_back(static_cast<float>(std::fabs(d2) / std::fabs(d1)));
+                const bool below = at(i) < iso;
+                if (below != (at(i + 1) < iso)) {
+                    for (const Index q : {i - 1, i + 2}) {
+                        const double d1 = 0.5 * (at(q + 1) - at(q - 1));
+                        const double d2 = at(q + 1) - 2.0 * at(q) + at(q - 1);
+                        if (d1 == 0.0) continue;
+                        out.ratios.push_back(static_cast<float>(std::fabs(d2) / std::fabs(d1)));
+                        out.steps.push_back(static_cast<float>(std::fabs(d1)));
+                    }
+                } else if (i % 4 == 0 && below == (at(i - 2) < iso) && below == (at(i - 1) < iso) &&
+                           below == (at(i + 2) < iso)) {
+                    out.flat.push_back(static_cast<float>(std::fabs(at(i + 1) - 2.0 * at(i) + at(i - 1))));
                 }
             }
         }
@@ -516,10 +540,12 @@ void profileRatios(const T* plane, Index nx, Index ny, double iso, std::vector<f
     along(nx, ny, 1, nx);  // columns
 }
 
-float medianOf(std::vector<float>& v) {
-    const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-    std::nth_element(v.begin(), mid, v.end());
-    return *mid;
+/// Fill the profile fields of `s` from the planes' profiles.
+void summarise(PlaneProfiles& p, SampledPlanes& s) {
+    s.profilePoints = static_cast<Index>(p.ratios.size());
+    if (!p.ratios.empty()) s.profileCurvature = medianOf(p.ratios);
+    if (!p.steps.empty()) s.isosurfaceStep = medianOf(p.steps);
+    if (!p.flat.empty()) s.noiseSigma = 1.4826 * medianOf(p.flat) / std::sqrt(6.0);
 }
 
 }  // namespace
@@ -537,21 +563,23 @@ SampledPlanes samplePlanes(const std::function<std::unique_ptr<io::VolumeReader>
         using T = decltype(tag);
         std::mutex guard;
         SampleRange total;
-        std::vector<float> ratios;
+        PlaneProfiles all;
         readBoxesOnThreads<T>(
             std::move(first), open, boxes, parallel,
             [&](const T* p, std::size_t count) {
                 const SampleRange r = sampleMinMax(p, count);
-                std::vector<float> mine;
-                if (isovalue) profileRatios(p, n.x, n.y, *isovalue, mine);
+                PlaneProfiles mine;
+                if (isovalue) profiles(p, n.x, n.y, *isovalue, mine);
                 const std::lock_guard<std::mutex> lock(guard);
                 total.lo = std::min(total.lo, r.lo);
                 total.hi = std::max(total.hi, r.hi);
-                ratios.insert(ratios.end(), mine.begin(), mine.end());
+                all.append(mine);
             },
             bytesRead);
-        SampledPlanes s{total.lo, total.hi, 0.0, static_cast<Index>(ratios.size())};
-        if (!ratios.empty()) s.profileCurvature = medianOf(ratios);
+        SampledPlanes s;
+        s.minValue = total.lo;
+        s.maxValue = total.hi;
+        summarise(all, s);
         return s;
     });
 }
@@ -563,7 +591,7 @@ SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue)
     return visitScalarType(volume.scalarType(), [&](auto tag) {
         using T = decltype(tag);
         SampleRange total;
-        std::vector<float> ratios;
+        PlaneProfiles all;
         const auto planeSize = static_cast<std::size_t>(n.x * n.y);
         for (const Index z : rangeSamplePlanes(n.z)) {
             const T* plane = volume.data<T>() + static_cast<std::size_t>(z) * planeSize;
@@ -573,10 +601,12 @@ SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue)
                                  "' holds NaN or infinite samples");
             total.lo = std::min(total.lo, r.lo);
             total.hi = std::max(total.hi, r.hi);
-            if (isovalue) profileRatios(plane, n.x, n.y, *isovalue, ratios);
+            if (isovalue) profiles(plane, n.x, n.y, *isovalue, all);
         }
-        SampledPlanes s{total.lo, total.hi, 0.0, static_cast<Index>(ratios.size())};
-        if (!ratios.empty()) s.profileCurvature = medianOf(ratios);
+        SampledPlanes s;
+        s.minValue = total.lo;
+        s.maxValue = total.hi;
+        summarise(all, s);
         return s;
     });
 }

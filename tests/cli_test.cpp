@@ -384,3 +384,35 @@ TEST_F(Cli, PhantomAndScoreRejectBadArgumentsByName) {
     EXPECT_EQ(r.exitCode, 2);
     EXPECT_NE(r.err.find("missing.json"), std::string::npos) << r.err;
 }
+
+TEST_F(Cli, ARunThatFindsAlmostNothingReliableSaysWhyAndWhatToTry) {
+    // A flange buried in noise of +-0.5 mm (2.5 voxels): the paper's algorithm marks almost
+    // nothing; the run says so, with the noise it measured and what to try.
+    const fs::path in = mDir / "noisy.nrrd";
+    ASSERT_EQ(run("synth flange -o " + in.string() + " --dims 64,64,48 --noise 0.5 --no-exact").exitCode, 0);
+    Result r = run("run " + in.string() + " --config " + std::string(SHARPCT_SOURCE_DIR) +
+                   "/configs/paper.ini -o " + (mDir / "paper").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("reliable gradients"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("configs/default.ini"), std::string::npos) << r.err;
+    const nlohmann::json paper = nlohmann::json::parse(slurp(mDir / "paper" / "summary.json"));
+    EXPECT_TRUE(paper["diagnosis"]["few_reliable"].get<bool>());
+    EXPECT_LT(paper["diagnosis"]["reliable_share"].get<double>(), 0.05);
+    // Uniform noise of +-0.5 has sigma 0.29: the estimate from the sample planes is near it.
+    EXPECT_NEAR(paper["diagnosis"]["noise_sigma"].get<double>(), 0.5 / std::sqrt(3.0), 0.05);
+    // Unsmoothed, the defaults suggest smoothing.
+    r = run("run " + in.string() + " --smooth 0 -o " + (mDir / "raw").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const nlohmann::json raw = nlohmann::json::parse(slurp(mDir / "raw" / "summary.json"));
+    if (raw["diagnosis"]["few_reliable"].get<bool>()) {
+        EXPECT_EQ(raw["diagnosis"]["suggestion"], "--smooth 0.8");
+    }
+    // A clean field gives no warning.
+    r = run("run " + smallCube().string() + " -o " + (mDir / "clean").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(r.err.find("warning"), std::string::npos) << r.err;
+    const nlohmann::json clean = nlohmann::json::parse(slurp(mDir / "clean" / "summary.json"));
+    EXPECT_FALSE(clean["diagnosis"]["few_reliable"].get<bool>());
+    EXPECT_LT(clean["diagnosis"]["noise_sigma"].get<double>(), 1e-5);  // float rounding of a linear field
+}

@@ -60,6 +60,24 @@ constexpr double kSmoothingProfileCurvature = 0.1;
 /// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
 Vec3d chooseSmoothing(const SampledPlanes& sample);
 
+/// Below this share of the isosurface's vertices marked reliable a run explains itself
+/// (diagnose): its features are sparse or missing, and the cause is nearly always noise.
+constexpr double kFewReliableShare = 0.05;
+
+/// A run's self-diagnosis when few gradients are reliable: what it measured and what to try.
+struct Diagnosis {
+    bool fewReliable = false;
+    double reliableShare = 0.0;   ///< reliable / near-isosurface vertices
+    double noiseSigma = 0.0;      ///< sample units (SampledPlanes)
+    double noiseVoxels = 0.0;     ///< how far that noise moves the isosurface, voxels
+    std::string suggestion;       ///< the option or config that would help
+    std::string message;          ///< one line for stderr, empty when all is well
+};
+/// The diagnosis of a run's counts (NearIsosurfaceCounts) under its parameters; `sample` as
+/// measured (noise unknown without it).
+Diagnosis diagnose(const NearIsosurfaceCounts& counts, const Parameters& params,
+                   const std::optional<SampledPlanes>& sample);
+
 /// Check parameter ranges before any work; throws ValueError naming the parameter.
 void validateParameters(const Parameters& params);
 
