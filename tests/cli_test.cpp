@@ -3,6 +3,7 @@
 #include "sharpct/io/nrrd.hpp"
 #include "sharpct/synth.hpp"
 
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -337,7 +338,20 @@ TEST_F(Cli, MissingFileUnsupportedFormatAndBadIsovalueFailCleanly) {
     EXPECT_TRUE(emptyOrMissing(out));
 }
 
+TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {
+    const std::string body(4 * 4 * 4 * sizeof(float), '\0');
+    const fs::path p = writeRaw("nospacing.nrrd",
+                                "NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nendian: little\n"
+                                "encoding: raw\n",
+                                body);
+    const Result r = run("info " + p.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
+    EXPECT_NE(r.out.find("\"spacing\": [\n    1.0,\n    1.0,\n    1.0"), std::string::npos) << r.out;
+}
+
 TEST_F(Cli, MissingSpacingDefaultsToOneWithAWarning) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path data = SHARPCT_TESTDATA_DIR;
     const Result r = run("info " + (data / "cube3D.A10x.unoiseB.nrrd").string());
     ASSERT_EQ(r.exitCode, 0) << r.err;

@@ -9,6 +9,7 @@
 #include "sharpct/synth.hpp"
 #include "sharpct/vertex.hpp"
 
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -156,6 +157,7 @@ TEST(PaperTables, Table6Alpha2Sweep) {
 }
 
 TEST(SharedData, CentralDifferencesAreExactInsideLinearPieces) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     // The authors' fields are L-inf / Euclidean distances: piecewise linear (cube, edge,
     // corner files). Where the 7-point stencil lies in one piece (the exact gradient is the
     // same, non-zero, at all 7 points), eq. 1 is exact: angle 0 up to float rounding.
@@ -192,6 +194,7 @@ TEST(SharedData, CentralDifferencesAreExactInsideLinearPieces) {
 }
 
 TEST(SharedData, SolverRecoversTheCubeCornerFromExactGradients) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     // corner.K.A10: L-inf distance to a point c near grid corner K; the level set sigma has a
     // corner at c +- sigma per axis. Planes from the exact gradients around it (Section 5)
     // must meet there to 1e-6.
@@ -222,6 +225,7 @@ TEST(SharedData, SolverRecoversTheCubeCornerFromExactGradients) {
 }
 
 TEST(SharedData, NoisyCubeHasNoSpacingAndSpoilsCentralDifferences) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     std::vector<std::string> warnings;
     io::NrrdReadOptions opt;
     opt.warn = [&](const std::string& w) { warnings.push_back(w); };

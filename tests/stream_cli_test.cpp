@@ -1,6 +1,7 @@
 // End-to-end tests of the streaming engine through the tool: byte-identical outputs to
 // --in-core on the authors' test volumes for every brick size and thread count, in every input
 // format, and the cancel path.
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 
 #include "support/temp_dir.hpp"
@@ -62,6 +63,7 @@ const std::string kAll = " --write features,vertices,gradients -q";
 }  // namespace
 
 TEST_F(StreamCli, SharedVolumesAreByteIdenticalToInCoreForEveryBrickAndThreadCount) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path data = SHARPCT_TESTDATA_DIR;
     int files = 0;
     for (const auto& e : fs::directory_iterator(data)) {

@@ -8,6 +8,7 @@
 #include "support/expect_throw.hpp"
 #include "support/temp_dir.hpp"
 
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -134,6 +135,7 @@ std::vector<std::string> without(std::vector<std::string> lines, const std::stri
 // The shared sharpiso volumes
 
 TEST_F(NrrdTest, ReadsSharedScalarVolume) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path p = kTestData / "cube3D.A10x.nrrd";
     const Volume v = readNrrd(p, capture());
     EXPECT_TRUE(mWarnings.empty());
@@ -161,6 +163,7 @@ TEST_F(NrrdTest, ReadsSharedScalarVolume) {
 }
 
 TEST_F(NrrdTest, ReadsSharedGradientVolume) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const Volume g = readNrrd(kTestData / "cube3D.A10x.grad.nrrd", capture());
     EXPECT_TRUE(mWarnings.empty());
     EXPECT_EQ(g.components(), 3);
@@ -178,6 +181,7 @@ TEST_F(NrrdTest, ReadsSharedGradientVolume) {
 }
 
 TEST_F(NrrdTest, MissingSpacingDefaultsToOneWithWarning) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path p = kTestData / "cube3D.A10x.unoiseB.nrrd";
     const Volume v = readNrrd(p, capture());
     EXPECT_EQ(v.geometry().spacingMm, (Vec3d{1, 1, 1}));
@@ -192,6 +196,7 @@ TEST_F(NrrdTest, MissingSpacingDefaultsToOneWithWarning) {
 }
 
 TEST_F(NrrdTest, ReadsEverySharedFile) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     int count = 0;
     for (const auto& entry : fs::directory_iterator(kTestData)) {
         if (entry.path().extension() != ".nrrd") continue;
@@ -819,11 +824,13 @@ TEST_F(NrrdTest, RejectsTruncatedAndOverlongRawData) {
     const fs::path longer = floatFile("long.nrrd", kFloat234, data + "xxxx");
     EXPECT_THROW_WITH(readNrrd(longer), FormatError, longer.string(),
                       "header says 96 bytes of data, file has 100 bytes");
-    // The shared cube with its data cut short.
-    const std::string cube = slurp(kTestData / "cube3D.A10x.nrrd");
-    const fs::path cubeCut = write("cube.nrrd", cube.substr(0, cube.size() - 10));
-    EXPECT_THROW_WITH(readNrrd(cubeCut), FormatError, cubeCut.string(),
-                      "header says 4000 bytes of data, file has 3990 bytes");
+    // The shared cube with its data cut short (where the authors' volumes are at hand).
+    if (fs::is_directory(kTestData)) {
+        const std::string cube = slurp(kTestData / "cube3D.A10x.nrrd");
+        const fs::path cubeCut = write("cube.nrrd", cube.substr(0, cube.size() - 10));
+        EXPECT_THROW_WITH(readNrrd(cubeCut), FormatError, cubeCut.string(),
+                          "header says 4000 bytes of data, file has 3990 bytes");
+    }
     // A header announcing 4 TB over a 96-byte file fails before any allocation.
     const fs::path huge = floatFile(
         "huge.nrrd", with(without(kFloat234, "sizes"), "sizes: 10000 10000 10000"), data);

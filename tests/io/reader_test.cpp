@@ -13,6 +13,7 @@
 #include "support/expect_throw.hpp"
 #include "support/temp_dir.hpp"
 
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 #include <zlib.h>
 
@@ -324,6 +325,7 @@ TEST_F(ReaderTest, NrrdBigEndianDetachedAndSkips) {
 }
 
 TEST_F(ReaderTest, ReadWholeVolumeEqualsReadNrrd) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     NrrdReadOptions quiet;
     quiet.warn = [](const std::string&) {};
     int checked = 0;
@@ -381,9 +383,11 @@ TEST_F(ReaderTest, NrrdBadInput) {
     const std::string i64 = write("i64.nrrd", "NRRD0004\ntype: int64\ndimension: 3\n"
                                               "sizes: 4 3 5\nendian: little\nencoding: raw\n\n");
     EXPECT_THROW_WITH(openVolume(i64), FormatError, i64, "unsupported type");
-    // Vector volumes are for readNrrd.
-    const fs::path grad = kTestData / "cube3D.A10x.grad.nrrd";
-    EXPECT_THROW_WITH(openVolume(grad.string()), FormatError, grad.string(), "vector volume");
+    // Vector volumes are for readNrrd: a 3 x 4 x 3 x 5 field made here.
+    Volume vec({{4, 3, 5}, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}}, ScalarType::Float32, 3);
+    const std::string grad = file("grad.nrrd");
+    writeNrrd(grad, vec);
+    EXPECT_THROW_WITH(openVolume(grad), FormatError, grad, "vector volume");
     // A detached header naming a missing data file.
     const std::string lost = write("lost.nhdr", "NRRD0004\ntype: float\ndimension: 3\n"
                                                 "sizes: 4 3 5\nendian: little\nencoding: raw\n"

@@ -13,6 +13,7 @@
 #include "support/expect_throw.hpp"
 #include "support/temp_dir.hpp"
 
+#include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -261,6 +262,7 @@ TEST_F(WriterTest, ConvertRoundTripNrrdRawMhaNrrd) {
 }
 
 TEST_F(WriterTest, ConvertSharedTestDataAndManySlabs) {
+    SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path in = kTestData / "cube3D.A10x.nrrd";
     convertVolume(in.string(), file("cube.mha"), VolumeFormat::MetaImage);
     auto r = openVolume(file("cube.mha"));
