@@ -211,3 +211,98 @@ TEST(Features, ActiveCubesSeeTheCornerInTheNextWord) {
         for (const IsoVertex& iv : vertices) EXPECT_EQ(iv.cube.x, wallCube) << wall;
     }
 }
+
+namespace {
+
+/// An analytic field on a grid of spacing 1 mm, with its gradients and every vertex
+/// reliable, for the feature stage alone.
+struct Analytic {
+    GridGeometry geom;
+    Volume volume;
+    GradientField gradients;
+    BoxArray<std::uint8_t> reliable;
+    template <class F>
+    Analytic(Index n, F&& f) : geom{{n, n, n}, {1, 1, 1}, {0, 0, 0}}, volume(geom, ScalarType::Float32) {
+        forEach(geom.vertexBox(), [&](const Index3& p) { volume.setValueAt(p, f(Vec3d{double(p.x), double(p.y), double(p.z)})); });
+        gradients = computeGradients(volume, geom.vertexBox(), 0.5, 1e-6);
+        reliable = BoxArray<std::uint8_t>(geom.vertexBox(), 1);
+    }
+    std::vector<IsoVertex> vertices(const FeatureParams& p, FeatureCounts& counts) const {
+        return computeIsoVertices(volume, gradients, reliable, geom.cubeBox(), 0.5, p, counts);
+    }
+};
+
+double gauss(double u) { return 0.5 * std::erfc(-u / std::sqrt(2.0)); }
+
+}  // namespace
+
+TEST(Features, CrossingAnchorsPutPlanesOnABlurredStep) {
+    // A tilted planar step blurred by sigma 1.2 voxels: its half level is the plane n.x = c.
+    // First-order planes g.(x - p) + s = 0.5 from vertices up to a voxel off it miss it by a
+    // few tenths of a voxel, inside and outside vertices the opposite ways (their solves
+    // average out to about 0.02, measured); planes through the bipolar edges' crossings miss
+    // it by the linear interpolation's error alone (0.002).
+    const Vec3d n = [] {
+        const Vec3d v{0.62, 0.51, 0.6};
+        const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        return Vec3d{v[0] / l, v[1] / l, v[2] / l};
+    }();
+    const double c = 0.5 * (n[0] + n[1] + n[2]) * 23.0 + 0.31;
+    auto signedDistance = [&](const Vec3d& x) { return n[0] * x[0] + n[1] * x[1] + n[2] * x[2] - c; };
+    const Analytic f(24, [&](const Vec3d& x) { return gauss(signedDistance(x) / 1.2); });
+    auto worst = [&](bool crossing) {
+        FeatureParams p;
+        p.crossingAnchors = crossing;
+        FeatureCounts counts;
+        double w = 0.0;
+        for (const IsoVertex& v : f.vertices(p, counts))
+            if (v.cube.x > 5 && v.cube.x < 18 && v.cube.y > 5 && v.cube.y < 18 && v.cube.z > 5 && v.cube.z < 18)
+                w = std::max(w, std::fabs(signedDistance(v.positionGrid)));
+        return w;
+    };
+    const double firstOrder = worst(false), crossing = worst(true);
+    std::printf("blurred step: vertices off the plane by %.3f (first order) and %.3f (crossings) voxel\n",
+                firstOrder, crossing);
+    EXPECT_LT(crossing, 0.25 * firstOrder);
+    EXPECT_LT(crossing, 0.005);
+}
+
+TEST(Features, TheGapTestTellsACurvedSurfaceFromAnEdge) {
+    // A cylinder of radius 7 (every vertex reliable, so its planes turn continuously around
+    // it) and a 90-degree wedge (two planes). At a low eigen threshold the cylinder's cubes
+    // pass for edges; the gap test keeps the wedge's edges and drops the cylinder's.
+    const Vec3d axis{0.8, 0.36, 0.48};
+    const Analytic cyl(28, [&](const Vec3d& x) {
+        const Vec3d d{x[0] - 13.6, x[1] - 14.2, x[2] - 13.9};
+        const double t = d[0] * axis[0] + d[1] * axis[1] + d[2] * axis[2];
+        return 0.5 + (7.0 - std::sqrt(std::max(0.0, d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - t * t)));
+    });
+    const Analytic wedge(28, [&](const Vec3d& x) {
+        return 0.5 - std::max(0.8 * (x[0] - 13.3) + 0.6 * (x[1] - 14.1), -0.6 * (x[0] - 13.3) + 0.8 * (x[1] - 14.1));
+    });
+    FeatureParams p;
+    p.eigenThreshold = 0.02;
+    FeatureCounts c0, c1, w0, w1;
+    cyl.vertices(p, c0);
+    wedge.vertices(p, w0);
+    p.edgeGapDeg = 15.0;
+    cyl.vertices(p, c1);
+    wedge.vertices(p, w1);
+    EXPECT_GT(c0.edge, 50);  // without the test the continuum passes for edges
+    EXPECT_EQ(c1.edge + c1.corner, 0);
+    EXPECT_GT(w0.edge, 20);
+    EXPECT_EQ(w1.edge, w0.edge);
+}
+
+TEST(Features, TheCornerThresholdTurnsWeakCornersIntoEdges) {
+    Field f = make("corner", 32);
+    const Box cubes = f.synth.scalar.geometry().cubeBox();
+    FeatureParams p;
+    FeatureCounts a, b;
+    computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, cubes, f.synth.isovalue, p, a);
+    p.cornerThreshold = 0.99;  // no third value is that large: every corner becomes an edge
+    computeIsoVertices(f.synth.scalar, f.gradients, f.reliable, cubes, f.synth.isovalue, p, b);
+    ASSERT_GT(a.corner, 0);
+    EXPECT_EQ(b.corner, 0);
+    EXPECT_EQ(b.edge, a.edge + a.corner);
+}

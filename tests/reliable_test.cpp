@@ -16,6 +16,8 @@ Vec3d unit(Vec3d v) {
     return {v[0] / l, v[1] / l, v[2] / l};
 }
 
+Vec3d sub3(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+
 Vec3d randomUnit(std::mt19937& rng) {
     std::normal_distribution<double> g;
     return unit({g(rng), g(rng), g(rng)});
@@ -362,4 +364,113 @@ TEST(ExtendReliable, CandidateFilterEqualsAPlainDoublePrecisionAlgorithm6) {
             EXPECT_GT(added, 0);
         }
     }
+}
+
+namespace {
+
+ReliableParams curvatureParams() {
+    ReliableParams p;
+    p.model = ReliabilityModel::Curvature;
+    p.curvatureRadiusVoxels = 10.0;
+    p.alpha0Deg = 2.0;
+    p.curvatureSteps = 2;
+    return p;
+}
+
+}  // namespace
+
+TEST(Curvature, LinearFieldIsReliableWhereverTheStepsFitInTheGrid) {
+    const GridGeometry g{{14, 13, 12}, {0.3, 0.5, 0.9}, {0, 0, 0}};
+    const Vec3d a{1.0, 0.5, 0.2};
+    const AnalyticVolume f = sample(g, [&](const Vec3d& x) { return dot(a, x); });
+    const auto marks = findReliable(f.gradients, g, g.vertexBox(), curvatureParams());
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        bool expected = true;  // two steps either way along every axis: 3 <= i <= n - 4
+        for (int d = 0; d < 3; ++d) expected = expected && p[d] >= 3 && p[d] <= g.dims[d] - 4;
+        EXPECT_EQ(marks(p) != 0, expected) << p.x << "," << p.y << "," << p.z;
+    });
+}
+
+TEST(Curvature, CylindersAboveTheRadiusAreSmoothAndCreasesAreNot) {
+    // Distance to a cylinder about an oblique axis: its normals turn by 1/r a voxel around it.
+    // Above the model's radius (10) the surface passes; at 6 it fails.
+    const GridGeometry g{{40, 40, 40}, {1, 1, 1}, {0, 0, 0}};
+    const Vec3d c{19.6, 20.3, 19.9}, axis = unit({1.0, 0.4, 0.3});
+    auto radial = [&](const Vec3d& x) {
+        const Vec3d d{x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+        const double t = dot(d, axis);
+        return std::sqrt(std::max(0.0, dot(d, d) - t * t));
+    };
+    for (const double r : {15.0, 6.0}) {
+        const AnalyticVolume f = sample(g, [&](const Vec3d& x) { return radial(x) - r; });
+        const auto marks = findReliable(f.gradients, g, g.vertexBox(), curvatureParams());
+        int onSurface = 0, reliable = 0;
+        forEach(g.vertexBox().expanded(-4), [&](const Index3& p) {
+            const Vec3d x = g.worldFromGrid({double(p.x), double(p.y), double(p.z)});
+            if (std::fabs(radial(x) - r) > 0.5) return;
+            ++onSurface;
+            reliable += marks(p) != 0;
+        });
+        ASSERT_GT(onSurface, 200) << r;
+        if (r > 10.0) EXPECT_EQ(reliable, onSurface) << r;
+        else EXPECT_LT(reliable, onSurface / 10) << r;
+    }
+    // The wedge of FindReliable.WedgeEdgeGradientsAreRejectedAndFarOnesAccepted: the crease's
+    // neighbours are not reliable (their normals jump), the pieces' interiors are.
+    const Vec3d n1 = unit({1.0, 0.3, 0.2}), n2 = unit({-0.3, 1.0, -0.25});
+    const AnalyticVolume w = sample(g, [&](const Vec3d& x) {
+        const Vec3d d{x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+        return std::max(dot(n1, d), dot(n2, d));
+    });
+    const auto marks = findReliable(w.gradients, g, g.vertexBox(), curvatureParams());
+    forEach(g.vertexBox().expanded(-4), [&](const Index3& p) {
+        const Vec3d x = g.worldFromGrid({double(p.x), double(p.y), double(p.z)});
+        const Vec3d d{x[0] - c[0], x[1] - c[1], x[2] - c[2]};
+        const double gap = std::fabs(dot(n1, d) - dot(n2, d)) / std::sqrt(dot(sub3(n1, n2), sub3(n1, n2)));
+        if (gap < 0.5) EXPECT_FALSE(marks(p)) << p.x << "," << p.y << "," << p.z;
+        if (gap > 3.0) EXPECT_TRUE(marks(p)) << p.x << "," << p.y << "," << p.z;
+    });
+}
+
+TEST(Curvature, VectorKernelEqualsAPlainEvaluationOfTheTest) {
+    // Random normals (some undefined): the row kernel's marks are those of the definition,
+    // evaluated here vertex by vertex in the same float expression.
+    const GridGeometry g{{37, 11, 10}, {0.4, 0.5, 1.0}, {0, 0, 0}};
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> jitter(-0.06, 0.06);
+    GradientField f = makeGradientField(g.vertexBox());
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        const Vec3d n = unit({0.6 + jitter(rng), 0.5 + jitter(rng), 0.62 + jitter(rng)});
+        f.normal.set(p, {float(n[0]), float(n[1]), float(n[2])});
+        f.flags(p) = rng() % 50 ? kGradientDefined : 0;
+    });
+    const ReliableParams params = curvatureParams();
+    const auto marks = findReliable(f, g, g.vertexBox(), params);
+    const double h = 0.4;
+    int reliable = 0;
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        bool ok = (f.flags(p) & kGradientDefined) != 0;
+        const Vec3f n = f.normal(p);
+        for (int d = 0; d < 3 && ok; ++d)
+            for (int k = 1; k <= 2 && ok; ++k)
+                for (int s : {-1, 1}) {
+                    Index3 q = p;
+                    q[d] += s * k;
+                    if (!g.vertexBox().contains(q) || !(f.flags(q) & kGradientDefined)) {
+                        ok = false;
+                        break;
+                    }
+                    const Vec3f m = f.normal(q);
+                    const double rad = 2.0 * M_PI / 180.0 + k * g.spacingMm[d] / h / 10.0;
+                    const float bound = static_cast<float>(std::cos(std::min(rad, M_PI / 2)));
+                    const float dotNm = n[0] * m[0] + n[1] * m[1] + n[2] * m[2];
+                    if (!(dotNm >= bound)) {
+                        ok = false;
+                        break;
+                    }
+                }
+        EXPECT_EQ(marks(p) != 0, ok) << p.x << "," << p.y << "," << p.z;
+        reliable += ok;
+    });
+    EXPECT_GT(reliable, 100);  // the test is not vacuous
 }

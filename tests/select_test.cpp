@@ -27,7 +27,7 @@ struct PlaneField {
     std::vector<Index3> select(const Index3& cube, const BoxArray<std::uint8_t>& reliable,
                                const SelectParams& params = {}) {
         MarkBits bits(geom);
-        markBitsInto(gradients.flags, reliable, geom.vertexBox(), bits);
+        markBitsInto(gradients.flags, reliable, geom.vertexBox(), bits, params.componentNearSurface);
         GradientSelector selector(bits, geom, params);
         std::vector<Index3> out;
         selector.select(
@@ -244,4 +244,25 @@ TEST(Select, EachUnreliableNeighbourOfTheCubeGrowsTheComponent) {
         }
     }
     EXPECT_EQ(checked, 24);
+}
+
+TEST(Select, NearTheSurfaceTheComponentDoesNotGoRoundThroughUnreliableSpace) {
+    // The isosurface x = 10.5 has near vertices at x = 10, 11; one step off it lies in x 9-12.
+    // Everything is unreliable but a fence at y = 13 across that band and candidates at
+    // y = 15. The paper's G' goes round the fence through the unreliable space beyond x 9-12
+    // and reaches y = 15; near the surface it stops at the fence.
+    PlaneField f;
+    BoxArray<std::uint8_t> reliable(f.geom.vertexBox(), 0);
+    forEach(f.geom.vertexBox(), [&](const Index3& p) {
+        reliable(p) = (p.y == 13 && p.x >= 9 && p.x <= 12) || (p.y == 15 && (p.x == 10 || p.x == 11));
+    });
+    const Index3 cube{10, 11, 12};
+    const auto paper = f.select(cube, reliable);
+    EXPECT_TRUE(has(paper, {10, 15, 12}));
+    EXPECT_TRUE(has(paper, {10, 13, 12}));
+    SelectParams near;
+    near.componentNearSurface = true;
+    const auto ct = f.select(cube, reliable, near);
+    EXPECT_TRUE(has(ct, {10, 13, 12}));
+    for (const Index3& w : ct) EXPECT_LE(w.y, 13) << w.x << "," << w.y << "," << w.z;
 }

@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <algorithm>
+#include <cmath>
 #include <random>
 
 using namespace sharpct;
@@ -83,4 +85,39 @@ TEST(Sparsify, OutputIsInProducingCubeOrderWhateverTheInputOrder) {
     EXPECT_EQ(out[0].cube.x, 0);
     EXPECT_EQ(out[1].cube.x, 4);
     EXPECT_EQ(out[2].cube.x, 9);
+}
+
+TEST(Sparsify, ByDistanceKeptPointsAreApartAndCoverADenseLine) {
+    // Candidates every 0.3 voxel along a diagonal line (anisotropic grid: distances in units
+    // of the smallest spacing): kept points are at least r apart, every candidate lies within
+    // r of a kept one, and consecutive kept points are at most 2r apart.
+    const Vec3d spacing{0.5, 0.5, 1.0};
+    std::vector<IsoVertex> in;
+    for (int i = 0; i < 400; ++i) {
+        const double t = 0.3 * i;  // in units of the smallest spacing
+        in.push_back(at(0.6 * t + 0.13, 0.48 * t + 0.21, 0.32 * t / 2.0 + 0.37, VertexType::Edge));
+    }
+    SparsifyParams p;
+    p.minDistanceVoxels = 1.25;
+    const auto out = sparsify(in, p, spacing);
+    auto dist = [&](const IsoVertex& a, const IsoVertex& b) {
+        double d2 = 0.0;
+        for (int d = 0; d < 3; ++d) {
+            const double e = (a.positionGrid[d] - b.positionGrid[d]) * spacing[d] / 0.5;
+            d2 += e * e;
+        }
+        return std::sqrt(d2);
+    };
+    ASSERT_GT(out.size(), 10u);
+    for (std::size_t i = 0; i < out.size(); ++i)
+        for (std::size_t j = i + 1; j < out.size(); ++j) EXPECT_GE(dist(out[i], out[j]), 1.25);
+    for (const IsoVertex& v : in) {
+        double nearest = 1e9;
+        for (const IsoVertex& k : out) nearest = std::min(nearest, dist(v, k));
+        EXPECT_LT(nearest, 1.25);
+    }
+    std::vector<double> along;
+    for (const IsoVertex& k : out) along.push_back(dist(k, in.front()));
+    std::sort(along.begin(), along.end());
+    for (std::size_t i = 0; i + 1 < along.size(); ++i) EXPECT_LE(along[i + 1] - along[i], 2.5);
 }

@@ -395,3 +395,39 @@ TEST(Stats, TheMinimumGradientsRangeComesFromAFixedSampleOfPlanes) {
         EXPECT_EQ(bytes, 32u * 9 * 5 * sizeof(float));
     }
 }
+
+TEST(Stats, SamplePlanesMeasureTheProfileAcrossTheIsosurfaceAndTheNoise) {
+    // Along x: a linear ramp (a distance field) has no profile curvature and no noise; a step
+    // blurred by sigma 1 has a curvature of about 1 one voxel off its crossing; white noise
+    // of sigma 0.05 is measured as such on the plateaus.
+    const GridGeometry g{{64, 24, 40}, {1.0, 1.0, 1.0}, {0.0, 0.0, 0.0}};
+    Volume ramp(g, ScalarType::Float32), step(g, ScalarType::Float32), noisy(g, ScalarType::Float32);
+    std::mt19937 rng(5);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        const double d = double(p.x) - 31.7 + 0.1 * p.y;
+        ramp.setValueAt(p, d);
+        step.setValueAt(p, 0.5 * std::erfc(-d / std::sqrt(2.0)));
+        noisy.setValueAt(p, 0.5 * std::erfc(-d / std::sqrt(2.0)) + noise(rng));
+    });
+    const SampledPlanes r = samplePlanes(ramp, 0.0);
+    EXPECT_GT(r.profilePoints, 100);
+    EXPECT_LT(r.profileCurvature, 1e-4);
+    EXPECT_LT(r.noiseSigma, 1e-5);
+    EXPECT_NEAR(r.isosurfaceStep, 1.0, 1e-4);
+    const SampledPlanes s = samplePlanes(step, 0.5);
+    EXPECT_GT(s.profileCurvature, 0.5);
+    EXPECT_LT(s.noiseSigma, 1e-5);
+    const SampledPlanes n = samplePlanes(noisy, 0.5);
+    EXPECT_NEAR(n.noiseSigma, 0.05, 0.005);
+    // The reader passes measure the same.
+    for (const bool parallel : {false, true}) {
+        std::uint64_t bytes = 0;
+        const SampledPlanes m = samplePlanes([&] { return std::make_unique<io::MemoryReader>(noisy); }, parallel, 0.5, bytes);
+        EXPECT_EQ(m.profilePoints, n.profilePoints);
+        EXPECT_DOUBLE_EQ(m.profileCurvature, n.profileCurvature);
+        EXPECT_DOUBLE_EQ(m.noiseSigma, n.noiseSigma);
+    }
+    // Without an isovalue only the range.
+    EXPECT_EQ(samplePlanes(noisy, std::nullopt).profilePoints, 0);
+}
