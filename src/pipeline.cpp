@@ -48,13 +48,8 @@ Parameters::Parameters() {
     reliable.alpha0Deg = 2.0;
     reliable.curvatureSteps = 2;
     reliable.extendIterations = 0;
-    features.select.regionRadius = 4;
     features.select.cubeScale = 3.0;
-    features.select.componentNearSurface = true;
-    features.eigenThreshold = 0.05;
-    features.cornerThreshold = 0.1;
     features.farLimitCubes = 1.5;
-    features.crossingAnchors = true;
     features.planeWeightRadiusVoxels = 1.5;
     features.edgeGapDeg = 15.0;
     sparsify.minDistanceVoxels = 1.25;

@@ -25,11 +25,11 @@ namespace sharpct {
 /// paper's exact algorithm with its Section 7 values.
 struct Parameters {
     /// The CT method: Gaussian pre-smoothing of 0.8 voxel; reliability by a curvature bound
-    /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; G' near the
-    /// surface; planes through their vertices' isosurface crossings, weighted by distance
-    /// (1.5 voxels from the nearest); edges with a 15-degree gap in their normals; eigen
-    /// threshold 0.05, corners 0.1; region radius 4, cube scale 3, far limit 1.5; sharp
-    /// points kept 1.25 voxels apart.
+    /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; planes
+    /// weighted by distance (1.5 voxels beyond the nearest); edges with a 15-degree gap in
+    /// their normals; cube scale 3, far limit 1.5; sharp points kept 1.25 voxels apart. The
+    /// rest is the paper's (region radius 4, eigen threshold 0.1, first-order planes, G'
+    /// through every unreliable vertex).
     Parameters();
     /// The paper's algorithm, exactly: central differences, FINDRELIABLE and two EXTEND
     /// passes with alpha1 5, alpha2 20, tangent angle 20, region radius 4, cube scale 1.5,
