@@ -12,14 +12,41 @@ namespace sharpct {
 
 namespace {
 
-/// acc[i] = w * src[i] (first tap) or acc[i] += w * src[i]: the one accumulation every pass
-/// uses, so the order of the sums is the same in every path.
-SHARPCT_VECTOR_CLONES void tap(float* __restrict acc, const float* __restrict src, float w, Index n,
-                               bool first) {
-    if (first)
-        for (Index i = 0; i < n; ++i) acc[i] = w * src[i];
-    else
-        for (Index i = 0; i < n; ++i) acc[i] += w * src[i];
+/// out[i] = w[0] src[0][i] + w[1] src[1][i] + ... + w[k-1] src[k-1][i], summed in that order:
+/// the one accumulation every pass uses, so the sums are the same in every path. The tap count
+/// is a template argument where it is one of the common ones, so the sum stays in registers.
+template <int K>
+SHARPCT_VECTOR_CLONES void sumTapsFixed(float* __restrict out, const float* const* src,
+                                        const float* w, Index n) {
+    const float* s[K];
+    float c[K];
+    for (int t = 0; t < K; ++t) {
+        s[t] = src[t];
+        c[t] = w[t];
+    }
+    for (Index i = 0; i < n; ++i) {
+        float a = c[0] * s[0][i];
+        for (int t = 1; t < K; ++t) a += c[t] * s[t][i];
+        out[i] = a;
+    }
+}
+
+void sumTaps(float* out, const float* const* src, const std::vector<float>& w, Index n) {
+    switch (w.size()) {
+        case 1: sumTapsFixed<1>(out, src, w.data(), n); return;
+        case 3: sumTapsFixed<3>(out, src, w.data(), n); return;
+        case 5: sumTapsFixed<5>(out, src, w.data(), n); return;
+        case 7: sumTapsFixed<7>(out, src, w.data(), n); return;
+        case 9: sumTapsFixed<9>(out, src, w.data(), n); return;
+        case 11: sumTapsFixed<11>(out, src, w.data(), n); return;
+        case 13: sumTapsFixed<13>(out, src, w.data(), n); return;
+        default: break;
+    }
+    for (Index i = 0; i < n; ++i) {
+        float a = w[0] * src[0][i];
+        for (std::size_t t = 1; t < w.size(); ++t) a += w[t] * src[t][i];
+        out[i] = a;
+    }
 }
 
 }  // namespace
@@ -47,38 +74,43 @@ void smoothPlaneXYInto(const BoxView<T>& in, const GridGeometry& geom, Index z,
                        const SmoothKernel& kernel, BoxArray<float>& out,
                        std::vector<float>& scratch) {
     const Index nx = geom.dims.x, ny = geom.dims.y;
-    const Index rx = kernel.radius(0), ry = kernel.radius(1);
-    // scratch: the x-smoothed plane (nx * ny), then one padded input row (nx + 2 rx).
-    scratch.resize(static_cast<std::size_t>(nx * ny + nx + 2 * rx));
-    float* plane = scratch.data();
-    float* row = plane + nx * ny;
+    const Index rx = kernel.radius(0), ry = kernel.radius(1), window = 2 * ry + 1;
+    // scratch: a ring of the 2 ry + 1 x-smoothed rows the y pass reads (row y in slot
+    // y mod window), then one padded input row (nx + 2 rx): the plane stays in cache.
+    scratch.resize(static_cast<std::size_t>(window * nx + nx + 2 * rx));
+    float* rows = scratch.data();
+    float* padded = rows + window * nx;
     const std::vector<float>& wx = kernel.taps(0);
-    for (Index y = 0; y < ny; ++y) {
-        const T* src = in.data() + in.offset({0, y, z});
-        for (Index i = -rx; i < nx + rx; ++i) row[i + rx] = static_cast<float>(src[std::clamp<Index>(i, 0, nx - 1)]);
-        for (std::size_t t = 0; t < wx.size(); ++t) tap(plane + y * nx, row + t, wx[t], nx, t == 0);
-    }
     const std::vector<float>& wy = kernel.taps(1);
+    std::vector<const float*> src(std::max(wx.size(), wy.size()));
+    auto xPass = [&](Index y) {  // x-smoothed row y into its slot
+        const T* row = in.data() + in.offset({0, y, z});
+        for (Index i = -rx; i < nx + rx; ++i) padded[i + rx] = static_cast<float>(row[std::clamp<Index>(i, 0, nx - 1)]);
+        for (std::size_t t = 0; t < wx.size(); ++t) src[t] = padded + t;
+        sumTaps(rows + (y % window) * nx, src.data(), wx, nx);
+    };
+    for (Index y = 0; y < std::min(ny, ry); ++y) xPass(y);
     for (Index y = 0; y < ny; ++y) {
-        float* dst = out.data() + out.offset({0, y, z});
-        for (std::size_t t = 0; t < wy.size(); ++t) {
-            const Index ys = std::clamp<Index>(y + static_cast<Index>(t) - ry, 0, ny - 1);
-            tap(dst, plane + ys * nx, wy[t], nx, t == 0);
-        }
+        if (y + ry < ny) xPass(y + ry);
+        for (std::size_t t = 0; t < wy.size(); ++t)
+            src[t] = rows + (std::clamp<Index>(y + static_cast<Index>(t) - ry, 0, ny - 1) % window) * nx;
+        sumTaps(out.data() + out.offset({0, y, z}), src.data(), wy, nx);
     }
 }
 
-void smoothPlaneZInto(const BoxView<float>& xy, const GridGeometry& geom, Index z, Index y0,
-                      Index y1, const SmoothKernel& kernel, BoxArray<float>& out) {
+void smoothPlanesZInto(const BoxView<float>& xy, const GridGeometry& geom, Index z0, Index z1,
+                       Index y0, Index y1, const SmoothKernel& kernel, BoxArray<float>& out) {
     const Index nx = geom.dims.x, nz = geom.dims.z, rz = kernel.radius(2);
     const std::vector<float>& wz = kernel.taps(2);
-    for (Index y = y0; y < y1; ++y) {
-        float* dst = out.data() + out.offset({0, y, z});
-        for (std::size_t t = 0; t < wz.size(); ++t) {
-            const Index zs = std::clamp<Index>(z + static_cast<Index>(t) - rz, 0, nz - 1);
-            tap(dst, xy.data() + xy.offset({0, y, zs}), wz[t], nx, t == 0);
+    // Row by row, every plane of the range: the 2 rz + (z1 - z0) input rows of a row stay in
+    // cache while its output rows are made.
+    std::vector<const float*> src(wz.size());
+    for (Index y = y0; y < y1; ++y)
+        for (Index z = z0; z < z1; ++z) {
+            for (std::size_t t = 0; t < wz.size(); ++t)
+                src[t] = xy.data() + xy.offset({0, y, std::clamp<Index>(z + static_cast<Index>(t) - rz, 0, nz - 1)});
+            sumTaps(out.data() + out.offset({0, y, z}), src.data(), wz, nx);
         }
-    }
 }
 
 Volume smoothVolume(const Volume& volume, const SmoothKernel& kernel) {
@@ -98,7 +130,7 @@ Volume smoothVolume(const Volume& volume, const SmoothKernel& kernel) {
     Volume out(geom, ScalarType::Float32);
     BoxArray<float> result(all);
     tbb::parallel_for(Index(0), geom.dims.z, [&](Index z) {
-        smoothPlaneZInto(xy.view(), geom, z, 0, geom.dims.y, kernel, result);
+        smoothPlanesZInto(xy.view(), geom, z, z + 1, 0, geom.dims.y, kernel, result);
     });
     std::copy_n(result.data(), result.size(), out.data<float>());
     out.sourcePath = volume.sourcePath;

@@ -503,7 +503,7 @@ float medianOf(std::vector<float>& v) {
 /// What one plane gives SampledPlanes, along x (rows) and y (columns): the profile-curvature
 /// ratios and first differences at the samples one step off each bipolar edge (where the
 /// first difference is not zero), and the second differences away from the isosurface (every
-/// fourth sample, enough for a median).
+/// eighth sample of the rows, enough for a median).
 struct PlaneProfiles {
     std::vector<float> ratios, steps, flat;
     void append(const PlaneProfiles& o) {
@@ -513,31 +513,44 @@ struct PlaneProfiles {
     }
 };
 
+/// The profile samples of one line: values f(i) = at(i) for i in [0, length).
+template <class At>
+void lineProfiles(Index length, At&& at, double iso, bool withFlat, PlaneProfiles& out) {
+    for (Index i = 2; i + 3 < length; ++i) {
+        const bool below = at(i) < iso;
+        if (below != (at(i + 1) < iso)) {
+            for (const Index q : {i - 1, i + 2}) {
+                const double d1 = 0.5 * (at(q + 1) - at(q - 1));
+                const double d2 = at(q + 1) - 2.0 * at(q) + at(q - 1);
+                if (d1 == 0.0) continue;
+                out.ratios.push_back(static_cast<float>(std::fabs(d2) / std::fabs(d1)));
+                out.steps.push_back(static_cast<float>(std::fabs(d1)));
+            }
+        } else if (withFlat && i % 8 == 0 && below == (at(i - 2) < iso) && below == (at(i - 1) < iso) &&
+                   below == (at(i + 2) < iso)) {
+            out.flat.push_back(static_cast<float>(std::fabs(at(i + 1) - 2.0 * at(i) + at(i - 1))));
+        }
+    }
+}
+
 template <class T>
 void profiles(const T* plane, Index nx, Index ny, double iso, PlaneProfiles& out) {
-    auto along = [&](Index count, Index length, Index lineStride, Index step) {
-        for (Index line = 0; line < count; ++line) {
-            const T* f = plane + line * lineStride;
-            auto at = [&](Index i) { return static_cast<double>(f[i * step]); };
-            for (Index i = 2; i + 3 < length; ++i) {
-                const bool below = at(i) < iso;
-                if (below != (at(i + 1) < iso)) {
-                    for (const Index q : {i - 1, i + 2}) {
-                        const double d1 = 0.5 * (at(q + 1) - at(q - 1));
-                        const double d2 = at(q + 1) - 2.0 * at(q) + at(q - 1);
-                        if (d1 == 0.0) continue;
-                        out.ratios.push_back(static_cast<float>(std::fabs(d2) / std::fabs(d1)));
-                        out.steps.push_back(static_cast<float>(std::fabs(d1)));
-                    }
-                } else if (i % 4 == 0 && below == (at(i - 2) < iso) && below == (at(i - 1) < iso) &&
-                           below == (at(i + 2) < iso)) {
-                    out.flat.push_back(static_cast<float>(std::fabs(at(i + 1) - 2.0 * at(i) + at(i - 1))));
-                }
-            }
+    // Rows, then columns through a gathered copy (the plane's columns are strided).
+    for (Index y = 0; y < ny; ++y) {
+        const T* f = plane + y * nx;
+        lineProfiles(nx, [f](Index i) { return static_cast<double>(f[i]); }, iso, true, out);
+    }
+    for (Index x0 = 0; x0 < nx; x0 += 64) {
+        const Index x1 = std::min(nx, x0 + 64);
+        std::vector<double> block(static_cast<std::size_t>((x1 - x0) * ny));
+        for (Index y = 0; y < ny; ++y)
+            for (Index x = x0; x < x1; ++x)
+                block[static_cast<std::size_t>((x - x0) * ny + y)] = static_cast<double>(plane[y * nx + x]);
+        for (Index x = x0; x < x1; ++x) {
+            const double* c = block.data() + (x - x0) * ny;
+            lineProfiles(ny, [c](Index i) { return c[i]; }, iso, false, out);
         }
-    };
-    along(ny, nx, nx, 1);  // rows
-    along(nx, ny, 1, nx);  // columns
+    }
 }
 
 /// Fill the profile fields of `s` from the planes' profiles.

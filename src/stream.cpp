@@ -495,9 +495,12 @@ private:
             }
         });
         if constexpr (std::is_same_v<W, float>) {
+            if (chunk.empty()) return;
             const BoxView<float> xy = mSmoothXY.view();
-            oneapi::tbb::parallel_for(chunk.lo.z, chunk.hi.z, [&](Index z) {
-                smoothPlaneZInto(xy, mGeom, z, 0, mGeom.dims.y, kernel, mScalars);
+            const Index rows = 8;  // blocks of rows: the z pass of every plane of the chunk
+            oneapi::tbb::parallel_for(Index(0), (mGeom.dims.y + rows - 1) / rows, [&](Index b) {
+                smoothPlanesZInto(xy, mGeom, chunk.lo.z, chunk.hi.z, b * rows,
+                                  std::min(mGeom.dims.y, (b + 1) * rows), kernel, mScalars);
             });
         }
     }

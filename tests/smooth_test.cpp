@@ -80,7 +80,7 @@ TEST(Smooth, PlanesThroughRingsEqualTheWholeVolumeBitForBit) {
         if (z < g.dims.z) smoothPlaneXYInto(in, g, z, k, xy, scratch);
         const Index done = z - r;  // every xy plane it reads is in the ring
         if (done < 0) continue;
-        smoothPlaneZInto(xy.view(), g, done, 0, g.dims.y, k, out);
+        smoothPlanesZInto(xy.view(), g, done, done + 1, 0, g.dims.y, k, out);
         const float* a = out.data() + out.offset({0, 0, done});
         const float* b = whole.data<float>() + static_cast<std::size_t>(done * g.dims.x * g.dims.y);
         EXPECT_EQ(std::memcmp(a, b, sizeof(float) * static_cast<std::size_t>(g.dims.x * g.dims.y)), 0) << done;

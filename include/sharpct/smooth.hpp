@@ -10,7 +10,7 @@
 /// is float; every later stage (classification, gradients, plane offsets) reads it.
 ///
 /// The filter is separable: x, then y within a plane (smoothPlaneXYInto), then z over planes
-/// (smoothPlaneZInto), each a sum of taps in a fixed order with the grid's edge samples
+/// (smoothPlanesZInto), each a sum of taps in a fixed order with the grid's edge samples
 /// repeated, so a sample depends only on its global index and the input: the streaming
 /// engine's planes are the in-memory volume's bit for bit. Cost: 2r+1 multiply-adds per axis
 /// and sample (r = ceil(3 s)).
@@ -50,10 +50,10 @@ void smoothPlaneXYInto(const BoxView<T>& in, const GridGeometry& geom, Index z,
                        const SmoothKernel& kernel, BoxArray<float>& out,
                        std::vector<float>& scratch);
 
-/// The z pass of rows [y0, y1) of plane z: reads planes z - r .. z + r of `xy` (clamped to
-/// the grid), writes plane z of `out`.
-void smoothPlaneZInto(const BoxView<float>& xy, const GridGeometry& geom, Index z, Index y0,
-                      Index y1, const SmoothKernel& kernel, BoxArray<float>& out);
+/// The z pass of rows [y0, y1) of planes [z0, z1): reads planes z0 - r .. z1 - 1 + r of `xy`
+/// (clamped to the grid), writes those planes of `out`.
+void smoothPlanesZInto(const BoxView<float>& xy, const GridGeometry& geom, Index z0, Index z1,
+                       Index y0, Index y1, const SmoothKernel& kernel, BoxArray<float>& out);
 
 /// The whole volume smoothed (in parallel over planes), as float with the same geometry and
 /// metadata.

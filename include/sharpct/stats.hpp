@@ -123,8 +123,8 @@ struct SampledPlanes {
     double minValue = 0.0, maxValue = 0.0;
     double profileCurvature = 0.0;
     Index profilePoints = 0;  ///< samples the median is over (0: no isovalue, or no crossing)
-    /// Noise: 1.4826 median |f(p+1) - 2 f(p) + f(p-1)| / sqrt(6) over the samples whose line
-    /// neighbours (p +- 2) lie on p's side of the isovalue (white noise of this sigma gives
+    /// Noise: 1.4826 median |f(p+1) - 2 f(p) + f(p-1)| / sqrt(6) over every eighth sample of
+    /// the rows whose neighbours (p +- 2) lie on p's side of the isovalue (white noise of this sigma gives
     /// it; a linear field 0), and the median |first difference| at the profile samples: their
     /// ratio is how far the noise moves the isosurface, in voxels.
     double noiseSigma = 0.0;
