@@ -533,22 +533,27 @@ void lineProfiles(Index length, At&& at, double iso, bool withFlat, PlaneProfile
     }
 }
 
+/// Every kProfileLineStep-th row and column of a plane is profiled: the medians need
+/// thousands of samples, not millions.
+constexpr Index kProfileLineStep = 4;
+
 template <class T>
 void profiles(const T* plane, Index nx, Index ny, double iso, PlaneProfiles& out) {
     // Rows, then columns through a gathered copy (the plane's columns are strided).
-    for (Index y = 0; y < ny; ++y) {
+    for (Index y = 0; y < ny; y += kProfileLineStep) {
         const T* f = plane + y * nx;
         lineProfiles(nx, [f](Index i) { return static_cast<double>(f[i]); }, iso, true, out);
     }
-    for (Index x0 = 0; x0 < nx; x0 += 64) {
-        const Index x1 = std::min(nx, x0 + 64);
-        std::vector<double> block(static_cast<std::size_t>((x1 - x0) * ny));
+    const Index columns = (nx + kProfileLineStep - 1) / kProfileLineStep;
+    std::vector<double> block(static_cast<std::size_t>(64 * ny));
+    for (Index c0 = 0; c0 < columns; c0 += 64) {
+        const Index c1 = std::min(columns, c0 + 64);
         for (Index y = 0; y < ny; ++y)
-            for (Index x = x0; x < x1; ++x)
-                block[static_cast<std::size_t>((x - x0) * ny + y)] = static_cast<double>(plane[y * nx + x]);
-        for (Index x = x0; x < x1; ++x) {
-            const double* c = block.data() + (x - x0) * ny;
-            lineProfiles(ny, [c](Index i) { return c[i]; }, iso, false, out);
+            for (Index c = c0; c < c1; ++c)
+                block[static_cast<std::size_t>((c - c0) * ny + y)] = static_cast<double>(plane[y * nx + c * kProfileLineStep]);
+        for (Index c = c0; c < c1; ++c) {
+            const double* col = block.data() + (c - c0) * ny;
+            lineProfiles(ny, [col](Index i) { return col[i]; }, iso, false, out);
         }
     }
 }

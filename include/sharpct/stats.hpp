@@ -115,8 +115,8 @@ std::vector<Index> rangeSamplePlanes(Index nz);
 
 /// What the rangeSamplePlanes tell of a volume: its value range there and, given an isovalue,
 /// how far the field is from linear across its isosurface. The profile curvature is the
-/// median of |f(p+1) - 2 f(p) + f(p-1)| / |f(p+1) - f(p-1)| / 2 along x and y at the samples p
-/// one voxel off each bipolar grid edge of the planes: 0 for a distance field (linear between
+/// median of |f(p+1) - 2 f(p) + f(p-1)| / |f(p+1) - f(p-1)| / 2 along x and y (every fourth
+/// row and column) at the samples p one voxel off each bipolar grid edge of the planes: 0 for a distance field (linear between
 /// its creases), about d / sigma^2 for a step blurred by sigma at distance d from it (0.5 to
 /// 2 for CT), and noise raises it. Cost: the planes' reading, a pass over each.
 struct SampledPlanes {
