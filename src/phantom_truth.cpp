@@ -8,6 +8,7 @@
 // an angle. Cylinder-cylinder curves are not sampled: no part has an edge there.
 #include "sharpct/phantom.hpp"
 
+#include "line_clip.hpp"
 #include "phantom_csg.hpp"
 
 #include <Eigen/Geometry>
@@ -156,27 +157,10 @@ private:
     double mStep, mWedgeRadius, mOnSurface;
 };
 
-/// [t0, t1] of the line p0 + t u inside the box [lo, hi]; false if it misses.
-bool clipLine(const V3& p0, const V3& u, const V3& lo, const V3& hi, double& t0, double& t1) {
-    t0 = -1e300;
-    t1 = 1e300;
-    for (int d = 0; d < 3; ++d) {
-        if (std::fabs(u[d]) < 1e-15) {
-            if (p0[d] < lo[d] || p0[d] > hi[d]) return false;
-            continue;
-        }
-        double a = (lo[d] - p0[d]) / u[d], b = (hi[d] - p0[d]) / u[d];
-        if (a > b) std::swap(a, b);
-        t0 = std::max(t0, a);
-        t1 = std::min(t1, b);
-    }
-    return t1 > t0;
-}
-
 void addLine(const V3& p0, const V3& u, const V3& lo, const V3& hi, double step, int i, int j,
              std::vector<Curve>& curves) {
-    double t0, t1;
-    if (!clipLine(p0, u, lo, hi, t0, t1)) return;
+    double t0 = -1e300, t1 = 1e300;
+    if (!detail::clipLineToBox(p0, u, lo, hi, t0, t1) || !(t1 > t0)) return;
     Curve c;
     c.at = [p0, u](double t) { return V3(p0 + t * u); };
     c.t0 = t0;

@@ -17,6 +17,7 @@
 #include <variant>
 
 #include "sharpct/detail/assert.hpp"
+#include "line_clip.hpp"
 
 namespace sharpct {
 
@@ -581,20 +582,6 @@ double distanceToEdge(const FeatureGeometry& fg, const V3& p) {
     return best;
 }
 
-// Parameter range of o + t d inside the box [lo, hi], intersected with [t0, t1].
-bool clipToBox(const V3& o, const V3& d, const V3& lo, const V3& hi, double& t0, double& t1) {
-    for (int k = 0; k < 3; ++k) {
-        if (std::abs(d[k]) < 1e-15) {
-            if (o[k] < lo[k] || o[k] > hi[k]) return false;
-            continue;
-        }
-        double a = (lo[k] - o[k]) / d[k], b = (hi[k] - o[k]) / d[k];
-        if (a > b) std::swap(a, b);
-        t0 = std::max(t0, a);
-        t1 = std::min(t1, b);
-    }
-    return t0 <= t1;
-}
 
 void sampleSegment(const V3& a, const V3& b, double stepMm, std::vector<Vec3d>& out) {
     const double len = (b - a).norm();
@@ -755,7 +742,7 @@ std::vector<Vec3d> edgeSamplePointsMm(const SynthSpec& spec, double stepMm) {
     for (const Segment& s : fg.segments) sampleSegment(s.a, s.b, stepMm, out);
     auto clipped = [&](const V3& o, const V3& d, double t0) {
         double t1 = std::numeric_limits<double>::infinity();
-        if (clipToBox(o, d, lo, hi, t0, t1)) sampleSegment(o + t0 * d, o + t1 * d, stepMm, out);
+        if (detail::clipLineToBox(o, d, lo, hi, t0, t1)) sampleSegment(o + t0 * d, o + t1 * d, stepMm, out);
     };
     for (const Ray& r : fg.rays) clipped(r.origin, r.dir, 0.0);
     for (const Line& l : fg.lines)
