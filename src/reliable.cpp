@@ -198,11 +198,19 @@ bool algorithm5(const Reader& r, const Index3& v, const Vec3d& n, const Threshol
 
 /// The curvature model's cosine bounds, per axis and step (index k - 1), as floats: the model
 /// is defined by the float kernel below (no double path), so every caller gives its bits.
+/// Axis d compares steps 1 .. axisSteps[d]: the fewest steps of h_d that reach curvatureSteps
+/// smallest spacings, so the test spans the same distance along every axis (on a z twice as
+/// coarse, one step: two would reject a band twice as wide across every crease).
 struct CurvatureBounds {
     float cosBound[3][3] = {};
-    int steps = 0;
+    int steps = 0;  ///< the most on any axis (the finest)
+    int axisSteps[3] = {};
     CurvatureBounds(const ReliableParams& p, const GridGeometry& geom) : steps(std::clamp(p.curvatureSteps, 1, 3)) {
         const double h = std::min({geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]});
+        for (int d = 0; d < 3; ++d) {
+            const double reach = steps * h / geom.spacingMm[static_cast<std::size_t>(d)];
+            axisSteps[d] = std::clamp(static_cast<int>(std::ceil(reach - 1e-9)), 1, steps);
+        }
         for (int d = 0; d < 3; ++d)
             for (int k = 1; k <= steps; ++k) {
                 const double step = geom.spacingMm[static_cast<std::size_t>(d)] / h;
@@ -227,12 +235,13 @@ SHARPCT_VECTOR_CLONES void curvatureAnd(Index w, const float* __restrict n0, con
 }
 
 /// The curvature model on vertices [x0, x1) of the reader's row (offsets from the row's x0
-/// = rowX0): a vertex is reliable when its normal and those of the vertices 1 .. steps away
-/// along every axis, both ways, are defined, each within the bound for its axis and step of
-/// its own (a smooth surface of radius >= R, with noise). A sequence leaving the grid fails.
+/// = rowX0): a vertex is reliable when its normal and those of the vertices 1 .. axisSteps[d]
+/// away along every axis d, both ways, are defined, each within the bound for its axis and
+/// step of its own (a smooth surface of radius >= R, with noise). A sequence leaving the grid
+/// fails.
 void boundedCurvatureRun(const RowReader& r, Index rowX0, Index x0, Index x1, Index nx,
                          const CurvatureBounds& b, std::uint8_t* marks) {
-    const Index steps = b.steps;
+    const Index steps = b.axisSteps[0];
     // Vertices with every x neighbour inside the grid; the others fail.
     const Index v0 = std::clamp<Index>(steps - rowX0, x0, x1), v1 = std::clamp<Index>(nx - steps - rowX0, v0, x1);
     std::fill(marks + x0, marks + v0, std::uint8_t{0});
@@ -244,7 +253,7 @@ void boundedCurvatureRun(const RowReader& r, Index rowX0, Index x0, Index x1, In
     for (Index i = v0; i < v1; ++i) marks[i] = selfFlags[i] & kGradientDefined;
     const float* n[3] = {self[0] + v0, self[1] + v0, self[2] + v0};
     for (int d = 0; d < 3; ++d)
-        for (Index k = 1; k <= steps; ++k)
+        for (Index k = 1; k <= b.axisSteps[d]; ++k)
             for (const Index sign : {-1, 1}) {
                 const Index step = sign * k;
                 const float* const* row = d == 0 ? self : r.normalRow(d, step);

@@ -166,6 +166,36 @@ TEST(Pipeline, AnisotropicTwoCubeAndFlangeFindEveryTrueEdgeWithThePaper) {
     }
 }
 
+TEST(Pipeline, AnisotropicTwoCubeWithTheDefaultsKeepsEveryCornerSaddlesIncluded) {
+    // The demo volume: z twice as coarse. Its 6 saddle corners have a third face only a few
+    // z samples wide; the curvature test's reach (two x steps, one z step: the same 0.4 mm)
+    // leaves its normals reliable. All 20 corners are kept, each within 0.05 voxel.
+    const SynthSpec spec = defaultSynthSpec("twocube");
+    const SynthField field = synthesize(spec);
+    const SharpFeatures truth = sharpFeatures(spec);
+    Parameters p = defaultParameters(field);
+    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(field.scalar, field.isovalue));
+    const RunResult r = runInCore(field.scalar, p);
+    ASSERT_EQ(truth.cornersMm.size(), 20u);
+    int found = 0, corners = 0;
+    for (const Vec3d& c : truth.cornersMm) {
+        bool hit = false;
+        for (const IsoVertex& v : r.features)
+            hit = hit || (v.type == VertexType::Corner && dist(v.positionMm, c) < 0.05 * 0.2);
+        found += hit ? 1 : 0;
+    }
+    double worstEdge = 0.0;
+    for (const IsoVertex& v : r.features) {
+        corners += v.type == VertexType::Corner ? 1 : 0;
+        if (v.type == VertexType::Edge) worstEdge = std::max(worstEdge, truth.distanceToEdgeMm(v.positionMm));
+    }
+    std::printf("twocube, defaults: %d of 20 corners found, %d corner points, worst edge point %.2g mm\n",
+                found, corners, worstEdge);
+    EXPECT_EQ(found, 20);
+    EXPECT_EQ(corners, 20);
+    EXPECT_LT(worstEdge, 0.05 * 0.2);
+}
+
 TEST(Pipeline, ResultsDoNotDependOnTheThreadCount) {
     SynthSpec spec = defaultSynthSpec("flange");
     spec.dims = {70, 64, 60};

@@ -385,8 +385,12 @@ TEST(Curvature, LinearFieldIsReliableWhereverTheStepsFitInTheGrid) {
     const AnalyticVolume f = sample(g, [&](const Vec3d& x) { return dot(a, x); });
     const auto marks = findReliable(f.gradients, g, g.vertexBox(), curvatureParams());
     forEach(g.vertexBox(), [&](const Index3& p) {
-        bool expected = true;  // two steps either way along every axis: 3 <= i <= n - 4
-        for (int d = 0; d < 3; ++d) expected = expected && p[d] >= 3 && p[d] <= g.dims[d] - 4;
+        // Two steps either way along x and y (0.5 mm < 2 x 0.3 mm: one step does not reach),
+        // one along z (0.9 mm does): 3 <= i <= n - 4 in x and y, 2 <= k <= n - 3 in z.
+        const int steps[3] = {2, 2, 1};
+        bool expected = true;
+        for (int d = 0; d < 3; ++d)
+            expected = expected && p[d] >= steps[d] + 1 && p[d] <= g.dims[d] - steps[d] - 2;
         EXPECT_EQ(marks(p) != 0, expected) << p.x << "," << p.y << "," << p.z;
     });
 }
@@ -447,12 +451,13 @@ TEST(Curvature, VectorKernelEqualsAPlainEvaluationOfTheTest) {
     const ReliableParams params = curvatureParams();
     const auto marks = findReliable(f, g, g.vertexBox(), params);
     const double h = 0.4;
+    const int steps[3] = {2, 2, 1};  // the fewest steps reaching 2 h = 0.8 mm
     int reliable = 0;
     forEach(g.vertexBox(), [&](const Index3& p) {
         bool ok = (f.flags(p) & kGradientDefined) != 0;
         const Vec3f n = f.normal(p);
         for (int d = 0; d < 3 && ok; ++d)
-            for (int k = 1; k <= 2 && ok; ++k)
+            for (int k = 1; k <= steps[d] && ok; ++k)
                 for (int s : {-1, 1}) {
                     Index3 q = p;
                     q[d] += s * k;

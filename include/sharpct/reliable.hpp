@@ -31,8 +31,9 @@ struct ReliableParams {
     int extendIterations = 2;      ///< numIter of EXTENDRELIABLE
     ReliabilityModel model = ReliabilityModel::Paper;
     /// Curvature model: the normal at v + k e_d must be within alpha0 + k h_d / R of v's for
-    /// k = 1 .. curvatureSteps on every axis, both ways (h_d the spacing, R the radius in
-    /// units of the smallest spacing).
+    /// k = 1 .. K_d on every axis, both ways (h_d the spacing, R the radius in units of the
+    /// smallest spacing h). K_d = ceil(curvatureSteps h / h_d), at least 1: the same reach
+    /// along every axis.
     double curvatureRadiusVoxels = 4.0;
     double alpha0Deg = 3.0;
     int curvatureSteps = 2;

@@ -56,7 +56,7 @@ po::options_description algorithmOptions(const Parameters& p) {
         ("alpha0", po::value<double>()->default_value(p.reliable.alpha0Deg),
          "curvature model: angle allowance for noise (deg)")
         ("curvature-steps", po::value<int>()->default_value(p.reliable.curvatureSteps),
-         "curvature model: neighbours compared along each axis (1-3)");
+         "curvature model: neighbours compared along the finest axis (1-3); a coarser axis compares those within as far");
     return d;
 }
 
