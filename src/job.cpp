@@ -153,7 +153,9 @@ void validateParameters(const Parameters& p) {
     if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
         throw ValueError("--sparsify-distance must be >= 0");
     if (!(p.minGradient >= 0.0)) throw ValueError("--min-gradient must be >= 0");
-    if (p.threads < 0) throw ValueError("--threads must be >= 0");
+    if (p.threads < 0 || p.threads > kMaxThreads)
+        throw ValueError("--threads must be 0 (all cores) or 1 to " + std::to_string(kMaxThreads) +
+                         " (found " + std::to_string(p.threads) + ")");
 }
 
 std::uint64_t peakRssBytes() {
@@ -177,8 +179,8 @@ public:
     std::unique_ptr<io::VolumeReader> open() const {
         std::unique_ptr<io::VolumeReader> r;
         if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
-        else r = io::openVolume(mOptions.input, mOptions.raw);
-        if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);
+        else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm);
+        if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
         return r;
     }
     std::string name() const {
@@ -208,8 +210,11 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads);
 
 JobReport runJob(const JobOptions& options) {
     validateParameters(options.params);
-    const int threads = options.params.threads > 0 ? options.params.threads
-                                                   : oneapi::tbb::this_task_arena::max_concurrency();
+    const int threads = workerThreads(options.params.threads);
+    if (options.params.threads > threads && options.log)
+        options.log("sharpct: --threads " + std::to_string(options.params.threads) +
+                    ": this machine runs " + std::to_string(threads) + " at most; using " +
+                    std::to_string(threads));
     oneapi::tbb::task_arena arena(threads);
     JobReport report;
     arena.execute([&] {

@@ -4,6 +4,7 @@
 
 #include <oneapi/tbb/global_control.h>
 #include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/info.h>
 #include <oneapi/tbb/task_arena.h>
 
 #include <algorithm>
@@ -85,14 +86,18 @@ NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
     return c;
 }
 
+int workerThreads(int requested) {
+    const int hardware = std::max(1, tbb::info::default_concurrency());
+    return requested > 0 ? std::min(requested, hardware) : hardware;
+}
+
 RunResult runInCore(const Volume& input, const Parameters& params) {
     if (input.components() != 1) throw ValueError(input.sourcePath + ": not a scalar volume");
     const SmoothKernel smoothing(params.smoothSigmaVoxels);
     const Volume smoothed = smoothing.active() ? smoothVolume(input, smoothing) : Volume();
     const Volume& volume = smoothing.active() ? smoothed : input;
     const GridGeometry& geom = volume.geometry();
-    const int threads = params.threads > 0 ? params.threads : tbb::this_task_arena::max_concurrency();
-    tbb::task_arena arena(threads);
+    tbb::task_arena arena(workerThreads(params.threads));
     RunResult r;
 
     arena.execute([&] {

@@ -11,6 +11,7 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -336,6 +337,80 @@ TEST_F(Cli, MissingFileUnsupportedFormatAndBadIsovalueFailCleanly) {
     EXPECT_EQ(r.exitCode, 2);
     EXPECT_NE(r.err.find("meshes"), std::string::npos) << r.err;
     EXPECT_TRUE(emptyOrMissing(out));
+}
+
+TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
+    const fs::path in = smallCube();
+    const fs::path out = mDir / "out";
+    fs::create_directories(mDir / "a-folder.ini");
+    {
+        std::ofstream big(mDir / "big.ini");
+        big << "alpha1 = 5\n" << std::string(1 << 21, '#') << "\n";
+    }
+    struct Case {
+        std::string args, expect;
+    };
+    const std::vector<Case> cases = {
+        {"--config " + (mDir / "a-folder.ini").string(), "is a directory"},
+        {"--config /dev/zero", "not a regular file"},
+        {"--config " + (mDir / "big.ini").string(), "at most 1 MiB"},
+        {"--memory-limit 0.5", "below 1M"},
+        {"--memory-limit 1e19", "beyond 4E"},
+        {"--memory-limit 1e30", "beyond 4E"},
+        {"--threads 2147483647", "--threads"},
+        {"--threads 65537 --in-core", "--threads"},
+        {"--threads -1", "--threads"},
+        {"--spacing 1e-308,1,1", "out of range"},
+        {"--spacing 1e-12,1,1", "--spacing must be in 1e-9 .. 1e9 mm"},
+        {"--spacing 1,1,inf", "--spacing"},
+    };
+    for (const Case& c : cases) {
+        SCOPED_TRACE(c.args);
+        const Result r = run("run " + in.string() + " " + c.args + " -o " + out.string());
+        EXPECT_EQ(r.exitCode, 2) << r.err;
+        EXPECT_NE(r.err.find(c.expect), std::string::npos) << r.err;
+        EXPECT_EQ(r.err.rfind("sharpct: error: ", 0), 0u) << r.err;
+        EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+        EXPECT_TRUE(emptyOrMissing(out));
+    }
+}
+
+TEST_F(Cli, MoreThreadsThanTheMachineRunsIsANoteAndTheSameOutputs) {
+    const fs::path in = smallCube();
+    const Result a = run("run " + in.string() + " --threads 1 -q -o " + (mDir / "a").string());
+    const Result b = run("run " + in.string() + " --threads 4096 -o " + (mDir / "b").string());
+    ASSERT_EQ(a.exitCode, 0) << a.err;
+    ASSERT_EQ(b.exitCode, 0) << b.err;
+    EXPECT_NE(b.err.find("--threads 4096: this machine runs"), std::string::npos) << b.err;
+    EXPECT_EQ(b.err.find("TBB Warning"), std::string::npos) << b.err;
+    const auto summary = nlohmann::json::parse(slurp(mDir / "b" / "summary.json"));
+    EXPECT_LT(summary["engine"]["threads"].get<int>(), 4096);
+    expectSameFiles(mDir / "a", {mDir / "b"}, {"features.ply"});
+}
+
+TEST_F(Cli, HeaderSpacingBeyondAPicometreToAThousandKilometresIsAnErrorThatSpacingOverrides) {
+    std::vector<float> ramp(64);
+    for (std::size_t i = 0; i < ramp.size(); ++i) ramp[i] = static_cast<float>(i % 4);
+    const std::string body = floatBytes(ramp);
+    for (const char* dirs : {"(1e308,0,0) (0,1e308,0) (0,0,1e308)", "(1e200,0,0) (0,1,0) (0,0,1)",
+                             "(1e-200,0,0) (0,1,0) (0,0,1)"}) {
+        SCOPED_TRACE(dirs);
+        const fs::path p = writeRaw("far.nrrd",
+                                    std::string("NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\n"
+                                                "space: left-posterior-superior\nspace directions: ") +
+                                        dirs + "\nendian: little\nencoding: raw\n",
+                                    body);
+        const fs::path out = mDir / "out";
+        for (const std::string& command : {"info " + p.string(), "run " + p.string() + " -o " + out.string()}) {
+            const Result r = run(command);
+            EXPECT_EQ(r.exitCode, 2) << r.err;
+            EXPECT_NE(r.err.find(p.string() + ": spacing of axis 0 is"), std::string::npos) << r.err;
+            EXPECT_TRUE(emptyOrMissing(out));
+        }
+        const Result ok = run("run " + p.string() + " --spacing 1,1,1 -q -o " + out.string());
+        EXPECT_EQ(ok.exitCode, 0) << ok.err;
+        fs::remove_all(out);
+    }
 }
 
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {

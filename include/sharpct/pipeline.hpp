@@ -74,6 +74,13 @@ NearIsosurfaceCounts countNearIsosurface(const BoxArray<std::uint8_t>& flags,
                                          const BoxArray<std::uint8_t>& findReliable,
                                          const BoxArray<std::uint8_t>& reliable, const Box& box);
 
+/// Largest `Parameters::threads` accepted.
+inline constexpr int kMaxThreads = 4096;
+
+/// The worker threads a run uses for `requested` (0: all): at most the hardware threads TBB
+/// runs here, since more would only wait (results never depend on the count).
+int workerThreads(int requested);
+
 /// Run the method on `volume` (a scalar volume of any sample type).
 RunResult runInCore(const Volume& volume, const Parameters& params);
 

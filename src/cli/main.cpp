@@ -84,7 +84,9 @@ int runCommand(const std::vector<std::string>& args) {
     if (vm.count("spacing")) {
         job.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
         for (double v : *job.spacingMm)
-            if (!(v > 0)) throw ValueError("--spacing must be positive");
+            if (!(v >= io::kMinSpacingMm && v <= io::kMaxSpacingMm))
+                throw ValueError("--spacing must be in 1e-9 .. 1e9 mm, got '" +
+                                 vm["spacing"].as<std::string>() + "'");
     }
     if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;

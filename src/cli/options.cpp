@@ -4,6 +4,7 @@
 #include "sharpct/volume.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -93,12 +94,30 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     else throw ValueError("--sparsify-order must be corners-first or distance, got '" + order + "'");
 }
 
+namespace {
+
+/// A config file is a regular file of at most 1 MiB (an INI of options is a few KiB): a
+/// folder, a device or a FIFO is refused before it is opened.
+void checkConfigFile(const std::string& path) {
+    std::error_code ec;
+    const auto status = std::filesystem::status(path, ec);
+    if (ec || !std::filesystem::exists(status)) throw IoError(path + ": cannot open config file (no such file)");
+    if (std::filesystem::is_directory(status)) throw IoError(path + ": config file is a directory");
+    if (!std::filesystem::is_regular_file(status)) throw IoError(path + ": config file is not a regular file");
+    const auto size = std::filesystem::file_size(path, ec);
+    if (!ec && size > (1u << 20))
+        throw IoError(path + ": config file is " + std::to_string(size) + " bytes (at most 1 MiB)");
+}
+
+}  // namespace
+
 po::variables_map parse(const std::vector<std::string>& args, const po::options_description& visible,
                         const po::positional_options_description& positional) {
     po::variables_map vm;
     po::store(po::command_line_parser(args).options(visible).positional(positional).run(), vm);
     if (vm.count("config")) {
         const std::string path = vm["config"].as<std::string>();
+        checkConfigFile(path);
         std::ifstream in(path);
         if (!in) throw IoError(path + ": cannot open config file");
         try {
@@ -163,7 +182,11 @@ std::uint64_t parseByteSize(const std::string& text, const std::string& option) 
     else if (!suffix.empty()) used = 0;
     if (used == 0 || !(v > 0) || !std::isfinite(v * scale))
         throw ValueError(option + ": '" + text + "' is not a size (e.g. 256M, 2G)");
-    return static_cast<std::uint64_t>(v * scale);
+    // Bounds that any real limit lies between; beyond 2^62 the conversion would overflow.
+    const double bytes = v * scale, lowest = 1024.0 * 1024, highest = std::ldexp(1.0, 62);
+    if (bytes < lowest) throw ValueError(option + ": '" + text + "' is below 1M");
+    if (bytes > highest) throw ValueError(option + ": '" + text + "' is beyond 4E (2^62 bytes)");
+    return static_cast<std::uint64_t>(bytes);
 }
 
 Vec3d parseTriple(const std::string& text, const std::string& option) {
@@ -175,6 +198,8 @@ Vec3d parseTriple(const std::string& text, const std::string& option) {
         std::size_t used = 0;
         try {
             v[d] = std::stod(item, &used);
+        } catch (const std::out_of_range&) {
+            throw ValueError(option + ": '" + item + "' is out of range (too large, or too near zero)");
         } catch (const std::exception&) {
             used = 0;
         }

@@ -635,15 +635,18 @@ private:
                 const std::vector<double>& v = h.spaceDirections[axis];
                 double norm2 = 0.0;
                 bool finite = !v.empty();
+                double largest = 0.0;  // lengths scaled by it: 1e200 stays 1e200, not inf
                 for (double x : v) {
                     finite = finite && std::isfinite(x);
-                    norm2 += x * x;
+                    largest = std::max(largest, std::fabs(x));
                 }
+                if (finite && largest > 0.0)
+                    for (double x : v) norm2 += (x / largest) * (x / largest);
                 if (!finite) {
                     mWarn(file + ": space direction of " + axisName +
                           (v.empty() ? " is 'none'" : " is not finite") + ", using spacing 1");
                 } else {
-                    s = std::sqrt(norm2);
+                    s = largest * std::sqrt(norm2);
                     if (!(s > 0.0))
                         formatError(file, "space direction of " + axisName +
                                               " has zero length (expected a positive spacing)");

@@ -16,6 +16,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iostream>
@@ -365,7 +366,41 @@ void checkFiniteSamples(const Box& box, const void* data, ScalarType type,
     });
 }
 
-std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw) {
+namespace {
+
+/// The geometry every volume must have, whatever its format: spacings in kMinSpacingMm ..
+/// kMaxSpacingMm, a finite origin.
+void checkGeometry(const VolumeInfo& info) {
+    const GridGeometry& g = info.geometry;
+    for (int d = 0; d < 3; ++d) {
+        const double s = g.spacingMm[static_cast<std::size_t>(d)];
+        if (!(std::isfinite(s) && s >= kMinSpacingMm && s <= kMaxSpacingMm))
+        {
+            char text[32];
+            std::snprintf(text, sizeof text, "%g", s);
+            throw FormatError(info.sourcePath + ": spacing of axis " + std::to_string(d) + " is " +
+                              text + " mm (expected a finite spacing in 1e-9 .. 1e9 mm)");
+        }
+        if (!std::isfinite(g.originMm[static_cast<std::size_t>(d)]))
+            throw FormatError(info.sourcePath + ": origin of axis " + std::to_string(d) + " is not finite");
+    }
+}
+
+std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOptions& raw);
+
+}  // namespace
+
+std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw,
+                                         const std::optional<Vec3d>& spacingMm) {
+    std::unique_ptr<VolumeReader> reader = openByFormat(spec, raw);
+    if (spacingMm) reader->overrideSpacing(*spacingMm);
+    checkGeometry(reader->info());
+    return reader;
+}
+
+namespace {
+
+std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOptions& raw) {
     if (spec.empty()) throw ValueError("no input volume given");
     // An explicit raw description wins over the extension: it is how a user reads a file
     // whose header sharpct does not understand.
@@ -392,6 +427,8 @@ std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptio
     }
     throw FormatError(file + ": unknown volume format '" + ext + "' (" + kSupportedFormats + ")");
 }
+
+}  // namespace
 
 Volume readWholeVolume(VolumeReader& reader) {
     const VolumeInfo& info = reader.info();

@@ -78,7 +78,14 @@ struct RawOptions {
 /// `.nrrd`/`.nhdr`, `.mhd`/`.mha`, `.h5`/`.hdf5` (optionally `file.h5:/path/to/dataset`),
 /// `.vgi`, a folder or glob of `.tif`/`.tiff` slices, or any file when `raw.given()`.
 /// Validates the header and the file size up front; throws IoError / FormatError.
-std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw = {});
+/// `spacingMm`, when given, replaces the header's spacing before the geometry is checked
+/// (every spacing finite, in kMinSpacingMm .. kMaxSpacingMm; the origin finite).
+std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw = {},
+                                         const std::optional<Vec3d>& spacingMm = {});
+
+/// The spacings a volume may have: a picometre to a thousand kilometres, so that the world
+/// positions of any grid stay finite and distinct.
+inline constexpr double kMinSpacingMm = 1e-9, kMaxSpacingMm = 1e9;
 
 /// Read a whole volume through a reader (the in-memory path).
 Volume readWholeVolume(VolumeReader& reader);
