@@ -9,6 +9,7 @@
 
 #include "support/temp_dir.hpp"
 
+#include <sys/stat.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -410,6 +411,24 @@ TEST_F(Cli, HeaderSpacingBeyondAPicometreToAThousandKilometresIsAnErrorThatSpaci
         const Result ok = run("run " + p.string() + " --spacing 1,1,1 -q -o " + out.string());
         EXPECT_EQ(ok.exitCode, 0) << ok.err;
         fs::remove_all(out);
+    }
+}
+
+TEST_F(Cli, AFifoOrADeviceAsInputIsRefusedAtOnce) {
+    // Opening a FIFO without a writer would block for ever; the command must not even open it.
+    const fs::path fifo = mDir / "scan.nrrd";
+    ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+    const fs::path out = mDir / "out";
+    for (const std::string& command : {"timeout 20 " + std::string(SHARPCT_CLI) + " info " + fifo.string(),
+                                       "timeout 20 " + std::string(SHARPCT_CLI) + " run " + fifo.string() + " -o " + out.string(),
+                                       "timeout 20 " + std::string(SHARPCT_CLI) + " run /dev/zero -o " + out.string()}) {
+        SCOPED_TRACE(command);
+        const fs::path err = mDir / "err.txt";
+        const int status = std::system((command + " 2>" + err.string()).c_str());
+        ASSERT_TRUE(WIFEXITED(status));
+        EXPECT_EQ(WEXITSTATUS(status), 2);
+        EXPECT_NE(slurp(err).find("not a regular file"), std::string::npos) << slurp(err);
+        EXPECT_TRUE(emptyOrMissing(out));
     }
 }
 

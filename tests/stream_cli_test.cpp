@@ -98,6 +98,8 @@ TEST_F(StreamCli, EveryInputFormatGivesTheSameOutputs) {
         {"raw", (mDir / "v.raw").string(),
          (mDir / "v.raw").string() + " --raw-dims 48,44,40 --raw-type uint16 --raw-spacing 0.2,0.2,0.4 --isovalue 25000"},
         {"raw-nhdr", (mDir / "w.raw").string(), (mDir / "w.nhdr").string()},
+        // Naming the header: the samples go to x.raw beside it, not into the header itself.
+        {"raw-named-by-header", (mDir / "x.nhdr").string() + " --format raw", (mDir / "x.nhdr").string()},
         {"mha", (mDir / "v.mha").string(), (mDir / "v.mha").string()},
         {"mhd", (mDir / "v.mhd").string(), (mDir / "v.mhd").string()},
         {"hdf5", (mDir / "v.h5").string(), (mDir / "v.h5").string()},

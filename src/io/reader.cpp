@@ -414,6 +414,9 @@ std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOpt
     const std::string ext = lowerExtension(file);
     if (ext == ".tif" || ext == ".tiff") return openTiffStack(spec);
     if (!fs::exists(file, ec)) throw IoError(file + ": no such file");
+    // Opening a FIFO would wait for a writer forever; a device has no size to check.
+    if (!fs::is_regular_file(file, ec))
+        throw IoError(file + ": not a regular file (a FIFO, device or socket cannot be read as a volume)");
     if (ext == ".h5" || ext == ".hdf5") return openHdf5Volume(file, dataset);
     if (ext == ".nrrd" || ext == ".nhdr") return openNrrdVolume(file);
     if (ext == ".mha" || ext == ".mhd") return openMetaImage(file);

@@ -14,6 +14,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <atomic>
 #include <cerrno>
 #include <cmath>
@@ -215,13 +216,22 @@ std::unique_ptr<VolumeWriter> createNrrdWriter(const std::string& path, const Vo
 
 std::unique_ptr<VolumeWriter> createRawWriter(const std::string& path, const VolumeInfo& info) {
     detail::checkWritableInfo(path, info);
-    const fs::path data(path);
+    // The samples and a detached header <stem>.nhdr beside them; a path naming the header
+    // puts the samples in <stem>.raw (never the header's own name).
+    fs::path data(path);
     if (data.filename().empty()) throw ValueError(path + ": expected a file name");
+    std::string ext = data.extension().string();
+    for (char& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    fs::path header = fs::path(data).replace_extension(".nhdr");
+    if (ext == ".nhdr") {
+        header = data;
+        data.replace_extension(".raw");
+    }
     detail::NrrdHeaderSpec nrrd = nrrdSpec(info, false);
     nrrd.dataFile = data.filename().string();
     detail::StreamWriterSpec spec;
     spec.dataFile = data;
-    spec.headerFile = fs::path(data).replace_extension(".nhdr");
+    spec.headerFile = header;
     spec.headerText = detail::nrrdHeaderText(nrrd);
     return detail::makeStreamWriter(info, std::move(spec));
 }
