@@ -21,6 +21,9 @@ foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   target_compile_definitions(${name} PRIVATE
     SHARPCT_TESTDATA_DIR="${SHARPCT_TESTDATA_DIR}"
     SHARPCT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(SHARPCT_SANITIZE)
+    target_compile_definitions(${name} PRIVATE SHARPCT_SANITIZED=1)
+  endif()
   if(TARGET sharpct)
     target_compile_definitions(${name} PRIVATE SHARPCT_CLI="$<TARGET_FILE:sharpct>")
     add_dependencies(${name} sharpct)

@@ -432,6 +432,22 @@ TEST_F(Cli, AFifoOrADeviceAsInputIsRefusedAtOnce) {
     }
 }
 
+TEST_F(Cli, RunningOutOfMemoryIsAnErrorWithExitTwoAndNoOutputs) {
+    // 50 MB of address space: the process starts, the in-core demo (its volume and gradient
+    // field alone are 50 MB) cannot allocate.
+#ifdef SHARPCT_SANITIZED
+    GTEST_SKIP() << "a sanitizer reserves more address space than the limit";
+#endif
+    const fs::path out = mDir / "out", err = mDir / "err.txt";
+    const std::string cmd = "(ulimit -v 50000; " + std::string(SHARPCT_CLI) + " run --in-core -q -o " +
+                            out.string() + ") 2>" + err.string();
+    const int status = std::system(cmd.c_str());
+    ASSERT_TRUE(WIFEXITED(status));
+    EXPECT_EQ(WEXITSTATUS(status), 2) << slurp(err);
+    EXPECT_EQ(slurp(err), "sharpct: error: run: out of memory (give a --memory-limit below the memory free)\n");
+    EXPECT_TRUE(emptyOrMissing(out));
+}
+
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {
     const std::string body(4 * 4 * 4 * sizeof(float), '\0');
     const fs::path p = writeRaw("nospacing.nrrd",

@@ -1,5 +1,5 @@
 // sharpct command-line tool: parses options, calls the library, and turns every error into one
-// message on stderr and exit code 2 (1 for an internal error).
+// message on stderr and exit code 2 (1 for an internal error: a bug).
 #include "options.hpp"
 
 #include "sharpct/eval.hpp"
@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <new>
 #include <sstream>
 
 namespace sharpct::cli {
@@ -522,6 +523,12 @@ int main(int argc, char** argv) {
         return 2;
     } catch (const po::error& e) {
         std::cerr << "sharpct " << command << ": " << e.what() << "\n";
+        return 2;
+    } catch (const std::bad_alloc&) {
+        // Sizes are checked against the file and the memory limit before allocating; what is
+        // left is a machine with less memory free than the limit assumes.
+        std::cerr << "sharpct: error: " << command << ": out of memory"
+                  << (command == "run" ? " (give a --memory-limit below the memory free)" : "") << "\n";
         return 2;
     } catch (const std::exception& e) {
         std::cerr << "sharpct: internal error: " << e.what() << "\n";

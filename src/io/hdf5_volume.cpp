@@ -404,6 +404,7 @@ public:
 
 private:
     void openFile();
+    void checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl, const std::vector<hsize_t>& shape) const;
     std::string chooseDataset(const std::string& requested);
     void readGeometry();
 
@@ -447,6 +448,7 @@ Hdf5VolumeReader::Hdf5VolumeReader(const std::string& path, const std::string& d
 
         Handle dcpl = check(H5Dget_create_plist(ds.get()), H5Pclose, mWho,
                             "cannot get the creation properties");
+        checkStorageHoldsTheSamples(ds.get(), dcpl.get(), shape);
         if (H5Pget_layout(dcpl.get()) == H5D_CHUNKED) {
             // A missing filter (e.g. a Blosc- or LZ4-compressed file without its plugin)
             // otherwise surfaces at the first readBox as a bare "read failed".
@@ -490,6 +492,32 @@ Hdf5VolumeReader::Hdf5VolumeReader(const std::string& path, const std::string& d
     mInfo.format = "hdf5";
     readGeometry();
     mInfo.keyValues = stringAttributes(mData.get());
+}
+
+void Hdf5VolumeReader::checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl,
+                                                   const std::vector<hsize_t>& shape) const {
+    // What the stored bytes can expand to: 1 without filters, 1032 with deflate (zlib's
+    // bound), shuffle and checksums neutral; with any other filter there is no bound to check.
+    long double ratio = 1.0L;
+    const int nFilters = H5Pget_layout(dcpl) == H5D_CHUNKED ? H5Pget_nfilters(dcpl) : 0;
+    for (int i = 0; i < nFilters; ++i) {
+        unsigned flags = 0;
+        std::size_t nValues = 0;
+        const H5Z_filter_t id = H5Pget_filter2(dcpl, static_cast<unsigned>(i), &flags, &nValues,
+                                               nullptr, 0, nullptr, nullptr);
+        if (id == H5Z_FILTER_DEFLATE) ratio *= 1032.0L;
+        else if (id != H5Z_FILTER_SHUFFLE && id != H5Z_FILTER_FLETCHER32) return;
+    }
+    const long double samples = static_cast<long double>(shape[0]) * shape[1] * shape[2] *
+                                static_cast<long double>(mFileSampleBytes);
+    const auto stored = static_cast<long double>(H5Dget_storage_size(ds));
+    // A dataset whose chunks were never written reads as its fill value everywhere: a 1 KB
+    // file of "3000^3 samples" would be streamed for minutes to find nothing.
+    if (samples > ratio * stored + 65536.0L)
+        formatFail(mWho, "stores " + std::to_string(static_cast<std::uint64_t>(stored)) +
+                             " bytes for " + std::to_string(static_cast<std::uint64_t>(samples)) +
+                             " bytes of samples (shape " + shapeText(shape) +
+                             "): the rest was never written and would read as the fill value");
 }
 
 void Hdf5VolumeReader::openFile() {

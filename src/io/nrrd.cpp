@@ -927,9 +927,16 @@ Volume readNrrd(const fs::path& path, const NrrdReadOptions& options) {
     in->seekg(static_cast<std::streamoff>(h.dataOffset));
     const std::uint64_t pos = h.dataOffset + skipLines(h.dataPath, *in, h.lineSkip);
 
-    // A raw header that lies about its sizes is caught before this allocation; a gzip header
-    // cannot be checked first, so a failed allocation becomes a message.
+    // A header that lies about its sizes is caught before this allocation: a raw one by the
+    // file's size, a gzip one by the most its stream can inflate to; a failed allocation
+    // becomes a message.
     const std::uint64_t rawStart = h.encoding == NrrdEncoding::Raw ? rawDataStart(h, pos) : 0;
+    if (h.encoding == NrrdEncoding::Gzip) {
+        std::error_code ec;
+        const std::uintmax_t fileBytes = fs::file_size(h.dataPath, ec);
+        if (!ec) detail::checkInflatedSize(h.dataPath.string(), fileBytes > pos ? fileBytes - pos : 0,
+                                           h.dataBytes() + static_cast<std::uint64_t>(std::max<std::int64_t>(h.byteSkip, 0)));
+    }
     Volume volume;
     try {
         volume = Volume(h.geometry, h.type, h.components);

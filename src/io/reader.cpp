@@ -185,12 +185,20 @@ public:
         : mFile(dataFile), mStreamStart(streamStart), mFormat(format), mBigEndian(bigEndian),
           mSkipBytes(skipBytes),
           mDataBytes(detail::volumeBytes(dataFile, info.geometry.dims, info.type)) {
+        mSource = dataSource(mFile, info.sourcePath);
+        checkStreamCanHold();
         restart();
         mInfo = std::move(info);
-        mSource = dataSource(mFile, mInfo.sourcePath);
         const Index3 n = mInfo.geometry.dims;
         mPlaneBytes = static_cast<std::size_t>(n.x * n.y) * scalarSize(mInfo.type);
         mCapacity = std::min<Index>(n.z, kMaxBackPlanes);
+    }
+
+    /// A header that promises more data than its stream can hold is refused at open.
+    void checkStreamCanHold() const {
+        const std::uint64_t fileBytes = detail::fileSizeOf(mFile);
+        detail::checkInflatedSize(mSource, fileBytes > mStreamStart ? fileBytes - mStreamStart : 0,
+                                  mDataBytes + mSkipBytes);
     }
 
     void readBox(const Box& box, void* out) override {

@@ -520,6 +520,31 @@ TEST_F(Hdf5VolumeTest, MissingFilterIsReportedAtOpen) {
                               {path, "'/v'", "filter 300", "sharpct test filter"});
 }
 
+TEST_F(Hdf5VolumeTest, ADatasetNeverWrittenIsRefusedAtOpenAndAConstantOneIsRead) {
+    // Unwritten chunks read as the fill value: a 1 KB file would stand for 32 MB of samples
+    // (or 108 GB at 3000^3). A written volume of zeros, deflated at ~1000:1, is a volume.
+    const Index3 d{200, 200, 200};
+    const std::string empty = file("unwritten.h5"), zeros = file("zeros.h5");
+    {
+        H5 f{createFile(empty), H5Fclose};
+        writeDataset(f, "/volume", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, shapeOf<float>(d), nullptr,
+                     {{8, 200, 200}, false});
+    }
+    expectThrows<FormatError>([&] { openHdf5Volume(empty, ""); },
+                              {empty, "stores 0 bytes for 32000000 bytes", "never written"});
+    if (H5Zfilter_avail(H5Z_FILTER_DEFLATE) <= 0) GTEST_SKIP() << "HDF5 without deflate";
+    {
+        const std::vector<float> v(static_cast<std::size_t>(d.x * d.y * d.z), 0.0f);
+        H5 f{createFile(zeros), H5Fclose};
+        writeDataset(f, "/volume", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, shapeOf<float>(d), v.data(),
+                     {{8, 200, 200}, true});
+    }
+    auto r = openHdf5Volume(zeros, "");
+    std::vector<float> plane(static_cast<std::size_t>(d.x * d.y), 1.0f);
+    r->readBox({{0, 0, 7}, {d.x, d.y, 8}}, plane.data());
+    EXPECT_EQ(*std::max_element(plane.begin(), plane.end()), 0.0f);
+}
+
 TEST_F(Hdf5VolumeTest, BoxOutsideTheGrid) {
     writeField<std::uint8_t>(file("v.h5"), makeInfo({4, 3, 2}, ScalarType::UInt8));
     auto r = openHdf5Volume(file("v.h5"), "");

@@ -552,6 +552,24 @@ TEST_F(NrrdTest, RejectsBrokenGzip) {
                       "header says 120 bytes", "stream holds 96 bytes");
 }
 
+TEST_F(NrrdTest, AGzipStreamTooShortForItsSizesIsRefusedBeforeInflating) {
+    // Deflate expands at most 1032:1. A 4 KB stream of zeros "holding 5000^3 floats" (500 GB)
+    // is refused at open, without allocating or inflating anything.
+    const std::string zeros(4096, '\0');
+    const std::string gz = gzipOf(path("z.nrrd"), zeros);
+    const auto gzHeader = with(without(kFloat234, "encoding"), "encoding: gzip");
+    const fs::path big = floatFile("big.nrrd", with(without(gzHeader, "sizes"), "sizes: 5000 5000 5000"), gz);
+    EXPECT_THROW_WITH(readNrrd(big), FormatError, big.string(),
+                      "header says 500000000000 bytes", "holds at most");
+    // A real stream near the bound: 4 MiB of zeros at ~1000:1 opens and reads.
+    const std::string many(std::size_t{4} << 20, '\0');
+    const std::string gzMany = gzipOf(path("m.nrrd"), many);
+    EXPECT_LT(gzMany.size(), std::size_t{8192});
+    const fs::path ok = floatFile("ok.nrrd", with(without(gzHeader, "sizes"), "sizes: 1024 1024 1"), gzMany);
+    const Volume v = readNrrd(ok);
+    EXPECT_EQ(v.geometry().dims, (Index3{1024, 1024, 1}));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Detached headers, skips
 

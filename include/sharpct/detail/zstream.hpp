@@ -29,6 +29,20 @@ enum class ZFormat { Gzip, Zlib };
 
 inline const char* zFormatName(ZFormat f) { return f == ZFormat::Gzip ? "gzip" : "zlib"; }
 
+/// Deflate expands at most 1032:1 (zlib's documented bound); a stream of `storedBytes` (its
+/// framing aside, allowed for by 64 KiB) cannot hold more. Throws FormatError naming `source`
+/// when `wantedBytes` exceed that: a header's sizes are checked before anything is allocated
+/// or inflated.
+inline void checkInflatedSize(const std::string& source, std::uint64_t storedBytes,
+                              std::uint64_t wantedBytes) {
+    const long double most = 1032.0L * static_cast<long double>(storedBytes) + 65536.0L;
+    if (static_cast<long double>(wantedBytes) > most)
+        throw FormatError(source + ": header says " + std::to_string(wantedBytes) +
+                          " bytes of data, but a compressed stream of " +
+                          std::to_string(storedBytes) + " bytes holds at most " +
+                          std::to_string(static_cast<std::uint64_t>(most)));
+}
+
 /// Inflates a gzip stream (several concatenated members count as one stream, as in `cat a.gz
 /// b.gz`) or a zlib stream from `in`, straight into the caller's buffers. A short read means
 /// the stream ended (ended(): its checksum verified) or the input ran out first (truncated());
