@@ -192,6 +192,13 @@ private:
     Volume mDemo;
 };
 
+/// Every file a run may leave in its folder; summary.json, written last, is the record that
+/// the files beside it are complete and of that run (io/output_set.hpp).
+void claimOutputs(io::OutputSet& outputs) {
+    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "gradients.h5", "summary.json"});
+    outputs.claimExistingFolder();
+}
+
 /// summary.json, under a temporary name like every output.
 void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary) {
     const std::filesystem::path tmp = outputs.add("summary.json");
@@ -325,6 +332,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
 
     io::OutputSet outputs(options.outputDir);
+    claimOutputs(outputs);
     RunResult r;                // in-core results
     StreamResult streamed;      // streaming results
     std::uint64_t bytesRead = sideBytes;
@@ -490,6 +498,7 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads) {
     params.threads = threads;
     chooseBrick(info, params, streamOptions);  // fails before any output
     io::OutputSet outputs(options.outputDir);
+    claimOutputs(outputs);
     const StreamResult streamed = runStreaming(*reader, params, streamOptions, {});
 
     JobReport report;

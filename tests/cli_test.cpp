@@ -9,7 +9,10 @@
 
 #include "support/temp_dir.hpp"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
+#include <unistd.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -446,6 +449,37 @@ TEST_F(Cli, RunningOutOfMemoryIsAnErrorWithExitTwoAndNoOutputs) {
     EXPECT_EQ(WEXITSTATUS(status), 2) << slurp(err);
     EXPECT_EQ(slurp(err), "sharpct: error: run: out of memory (give a --memory-limit below the memory free)\n");
     EXPECT_TRUE(emptyOrMissing(out));
+}
+
+TEST_F(Cli, ASecondRunOnAFolderInUseFailsAndLeavesItAlone) {
+    const fs::path in = smallCube();
+    const fs::path out = mDir / "out";
+    ASSERT_EQ(run("run " + in.string() + " -q -o " + out.string()).exitCode, 0);
+    const std::string before = slurp(out / "features.ply");
+    // The folder's lock, as a running sharpct holds it.
+    const int fd = ::open(out.c_str(), O_RDONLY | O_DIRECTORY);
+    ASSERT_GE(fd, 0);
+    ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0);
+    const Result r = run("run " + in.string() + " --write features,vertices -o " + out.string());
+    ::close(fd);
+    EXPECT_EQ(r.exitCode, 2) << r.err;
+    EXPECT_NE(r.err.find(out.string() + "' is in use by another sharpct run"), std::string::npos) << r.err;
+    EXPECT_EQ(slurp(out / "features.ply"), before);
+    EXPECT_FALSE(fs::exists(out / "vertices.ply"));
+}
+
+TEST_F(Cli, ARunRemovesThePreviousRunsOutputsItDoesNotWriteAgain) {
+    const fs::path in = smallCube();
+    const fs::path out = mDir / "out";
+    ASSERT_EQ(run("run " + in.string() + " -q --write features,vertices,gradients -o " + out.string()).exitCode, 0);
+    ASSERT_TRUE(fs::exists(out / "gradients.h5"));
+    std::ofstream(out / "notes.txt") << "mine";
+    ASSERT_EQ(run("run " + in.string() + " -q -o " + out.string()).exitCode, 0);
+    EXPECT_FALSE(fs::exists(out / "gradients.h5"));
+    EXPECT_FALSE(fs::exists(out / "vertices.ply"));
+    EXPECT_TRUE(fs::exists(out / "features.ply"));
+    EXPECT_TRUE(fs::exists(out / "summary.json"));
+    EXPECT_EQ(slurp(out / "notes.txt"), "mine");
 }
 
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {

@@ -3,8 +3,10 @@
 #include "sharpct/error.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstring>
@@ -56,6 +58,71 @@ OutputSet::OutputSet(fs::path dir) : mDir(std::move(dir)) {}
 
 OutputSet::~OutputSet() {
     if (mState == State::Open) abandon();
+    unlockFolder();
+}
+
+void OutputSet::setRecord(std::string recordName, std::vector<std::string> ownedNames) {
+    requireOpen("setRecord()");
+    mRecord = std::move(recordName);
+    mOwned = std::move(ownedNames);
+}
+
+void OutputSet::claimExistingFolder() {
+    requireOpen("claimExistingFolder()");
+    std::error_code ec;
+    if (mLockFd >= 0 || !fs::is_directory(mDir, ec)) return;
+    lockFolder();
+    removeStaleTemporaries();
+}
+
+void OutputSet::lockFolder() {
+    mLockFd = ::open(mDir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (mLockFd < 0) {
+        const int err = errno;
+        throw IoError("cannot open output folder '" + mDir.string() + "': " + errnoText(err));
+    }
+    if (::flock(mLockFd, LOCK_EX | LOCK_NB) == 0) return;
+    const int err = errno;
+    if (err == EWOULDBLOCK) {
+        unlockFolder();
+        throw IoError("output folder '" + mDir.string() +
+                      "' is in use by another sharpct run (wait for it, or choose another -o)");
+    }
+    // ENOLCK / EINVAL: a file system without locks; the run goes on without one.
+}
+
+void OutputSet::unlockFolder() noexcept {
+    if (mLockFd >= 0) ::close(mLockFd);  // closing releases the flock
+    mLockFd = -1;
+}
+
+// Temporaries are named .<name>.tmp-<pid>-<n>; with the folder locked, none can be live.
+void OutputSet::removeStaleTemporaries() const {
+    std::error_code ec;
+    for (const fs::directory_entry& e : fs::directory_iterator(mDir, ec)) {
+        const std::string n = e.path().filename().string();
+        const std::size_t at = n.rfind(".tmp-");
+        if (n.size() < 2 || n[0] != '.' || at == std::string::npos || at < 2) continue;
+        const std::string tail = n.substr(at + 5);  // <pid>-<n>
+        const std::size_t dash = tail.find('-');
+        const auto digits = [](const std::string& t) {
+            return !t.empty() && t.find_first_not_of("0123456789") == std::string::npos;
+        };
+        if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)))
+            continue;
+        std::error_code rm;
+        if (e.is_regular_file(rm)) fs::remove(e.path(), rm);
+    }
+}
+
+void OutputSet::removeSuperseded() const {
+    std::error_code ec;
+    if (!mRecord.empty()) fs::remove(mDir / mRecord, ec);
+    for (const std::string& name : mOwned) {
+        bool written = false;
+        for (const Entry& e : mEntries) written = written || e.finalName == name;
+        if (!written) fs::remove(mDir / name, ec);
+    }
 }
 
 void OutputSet::requireOpen(const char* what) const {
@@ -83,6 +150,10 @@ fs::path OutputSet::add(const std::string& finalName) {
         if (ec || !fs::is_directory(mDir))
             throw IoError("cannot create output folder '" + mDir.string() +
                           "': " + (ec ? ec.message() : std::string("not a folder")));
+        if (mLockFd < 0) {
+            lockFolder();
+            removeStaleTemporaries();
+        }
     }
     const std::string tempName = "." + finalName + ".tmp-" + std::to_string(::getpid()) + "-" +
                                  std::to_string(gTempCounter.fetch_add(1));
@@ -103,6 +174,10 @@ void OutputSet::commit() {
                           "' is missing)");
         syncFile(e.tempPath);
     }
+    // The record goes last: it is renamed into place only beside the complete set.
+    std::stable_partition(mEntries.begin(), mEntries.end(),
+                          [&](const Entry& e) { return e.finalName != mRecord; });
+    removeSuperseded();
     for (; mRenamed < mEntries.size(); ++mRenamed) {
         const Entry& e = mEntries[mRenamed];
         const fs::path target = mDir / e.finalName;
@@ -116,6 +191,7 @@ void OutputSet::commit() {
     }
     syncDir(mDir);
     mState = State::Committed;
+    unlockFolder();
 }
 
 void OutputSet::abandon() noexcept {

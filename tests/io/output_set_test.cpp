@@ -187,7 +187,64 @@ TEST_F(OutputSetTest, UncreatableFolderIsAnIoErrorNamingIt) {
     }
 }
 
-TEST_F(OutputSetTest, TwoSetsOnOneFolderGetDistinctTemps) {
-    OutputSet a(mDir), b(mDir);
-    EXPECT_NE(a.add("features.ply"), b.add("features.ply"));
+TEST_F(OutputSetTest, ASecondSetOnALockedFolderIsRefusedUntilTheFirstIsDone) {
+    writeText(mDir / "features.ply", "previous run");
+    {
+        OutputSet a(mDir), b(mDir);
+        writeText(a.add("features.ply"), "a");
+        try {
+            b.add("features.ply");
+            ADD_FAILURE() << "the second set got the locked folder";
+        } catch (const IoError& e) {
+            EXPECT_NE(std::string(e.what()).find("in use by another sharpct run"), std::string::npos) << e.what();
+            EXPECT_NE(std::string(e.what()).find(mDir.string()), std::string::npos) << e.what();
+        }
+        OutputSet c(mDir);
+        EXPECT_THROW(c.claimExistingFolder(), IoError);
+        a.commit();
+        OutputSet d(mDir);  // committed: the folder is free again
+        writeText(d.add("features.ply"), "d");
+        d.commit();
+    }
+    EXPECT_EQ(readText(mDir / "features.ply"), "d");
+    EXPECT_EQ(listDir(mDir), std::set<std::string>{"features.ply"});
+}
+
+TEST_F(OutputSetTest, TemporariesOfAKilledRunAreRemovedWhenTheFolderIsClaimed) {
+    // What SIGKILL leaves: hidden temporaries of a process long gone. Other hidden files and
+    // names that merely look alike stay.
+    for (const char* n : {".features.ply.tmp-99999999-0", ".gradients.h5.tmp-12-3", ".notes",
+                          ".a.tmp-x-1", "data.tmp-1-2"})
+        writeText(mDir / n, "x");
+    OutputSet outputs(mDir);
+    outputs.claimExistingFolder();
+    EXPECT_EQ(listDir(mDir), (std::set<std::string>{".notes", ".a.tmp-x-1", "data.tmp-1-2"}));
+}
+
+TEST_F(OutputSetTest, TheRecordIsRenamedLastAndStaleOwnedOutputsGo) {
+    // A previous run wrote vertices.ply and gradients.h5; this one does not: they would look
+    // current beside the new summary. A file the tool does not own stays.
+    for (const char* n : {"features.ply", "vertices.ply", "gradients.h5", "summary.json", "scan.nrrd"})
+        writeText(mDir / n, "old");
+    OutputSet outputs(mDir);
+    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "gradients.h5", "summary.json"});
+    writeText(outputs.add("summary.json"), "new record");  // added first, renamed last
+    writeText(outputs.add("features.ply"), "new");
+    outputs.commit();
+    EXPECT_EQ(listDir(mDir), (std::set<std::string>{"features.ply", "summary.json", "scan.nrrd"}));
+    EXPECT_EQ(readText(mDir / "summary.json"), "new record");
+    EXPECT_EQ(readText(mDir / "scan.nrrd"), "old");
+}
+
+TEST_F(OutputSetTest, ARenameFailingMidCommitLeavesNoRecord) {
+    // The old record goes first; the new one only after every other file is in place.
+    writeText(mDir / "summary.json", "old record");
+    OutputSet outputs(mDir);
+    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "summary.json"});
+    writeText(outputs.add("features.ply"), "new");
+    writeText(outputs.add("vertices.ply"), "new");
+    writeText(outputs.add("summary.json"), "new record");
+    fs::create_directories(mDir / "vertices.ply" / "in-the-way");  // rename onto a non-empty folder fails
+    EXPECT_THROW(outputs.commit(), IoError);
+    EXPECT_FALSE(fs::exists(mDir / "summary.json"));
 }

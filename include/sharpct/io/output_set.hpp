@@ -7,10 +7,20 @@
 /// to a hidden temporary in the same folder (`DIR/.features.ply.tmp-<pid>-<n>`) and
 /// commit() renames them all at the end. Rename within one folder is atomic per file on
 /// POSIX (rename(2) replaces an existing target in one step, so a reader sees either the old
-/// or the new file, never a partial one); the set as a whole is not atomic, but commit()
-/// checks every temporary before it renames the first, so the only way to end up with a
-/// mixed set is a rename failing after an earlier one succeeded (e.g. the folder removed
-/// under us), which commit() reports.
+/// or the new file, never a partial one). The set as a whole is made safe by three rules:
+///
+/// - **One writer per folder**: the first add() takes an exclusive lock on the folder
+///   (flock(2) on the folder itself, held until the set is committed or destroyed); a second
+///   run on the same folder fails there with an IoError, before it writes anything. With the
+///   lock held, temporaries left in the folder by a killed run are stale and are removed.
+/// - **A record file**: with setRecord(), commit() removes the previous record first and
+///   renames the new one last, so a folder holds a record only beside the complete set it
+///   describes (a run killed during the renames leaves no record, never a wrong one).
+/// - **Owned names**: the previous outputs of the tool that this set does not write again are
+///   removed at commit, so nothing stale looks current.
+///
+/// commit() checks every temporary before it renames the first; a rename failing after an
+/// earlier one succeeded (e.g. the folder removed under us) is reported, with no record left.
 ///
 /// Typical use:
 /// @code
@@ -45,8 +55,18 @@ public:
     /// std::logic_error after commit() or abandon().
     std::filesystem::path add(const std::string& finalName);
 
+    /// If the folder exists, takes its lock now, so that a second run on it fails before its
+    /// work rather than after (and removes stale temporaries); otherwise the first add()
+    /// creates the folder and locks it. Throws IoError when another run holds it.
+    void claimExistingFolder();
+
+    /// The record (a final name this set will add; summary.json for a run) and every name the
+    /// tool may leave in such a folder (the record among them or not). See the file comment.
+    void setRecord(std::string recordName, std::vector<std::string> ownedNames);
+
     /// Flushes every temporary to disk (fsync), then renames each to its final name in the
-    /// order added, replacing an existing file of that name. Throws IoError naming the file
+    /// order added (the record last, the previous record and stale owned outputs removed
+    /// first), replacing an existing file of that name. Throws IoError naming the file
     /// if a temporary is missing (checked for all before any rename) or a rename fails; the
     /// temporaries not yet renamed are removed by the destructor. Cost: one fsync per file.
     void commit();
@@ -68,11 +88,18 @@ private:
     enum class State { Open, Committed, Abandoned };
 
     void requireOpen(const char* what) const;
+    void lockFolder();
+    void removeStaleTemporaries() const;
+    void removeSuperseded() const;
+    void unlockFolder() noexcept;
 
     std::filesystem::path mDir;
     std::vector<Entry> mEntries;
     std::size_t mRenamed = 0;  ///< entries [0, mRenamed) are already at their final names
     State mState = State::Open;
+    int mLockFd = -1;          ///< the folder, open and flock()ed from the first add()
+    std::string mRecord;
+    std::vector<std::string> mOwned;
 };
 
 }  // namespace sharpct::io
