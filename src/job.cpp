@@ -192,6 +192,12 @@ private:
     Volume mDemo;
 };
 
+/// Throws Cancelled when the job's interrupter asks to stop, between passes.
+void stopIfInterrupted(const JobOptions& options, const char* after) {
+    Interrupter* i = options.stream.interrupter;
+    if (i && i->wasInterrupted(1.0)) throw Cancelled(std::string("run cancelled after ") + after);
+}
+
 /// Every file a run may leave in its folder; summary.json, written last, is the record that
 /// the files beside it are complete and of that run (io/output_set.hpp).
 void claimOutputs(io::OutputSet& outputs) {
@@ -288,6 +294,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
     }
     sideBytes += reader->bytesRead();
+    stopIfInterrupted(options, "the statistics pass");
     constexpr double kInf = std::numeric_limits<double>::infinity();
     const IsovalueChoice iso = statsPass
         ? chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
@@ -305,6 +312,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
             sideBytes += bytes;
         }
     }
+    stopIfInterrupted(options, "the sample planes");
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     params.features.smoothVertices = options.writeVertices;  // else only sharp ones are written
@@ -340,6 +348,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     std::map<std::string, double> stageSeconds;
     if (options.inCore) {
         r = runInCore(volume, params);
+        stopIfInterrupted(options, "the in-core pipeline");
         stageSeconds = r.stageSeconds;
         t0 = Clock::now();
         if (options.writeVertices) {
@@ -478,6 +487,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
     j["peak_rss_bytes"] = peakRssBytes();
     writeSummary(outputs, j);
+    stopIfInterrupted(options, "writing its outputs, before putting them in place");
     outputs.commit();
     return report;
 }

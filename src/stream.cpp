@@ -4,6 +4,7 @@
 
 #include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
+#include "sharpct/error.hpp"
 #include "sharpct/smooth.hpp"
 #include "sharpct/stats.hpp"
 
@@ -326,6 +327,10 @@ public:
         flow::function_node<Index, flow::continue_msg> collect(g, flow::serial, [&](Index k) {
             timed(mLayout.stages.size(), [&] { this->collect(k); });
             progress.update(++collected);
+            // Throwing here cancels the graph; wait_for_all rethrows it.
+            if (mOptions.interrupter && mOptions.interrupter->wasInterrupted(double(collected) / double(chunks)))
+                throw Cancelled("run cancelled after chunk " + std::to_string(collected) + " of " +
+                                std::to_string(chunks));
             return flow::continue_msg();
         });
         // A serial node runs one message at a time but may pass its results on out of order;

@@ -17,7 +17,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -480,6 +482,53 @@ TEST_F(Cli, ARunRemovesThePreviousRunsOutputsItDoesNotWriteAgain) {
     EXPECT_TRUE(fs::exists(out / "features.ply"));
     EXPECT_TRUE(fs::exists(out / "summary.json"));
     EXPECT_EQ(slurp(out / "notes.txt"), "mine");
+}
+
+TEST_F(Cli, SigtermStopsARunAtItsNextChunkWithExitTwoAndTheEarlierOutputsKept) {
+    // A run in its main pass (its temporaries exist) gets SIGTERM, as Slurm sends at a time
+    // limit: it stops, removes its temporaries, says so, exits 2, and the folder keeps the
+    // previous run's outputs byte for byte.
+    const fs::path in = mDir / "flange.nrrd";
+    ASSERT_EQ(run("synth flange -o " + in.string() + " --dims 240,240,200 --no-exact").exitCode, 0);
+    const fs::path out = mDir / "out";
+    ASSERT_EQ(run("run " + in.string() + " -q -o " + out.string()).exitCode, 0);
+    const std::string before = slurp(out / "features.ply") + slurp(out / "summary.json");
+    const fs::path err = mDir / "err.txt";
+    const pid_t pid = ::fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+        std::freopen(err.c_str(), "w", stderr);
+        ::execl(SHARPCT_CLI, SHARPCT_CLI, "run", in.c_str(), "--threads", "1", "--brick", "8",
+                "--write", "features,vertices,gradients", "-o", out.c_str(), static_cast<char*>(nullptr));
+        std::_Exit(127);
+    }
+    auto temporaries = [&] {
+        int n = 0;
+        for (const auto& e : fs::directory_iterator(out))
+            n += e.path().filename().string().find(".tmp-") != std::string::npos;
+        return n;
+    };
+    int status = 0;
+    bool signalled = false;
+    for (int i = 0; i < 20000 && !signalled; ++i) {  // up to 20 s
+        if (::waitpid(pid, &status, WNOHANG) == pid) break;  // finished first: reported below
+        if (temporaries() > 0) {
+            ::kill(pid, SIGTERM);
+            signalled = true;
+        } else {
+            ::usleep(1000);
+        }
+    }
+    ASSERT_TRUE(signalled) << "the run ended before its main pass was seen";
+    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << WTERMSIG(status);
+    EXPECT_EQ(WEXITSTATUS(status), 2) << slurp(err);
+    EXPECT_NE(slurp(err).find("sharpct: error: run: stopped by SIGTERM; nothing written to " + out.string()),
+              std::string::npos) << slurp(err);
+    EXPECT_EQ(temporaries(), 0);
+    EXPECT_EQ(slurp(out / "features.ply") + slurp(out / "summary.json"), before);
+    EXPECT_FALSE(fs::exists(out / "vertices.ply"));
+    EXPECT_FALSE(fs::exists(out / "gradients.h5"));
 }
 
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {

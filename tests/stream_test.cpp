@@ -193,6 +193,46 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
     EXPECT_LE(delivered, 2);  // nothing after the failing chunk
 }
 
+TEST(Stream, AnInterrupterStopsTheRunAfterTheChunkItAnswersTrue) {
+    SynthSpec spec = defaultSynthSpec("cube");
+    spec.dims = {40, 40, 60};
+    const SynthField f = synthesize(spec);
+    io::MemoryReader reader(f.scalar);
+    struct StopAtThird final : Interrupter {
+        std::vector<double> asked;
+        bool wasInterrupted(double done) override {
+            asked.push_back(done);
+            return asked.size() == 3;
+        }
+    } stop;
+    StreamOptions o;
+    o.brick = {16, 16, 8};
+    o.interrupter = &stop;
+    int delivered = 0;
+    StreamSinks sinks;
+    sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
+    EXPECT_THROW(runStreaming(reader, parametersFor(f), o, sinks), Cancelled);
+    ASSERT_EQ(stop.asked.size(), 3u);  // asked once per chunk, never again after true
+    EXPECT_GT(stop.asked[0], 0.0);
+    EXPECT_LT(stop.asked[0], stop.asked[1]);
+    EXPECT_LT(stop.asked[2], 1.0);
+    EXPECT_EQ(delivered, 3);
+    // Never true: every chunk asked, the last at 1.
+    struct Never final : Interrupter {
+        double last = 0.0;
+        int calls = 0;
+        bool wasInterrupted(double done) override {
+            last = done;
+            ++calls;
+            return false;
+        }
+    } never;
+    o.interrupter = &never;
+    const StreamResult r = runStreaming(reader, parametersFor(f), o, {});
+    EXPECT_EQ(never.calls, r.chunks);
+    EXPECT_EQ(never.last, 1.0);
+}
+
 TEST(Stream, Table1FieldsAtFullSizeEqualInCore) {
     // The six Table 1 fields at their paper sizes; bricks {8, 16, 23, 37, 64, whole} x threads
     // {1, 2}. 23 and 37 divide none of the dims (thin last bricks everywhere).

@@ -33,4 +33,10 @@ public:
     using Error::Error;
 };
 
+/// The run was stopped through its Interrupter (interrupt.hpp); nothing was written.
+class Cancelled : public Error {
+public:
+    using Error::Error;
+};
+
 }  // namespace sharpct

@@ -26,7 +26,9 @@ struct JobOptions {
     io::RawOptions raw;                 ///< for headerless raw input
     std::optional<Vec3d> spacingMm;     ///< overrides the file's spacing (e.g. TIFF stacks)
     bool inCore = false;                ///< the in-memory reference path instead of streaming
-    StreamOptions stream;               ///< brick, memory limit, progress (streaming only)
+    /// Brick, memory limit, progress (streaming only); its interrupter is asked after every
+    /// chunk and between the job's passes (in-core: before and after the pipeline).
+    StreamOptions stream;
     std::filesystem::path outputDir = "sharpct-out";
     std::optional<double> isovalue;     ///< empty: header hint, else ISO-50
     std::optional<double> minGradient;  ///< empty: defaultMinGradient

@@ -31,6 +31,7 @@
 /// same greedy pass as the in-memory path, so the feature set is exactly the same.
 #pragma once
 
+#include "sharpct/interrupt.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 
@@ -55,6 +56,8 @@ struct StreamOptions {
     Index3 brick{0, 0, 0};  ///< tile x,y (0: whole rows, 16 deep) and chunk thickness z (0: from memory)
     std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
     bool progress = false;               ///< progress line on stderr
+    /// Asked after every chunk; true stops the run with Cancelled. May be null.
+    Interrupter* interrupter = nullptr;
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
     bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
     /// The throughput baseline: read and central differences only (no other stage, no

@@ -2,7 +2,9 @@
 // message on stderr and exit code 2 (1 for an internal error: a bug).
 #include "options.hpp"
 
+#include "sharpct/error.hpp"
 #include "sharpct/eval.hpp"
+#include "sharpct/interrupt.hpp"
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/nrrd.hpp"
 #include "sharpct/io/writer.hpp"
@@ -13,8 +15,10 @@
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 
+#include <signal.h>
 #include <unistd.h>
 
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -36,6 +40,42 @@ constexpr const char* kUsage =
     "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
     "  convert IN OUT  convert a volume between formats, slab by slab\n"
     "Run 'sharpct <command> --help' for its options.\n";
+
+volatile std::sig_atomic_t gSignal = 0;
+
+extern "C" void onStopSignal(int signal) { gSignal = signal; }
+
+/// For the span of a run, SIGINT and SIGTERM (Ctrl-C, `kill`, Slurm's pre-emption and time
+/// limit) ask the run to stop at its next chunk instead of killing it, so that its
+/// temporaries are removed; the previous handlers come back afterwards. System calls restart
+/// (SA_RESTART): a read in progress completes, and the run stops after it.
+class StopSignals final : public Interrupter {
+public:
+    StopSignals() {
+        gSignal = 0;
+        struct sigaction a {};
+        a.sa_handler = onStopSignal;
+        sigemptyset(&a.sa_mask);
+        a.sa_flags = SA_RESTART;
+        sigaction(SIGINT, &a, &mOldInt);
+        sigaction(SIGTERM, &a, &mOldTerm);
+        // A signal ignored when the tool started (nohup, a shell's background job) stays so.
+        if (mOldInt.sa_handler == SIG_IGN) sigaction(SIGINT, &mOldInt, nullptr);
+        if (mOldTerm.sa_handler == SIG_IGN) sigaction(SIGTERM, &mOldTerm, nullptr);
+    }
+    ~StopSignals() override {
+        sigaction(SIGINT, &mOldInt, nullptr);
+        sigaction(SIGTERM, &mOldTerm, nullptr);
+    }
+    StopSignals(const StopSignals&) = delete;
+    StopSignals& operator=(const StopSignals&) = delete;
+
+    bool wasInterrupted(double) override { return gSignal != 0; }
+    static const char* name() { return gSignal == SIGINT ? "SIGINT" : "SIGTERM"; }
+
+private:
+    struct sigaction mOldInt {}, mOldTerm {};
+};
 
 void printHelp(const std::string& usage, const po::options_description& d) {
     std::cout << usage << "\n" << d << "\n";
@@ -123,7 +163,15 @@ int runCommand(const std::vector<std::string>& args) {
     const bool quiet = vm.count("quiet") > 0;
     if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
     job.stream.progress = !quiet;  // shown only when stderr is a terminal
-    const JobReport report = runJob(job);
+    StopSignals stopSignals;
+    job.stream.interrupter = &stopSignals;
+    JobReport report;
+    try {
+        report = runJob(job);
+    } catch (const Cancelled&) {
+        throw Cancelled(std::string("run: stopped by ") + StopSignals::name() + "; nothing written to " +
+                        job.outputDir.string() + " (its earlier outputs, if any, are as they were)");
+    }
     if (!quiet && job.stream.singlePass) {  // the baseline finds nothing: say what it did
         std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
                   << " voxels read and differentiated in " << report.summary["seconds"]["total"]
