@@ -531,6 +531,26 @@ TEST_F(Cli, SigtermStopsARunAtItsNextChunkWithExitTwoAndTheEarlierOutputsKept) {
     EXPECT_FALSE(fs::exists(out / "gradients.h5"));
 }
 
+TEST_F(Cli, AFullDiskWhileWritingIsOneErrorLineExitTwoAndNoFolderLeft) {
+    // A file-size limit with SIGXFSZ ignored makes writes fail as a full disk does (EFBIG
+    // instead of ENOSPC), at 300 KB: inside gradients.h5 (HDF5 used to crash at exit after
+    // such a failure) and inside vertices.ply.
+    const fs::path out = mDir / "out", err = mDir / "err.txt";
+    for (const char* outputs : {"features,vertices,gradients", "features,vertices"}) {
+        SCOPED_TRACE(outputs);
+        const std::string cmd = "bash -c \"trap '' XFSZ; ulimit -f 300; " + std::string(SHARPCT_CLI) +
+                                " run -q --write " + outputs + " -o " + out.string() + "\" 2>" + err.string();
+        const int status = std::system(cmd.c_str());
+        ASSERT_TRUE(WIFEXITED(status));
+        EXPECT_EQ(WEXITSTATUS(status), 2) << slurp(err);
+        const std::string e = slurp(err);
+        EXPECT_EQ(e.rfind("sharpct: error: ", 0), 0u) << e;
+        EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1) << e;
+        EXPECT_NE(e.find("File too large"), std::string::npos) << e;
+        EXPECT_FALSE(fs::exists(out)) << "the folder the run created is removed with its temporaries";
+    }
+}
+
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {
     const std::string body(4 * 4 * 4 * sizeof(float), '\0');
     const fs::path p = writeRaw("nospacing.nrrd",

@@ -13,7 +13,14 @@ namespace sharpct::io::detail {
 // HDF5 prints its error stack to stderr by default; sharpct reports errors as exceptions.
 // In a thread-safe HDF5 build (Debian's is one) the setting belongs to the calling thread,
 // and a streaming engine may call from any worker, so every entry point calls this.
+//
+// The first call (before any other HDF5 call: every entry point starts here) also keeps HDF5
+// from shutting itself down at exit: after a write failed (a full disk), closing leaves the
+// file half-open, and HDF5's exit handler would crash on it (SIGSEGV in H5F__close_cb). Every
+// file sharpct opens is closed by its owner before a normal exit.
 inline void silenceHdf5() {
+    static const bool noExitHandler = (H5dont_atexit(), true);
+    (void)noExitHandler;
     thread_local bool done = false;
     if (!done) {
         H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
@@ -33,7 +40,17 @@ inline std::string hdf5Detail() {
         },
         &detail);
     H5Eclear2(H5E_DEFAULT);
-    return detail.empty() ? std::string() : " (HDF5: " + detail + ")";
+    if (detail.empty()) return {};
+    // A failed system call comes as "file write failed: time = ...\n, filename = ..., errno =
+    // 28, error message = 'No space left on device', buf = ...": keep what failed and why.
+    const std::size_t colon = detail.find(':'), message = detail.find("error message = '");
+    if (colon != std::string::npos && message != std::string::npos) {
+        const std::size_t from = message + 17, to = detail.find('\'', from);
+        detail = detail.substr(0, colon) + ": " + detail.substr(from, to == std::string::npos ? to : to - from);
+    }
+    for (char& c : detail)
+        if (c == '\n' || c == '\r') c = ' ';
+    return " (HDF5: " + detail + ")";
 }
 
 /// Owns one HDF5 identifier and closes it with the matching H5?close.

@@ -146,6 +146,7 @@ fs::path OutputSet::add(const std::string& finalName) {
     }
     if (mEntries.empty()) {
         std::error_code ec;
+        mCreatedDir = !fs::exists(mDir, ec);
         fs::create_directories(mDir, ec);
         if (ec || !fs::is_directory(mDir))
             throw IoError("cannot create output folder '" + mDir.string() +
@@ -199,6 +200,12 @@ void OutputSet::abandon() noexcept {
     for (std::size_t i = mRenamed; i < mEntries.size(); ++i) {
         std::error_code ec;
         fs::remove(mEntries[i].tempPath, ec);  // a temporary never written is fine
+    }
+    // A folder this set created goes too if nothing else was put in it meanwhile.
+    std::error_code ec;
+    if (mCreatedDir && mRenamed == 0 && fs::is_empty(mDir, ec) && !ec) {
+        unlockFolder();
+        fs::remove(mDir, ec);
     }
     mState = State::Abandoned;
 }

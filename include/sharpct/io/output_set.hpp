@@ -71,8 +71,8 @@ public:
     /// temporaries not yet renamed are removed by the destructor. Cost: one fsync per file.
     void commit();
 
-    /// Removes every temporary now (e.g. on a cancelled run); afterwards the set is closed.
-    /// Never throws.
+    /// Removes every temporary now (e.g. on a cancelled run), and the folder if this set
+    /// created it and it is empty; afterwards the set is closed. Never throws.
     void abandon() noexcept;
 
     const std::filesystem::path& dir() const { return mDir; }
@@ -98,6 +98,7 @@ private:
     std::size_t mRenamed = 0;  ///< entries [0, mRenamed) are already at their final names
     State mState = State::Open;
     int mLockFd = -1;          ///< the folder, open and flock()ed from the first add()
+    bool mCreatedDir = false;  ///< the first add() created the folder (abandon() removes it if empty)
     std::string mRecord;
     std::vector<std::string> mOwned;
 };
