@@ -563,6 +563,27 @@ TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {
     EXPECT_NE(r.out.find("\"spacing\": [\n    1.0,\n    1.0,\n    1.0"), std::string::npos) << r.out;
 }
 
+TEST_F(Cli, AMissingSpacingWarnsOnceARunAndNotAtAllWithSpacingGiven) {
+    // A run opens its input three times (statistics, sample planes, main pass): one warning.
+    std::vector<float> ramp(8 * 8 * 8);
+    for (std::size_t i = 0; i < ramp.size(); ++i) ramp[i] = static_cast<float>(i % 8);
+    const fs::path p = writeRaw("nospacing.nrrd",
+                                "NRRD0004\ntype: float\ndimension: 3\nsizes: 8 8 8\nendian: little\n"
+                                "encoding: raw\n",
+                                floatBytes(ramp));
+    auto count = [](const std::string& text, const std::string& what) {
+        int n = 0;
+        for (std::size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+        return n;
+    };
+    Result r = run("run " + p.string() + " -q -o " + (mDir / "a").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(count(r.err, "no spacing given"), 1) << r.err;
+    r = run("run " + p.string() + " -q --spacing 0.5,0.5,1 -o " + (mDir / "b").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    EXPECT_EQ(r.err, "");
+}
+
 TEST_F(Cli, MissingSpacingDefaultsToOneWithAWarning) {
     SHARPCT_REQUIRE_SHARED_DATA();
     const fs::path data = SHARPCT_TESTDATA_DIR;

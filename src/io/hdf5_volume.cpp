@@ -12,6 +12,7 @@
 //   The first name found wins, in the order listed. Scalar string attributes of the dataset
 //   become VolumeInfo::keyValues, which the writer stores the same way (round trips).
 
+#include "sharpct/detail/file_readers.hpp"
 #include "sharpct/error.hpp"
 #include "sharpct/io/formats.hpp"
 
@@ -605,9 +606,8 @@ void Hdf5VolumeReader::readGeometry() {
         else
             mInfo.geometry.spacingMm = {v[0], v[1], v[2]};
     } else {
-        std::cerr << "warning: " << mWho << " has no spacing attribute ('" << kSpacingXyzMm
-                  << "', '" << kElementSpacingXyzMm << "' or '" << kElementSizeZyxUm
-                  << "'); using 1 mm\n";
+        sharpct::detail::warn(mWho + " has no spacing attribute ('" + kSpacingXyzMm + "', '" +
+                              kElementSpacingXyzMm + "' or '" + kElementSizeZyxUm + "'); using 1 mm");
     }
     if (auto o = find({kOriginXyzMm, kOffsetXyzMm})) {
         const std::vector<double>& v = o->values;

@@ -5,6 +5,7 @@
 #include "sharpct/detail/text.hpp"
 #include "sharpct/detail/nrrd_internal.hpp"
 #include "sharpct/detail/zstream.hpp"
+#include "sharpct/detail/file_readers.hpp"
 #include "sharpct/error.hpp"
 
 #include <algorithm>
@@ -726,7 +727,7 @@ private:
 
 Warn effectiveSink(const NrrdReadOptions& options) {
     if (options.warn) return options.warn;
-    return [](const std::string& msg) { std::cerr << "warning: " << msg << '\n'; };
+    return [](const std::string& msg) { detail::warn(msg); };
 }
 
 NrrdHeader parseHeader(const fs::path& path, std::istream& in, const Warn& warn) {

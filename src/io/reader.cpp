@@ -21,7 +21,9 @@
 #include <fstream>
 #include <iostream>
 #include <limits>
+#include <mutex>
 #include <new>
+#include <set>
 #include <system_error>
 #include <type_traits>
 #include <utility>
@@ -400,7 +402,11 @@ std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOpt
 
 std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw,
                                          const std::optional<Vec3d>& spacingMm) {
-    std::unique_ptr<VolumeReader> reader = openByFormat(spec, raw);
+    std::unique_ptr<VolumeReader> reader;
+    {
+        const detail::SpacingGiven quiet(spacingMm.has_value());
+        reader = openByFormat(spec, raw);
+    }
     if (spacingMm) reader->overrideSpacing(*spacingMm);
     checkGeometry(reader->info());
     return reader;
@@ -511,7 +517,20 @@ void checkExactDataSize(const fs::path& file, std::uint64_t dataStart, std::uint
                           "; are the sizes, the type or the offset wrong?");
 }
 
-void warn(const std::string& message) { std::cerr << "warning: " << message << '\n'; }
+namespace {
+thread_local bool tSpacingGiven = false;
+}
+
+SpacingGiven::SpacingGiven(bool given) : mBefore(tSpacingGiven) { tSpacingGiven = tSpacingGiven || given; }
+SpacingGiven::~SpacingGiven() { tSpacingGiven = mBefore; }
+
+void warn(const std::string& message) {
+    if (tSpacingGiven && message.find("spacing") != std::string::npos) return;
+    static std::mutex mutex;
+    static std::set<std::string> said;
+    const std::lock_guard<std::mutex> lock(mutex);
+    if (said.insert(message).second) std::cerr << "warning: " << message << '\n';
+}
 
 std::uint64_t volumeBytes(const fs::path& file, const Index3& dims, ScalarType type) {
     std::uint64_t n = scalarSize(type);

@@ -17,6 +17,7 @@
 // Spacing: TIFF has no z spacing. x and y come from XResolution/YResolution when
 // ResolutionUnit is centimetre (pixels per cm, converted to mm); otherwise 1 mm. z is 1 mm.
 
+#include "sharpct/detail/file_readers.hpp"
 #include "sharpct/error.hpp"
 #include "sharpct/io/formats.hpp"
 
@@ -339,14 +340,14 @@ TiffStackReader::TiffStackReader(const std::string& spec) : mSpec(spec) {
         mInfo.geometry.spacingMm = {(*mFirst.pixelMm)[0], (*mFirst.pixelMm)[1], 1.0};
     const Vec3d& s = mInfo.geometry.spacingMm;
     std::ostringstream msg;
-    msg << "warning: TIFF stack '" << spec << "': TIFF has no z spacing";
+    msg << "TIFF stack '" << spec << "': TIFF has no z spacing";
     if (mFirst.pixelMm)
         msg << "; using x,y spacing " << s[0] << ", " << s[1]
             << " mm from the resolution tags and z spacing 1 mm";
     else
         msg << " and these slices no x,y spacing in centimetres; using 1 mm for all three";
-    msg << "; give the real spacing with --spacing sx,sy,sz\n";
-    std::cerr << msg.str();
+    msg << "; give the real spacing with --spacing sx,sy,sz";
+    sharpct::detail::warn(msg.str());
 }
 
 TiffFile& TiffStackReader::openSlice(Index z) {

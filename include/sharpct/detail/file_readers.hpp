@@ -54,8 +54,23 @@ void checkExactDataSize(const std::filesystem::path& file, std::uint64_t dataSta
                         std::uint64_t dataBytes, const std::string& describer);
 
 /// Report a non-fatal problem (dropped orientation, missing spacing): "warning: <msg>" on
-/// stderr, as the NRRD reader does by default.
+/// stderr, each distinct message once per process (a run opens its input several times).
+/// Messages about the spacing are dropped while a caller's spacing replaces the header's
+/// (SpacingGiven).
 void warn(const std::string& message);
+
+/// For its lifetime on this thread, warn() drops messages about the spacing: io::openVolume
+/// with a spacing given, which replaces whatever the header said or did not say.
+class SpacingGiven {
+public:
+    explicit SpacingGiven(bool given);
+    ~SpacingGiven();
+    SpacingGiven(const SpacingGiven&) = delete;
+    SpacingGiven& operator=(const SpacingGiven&) = delete;
+
+private:
+    bool mBefore;
+};
 
 /// Bytes of a volume of `dims` samples of `type`; FormatError naming `file` on overflow.
 std::uint64_t volumeBytes(const std::filesystem::path& file, const Index3& dims, ScalarType type);
