@@ -62,9 +62,15 @@ endif()
 # The command-line tool: a thin layer over the library.
 option(SHARPCT_BUILD_CLI "Build the sharpct command-line tool" ON)
 if(SHARPCT_BUILD_CLI)
+  # Its option parsing (INI configs, triples, raw options) is a library of its own, which the
+  # fuzz targets call too.
+  add_library(sharpct_cli_options STATIC src/cli/options.cpp)
+  target_link_libraries(sharpct_cli_options PUBLIC sharpct::sharpct Boost::program_options)
+  target_compile_options(sharpct_cli_options PRIVATE ${SHARPCT_WARNINGS})
   file(GLOB SHARPCT_CLI_SOURCES CONFIGURE_DEPENDS src/cli/*.cpp)
+  list(REMOVE_ITEM SHARPCT_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/options.cpp)
   add_executable(sharpct ${SHARPCT_CLI_SOURCES})
-  target_link_libraries(sharpct PRIVATE sharpct::sharpct Boost::program_options)
+  target_link_libraries(sharpct PRIVATE sharpct_cli_options)
   target_compile_options(sharpct PRIVATE ${SHARPCT_WARNINGS})
 endif()
 
@@ -75,6 +81,13 @@ set(SHARPCT_TESTDATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/sharpiso-te
 if(SHARPCT_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+# Fuzz targets of every header parser (fuzz/): replayed over their corpora by ctest, fuzzed
+# with libFuzzer by scripts/fuzz.sh (SHARPCT_FUZZ_ENGINE=libfuzzer, clang).
+option(SHARPCT_BUILD_FUZZ "Build the fuzz targets (fuzz/)" ON)
+if(SHARPCT_BUILD_FUZZ AND SHARPCT_BUILD_CLI)
+  add_subdirectory(fuzz)
 endif()
 
 option(SHARPCT_BUILD_BENCH "Build the micro-benchmarks (bench/)" ON)

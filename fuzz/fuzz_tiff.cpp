@@ -1,0 +1,7 @@
+// One TIFF slice as a stack: libtiff's parsing, then sharpct's checks of the directory.
+#include "fuzz_support.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+    sharpct_fuzz::openAndRead(sharpct_fuzz::writeFile("input.tif", data, size));
+    return 0;
+}
