@@ -12,10 +12,11 @@
 #include <fcntl.h>
 #include <sys/file.h>
 #include <sys/stat.h>
-#include <unistd.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -24,6 +25,8 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
+#include <random>
+#include <set>
 #include <sstream>
 #include <string>
 
@@ -549,6 +552,58 @@ TEST_F(Cli, AFullDiskWhileWritingIsOneErrorLineExitTwoAndNoFolderLeft) {
         EXPECT_NE(e.find("File too large"), std::string::npos) << e;
         EXPECT_FALSE(fs::exists(out)) << "the folder the run created is removed with its temporaries";
     }
+}
+
+TEST_F(Cli, SigkillAtTwentyMomentsLeavesTheEarlierOrTheNewSetWholeAndTheNextRunSweeps) {
+    // The earlier set: features.ply + summary.json. The new run adds vertices.ply. Killed at
+    // random moments over its whole duration, the folder must hold one set or the other, each
+    // file byte-identical to a reference run's (or, killed inside the commit, the journal that
+    // the next run completes); the next run leaves no temporary.
+    const fs::path ref = mDir / "ref", out = mDir / "out";
+    ASSERT_EQ(run("run -q --write features,vertices -o " + ref.string()).exitCode, 0);
+    const std::string features = slurp(ref / "features.ply"), vertices = slurp(ref / "vertices.ply");
+    const auto earlierRun = [&] { return run("run -q -o " + out.string()).exitCode; };
+    ASSERT_EQ(earlierRun(), 0);
+    const auto start = std::chrono::steady_clock::now();
+    ASSERT_EQ(run("run -q --write features,vertices -o " + (mDir / "timed").string()).exitCode, 0);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::mt19937 rng(20261218);
+    std::uniform_real_distribution<double> moment(0.0, 1.1 * seconds);
+    int earlier = 0, fresh = 0, journal = 0;
+    for (int i = 0; i < 20; ++i) {
+        SCOPED_TRACE("kill " + std::to_string(i));
+        const pid_t pid = ::fork();
+        ASSERT_GE(pid, 0);
+        if (pid == 0) {
+            std::freopen("/dev/null", "w", stderr);
+            ::execl(SHARPCT_CLI, SHARPCT_CLI, "run", "-q", "--write", "features,vertices", "-o", out.c_str(),
+                    static_cast<char*>(nullptr));
+            std::_Exit(127);
+        }
+        ::usleep(static_cast<useconds_t>(moment(rng) * 1e6));
+        ::kill(pid, SIGKILL);
+        int status = 0;
+        ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+        std::set<std::string> visible;
+        for (const auto& e : fs::directory_iterator(out))
+            if (e.path().filename().string()[0] != '.') visible.insert(e.path().filename().string());
+        if (fs::exists(out / ".sharpct-commit")) {
+            ++journal;
+        } else if (visible == std::set<std::string>{"features.ply", "summary.json"}) {
+            ++earlier;
+            EXPECT_EQ(slurp(out / "features.ply"), features);
+        } else {
+            ++fresh;
+            EXPECT_EQ(visible, (std::set<std::string>{"features.ply", "summary.json", "vertices.ply"}));
+            EXPECT_EQ(slurp(out / "features.ply"), features);
+            EXPECT_EQ(slurp(out / "vertices.ply"), vertices);
+        }
+        ASSERT_EQ(earlierRun(), 0);  // the next run: back to the earlier set, nothing hidden left
+        for (const auto& e : fs::directory_iterator(out))
+            EXPECT_NE(e.path().filename().string()[0], '.') << e.path();
+    }
+    std::printf("20 kills: %d earlier sets, %d new sets, %d inside the commit\n", earlier, fresh, journal);
+    EXPECT_GT(earlier, 0);  // the moments span the run: some before its commit
 }
 
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {

@@ -10,6 +10,7 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 #include <system_error>
 #include <utility>
@@ -23,6 +24,9 @@ namespace {
 // Process-wide, so two OutputSets on the same folder in one process never hand out the same
 // temporary name.
 std::atomic<unsigned long> gTempCounter{0};
+
+// The commit journal in the output folder (see writeJournal).
+constexpr const char* kJournal = ".sharpct-commit";
 
 std::string errnoText(int err) { return std::error_code(err, std::generic_category()).message(); }
 
@@ -72,6 +76,7 @@ void OutputSet::claimExistingFolder() {
     std::error_code ec;
     if (mLockFd >= 0 || !fs::is_directory(mDir, ec)) return;
     lockFolder();
+    replayJournal(false);
     removeStaleTemporaries();
 }
 
@@ -99,6 +104,7 @@ void OutputSet::unlockFolder() noexcept {
 // Temporaries are named .<name>.tmp-<pid>-<n>; with the folder locked, none can be live.
 void OutputSet::removeStaleTemporaries() const {
     std::error_code ec;
+    fs::remove(mDir / (std::string(kJournal) + ".tmp"), ec);
     for (const fs::directory_entry& e : fs::directory_iterator(mDir, ec)) {
         const std::string n = e.path().filename().string();
         const std::size_t at = n.rfind(".tmp-");
@@ -112,16 +118,6 @@ void OutputSet::removeStaleTemporaries() const {
             continue;
         std::error_code rm;
         if (e.is_regular_file(rm)) fs::remove(e.path(), rm);
-    }
-}
-
-void OutputSet::removeSuperseded() const {
-    std::error_code ec;
-    if (!mRecord.empty()) fs::remove(mDir / mRecord, ec);
-    for (const std::string& name : mOwned) {
-        bool written = false;
-        for (const Entry& e : mEntries) written = written || e.finalName == name;
-        if (!written) fs::remove(mDir / name, ec);
     }
 }
 
@@ -153,6 +149,7 @@ fs::path OutputSet::add(const std::string& finalName) {
                           "': " + (ec ? ec.message() : std::string("not a folder")));
         if (mLockFd < 0) {
             lockFolder();
+            replayJournal(false);
             removeStaleTemporaries();
         }
     }
@@ -178,21 +175,84 @@ void OutputSet::commit() {
     // The record goes last: it is renamed into place only beside the complete set.
     std::stable_partition(mEntries.begin(), mEntries.end(),
                           [&](const Entry& e) { return e.finalName != mRecord; });
-    removeSuperseded();
-    for (; mRenamed < mEntries.size(); ++mRenamed) {
-        const Entry& e = mEntries[mRenamed];
-        const fs::path target = mDir / e.finalName;
+    writeJournal();
+    try {
+        replayJournal(true);
+    } catch (...) {
         std::error_code ec;
-        fs::rename(e.tempPath, target, ec);
-        if (ec)
-            throw IoError("cannot rename '" + e.tempPath.string() + "' to '" + target.string() +
-                          "': " + ec.message() +
-                          (mRenamed > 0 ? " (earlier outputs of this run were already renamed)"
-                                        : ""));
+        fs::remove(mDir / kJournal, ec);  // the rest is abandoned: nothing left to roll forward
+        throw;
     }
-    syncDir(mDir);
+    mRenamed = mEntries.size();
     mState = State::Committed;
     unlockFolder();
+}
+
+// One line per step: "remove<TAB>name" for the previous record and the superseded outputs,
+// then "rename<TAB>temporary<TAB>name" per entry, the record last. Written under a temporary
+// name, flushed, then renamed into place: it exists whole or not at all.
+void OutputSet::writeJournal() const {
+    std::string text;
+    if (!mRecord.empty()) text += "remove\t" + mRecord + "\n";
+    for (const std::string& name : mOwned) {
+        bool written = false;
+        for (const Entry& e : mEntries) written = written || e.finalName == name;
+        if (!written && name != mRecord) text += "remove\t" + name + "\n";
+    }
+    for (const Entry& e : mEntries)
+        text += "rename\t" + e.tempPath.filename().string() + "\t" + e.finalName + "\n";
+    const fs::path tmp = mDir / (std::string(kJournal) + ".tmp");
+    {
+        std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+        out << text;
+        out.close();
+        if (!out) throw IoError("cannot write the commit journal '" + tmp.string() + "'");
+    }
+    syncFile(tmp);
+    std::error_code ec;
+    fs::rename(tmp, mDir / kJournal, ec);
+    if (ec) throw IoError("cannot rename '" + tmp.string() + "' into place: " + ec.message());
+    syncDir(mDir);
+}
+
+// Carries out the journal's steps, then removes it. Live (this run's commit), a failed rename
+// throws; replaying a killed run's journal at claim, steps whose temporary is gone are done
+// already and failures are skipped (the stale temporaries are removed next).
+void OutputSet::replayJournal(bool live) const {
+    std::ifstream in(mDir / kJournal, std::ios::binary);
+    if (!in) return;
+    std::vector<std::vector<std::string>> steps;
+    for (std::string line; std::getline(in, line);) {
+        std::vector<std::string> fields;
+        std::size_t from = 0;
+        for (std::size_t tab; (tab = line.find('\t', from)) != std::string::npos; from = tab + 1)
+            fields.push_back(line.substr(from, tab - from));
+        fields.push_back(line.substr(from));
+        steps.push_back(std::move(fields));
+    }
+    in.close();
+    const auto plainName = [](const std::string& n) {
+        return !n.empty() && n != "." && n != ".." && n.find('/') == std::string::npos;
+    };
+    bool renamed = false;
+    for (const std::vector<std::string>& f : steps) {
+        std::error_code ec;
+        if (f.size() == 2 && f[0] == "remove" && plainName(f[1])) {
+            fs::remove(mDir / f[1], ec);
+        } else if (f.size() == 3 && f[0] == "rename" && plainName(f[1]) && plainName(f[2])) {
+            if (!live && !fs::exists(mDir / f[1], ec)) continue;
+            fs::rename(mDir / f[1], mDir / f[2], ec);
+            if (ec && live)
+                throw IoError("cannot rename '" + (mDir / f[1]).string() + "' to '" +
+                              (mDir / f[2]).string() + "': " + ec.message() +
+                              (renamed ? " (earlier outputs of this run were already renamed)" : ""));
+            renamed = renamed || !ec;
+        }
+    }
+    syncDir(mDir);
+    std::error_code ec;
+    fs::remove(mDir / kJournal, ec);
+    syncDir(mDir);
 }
 
 void OutputSet::abandon() noexcept {

@@ -221,6 +221,33 @@ TEST_F(OutputSetTest, TemporariesOfAKilledRunAreRemovedWhenTheFolderIsClaimed) {
     EXPECT_EQ(listDir(mDir), (std::set<std::string>{".notes", ".a.tmp-x-1", "data.tmp-1-2"}));
 }
 
+TEST_F(OutputSetTest, ACommitKilledHalfWayIsCompletedByTheNextClaim) {
+    // What SIGKILL between two renames leaves: the journal, the new features.ply in place, the
+    // new summary still a temporary, the old summary gone, the old vertices.ply not yet removed
+    // (its removal comes first in the journal, but a killed run may stop anywhere).
+    writeText(mDir / "features.ply", "new");
+    writeText(mDir / "vertices.ply", "old");
+    writeText(mDir / ".summary.json.tmp-4242-1", "new record");
+    writeText(mDir / ".sharpct-commit",
+              "remove\tsummary.json\nremove\tvertices.ply\nrename\t.features.ply.tmp-4242-0\tfeatures.ply\n"
+              "rename\t.summary.json.tmp-4242-1\tsummary.json\n");
+    OutputSet next(mDir);
+    next.claimExistingFolder();
+    EXPECT_EQ(listDir(mDir), (std::set<std::string>{"features.ply", "summary.json"}));
+    EXPECT_EQ(readText(mDir / "features.ply"), "new");
+    EXPECT_EQ(readText(mDir / "summary.json"), "new record");
+}
+
+TEST_F(OutputSetTest, AJournalCannotReachOutsideItsFolder) {
+    fs::create_directories(mDir / "out");
+    writeText(mDir / "keep.txt", "mine");
+    writeText(mDir / "out" / ".sharpct-commit", "remove\t../keep.txt\nrename\t../keep.txt\tx\nremove\t..\n");
+    OutputSet next(mDir / "out");
+    next.claimExistingFolder();
+    EXPECT_EQ(readText(mDir / "keep.txt"), "mine");
+    EXPECT_TRUE(fs::is_empty(mDir / "out"));
+}
+
 TEST_F(OutputSetTest, TheRecordIsRenamedLastAndStaleOwnedOutputsGo) {
     // A previous run wrote vertices.ply and gradients.h5; this one does not: they would look
     // current beside the new summary. A file the tool does not own stays.

@@ -19,6 +19,11 @@
 /// - **Owned names**: the previous outputs of the tool that this set does not write again are
 ///   removed at commit, so nothing stale looks current.
 ///
+/// - **A journal**: commit() first writes its steps (removals, then renames) to
+///   `.sharpct-commit`, flushed, then carries them out and removes it. A run killed during
+///   the renames leaves the journal; the next set to claim the folder completes those steps
+///   first, so the interrupted set ends up complete (its temporaries were flushed whole).
+///
 /// commit() checks every temporary before it renames the first; a rename failing after an
 /// earlier one succeeded (e.g. the folder removed under us) is reported, with no record left.
 ///
@@ -90,7 +95,8 @@ private:
     void requireOpen(const char* what) const;
     void lockFolder();
     void removeStaleTemporaries() const;
-    void removeSuperseded() const;
+    void writeJournal() const;
+    void replayJournal(bool live) const;
     void unlockFolder() noexcept;
 
     std::filesystem::path mDir;
