@@ -29,6 +29,12 @@ set(SHARPCT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-co
 if(SHARPCT_WERROR)
   list(APPEND SHARPCT_WARNINGS -Werror)
 endif()
+# scripts/fuzz.sh builds with libFuzzer: every object then carries its coverage counters, so
+# that the fuzzer sees the parsers' branches, not only the targets'.
+set(SHARPCT_FUZZ_ENGINE "standalone" CACHE STRING "standalone (replay corpora) or libfuzzer (clang)")
+if(SHARPCT_FUZZ_ENGINE STREQUAL "libfuzzer")
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 if(SHARPCT_SANITIZE)
   add_compile_options(-fsanitize=${SHARPCT_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${SHARPCT_SANITIZE})

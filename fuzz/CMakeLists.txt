@@ -2,7 +2,6 @@
 # its corpus as a test (label "fuzz"): every seed, and every input a fuzzing run added, stays a
 # regression test. With SHARPCT_FUZZ_ENGINE=libfuzzer (clang) they link libFuzzer instead, for
 # scripts/fuzz.sh.
-set(SHARPCT_FUZZ_ENGINE "standalone" CACHE STRING "standalone (replay corpora) or libfuzzer (clang)")
 set(SHARPCT_FUZZ_TARGETS nrrd metaimage vgi hdf5 tiff raw_options config)
 foreach(name IN LISTS SHARPCT_FUZZ_TARGETS)
   if(SHARPCT_FUZZ_ENGINE STREQUAL "libfuzzer")
