@@ -372,6 +372,9 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         {"--spacing 1e-308,1,1", "out of range"},
         {"--spacing 1e-12,1,1", "--spacing must be in 1e-9 .. 1e9 mm"},
         {"--spacing 1,1,inf", "--spacing"},
+        {"--threads abc", "run: the argument ('abc') for option '--threads' is invalid"},
+        {"--no-such-option", "run: unrecognised option '--no-such-option'"},
+        {"second-input.nrrd", "run: too many positional options"},
     };
     for (const Case& c : cases) {
         SCOPED_TRACE(c.args);

@@ -570,7 +570,7 @@ int main(int argc, char** argv) {
         std::cerr << "sharpct: error: " << e.what() << "\n";
         return 2;
     } catch (const po::error& e) {
-        std::cerr << "sharpct " << command << ": " << e.what() << "\n";
+        std::cerr << "sharpct: error: " << command << ": " << e.what() << "\n";
         return 2;
     } catch (const std::bad_alloc&) {
         // Sizes are checked against the file and the memory limit before allocating; what is
