@@ -58,6 +58,7 @@ target_link_libraries(sharpct_lib
   PUBLIC TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB TIFF::TIFF)
 target_compile_options(sharpct_lib PRIVATE ${SHARPCT_WARNINGS})
+set_source_files_properties(src/version.cpp PROPERTIES COMPILE_DEFINITIONS SHARPCT_VERSION="${PROJECT_VERSION}")
 # The normals kernel's square root vectorises only without errno (its argument is never
 # negative, so nothing else changes).
 set_source_files_properties(src/gradient.cpp PROPERTIES COMPILE_OPTIONS -fno-math-errno)

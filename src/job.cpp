@@ -8,6 +8,7 @@
 #include "sharpct/io/ply.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
+#include "sharpct/version.hpp"
 
 #include <oneapi/tbb/task_arena.h>
 
@@ -417,6 +418,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
 
     JobReport report;
     nlohmann::json& j = report.summary;
+    j["sharpct_version"] = version();
     j["input"] = inputName;
     j["input_format"] = info.format;
     j["dims"] = toJson(geom.dims);
@@ -513,6 +515,7 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads) {
 
     JobReport report;
     nlohmann::json& j = report.summary;
+    j["sharpct_version"] = version();
     j["input"] = source.name();
     j["input_format"] = info.format;
     j["dims"] = toJson(geom.dims);

@@ -2,6 +2,7 @@
 // (clear message naming the file, exit code 2, no output left behind).
 #include "sharpct/io/nrrd.hpp"
 #include "sharpct/synth.hpp"
+#include "sharpct/version.hpp"
 
 #include "support/shared_data.hpp"
 #include <gtest/gtest.h>
@@ -607,6 +608,17 @@ TEST_F(Cli, SigkillAtTwentyMomentsLeavesTheEarlierOrTheNewSetWholeAndTheNextRunS
     }
     std::printf("20 kills: %d earlier sets, %d new sets, %d inside the commit\n", earlier, fresh, journal);
     EXPECT_GT(earlier, 0);  // the moments span the run: some before its commit
+}
+
+TEST_F(Cli, TheVersionIsPrintedAndRecordedInEverySummary) {
+    const Result v = run("--version");
+    EXPECT_EQ(v.exitCode, 0);
+    EXPECT_EQ(v.out, std::string("sharpct ") + sharpct::version() + "\n");
+    const std::string version = sharpct::version();
+    EXPECT_EQ(std::count(version.begin(), version.end(), '.'), 2) << version;
+    const fs::path out = mDir / "out";
+    ASSERT_EQ(run("run -q -o " + out.string()).exitCode, 0);
+    EXPECT_EQ(nlohmann::json::parse(slurp(out / "summary.json"))["sharpct_version"], version);
 }
 
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {

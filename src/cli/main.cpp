@@ -14,6 +14,7 @@
 #include "sharpct/score.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
+#include "sharpct/version.hpp"
 
 #include <signal.h>
 #include <unistd.h>
@@ -39,7 +40,7 @@ constexpr const char* kUsage =
     "  eval          the paper's Table 2/3 metrics against exact gradients\n"
     "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
     "  convert IN OUT  convert a volume between formats, slab by slab\n"
-    "Run 'sharpct <command> --help' for its options.\n";
+    "Run 'sharpct <command> --help' for its options; 'sharpct --version' for the version.\n";
 
 volatile std::sig_atomic_t gSignal = 0;
 
@@ -555,6 +556,10 @@ int main(int argc, char** argv) {
         return argc < 2 ? 2 : 0;
     }
     const std::string command = argv[1];
+    if (command == "--version") {
+        std::cout << "sharpct " << sharpct::version() << "\n";
+        return 0;
+    }
     const std::vector<std::string> args(argv + 2, argv + argc);
     try {
         if (command == "run") return runCommand(args);
@@ -564,7 +569,7 @@ int main(int argc, char** argv) {
         if (command == "eval") return evalCommand(args);
         if (command == "info") return infoCommand(args);
         if (command == "convert") return convertCommand(args);
-        std::cerr << "sharpct: unknown command '" << command << "'\n" << kUsage;
+        std::cerr << "sharpct: error: unknown command '" << command << "'\n" << kUsage;
         return 2;
     } catch (const sharpct::Error& e) {
         std::cerr << "sharpct: error: " << e.what() << "\n";

@@ -1,0 +1,7 @@
+#include "sharpct/version.hpp"
+
+namespace sharpct {
+
+const char* version() { return SHARPCT_VERSION; }
+
+}  // namespace sharpct
