@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <initializer_list>
@@ -514,11 +515,13 @@ void Hdf5VolumeReader::checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl,
     const auto stored = static_cast<long double>(H5Dget_storage_size(ds));
     // A dataset whose chunks were never written reads as its fill value everywhere: a 1 KB
     // file of "3000^3 samples" would be streamed for minutes to find nothing.
-    if (samples > ratio * stored + 65536.0L)
-        formatFail(mWho, "stores " + std::to_string(static_cast<std::uint64_t>(stored)) +
-                             " bytes for " + std::to_string(static_cast<std::uint64_t>(samples)) +
-                             " bytes of samples (shape " + shapeText(shape) +
+    if (samples > ratio * stored + 65536.0L) {
+        char text[64];  // the product of the shape may exceed any integer type
+        std::snprintf(text, sizeof text, "%.0Lf", samples);
+        formatFail(mWho, "stores " + std::to_string(static_cast<std::uint64_t>(stored)) + " bytes for " +
+                             text + " bytes of samples (shape " + shapeText(shape) +
                              "): the rest was never written and would read as the fill value");
+    }
 }
 
 void Hdf5VolumeReader::openFile() {

@@ -241,6 +241,16 @@ SliceLayout describe(TiffFile& file, const std::string& name) {
             !TIFFGetField(tif, TIFFTAG_TILELENGTH, &l.tileHeight) || l.tileWidth == 0 ||
             l.tileHeight == 0)
             throw FormatError(name + " is tiled but has no valid tile size" + file.takeError());
+        // Tiles are multiples of 16 and may overhang the image, never by a whole tile: a tile
+        // size beyond that is corrupt, and decoding one would allocate its size.
+        const auto fits = [](std::uint32_t tile, std::uint32_t image) {
+            return tile <= (image + 15u) / 16u * 16u;
+        };
+        if (!fits(l.tileWidth, l.width) || !fits(l.tileHeight, l.height))
+            throw FormatError(name + " has tiles of " + std::to_string(l.tileWidth) + " x " +
+                              std::to_string(l.tileHeight) + " for an image of " +
+                              std::to_string(l.width) + " x " + std::to_string(l.height) +
+                              " (corrupt tile size)");
     } else {
         TIFFGetFieldDefaulted(tif, TIFFTAG_ROWSPERSTRIP, &l.rowsPerStrip);
         l.rowsPerStrip = std::clamp<std::uint32_t>(l.rowsPerStrip, 1, l.height);
