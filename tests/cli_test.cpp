@@ -621,6 +621,23 @@ TEST_F(Cli, TheVersionIsPrintedAndRecordedInEverySummary) {
     EXPECT_EQ(nlohmann::json::parse(slurp(out / "summary.json"))["sharpct_version"], version);
 }
 
+TEST_F(Cli, AnHdf5FileThatCrashesTheHdf5LibraryIsAnErrorNotACrash) {
+    // Found by fuzz/fuzz_hdf5: libhdf5 1.10 reads through a null pointer in its group heap
+    // code on this file. sharpct opens each HDF5 file in a child process first.
+    const fs::path bad = fs::path(SHARPCT_SOURCE_DIR) / "fuzz/corpus/hdf5/segv-in-libhdf5-group-heap.h5";
+    ASSERT_TRUE(fs::exists(bad));
+    const fs::path out = mDir / "out";
+    for (const std::string& command : {"info " + bad.string(), "run " + bad.string() + " -o " + out.string()}) {
+        SCOPED_TRACE(command);
+        const Result r = run(command);
+        EXPECT_EQ(r.exitCode, 2) << r.err;
+        EXPECT_NE(r.err.find("sharpct: error: HDF5 file '" + bad.string() +
+                             "': the HDF5 library crashed reading the file's structure"),
+                  std::string::npos) << r.err;
+        EXPECT_TRUE(emptyOrMissing(out));
+    }
+}
+
 TEST_F(Cli, MissingSpacingOfAVolumeMadeHereDefaultsToOneWithAWarning) {
     const std::string body(4 * 4 * 4 * sizeof(float), '\0');
     const fs::path p = writeRaw("nospacing.nrrd",

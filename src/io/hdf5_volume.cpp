@@ -19,17 +19,24 @@
 #include "hdf5_util.hpp"
 
 #include <hdf5.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <initializer_list>
 #include <iostream>
 #include <map>
+#include <mutex>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <system_error>
@@ -841,9 +848,55 @@ void Hdf5VolumeWriter::close() {
                          std::to_string(mInfo.geometry.dims.z) + " planes; the file is incomplete");
 }
 
+/// libhdf5 1.10 can crash on a malformed file: fuzzing finds inputs that make its group and
+/// heap code read through a null pointer. Each file (by path, inode, size and modification
+/// time) is therefore opened first in a child process, which reads its structure and the
+/// samples at two corners; a child killed by a signal, or still busy after a minute, becomes
+/// a FormatError here instead of a crash or a hang of the tool. Cost: one fork per file.
+void openInAChildFirst(const std::string& path, const std::string& dataset) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0) return;  // the reader itself reports it
+    const std::string key = path + "\n" + dataset + "\n" + std::to_string(st.st_ino) + "\n" +
+                            std::to_string(st.st_size) + "\n" + std::to_string(st.st_mtim.tv_sec) +
+                            "." + std::to_string(st.st_mtim.tv_nsec);
+    static std::mutex mutex;
+    static std::set<std::string> safe;
+    const std::lock_guard<std::mutex> lock(mutex);
+    if (safe.count(key)) return;
+    std::fflush(nullptr);
+    const pid_t pid = ::fork();
+    if (pid < 0) return;  // no child to spare: open directly
+    if (pid == 0) {
+        try {
+            Hdf5VolumeReader r(path, dataset);
+            const Index3 n = r.info().geometry.dims;
+            std::array<std::byte, 8> sample{};
+            r.readBox({{0, 0, 0}, {1, 1, 1}}, sample.data());
+            r.readBox({{n.x - 1, n.y - 1, n.z - 1}, n}, sample.data());
+        } catch (...) {  // a clean error: the parent meets it again and reports it
+        }
+        std::_Exit(0);
+    }
+    int status = 0;
+    for (int waited = 0; ::waitpid(pid, &status, WNOHANG) == 0; ++waited) {
+        if (waited == 60000) {
+            ::kill(pid, SIGKILL);
+            ::waitpid(pid, &status, 0);
+            formatFail(subject(path), "the HDF5 library did not finish reading the file's structure in "
+                                      "60 s; the file is malformed");
+        }
+        ::usleep(1000);
+    }
+    if (WIFSIGNALED(status))
+        formatFail(subject(path), "the HDF5 library crashed reading the file's structure (signal " +
+                                      std::to_string(WTERMSIG(status)) + "); the file is malformed");
+    safe.insert(key);
+}
+
 }  // namespace
 
 std::unique_ptr<VolumeReader> openHdf5Volume(const std::string& path, const std::string& dataset) {
+    openInAChildFirst(path, dataset);
     return std::make_unique<Hdf5VolumeReader>(path, dataset);
 }
 
