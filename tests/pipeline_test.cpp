@@ -26,6 +26,13 @@ Parameters defaultParameters(const SynthField& f) {
     return p;
 }
 
+/// The defaults as a job sets them for a volume: the smoothing chosen from its sample planes.
+Parameters jobDefaults(const SynthField& f) {
+    Parameters p = defaultParameters(f);
+    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(f.scalar, f.isovalue));
+    return p;
+}
+
 Parameters paperParameters(const SynthField& f) {
     Parameters p = Parameters::paper();
     p.isovalue = f.isovalue;
@@ -81,8 +88,7 @@ TEST(Pipeline, TiltedCubeWithTheDefaultsHasEightExactCornersAndEdgesOnTheTrueEdg
     const SynthSpec spec = defaultSynthSpec("cube");
     const SynthField field = synthesize(spec);
     const SharpFeatures truth = sharpFeatures(spec);
-    Parameters p = defaultParameters(field);
-    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(field.scalar, field.isovalue));
+    const Parameters p = jobDefaults(field);
     EXPECT_EQ(p.smoothSigmaVoxels, (Vec3d{0.0, 0.0, 0.0}));
     const RunResult r = runInCore(field.scalar, p);
     int corners = 0;
@@ -173,9 +179,7 @@ TEST(Pipeline, AnisotropicTwoCubeWithTheDefaultsKeepsEveryCornerSaddlesIncluded)
     const SynthSpec spec = defaultSynthSpec("twocube");
     const SynthField field = synthesize(spec);
     const SharpFeatures truth = sharpFeatures(spec);
-    Parameters p = defaultParameters(field);
-    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(field.scalar, field.isovalue));
-    const RunResult r = runInCore(field.scalar, p);
+    const RunResult r = runInCore(field.scalar, jobDefaults(field));
     ASSERT_EQ(truth.cornersMm.size(), 20u);
     int found = 0, corners = 0;
     for (const Vec3d& c : truth.cornersMm) {
