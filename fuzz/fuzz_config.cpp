@@ -7,7 +7,8 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
     namespace po = boost::program_options;
-    const std::string path = sharpct_fuzz::writeFile("input.ini", data, size);
+    const sharpct_fuzz::InputFile input("input.ini", data, size);
+    const std::string& path = input.path();
     po::options_description d("fuzz");
     d.add_options()("config", po::value<std::string>(), "INI file");
     d.add(sharpct::cli::algorithmOptions());

@@ -4,7 +4,8 @@
 #include "sharpct/io/nrrd.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-    const std::string path = sharpct_fuzz::writeFile("input.nrrd", data, size);
+    const sharpct_fuzz::InputFile input("input.nrrd", data, size);
+    const std::string& path = input.path();
     sharpct_fuzz::openAndRead(path);
     try {
         const sharpct::io::NrrdHeader h = sharpct::io::readNrrdHeader(path);

@@ -25,7 +25,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         return 0;
     }
     const std::string body = input.substr(eol + 1);
-    sharpct_fuzz::openAndRead(
-        sharpct_fuzz::writeFile("input.raw", reinterpret_cast<const std::uint8_t*>(body.data()), body.size()), raw);
+    const sharpct_fuzz::InputFile file("input.raw", reinterpret_cast<const std::uint8_t*>(body.data()), body.size());
+    sharpct_fuzz::openAndRead(file.path(), raw);
     return 0;
 }

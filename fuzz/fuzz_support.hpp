@@ -14,6 +14,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 namespace sharpct_fuzz {
@@ -30,8 +31,31 @@ inline const std::filesystem::path& scratch() {
     return dir;
 }
 
-/// Writes `bytes` to scratch()/name and returns the path.
-inline std::string writeFile(const std::string& name, const std::uint8_t* data, std::size_t size) {
+/// Writes `bytes` to a file of its own, scratch()/N-name, removed with the object: each input
+/// is a new file (inode), as a user's files are, so nothing keyed by the file (the HDF5 child
+/// check) mistakes one input for the last.
+class InputFile {
+public:
+    InputFile(const std::string& name, const std::uint8_t* data, std::size_t size) {
+        static unsigned long counter = 0;
+        mPath = (scratch() / (std::to_string(counter++) + "-" + name)).string();
+        std::ofstream out(mPath, std::ios::binary | std::ios::trunc);
+        out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
+    }
+    ~InputFile() {
+        std::error_code ec;
+        std::filesystem::remove(mPath, ec);
+    }
+    InputFile(const InputFile&) = delete;
+    InputFile& operator=(const InputFile&) = delete;
+    const std::string& path() const { return mPath; }
+
+private:
+    std::string mPath;
+};
+
+/// A fixed file in scratch() (made once): what an input may name beside it.
+inline std::string writeFixedFile(const std::string& name, const std::uint8_t* data, std::size_t size) {
     const std::filesystem::path p = scratch() / name;
     std::ofstream out(p, std::ios::binary | std::ios::trunc);
     out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));

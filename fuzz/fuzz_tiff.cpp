@@ -2,6 +2,7 @@
 #include "fuzz_support.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-    sharpct_fuzz::openAndRead(sharpct_fuzz::writeFile("input.tif", data, size));
+    const sharpct_fuzz::InputFile input("input.tif", data, size);
+    sharpct_fuzz::openAndRead(input.path());
     return 0;
 }

@@ -4,9 +4,10 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
     static const std::string rawBeside = [] {
         const std::vector<std::uint8_t> bytes(4096, 7);
-        return sharpct_fuzz::writeFile("volume.raw", bytes.data(), bytes.size());
+        return sharpct_fuzz::writeFixedFile("volume.raw", bytes.data(), bytes.size());
     }();
     (void)rawBeside;
-    sharpct_fuzz::openAndRead(sharpct_fuzz::writeFile("input.vgi", data, size));
+    const sharpct_fuzz::InputFile input("input.vgi", data, size);
+    sharpct_fuzz::openAndRead(input.path());
     return 0;
 }

@@ -357,6 +357,7 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         std::ofstream big(mDir / "big.ini");
         big << "alpha1 = 5\n" << std::string(1 << 21, '#') << "\n";
     }
+    std::ofstream(mDir / "placeholder.ini") << "alpha1 = 5\n%original_token% = 1\n";
     struct Case {
         std::string args, expect;
     };
@@ -376,6 +377,10 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         {"--threads abc", "run: the argument ('abc') for option '--threads' is invalid"},
         {"--no-such-option", "run: unrecognised option '--no-such-option'"},
         {"second-input.nrrd", "run: too many positional options"},
+        // Boost's message templates loop for ever on their own placeholders (found by fuzzing).
+        {"--threads %value%", "'%value%' cannot be parsed"},
+        {"--%canonical_option%", "'%canonical_option%' cannot be parsed"},
+        {"--config " + (mDir / "placeholder.ini").string(), "placeholder.ini: '%original_token%' cannot be parsed"},
     };
     for (const Case& c : cases) {
         SCOPED_TRACE(c.args);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <sstream>
 
 namespace sharpct::cli {
@@ -109,10 +110,21 @@ void checkConfigFile(const std::string& path) {
         throw IoError(path + ": config file is " + std::to_string(size) + " bytes (at most 1 MiB)");
 }
 
+/// Boost.Program_options builds its messages by replacing %option%, %value% and the like in
+/// a template; a token holding one of those names makes that replacement loop for ever (a
+/// config key "%canonical_option%", or `--threads %value%`, hung the tool). Such text is
+/// refused before Boost sees it.
+void rejectBoostPlaceholders(const std::string& text, const std::string& where) {
+    for (const char* token : {"%option%", "%value%", "%original_token%", "%prefix%", "%canonical_option%"})
+        if (text.find(token) != std::string::npos)
+            throw ValueError(where + ": '" + token + "' cannot be parsed as an option or a value");
+}
+
 }  // namespace
 
 po::variables_map parse(const std::vector<std::string>& args, const po::options_description& visible,
                         const po::positional_options_description& positional) {
+    for (const std::string& a : args) rejectBoostPlaceholders(a, "argument '" + a + "'");
     po::variables_map vm;
     po::store(po::command_line_parser(args).options(visible).positional(positional).run(), vm);
     if (vm.count("config")) {
@@ -120,6 +132,10 @@ po::variables_map parse(const std::vector<std::string>& args, const po::options_
         checkConfigFile(path);
         std::ifstream in(path);
         if (!in) throw IoError(path + ": cannot open config file");
+        const std::string text{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+        rejectBoostPlaceholders(text, path);
+        in.clear();
+        in.seekg(0);
         try {
             po::store(po::parse_config_file(in, visible, false), vm);
         } catch (const po::error& e) {
