@@ -867,6 +867,9 @@ void openInAChildFirst(const std::string& path, const std::string& dataset) {
     const pid_t pid = ::fork();
     if (pid < 0) return;  // no child to spare: open directly
     if (pid == 0) {
+        // A crash must end the child by its signal, whatever handlers the process installed
+        // (a sanitizer's or a fuzzer's would report it and exit instead).
+        for (const int sig : {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT}) ::signal(sig, SIG_DFL);
         try {
             Hdf5VolumeReader r(path, dataset);
             const Index3 n = r.info().geometry.dims;
@@ -887,9 +890,12 @@ void openInAChildFirst(const std::string& path, const std::string& dataset) {
         }
         ::usleep(1000);
     }
-    if (WIFSIGNALED(status))
-        formatFail(subject(path), "the HDF5 library crashed reading the file's structure (signal " +
-                                      std::to_string(WTERMSIG(status)) + "); the file is malformed");
+    // The child exits 0 whenever the reader returned or threw: anything else is a crash.
+    if (WIFSIGNALED(status) || !WIFEXITED(status) || WEXITSTATUS(status) != 0)
+        formatFail(subject(path), "the HDF5 library crashed reading the file's structure (" +
+                                      (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status))
+                                                           : "exit status " + std::to_string(WEXITSTATUS(status))) +
+                                      "); the file is malformed");
     safe.insert(key);
 }
 
