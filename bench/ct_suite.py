@@ -11,6 +11,7 @@ no feature on a fillet).
                       [--variant NAME=ARGS ...] [--json out.json]
 """
 import argparse
+import hashlib
 import json
 import os
 import shlex
@@ -54,9 +55,21 @@ def run(cmd):
 
 
 def phantom(sharpct, work, name, args):
+    """The case's volume and truth, made again unless the cached pair was made by this very
+    binary (its SHA-256) from the same arguments (a sidecar records both)."""
     path = os.path.join(work, name + ".nrrd")
-    if not os.path.exists(path):
+    stamp = path + ".made-by"
+    with open(sharpct, "rb") as f:
+        made_by = hashlib.sha256(f.read()).hexdigest() + "\n" + args + "\n"
+    try:
+        with open(stamp) as f:
+            fresh = f.read() == made_by and os.path.exists(path)
+    except OSError:
+        fresh = False
+    if not fresh:
         run([sharpct, "phantom"] + shlex.split(args) + ["-o", path])
+        with open(stamp, "w") as f:
+            f.write(made_by)
     return path, os.path.join(work, name + ".truth.json")
 
 

@@ -82,7 +82,8 @@ private:
 
 /// Whether the planes' unit normals, as angles about `edge`, leave a gap of at least gapDeg
 /// between two of them (sorted around the circle the normals lie on).
-bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, double gapDeg) {
+bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, double gapDeg,
+                  double spreadFactor) {
     const Eigen::Vector3d t(edge[0], edge[1], edge[2]);
     // Angles from the mean normal, so that the normals (all within a half-turn of it) never
     // straddle the cut of atan2.
@@ -104,8 +105,9 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
     std::sort(angles.begin(), angles.end());
     // A gap between two faces: each side holds a tenth of the planes' weight at least (a
     // stray plane far off does not make one), and the gap is wider than the spread of the
-    // planes (of a tenth of the largest weight or more) on either side: two faces rather than
-    // one curved surface sampled at grid rows, which leaves gaps too.
+    // planes (of a tenth of the largest weight or more) on either side, times spreadFactor:
+    // two faces rather than one curved surface sampled at grid rows or split by a band of
+    // unreliable vertices, which leaves gaps too.
     const double gap = gapDeg * M_PI / 180.0, minSide = 0.1 * total;
     double maxWeight = 0.0;
     for (const auto& a : angles) maxWeight = std::max(maxWeight, a.second);
@@ -123,7 +125,7 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
         below += angles[i].second;
         const double width = angles[i + 1].first - angles[i].first;
         if (width >= gap && below >= minSide && total - below >= minSide &&
-            width >= std::max(spread(0, i + 1), spread(i + 1, angles.size())))
+            width >= spreadFactor * std::max(spread(0, i + 1), spread(i + 1, angles.size())))
             return true;
     }
     return false;
@@ -273,7 +275,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             solve = solveVertex(planes.data(), planes.size(), isovalue, q,
                                 solve.singularValues[2] / solve.singularValues[0]);
         if (params.edgeGapDeg > 0.0 && solve.solved && solve.largeValues == 2 &&
-            !hasNormalGap(planes, solve.edgeDirection, params.edgeGapDeg))
+            !hasNormalGap(planes, solve.edgeDirection, params.edgeGapDeg, params.edgeGapSpreadFactor))
             solve = solveVertex(planes.data(), planes.size(), isovalue, q, 1.0 - 1e-12);
         IsoVertex v;
         v.cube = c;

@@ -6,6 +6,7 @@
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/io/output_set.hpp"
 #include "sharpct/io/ply.hpp"
+#include "sharpct/io/resample_z.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
@@ -41,6 +42,7 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
             {"far_limit_cubes", p.features.farLimitCubes},
             {"sparsify_order", p.sparsify.cornersFirst ? "corners-first" : "distance"},
             {"smooth_sigma_voxels", toJson(p.smoothSigmaVoxels)},
+            {"resample_z", p.resampleZ ? "auto" : "off"},
             {"reliability", p.reliable.model == ReliabilityModel::Curvature ? "curvature" : "paper"},
             {"curvature_radius_voxels", p.reliable.curvatureRadiusVoxels},
             {"alpha0_deg", p.reliable.alpha0Deg},
@@ -49,6 +51,7 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
             {"crossing_anchors", p.features.crossingAnchors},
             {"plane_weight_radius_voxels", p.features.planeWeightRadiusVoxels},
             {"edge_gap_deg", p.features.edgeGapDeg},
+            {"edge_gap_spread", p.features.edgeGapSpreadFactor},
             {"corner_threshold", p.features.cornerThreshold},
             {"sparsify_distance_voxels", p.sparsify.minDistanceVoxels}};
 }
@@ -80,6 +83,11 @@ IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> h
         throw ValueError(msg.str());
     }
     return c;
+}
+
+double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample) {
+    if (sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature) return 1.0;
+    return io::isotropicZFactor(geometry);
 }
 
 Vec3d chooseSmoothing(const SampledPlanes& sample) {
@@ -149,6 +157,8 @@ void validateParameters(const Parameters& p) {
         throw ValueError("--plane-weight-radius must be >= 0");
     if (!(p.features.edgeGapDeg >= 0.0 && p.features.edgeGapDeg < 180.0))
         throw ValueError("--edge-gap must be in [0, 180) degrees");
+    if (!(p.features.edgeGapSpreadFactor >= 0.0 && p.features.edgeGapSpreadFactor <= 100.0))
+        throw ValueError("--edge-gap-spread must be in [0, 100]");
     if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
         throw ValueError("--corner-threshold must be in [0, 1)");
     if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
@@ -182,15 +192,23 @@ public:
         if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
         else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
-        return r;
+        mInputInfo = r->info();
+        return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ) : std::move(r);
     }
     std::string name() const {
         return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
     }
+    /// The input's own header (before any resampling), once open() has run.
+    const io::VolumeInfo& inputInfo() const { return mInputInfo; }
+    /// Later open()s read the input resampled along z by `factor` (1: as it is).
+    void resampleAlongZ(double factor) { mResampleZ = factor; }
+    double resampleFactor() const { return mResampleZ; }
 
 private:
     const JobOptions& mOptions;
     Volume mDemo;
+    mutable io::VolumeInfo mInputInfo;
+    double mResampleZ = 1.0;
 };
 
 /// Throws Cancelled when the job's interrupter asks to stop, between passes.
@@ -253,10 +271,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     // Everything that can fail on bad input happens before the first output file exists:
     // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
     // Without that pass (see below) they fail in the main pass, whose outputs stay temporary.
-    const Source source(options);
+    Source source(options);
     const std::string inputName = source.name();
     std::unique_ptr<io::VolumeReader> reader = source.open();
-    const io::VolumeInfo info = reader->info();
+    io::VolumeInfo info = reader->info();  // the grid the run works on (resampled below)
     const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
         throw FormatError(inputName + ": needs at least 2 samples per axis");
@@ -304,7 +322,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     // The sample planes give the default minimum gradient (their value range) and the default
     // smoothing (the field's profile across the isovalue).
     std::optional<SampledPlanes> sample;
-    if (!options.minGradient || !options.smoothSigmaVoxels) {
+    const bool mayResample = options.params.resampleZ && io::isotropicZFactor(geom) > 1.0;
+    if (!options.minGradient || !options.smoothSigmaVoxels || mayResample) {
         if (options.inCore) {
             sample = samplePlanes(volume, iso.value);
         } else {
@@ -314,6 +333,14 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
     }
     stopIfInterrupted(options, "the sample planes");
+    if (const double factor = mayResample ? chooseResampleZ(geom, *sample) : 1.0; factor > 1.0) {
+        source.resampleAlongZ(factor);  // the main pass reads the resampled planes
+        if (options.inCore) {
+            Volume resampled = io::readWholeVolume(*io::resampleZ(std::make_unique<io::MemoryReader>(volume), factor));
+            volume = std::move(resampled);
+        }
+        info = io::resampledZInfo(info, factor);
+    }
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     params.features.smoothVertices = options.writeVertices;  // else only sharp ones are written
@@ -328,8 +355,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     {
         std::ostringstream s;
         s.precision(10);
-        s << "sharpct: " << inputName << ": " << geom.dims.x << "x" << geom.dims.y << "x"
-          << geom.dims.z << " " << scalarTypeName(info.type) << ", isovalue " << iso.value << " ("
+        const io::VolumeInfo& in = source.inputInfo();
+        s << "sharpct: " << inputName << ": " << in.geometry.dims.x << "x" << in.geometry.dims.y << "x"
+          << in.geometry.dims.z << " " << scalarTypeName(in.type);
+        if (geom.dims.z != in.geometry.dims.z) s << ", resampled along z to " << geom.dims.z << " planes";
+        s << ", isovalue " << iso.value << " ("
           << iso.source << "), " << (options.inCore ? "in-core" : "streaming") << ", " << threads
           << " threads";
         log(s.str());
@@ -421,10 +451,16 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["sharpct_version"] = version();
     j["input"] = inputName;
     j["input_format"] = info.format;
-    j["dims"] = toJson(geom.dims);
-    j["spacing"] = toJson(geom.spacingMm);
-    j["origin"] = toJson(geom.originMm);
-    j["dtype"] = scalarTypeName(info.type);
+    const GridGeometry& inputGeom = source.inputInfo().geometry;
+    j["dims"] = toJson(inputGeom.dims);
+    j["spacing"] = toJson(inputGeom.spacingMm);
+    j["origin"] = toJson(inputGeom.originMm);
+    j["dtype"] = scalarTypeName(source.inputInfo().type);
+    // The grid the run worked on, which cube indices (and gradients.h5) refer to.
+    j["grid"] = {{"dims", toJson(geom.dims)},
+                 {"spacing", toJson(geom.spacingMm)},
+                 {"resample_z_factor", source.resampleFactor()},
+                 {"dtype", scalarTypeName(info.type)}};
     j["value_range"] = {stats.minValue, stats.maxValue};
     j["isovalue"] = iso.value;
     j["isovalue_source"] = iso.source;

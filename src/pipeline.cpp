@@ -44,6 +44,7 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 
 Parameters::Parameters() {
     smoothSigmaVoxels = {0.8, 0.8, 0.8};
+    resampleZ = true;
     reliable.model = ReliabilityModel::Curvature;
     reliable.curvatureRadiusVoxels = 10.0;
     reliable.alpha0Deg = 2.0;
@@ -53,6 +54,7 @@ Parameters::Parameters() {
     features.farLimitCubes = 1.5;
     features.planeWeightRadiusVoxels = 1.5;
     features.edgeGapDeg = 15.0;
+    features.edgeGapSpreadFactor = 2.0;
     sparsify.minDistanceVoxels = 1.25;
 }
 

@@ -37,6 +37,11 @@ struct FeatureParams {
     /// edge direction, leave a gap of at least this many degrees: the two faces of an edge
     /// (their unreliable blend between them) rather than one curved surface's continuum.
     double edgeGapDeg = 0.0;
+    /// The gap must also be this many times the angular spread of the normals on either side:
+    /// two flat faces leave a gap wide against their own spread; a curved surface whose
+    /// unreliable band (curvature near the bound) splits its normals leaves one no wider than
+    /// the arc on each side.
+    double edgeGapSpreadFactor = 1.0;
     /// Beyond the paper: > eigenThreshold, the bound the third singular value must pass for a
     /// corner (a vertex below it is an edge). 0: eigenThreshold, as in the paper.
     double cornerThreshold = 0.0;

@@ -62,6 +62,13 @@ constexpr double kSmoothingProfileCurvature = 0.1;
 /// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
 Vec3d chooseSmoothing(const SampledPlanes& sample);
 
+/// The default z resampling of a run (Parameters::resampleZ): io::isotropicZFactor where the
+/// sample planes' profile curvature reaches kSmoothingProfileCurvature (a blurred scan:
+/// interpolated planes put its coarse slices on the pixels' spacing), else 1 (a distance
+/// field's central differences are exact on its own grid; interpolation would only round its
+/// creases).
+double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample);
+
 /// Below this share of the isosurface's vertices marked reliable a run explains itself
 /// (diagnose): its features are sparse or missing, and the cause is nearly always noise.
 constexpr double kFewReliableShare = 0.05;

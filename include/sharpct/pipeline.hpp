@@ -39,6 +39,11 @@ struct Parameters {
     double isovalue = 0.0;     ///< sigma (resolved by the caller; see chooseIsovalue)
     double minGradient = 0.0;  ///< gradients below this magnitude are undefined
     Vec3d smoothSigmaVoxels{0.0, 0.0, 0.0};  ///< Gaussian pre-smoothing (smooth.hpp); 0: off
+    /// Where z is coarser than x and y and the field is not linear across its isovalue (a
+    /// scan, chooseResampleZ), read the volume resampled along z to their spacing
+    /// (io/resample_z.hpp) and work on that grid. Applied where the volume is opened (runJob);
+    /// runInCore and runStreaming work on the grid they are given.
+    bool resampleZ = false;
     ReliableParams reliable;
     FeatureParams features;
     SparsifyParams sparsify;

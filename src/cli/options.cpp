@@ -35,6 +35,11 @@ po::options_description algorithmOptions(const Parameters& p) {
          "solutions farther than this many cube widths outside their cube fall back to q")
         ("sparsify-order", po::value<std::string>()->default_value("corners-first"),
          "corners-first, or distance (the paper's plain order)")
+        ("resample-z", po::value<std::string>()->default_value(p.resampleZ ? "auto" : "off"),
+         "auto: where z is coarser than x and y and the field is not linear across its isovalue "
+         "(a scan), work on planes resampled to their spacing; off")
+        ("edge-gap-spread", po::value<double>()->default_value(p.features.edgeGapSpreadFactor),
+         "an edge's normal gap must also be this many times the spread on either side")
         ("smooth", po::value<std::string>()->default_value("auto"),
          "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.8 unless the "
          "field is linear across its isosurface (a distance field)")
@@ -71,6 +76,10 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     p.features.select.cubeScale = vm["cube-scale"].as<double>();
     p.features.eigenThreshold = vm["eigen-threshold"].as<double>();
     p.features.farLimitCubes = vm["far-limit"].as<double>();
+    const std::string resample = vm["resample-z"].as<std::string>();
+    if (resample == "auto") p.resampleZ = true;
+    else if (resample == "off") p.resampleZ = false;
+    else throw ValueError("--resample-z must be auto or off, got '" + resample + "'");
     const std::string smooth = vm["smooth"].as<std::string>();
     if (smooth != "auto")
         p.smoothSigmaVoxels = smooth.find(',') == std::string::npos
@@ -79,6 +88,7 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     p.features.select.componentNearSurface = vm["component-near-surface"].as<bool>();
     p.features.crossingAnchors = vm["crossing-anchors"].as<bool>();
     p.features.edgeGapDeg = vm["edge-gap"].as<double>();
+    p.features.edgeGapSpreadFactor = vm["edge-gap-spread"].as<double>();
     p.features.cornerThreshold = vm["corner-threshold"].as<double>();
     p.sparsify.minDistanceVoxels = vm["sparsify-distance"].as<double>();
     p.features.planeWeightRadiusVoxels = vm["plane-weight-radius"].as<double>();
