@@ -85,13 +85,21 @@ IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> h
     return c;
 }
 
+namespace {
+
+/// Whether the sample planes show a field linear across its isovalue (a distance field).
+bool linearProfile(const SampledPlanes& sample) {
+    return sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature;
+}
+
+}  // namespace
+
 double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample) {
-    if (sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature) return 1.0;
-    return io::isotropicZFactor(geometry);
+    return linearProfile(sample) ? 1.0 : io::isotropicZFactor(geometry);
 }
 
 Vec3d chooseSmoothing(const SampledPlanes& sample) {
-    if (sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature) return {0.0, 0.0, 0.0};
+    if (linearProfile(sample)) return {0.0, 0.0, 0.0};
     return Parameters().smoothSigmaVoxels;
 }
 
@@ -192,14 +200,11 @@ public:
         if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
         else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
-        mInputInfo = r->info();
         return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ) : std::move(r);
     }
     std::string name() const {
         return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
     }
-    /// The input's own header (before any resampling), once open() has run.
-    const io::VolumeInfo& inputInfo() const { return mInputInfo; }
     /// Later open()s read the input resampled along z by `factor` (1: as it is).
     void resampleAlongZ(double factor) { mResampleZ = factor; }
     double resampleFactor() const { return mResampleZ; }
@@ -207,7 +212,6 @@ public:
 private:
     const JobOptions& mOptions;
     Volume mDemo;
-    mutable io::VolumeInfo mInputInfo;
     double mResampleZ = 1.0;
 };
 
@@ -274,7 +278,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     Source source(options);
     const std::string inputName = source.name();
     std::unique_ptr<io::VolumeReader> reader = source.open();
-    io::VolumeInfo info = reader->info();  // the grid the run works on (resampled below)
+    const io::VolumeInfo input = reader->info();  // the file's own grid
+    io::VolumeInfo info = input;                  // the grid the run works on (resampled below)
     const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
         throw FormatError(inputName + ": needs at least 2 samples per axis");
@@ -355,10 +360,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     {
         std::ostringstream s;
         s.precision(10);
-        const io::VolumeInfo& in = source.inputInfo();
-        s << "sharpct: " << inputName << ": " << in.geometry.dims.x << "x" << in.geometry.dims.y << "x"
-          << in.geometry.dims.z << " " << scalarTypeName(in.type);
-        if (geom.dims.z != in.geometry.dims.z) s << ", resampled along z to " << geom.dims.z << " planes";
+        s << "sharpct: " << inputName << ": " << input.geometry.dims.x << "x" << input.geometry.dims.y << "x"
+          << input.geometry.dims.z << " " << scalarTypeName(input.type);
+        if (geom.dims.z != input.geometry.dims.z) s << ", resampled along z to " << geom.dims.z << " planes";
         s << ", isovalue " << iso.value << " ("
           << iso.source << "), " << (options.inCore ? "in-core" : "streaming") << ", " << threads
           << " threads";
@@ -451,11 +455,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["sharpct_version"] = version();
     j["input"] = inputName;
     j["input_format"] = info.format;
-    const GridGeometry& inputGeom = source.inputInfo().geometry;
+    const GridGeometry& inputGeom = input.geometry;
     j["dims"] = toJson(inputGeom.dims);
     j["spacing"] = toJson(inputGeom.spacingMm);
     j["origin"] = toJson(inputGeom.originMm);
-    j["dtype"] = scalarTypeName(source.inputInfo().type);
+    j["dtype"] = scalarTypeName(input.type);
     // The grid the run worked on, which cube indices (and gradients.h5) refer to.
     j["grid"] = {{"dims", toJson(geom.dims)},
                  {"spacing", toJson(geom.spacingMm)},
