@@ -51,7 +51,7 @@ Parameters::Parameters() {
     reliable.curvatureSteps = 2;
     reliable.extendIterations = 0;
     features.select.cubeScale = 3.0;
-    features.farLimitCubes = 1.5;
+    features.farLimitCubes = 2.0;
     features.planeWeightRadiusVoxels = 1.5;
     features.edgeGapDeg = 15.0;
     features.edgeGapSpreadFactor = 2.0;

@@ -27,7 +27,7 @@ struct Parameters {
     /// The CT method: Gaussian pre-smoothing of 0.8 voxel; reliability by a curvature bound
     /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; planes
     /// weighted by distance (1.5 voxels beyond the nearest); edges with a 15-degree gap in
-    /// their normals; cube scale 3, far limit 1.5; sharp points kept 1.25 voxels apart. The
+    /// their normals; cube scale 3, far limit 2; sharp points kept 1.25 voxels apart. The
     /// rest is the paper's (region radius 4, eigen threshold 0.1, first-order planes, G'
     /// through every unreliable vertex).
     Parameters();

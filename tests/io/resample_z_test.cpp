@@ -124,17 +124,19 @@ protected:
     ResampleZJob() : TempDirTest("sharpct-resample") {}
 };
 
-TEST_F(ResampleZJob, CtPhantomWithCoarseSlicesMeetsTheTargetsOnlyResampled) {
-    // bench/ct_suite.py's block-r132-z15-cup: z 1.5x coarser, PSF 1.1 voxel, cupping 20 %.
+TEST_F(ResampleZJob, CtPhantomWithCoarseSlicesIsFoundResampledAndNotOnItsOwnGrid) {
+    // bench/ct_suite.py's block-r123-z25: tilted, z 2.5x coarser, PSF 0.8 voxel, noise 1.5 %.
+    // On the scan's own grid one z step turns the holes' walls past the curvature bound and
+    // their bands of unreliable normals read as edges; resampled, precision and recall rise
+    // by 0.09 (measured 0.933 / 0.941 against 0.847 / 0.851).
     PhantomSpec spec;
     spec.part = "block";
-    spec.rotationAxis = {1, -3, 2};
-    spec.rotationDeg = 71.0;
-    spec.dims = {160, 160, 107};
-    spec.spacingMm = {0.1, 0.1, 0.15};
-    spec.psfSigmaVoxels = {1.1, 1.1, 1.1};
+    spec.rotationAxis = {1, 2, 3};
+    spec.rotationDeg = 37.0;
+    spec.dims = {160, 160, 64};
+    spec.spacingMm = {0.1, 0.1, 0.25};
+    spec.psfSigmaVoxels = {0.8, 0.8, 0.8};
     spec.noise = 0.015;
-    spec.cupping = 0.2;
     const std::string input = file("block.nrrd");
     io::writeNrrd(input, makePhantom(spec));
     const PhantomTruth truth = phantomTruth(spec);
@@ -144,17 +146,18 @@ TEST_F(ResampleZJob, CtPhantomWithCoarseSlicesMeetsTheTargetsOnlyResampled) {
         o.outputDir = mDir / out;
         o.params.resampleZ = resample;
         const JobReport report = runJob(o);
-        EXPECT_NEAR(report.summary["grid"]["resample_z_factor"].get<double>(), resample ? 1.5 : 1.0, 1e-12);
-        EXPECT_EQ(report.summary["dims"][2].get<Index>(), 107);
+        EXPECT_NEAR(report.summary["grid"]["resample_z_factor"].get<double>(), resample ? 2.5 : 1.0, 1e-12);
+        EXPECT_EQ(report.summary["dims"][2].get<Index>(), 64);
         return scoreFeatures(truth, io::readPly(mDir / out / "features.ply"));
     };
     const FeatureScore on = run(true, "on"), off = run(false, "off");
-    std::printf("z 1.5x, resampled: edge P %.3f R %.3f corner R %.3f; not: edge P %.3f R %.3f corner R %.3f\n",
+    std::printf("z 2.5x, resampled: edge P %.3f R %.3f corner R %.3f; not: edge P %.3f R %.3f corner R %.3f\n",
                 on.edgePrecision, on.edgeRecall, on.cornerRecall, off.edgePrecision, off.edgeRecall,
                 off.cornerRecall);
-    EXPECT_GE(on.edgePrecision, 0.95);
-    EXPECT_GE(on.edgeRecall, 0.95);
+    EXPECT_GE(on.edgePrecision, 0.92);
+    EXPECT_GE(on.edgeRecall, 0.92);
     EXPECT_GE(on.cornerRecall, 0.90);
     EXPECT_EQ(on.filletFeatures, 0);
-    EXPECT_LT(off.cornerRecall, 0.90);  // the grid's own z: corners lost
+    EXPECT_LT(off.edgePrecision, 0.88);  // the grid's own z: false edges along the holes
+    EXPECT_LT(off.edgeRecall, 0.88);
 }
