@@ -234,7 +234,7 @@ void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary) {
     std::ofstream out(tmp);
     out << summary.dump(2) << "\n";
     out.close();
-    if (!out) throw IoError(tmp.string() + ": cannot write summary");
+    if (!out) throw IoError(io::publicPath(tmp).string() + ": cannot write summary");
 }
 
 }  // namespace

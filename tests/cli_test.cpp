@@ -559,6 +559,9 @@ TEST_F(Cli, AFullDiskWhileWritingIsOneErrorLineExitTwoAndNoFolderLeft) {
         EXPECT_EQ(e.rfind("sharpct: error: ", 0), 0u) << e;
         EXPECT_EQ(std::count(e.begin(), e.end(), '\n'), 1) << e;
         EXPECT_NE(e.find("File too large"), std::string::npos) << e;
+        EXPECT_EQ(e.find(".tmp-"), std::string::npos) << "the output is named as the user knows it: " << e;
+        EXPECT_NE(e.find((out / "vertices.ply").string()) + e.find((out / "gradients.h5").string()),
+                  2 * std::string::npos) << e;
         EXPECT_FALSE(fs::exists(out)) << "the folder the run created is removed with its temporaries";
     }
 }

@@ -1,4 +1,5 @@
 #include "sharpct/io/gradients_h5.hpp"
+#include "sharpct/io/output_set.hpp"
 
 #include "sharpct/error.hpp"
 
@@ -32,7 +33,7 @@ using detail::hdf5Detail;
 using detail::silenceHdf5;
 
 [[noreturn]] void ioFail(const fs::path& file, const std::string& what) {
-    throw IoError("gradients file '" + file.string() + "': " + what + hdf5Detail());
+    throw IoError("gradients file '" + publicPath(file).string() + "': " + what + hdf5Detail());
 }
 [[noreturn]] void formatFail(const fs::path& file, const std::string& what) {
     throw FormatError("gradients file '" + file.string() + "': " + what + hdf5Detail());

@@ -1,4 +1,5 @@
 #include "sharpct/io/nrrd.hpp"
+#include "sharpct/io/output_set.hpp"
 
 #include "sharpct/detail/assert.hpp"
 #include "sharpct/detail/bytes.hpp"
@@ -47,11 +48,11 @@ constexpr std::uint64_t kMaxIoChunk = std::uint64_t{1} << 30;
 // Small helpers
 
 [[noreturn]] void formatError(const fs::path& file, const std::string& what) {
-    throw FormatError(file.string() + ": " + what);
+    throw FormatError(publicPath(file).string() + ": " + what);
 }
 
 [[noreturn]] void ioError(const fs::path& file, const std::string& what) {
-    throw IoError(file.string() + ": " + what);
+    throw IoError(publicPath(file).string() + ": " + what);
 }
 
 std::string errnoText(int err) { return std::generic_category().message(err); }

@@ -11,6 +11,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <stdexcept>
 #include <system_error>
 #include <utility>
@@ -57,6 +58,26 @@ void syncDir(const fs::path& dir) noexcept {
 }
 
 }  // namespace
+
+std::optional<std::string> temporaryFinalName(const std::string& n) {
+    const std::size_t at = n.rfind(".tmp-");
+    if (n.size() < 2 || n[0] != '.' || at == std::string::npos || at < 2) return std::nullopt;
+    const std::string tail = n.substr(at + 5);  // <pid>-<n>
+    const std::size_t dash = tail.find('-');
+    const auto digits = [](const std::string& t) {
+        return !t.empty() && t.find_first_not_of("0123456789") == std::string::npos;
+    };
+    if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)))
+        return std::nullopt;
+    return n.substr(1, at - 1);
+}
+
+std::filesystem::path publicPath(const std::filesystem::path& p) {
+    if (const auto name = temporaryFinalName(p.filename().string())) return p.parent_path() / *name;
+    const std::string folder = p.parent_path().filename().string();
+    if (folder.rfind(kTemporaryFolderPrefix, 0) == 0) return p.parent_path().parent_path() / p.filename();
+    return p;
+}
 
 OutputSet::OutputSet(fs::path dir) : mDir(std::move(dir)) {}
 
@@ -106,16 +127,7 @@ void OutputSet::removeStaleTemporaries() const {
     std::error_code ec;
     fs::remove(mDir / (std::string(kJournal) + ".tmp"), ec);
     for (const fs::directory_entry& e : fs::directory_iterator(mDir, ec)) {
-        const std::string n = e.path().filename().string();
-        const std::size_t at = n.rfind(".tmp-");
-        if (n.size() < 2 || n[0] != '.' || at == std::string::npos || at < 2) continue;
-        const std::string tail = n.substr(at + 5);  // <pid>-<n>
-        const std::size_t dash = tail.find('-');
-        const auto digits = [](const std::string& t) {
-            return !t.empty() && t.find_first_not_of("0123456789") == std::string::npos;
-        };
-        if (dash == std::string::npos || !digits(tail.substr(0, dash)) || !digits(tail.substr(dash + 1)))
-            continue;
+        if (!temporaryFinalName(e.path().filename().string())) continue;
         std::error_code rm;
         if (e.is_regular_file(rm)) fs::remove(e.path(), rm);
     }

@@ -1,4 +1,5 @@
 #include "sharpct/io/ply.hpp"
+#include "sharpct/io/output_set.hpp"
 
 #include "sharpct/error.hpp"
 
@@ -90,14 +91,14 @@ PlyPointWriter::PlyPointWriter(const fs::path& path, const std::string& comment)
     mFile = std::fopen(path.c_str(), "wb");
     if (!mFile) {
         const int err = errno;
-        throw IoError("cannot create PLY file '" + path.string() + "': " + errnoText(err));
+        throw IoError("cannot create PLY file '" + publicPath(path).string() + "': " + errnoText(err));
     }
     const std::string h = header(comment, mCountOffset);
     if (std::fwrite(h.data(), 1, h.size(), mFile) != h.size()) {
         const int err = errno;
         std::fclose(mFile);
         mFile = nullptr;
-        throw IoError("cannot write PLY header to '" + path.string() + "': " + errnoText(err));
+        throw IoError("cannot write PLY header to '" + publicPath(path).string() + "': " + errnoText(err));
     }
 }
 
@@ -166,7 +167,7 @@ void PlyPointWriter::flushBuffer() {
     if (mFill == 0) return;
     if (std::fwrite(mBuffer.data(), 1, mFill, mFile) != mFill) {
         const int err = errno;
-        throw IoError("cannot write to PLY file '" + mPath.string() + "': " + errnoText(err));
+        throw IoError("cannot write to PLY file '" + publicPath(mPath).string() + "': " + errnoText(err));
     }
     mFill = 0;
 }
@@ -186,7 +187,7 @@ void PlyPointWriter::close() {
     std::FILE* f = std::exchange(mFile, nullptr);
     if (std::fclose(f) != 0) {
         const int err = errno;
-        throw IoError("cannot close PLY file '" + mPath.string() + "': " + errnoText(err));
+        throw IoError("cannot close PLY file '" + publicPath(mPath).string() + "': " + errnoText(err));
     }
 }
 
@@ -195,7 +196,7 @@ void PlyPointWriter::finish() {
     constexpr std::uint64_t kMaxCount = 9'999'999'999ULL;
     static_assert(kPlyCountDigits == 10, "kMaxCount must match the count width");
     if (mCount > kMaxCount)
-        throw IoError("PLY file '" + mPath.string() + "': " + std::to_string(mCount) +
+        throw IoError("PLY file '" + publicPath(mPath).string() + "': " + std::to_string(mCount) +
                       " vertices do not fit the " + std::to_string(kPlyCountDigits) +
                       "-digit count field");
     std::string digits = std::to_string(mCount);
@@ -206,7 +207,7 @@ void PlyPointWriter::finish() {
         std::fwrite(digits.data(), 1, digits.size(), mFile) != digits.size() ||
         std::fflush(mFile) != 0) {
         const int err = errno;
-        throw IoError("cannot patch the vertex count in PLY file '" + mPath.string() +
+        throw IoError("cannot patch the vertex count in PLY file '" + publicPath(mPath).string() +
                       "': " + errnoText(err));
     }
 }
@@ -335,7 +336,7 @@ public:
 
 private:
     [[noreturn]] void fail(const std::string& what) const {
-        throw FormatError("PLY file '" + mPath.string() + "' " + what);
+        throw FormatError("PLY file '" + publicPath(mPath).string() + "' " + what);
     }
 
     std::string headerLine() {

@@ -2,6 +2,7 @@
 // writers (the MetaImage writer sits with its reader in metaimage.cpp), the layout they share
 // (detail/file_writers.hpp), and convertVolume.
 #include "sharpct/io/writer.hpp"
+#include "sharpct/io/output_set.hpp"
 
 #include "sharpct/detail/bytes.hpp"
 #include "sharpct/detail/file_writers.hpp"
@@ -94,7 +95,7 @@ public:
 private:
     static std::string errnoText() { return std::generic_category().message(errno); }
     [[noreturn]] static void ioError(const fs::path& f, const std::string& what) {
-        throw IoError(f.string() + ": " + what);
+        throw IoError(io::publicPath(f).string() + ": " + what);
     }
     void check(const fs::path& f) {
         if (!mOut) ioError(f, "write failed: " + errnoText());
@@ -169,7 +170,7 @@ detail::NrrdHeaderSpec nrrdSpec(const VolumeInfo& info, bool gzip) {
 fs::path makeTemporaryFolder(const fs::path& dir, const std::string& name) {
     static std::atomic<unsigned> counter{0};
     for (int attempt = 0; attempt < 100; ++attempt) {
-        const fs::path tmp = dir / (".sharpct-tmp-" + std::to_string(::getpid()) + "-" +
+        const fs::path tmp = dir / (io::kTemporaryFolderPrefix + std::to_string(::getpid()) + "-" +
                                     std::to_string(counter++) + "-" + name);
         std::error_code ec;
         if (fs::create_directory(tmp, ec)) return tmp;

@@ -58,6 +58,22 @@ TEST_F(OutputSetTest, TempNameIsHiddenInTheOutputFolderAndFolderIsCreatedOnFirst
     EXPECT_EQ(outputs.finalPath("features.ply"), dir / "features.ply");
 }
 
+TEST_F(OutputSetTest, MessagesNameATemporaryByItsFinalPath) {
+    OutputSet outputs(mDir / "out");
+    const fs::path temp = outputs.add("vertices.ply");
+    EXPECT_EQ(sharpct::io::publicPath(temp), mDir / "out" / "vertices.ply");
+    EXPECT_EQ(sharpct::io::temporaryFinalName(temp.filename().string()), "vertices.ply");
+    // A file inside a writer's temporary folder (convert): the folder it will be moved to.
+    const fs::path inFolder = mDir / (std::string(sharpct::io::kTemporaryFolderPrefix) + "12-0-v.mha") / "v.raw";
+    EXPECT_EQ(sharpct::io::publicPath(inFolder), mDir / "v.raw");
+    // Anything else is left alone, hidden user files included.
+    for (const char* name : {"features.ply", ".hidden", ".a.tmp-x-1", ".a.tmp-1", ".tmp-1-2"}) {
+        SCOPED_TRACE(name);
+        EXPECT_EQ(sharpct::io::publicPath(mDir / name), mDir / name);
+        EXPECT_FALSE(sharpct::io::temporaryFinalName(name).has_value());
+    }
+}
+
 TEST_F(OutputSetTest, CommitRenamesEveryTempAndLeavesNoStrays) {
     {
         OutputSet outputs(mDir);

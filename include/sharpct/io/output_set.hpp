@@ -38,10 +38,24 @@
 
 #include <cstddef>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace sharpct::io {
+
+/// Prefix of the temporary folders that writers of several files (io/writer.hpp's convert)
+/// make beside their output: `DIR/.sharpct-tmp-<pid>-<n>-<name>/`, renamed into DIR at the end.
+inline constexpr const char* kTemporaryFolderPrefix = ".sharpct-tmp-";
+
+/// The final name of an OutputSet temporary's file name (`.<name>.tmp-<pid>-<n>` -> `<name>`),
+/// or nothing for any other name.
+std::optional<std::string> temporaryFinalName(const std::string& fileName);
+
+/// The path a user knows an output by, for messages: DIR/NAME for an OutputSet temporary
+/// (DIR/.NAME.tmp-<pid>-<n>) or a file in a writer's temporary folder
+/// (DIR/.sharpct-tmp-<pid>-<n>-<name>/NAME); any other path as it is.
+std::filesystem::path publicPath(const std::filesystem::path& path);
 
 class OutputSet {
 public:
