@@ -376,7 +376,8 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         {"--spacing 1,1,inf", "--spacing"},
         {"--threads abc", "run: the argument ('abc') for option '--threads' is invalid"},
         {"--no-such-option", "run: unrecognised option '--no-such-option'"},
-        {"second-input.nrrd", "run: too many positional options"},
+        {"--keep-going", "--keep-going: only for a batch"},
+        {"--inputs-from " + (mDir / "no-such-list.txt").string(), "no-such-list.txt: cannot open the input list"},
         // Boost's message templates loop for ever on their own placeholders (found by fuzzing).
         {"--threads %value%", "'%value%' cannot be parsed"},
         {"--%canonical_option%", "'%canonical_option%' cannot be parsed"},
@@ -391,6 +392,71 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
         EXPECT_TRUE(emptyOrMissing(out));
     }
+}
+
+TEST_F(Cli, ABatchRunsEachVolumeIntoItsOwnFolderWithTheSameOutputsAsSingleRuns) {
+    const fs::path a = smallCube("a.nrrd"), b = smallCube("b.nrrd");
+    ASSERT_EQ(run("run -q " + a.string() + " -o " + (mDir / "single").string()).exitCode, 0);
+    std::ofstream(mDir / "list.txt") << "# the second volume, from a list\n  " << b.string() << "  \n\n";
+    const fs::path out = mDir / "batch";
+    const Result r = run("run " + a.string() + " --inputs-from " + (mDir / "list.txt").string() + " -o " + out.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    expectSameFiles(mDir / "single", {out / "a", out / "b"}, {"features.ply"});
+    EXPECT_NE(r.err.find("batch of 2: 2 succeeded"), std::string::npos) << r.err;
+    const nlohmann::json j = nlohmann::json::parse(slurp(out / "batch.json"));
+    ASSERT_EQ(j["volumes"].size(), 2u);
+    EXPECT_EQ(j["volumes"][1]["input"], b.string());
+    EXPECT_EQ(j["volumes"][1]["output"], (out / "b").string());
+    EXPECT_EQ(j["volumes"][0]["status"], "ok");
+    EXPECT_EQ(j["volumes"][0]["counts"]["features_corner"], 8);
+    EXPECT_EQ(j["summary"]["ok"], 2);
+}
+
+TEST_F(Cli, ABatchChecksEveryHeaderFirstAndRefusesTwoInputsForOneFolder) {
+    const fs::path a = smallCube("a.nrrd"), out = mDir / "batch";
+    fs::create_directories(mDir / "other");
+    const fs::path twin = smallCube("other/a.nrrd");
+    for (const auto& [inputs, expect] : std::vector<std::pair<std::string, std::string>>{
+             {a.string() + " " + twin.string(), "would both write to " + (out / "a").string()},
+             {a.string() + " " + (mDir / "missing.nrrd").string(), "missing.nrrd"}}) {
+        SCOPED_TRACE(inputs);
+        const Result r = run("run -q " + inputs + " -o " + out.string());
+        EXPECT_EQ(r.exitCode, 2);
+        EXPECT_EQ(r.err.rfind("sharpct: error: ", 0), 0u) << r.err;
+        EXPECT_NE(r.err.find(expect), std::string::npos) << r.err;
+        EXPECT_FALSE(fs::exists(out)) << "nothing runs, nothing is created";
+    }
+}
+
+TEST_F(Cli, ABatchStopsAtAFailureOrWithKeepGoingRunsTheRestAndRecordsEach) {
+    const fs::path a = smallCube("a.nrrd"), c = smallCube("c.nrrd");
+    // A header that reads, and a NaN in the data: fails in its run, not in the header check.
+    std::vector<float> samples(40 * 40 * 40, 0.0f);
+    samples[12345] = std::numeric_limits<float>::quiet_NaN();
+    const fs::path bad = writeRaw("bad.nrrd",
+                                  "NRRD0004\ntype: float\ndimension: 3\nsizes: 40 40 40\nspacings: 1 1 1\n"
+                                  "encoding: raw\nendian: little\n",
+                                  floatBytes(samples));
+    const std::string inputs = a.string() + " " + bad.string() + " " + c.string();
+    const fs::path stop = mDir / "stop", go = mDir / "go";
+    const Result r1 = run("run -q " + inputs + " -o " + stop.string());
+    EXPECT_EQ(r1.exitCode, 2);
+    const nlohmann::json j1 = nlohmann::json::parse(slurp(stop / "batch.json"));
+    EXPECT_EQ(j1["volumes"][0]["status"], "ok");
+    EXPECT_EQ(j1["volumes"][1]["status"], "failed");
+    EXPECT_NE(j1["volumes"][1]["error"].get<std::string>().find("bad.nrrd"), std::string::npos);
+    EXPECT_EQ(j1["volumes"][2]["status"], "skipped");
+    EXPECT_TRUE(emptyOrMissing(stop / "bad"));
+    EXPECT_FALSE(fs::exists(stop / "c"));
+
+    const Result r2 = run("run " + inputs + " " + (mDir / "missing.nrrd").string() + " --keep-going -o " + go.string());
+    EXPECT_EQ(r2.exitCode, 2);
+    const nlohmann::json j2 = nlohmann::json::parse(slurp(go / "batch.json"));
+    EXPECT_EQ(j2["summary"]["ok"], 2);
+    EXPECT_EQ(j2["summary"]["failed"], 2);
+    EXPECT_EQ(j2["volumes"][3]["status"], "failed");
+    EXPECT_NE(r2.err.find("batch of 4: 2 succeeded, 2 not"), std::string::npos) << r2.err;
+    expectSameFiles(go / "a", {go / "c", stop / "a"}, {"features.ply"});
 }
 
 TEST_F(Cli, MoreThreadsThanTheMachineRunsIsANoteAndTheSameOutputs) {

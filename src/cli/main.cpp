@@ -1,5 +1,6 @@
 // sharpct command-line tool: parses options, calls the library, and turns every error into one
 // message on stderr and exit code 2 (1 for an internal error: a bug).
+#include "batch.hpp"
 #include "options.hpp"
 
 #include "sharpct/error.hpp"
@@ -86,10 +87,13 @@ int runCommand(const std::vector<std::string>& args) {
     po::options_description general("sharpct run options");
     general.add_options()
         ("help,h", "show this help")
-        ("input", po::value<std::string>(),
-         "input volume: .nrrd/.nhdr, .mha/.mhd, .h5[:/dataset], .vgi, a TIFF folder or glob, or "
-         "raw with --raw-dims; none: built-in demo")
-        ("output,o", po::value<std::string>()->default_value("sharpct-out"), "output folder")
+        ("input", po::value<std::vector<std::string>>(),
+         "input volume(s): .nrrd/.nhdr, .mha/.mhd, .h5[:/dataset], .vgi, a TIFF folder or glob, or "
+         "raw with --raw-dims; none: built-in demo. Several: a batch, each into DIR/<name>")
+        ("inputs-from", po::value<std::string>(), "a batch of the volumes listed in this file, one a line")
+        ("keep-going", "in a batch, go on after a volume fails")
+        ("output,o", po::value<std::string>()->default_value("sharpct-out"),
+         "output folder (a batch's: one folder per volume in it, and batch.json)")
         ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
         ("config", po::value<std::string>(), "INI file of options (command line wins)")
         ("write", po::value<std::string>()->default_value("features"),
@@ -114,14 +118,22 @@ int runCommand(const std::vector<std::string>& args) {
     po::options_description all;
     all.add(visible).add(hidden);
     po::positional_options_description pos;
-    pos.add("input", 1);
+    pos.add("input", -1);
     const po::variables_map vm = parse(args, all, pos);
     if (vm.count("help")) {
-        printHelp("usage: sharpct run [INPUT] [-o DIR] [options]", visible);
+        printHelp("usage: sharpct run [INPUT...] [-o DIR] [options]", visible);
         return 0;
     }
     JobOptions job;
-    if (vm.count("input")) job.input = vm["input"].as<std::string>();
+    std::vector<std::string> inputs;
+    if (vm.count("input")) inputs = vm["input"].as<std::vector<std::string>>();
+    if (vm.count("inputs-from")) {
+        const std::vector<std::string> listed = readInputList(vm["inputs-from"].as<std::string>());
+        inputs.insert(inputs.end(), listed.begin(), listed.end());
+    }
+    const bool batch = inputs.size() > 1 || vm.count("inputs-from") > 0;
+    if (!batch && !inputs.empty()) job.input = inputs.front();
+    if (vm.count("keep-going") && !batch) throw ValueError("--keep-going: only for a batch (several inputs)");
     job.raw = readRawOptions(vm);
     if (vm.count("spacing")) {
         job.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
@@ -130,7 +142,7 @@ int runCommand(const std::vector<std::string>& args) {
                 throw ValueError("--spacing must be in 1e-9 .. 1e9 mm, got '" +
                                  vm["spacing"].as<std::string>() + "'");
     }
-    if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
+    if (job.raw.given() && inputs.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;
     job.stream.singlePass = vm.count("single-pass") > 0;
     if (vm.count("brick")) {
@@ -166,6 +178,9 @@ int runCommand(const std::vector<std::string>& args) {
     job.stream.progress = !quiet;  // shown only when stderr is a terminal
     StopSignals stopSignals;
     job.stream.interrupter = &stopSignals;
+    if (batch)
+        return runBatch(planBatch(inputs, job.outputDir), job.outputDir, job,
+                        {vm.count("keep-going") > 0, quiet});
     JobReport report;
     try {
         report = runJob(job);
