@@ -195,8 +195,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         Vec3d q{0.0, 0.0, 0.0};
         int crossings = 0;
         double value[8];
-        for (int b = 0; b < 8; ++b)
+        unsigned belowCorners = 0;
+        for (int b = 0; b < 8; ++b) {
             value[b] = scalarRow(c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)).value(c.x + (b & 1));
+            belowCorners |= (value[b] < isovalue ? 1u : 0u) << b;
+        }
         for (const auto& e : kCubeEdges) {
             const double s0 = value[e[0]], s1 = value[e[1]];
             if ((s0 < isovalue) == (s1 < isovalue)) continue;
@@ -279,6 +282,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             solve = solveVertex(planes.data(), planes.size(), isovalue, q, 1.0 - 1e-12);
         IsoVertex v;
         v.cube = c;
+        v.belowCorners = static_cast<std::uint8_t>(belowCorners);
         v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
         Vec3d x = solve.x;
         int type = solve.largeValues;

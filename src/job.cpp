@@ -224,7 +224,8 @@ void stopIfInterrupted(const JobOptions& options, const char* after) {
 /// Every file a run may leave in its folder; summary.json, written last, is the record that
 /// the files beside it are complete and of that run (io/output_set.hpp).
 void claimOutputs(io::OutputSet& outputs) {
-    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "gradients.h5", "summary.json"});
+    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "mesh.ply", "mesh.stl",
+                                       "gradients.h5", "summary.json"});
     outputs.claimExistingFolder();
 }
 
@@ -348,7 +349,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     }
     Parameters params = options.params;
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
-    params.features.smoothVertices = options.writeVertices;  // else only sharp ones are written
+    // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
+    params.features.smoothVertices = options.writeVertices || options.writeMesh;
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient
@@ -381,6 +383,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     std::uint64_t bytesRead = sideBytes;
     double writeSeconds = 0.0;
     std::map<std::string, double> stageSeconds;
+    std::unique_ptr<io::MeshWriter> mesh;
+    if (options.writeMesh)
+        mesh = std::make_unique<io::MeshWriter>(outputs.add(io::meshFileName(options.meshFormat)),
+                                                options.meshFormat, geom, "sharpct surface mesh");
     if (options.inCore) {
         r = runInCore(volume, params);
         stopIfInterrupted(options, "the in-core pipeline");
@@ -391,6 +397,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
             ply.write(r.vertices.data(), r.vertices.size());
             ply.close();
         }
+        if (mesh) mesh->write(r.vertices.data(), r.vertices.size());
         if (options.writeGradients) {
             io::GradientH5Writer h5(outputs.add("gradients.h5"), geom);
             h5.writeBox(geom.vertexBox(), r.gradients.gradient.data()->data(), r.reliable.data());
@@ -410,10 +417,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         if (options.writeGradients)
             gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"), geom);
         StreamSinks sinks;
-        if (vertices)
+        if (vertices || mesh)
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
                 const auto w0 = Clock::now();
-                vertices->write(v.data(), v.size());
+                if (vertices) vertices->write(v.data(), v.size());
+                if (mesh) mesh->write(v.data(), v.size());
                 writeSeconds += since(w0);
             };
         if (gradients)
@@ -439,6 +447,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         }
     }
     t0 = Clock::now();
+    if (mesh) mesh->close();
     {
         io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
         ply.write(r.features.data(), r.features.size());
@@ -526,6 +535,10 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["bytes_read"] = bytesRead;
     j["outputs"] = nlohmann::json::array({"features.ply"});
     if (options.writeVertices) j["outputs"].push_back("vertices.ply");
+    if (mesh) {
+        j["outputs"].push_back(io::meshFileName(options.meshFormat));
+        j["mesh"] = {{"vertices", mesh->vertexCount()}, {"triangles", mesh->triangleCount()}};
+    }
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
     j["peak_rss_bytes"] = peakRssBytes();
     writeSummary(outputs, j);

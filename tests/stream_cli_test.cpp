@@ -8,6 +8,8 @@
 
 #include <sys/wait.h>
 
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -44,7 +46,8 @@ protected:
     /// Outputs of a run, with summary.json reduced to its counts (timings differ).
     std::vector<std::string> outputs(const fs::path& dir) {
         std::vector<std::string> out;
-        for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"}) out.push_back(slurp(dir / f));
+        for (const char* f : {"features.ply", "vertices.ply", "mesh.ply", "gradients.h5"})
+            out.push_back(slurp(dir / f));
         const std::string s = slurp(dir / "summary.json");
         const std::size_t a = s.find("\"counts\""), b = s.find('}', a);
         out.push_back(s.substr(a, b - a));
@@ -58,7 +61,7 @@ protected:
     }
 };
 
-const std::string kAll = " --write features,vertices,gradients -q";
+const std::string kAll = " --write features,vertices,mesh,gradients -q";
 
 }  // namespace
 
@@ -141,4 +144,49 @@ TEST_F(StreamCli, TooSmallMemoryLimitFailsBeforeWritingAnything) {
     EXPECT_EQ(r.exitCode, 2);
     EXPECT_NE(r.err.find("--memory-limit 32 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
     EXPECT_TRUE(!fs::exists(out) || fs::is_empty(out));
+}
+
+TEST_F(StreamCli, MeshPlyAndStlHoldTheSameTrianglesAndBadFormatsAreRefused) {
+    const fs::path src = mDir / "twocube.nrrd";
+    ASSERT_EQ(run("synth twocube -o " + src.string() + " --dims 40,40,40 --no-exact").exitCode, 0);
+    const fs::path ply = mDir / "ply", stl = mDir / "stl";
+    Result r = run("run " + src.string() + " --write mesh -q -o " + ply.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    r = run("run " + src.string() + " --write mesh --mesh-format stl -q -o " + stl.string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    const std::string p = slurp(ply / "mesh.ply"), s = slurp(stl / "mesh.stl");
+    const std::string summary = slurp(ply / "summary.json");
+    const auto count = [&](const std::string& key) {
+        const std::size_t at = summary.find("\"" + key + "\"", summary.find("\"mesh\""));
+        return std::stoull(summary.substr(summary.find(':', at) + 1));
+    };
+    const std::uint64_t vertices = count("vertices"), triangles = count("triangles");
+    ASSERT_GT(triangles, 1000u);
+    const std::size_t end = p.find("end_header\n") + 11;
+    char v[11] = {}, f[11] = {};
+    std::snprintf(v, sizeof v, "%010llu", static_cast<unsigned long long>(vertices));
+    std::snprintf(f, sizeof f, "%010llu", static_cast<unsigned long long>(triangles));
+    EXPECT_NE(p.find(std::string("element vertex ") + v + "\n"), std::string::npos);
+    EXPECT_NE(p.find(std::string("element face ") + f + "\nproperty list uchar int vertex_indices\n"),
+              std::string::npos);
+    ASSERT_EQ(p.size(), end + 13 * vertices + 13 * triangles);
+    for (std::uint64_t t = 0; t < triangles; ++t) {
+        const char* rec = p.data() + end + 13 * vertices + 13 * t;
+        ASSERT_EQ(rec[0], 3);
+        for (int k = 0; k < 3; ++k) {
+            std::int32_t i;
+            std::memcpy(&i, rec + 1 + 4 * k, 4);
+            ASSERT_GE(i, 0);
+            ASSERT_LT(static_cast<std::uint64_t>(i), vertices);
+        }
+    }
+    ASSERT_EQ(s.size(), 84 + 50 * triangles);
+    std::uint32_t n;
+    std::memcpy(&n, s.data() + 80, 4);
+    EXPECT_EQ(n, triangles);
+    EXPECT_NE(s.compare(0, 5, "solid"), 0);
+    r = run("run " + src.string() + " --write mesh --mesh-format obj -o " + (mDir / "bad").string());
+    EXPECT_EQ(r.exitCode, 2);
+    EXPECT_NE(r.err.find("--mesh-format: unknown format 'obj'"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(mDir / "bad" / "mesh.ply"));
 }

@@ -3,6 +3,7 @@
 ///        and write the requested outputs all-or-nothing (temporary names, renamed at the end).
 #pragma once
 
+#include "sharpct/io/mesh_writer.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 #include "sharpct/stats.hpp"
@@ -36,6 +37,10 @@ struct JobOptions {
     std::optional<Vec3d> smoothSigmaVoxels;
     Parameters params;                  ///< isovalue and minGradient are filled in by runJob
     bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
+    /// The surface mesh (mesh.hpp) as meshFormat's file (mesh.ply or mesh.stl); like
+    /// writeVertices it places every active cube's vertex.
+    bool writeMesh = false;
+    io::MeshFormat meshFormat = io::MeshFormat::Ply;
     std::function<void(const std::string&)> log;          ///< progress lines; may be empty
 };
 

@@ -23,6 +23,9 @@ struct IsoVertex {
     std::array<float, 3> direction{};    ///< unit edge direction (u1 x u2) for edges, else 0
     VertexType type = VertexType::Smooth;
     std::uint8_t selectedCount = 0;      ///< gradients used (saturated at 255)
+    /// The cube's corners below the isovalue (kBelowIsovalue): bit b for corner
+    /// cube + (b & 1, (b >> 1) & 1, b >> 2); the mesh (mesh.hpp) finds its bipolar edges here.
+    std::uint8_t belowCorners = 0;
     bool fallback = false;               ///< no gradient, or solution too far: placed at q
 };
 

@@ -93,7 +93,9 @@ int runCommand(const std::vector<std::string>& args) {
         ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
         ("config", po::value<std::string>(), "INI file of options (command line wins)")
         ("write", po::value<std::string>()->default_value("features"),
-         "comma list of outputs: features (always), vertices, gradients")
+         "comma list of outputs: features (always), vertices, mesh, gradients")
+        ("mesh-format", po::value<std::string>()->default_value("ply"),
+         "the mesh's file (--write mesh): ply (mesh.ply) or stl (mesh.stl)")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
         ("spacing", po::value<std::string>(),
          "sx,sy,sz in mm: overrides the file's spacing (TIFF stacks have none)")
@@ -158,9 +160,12 @@ int runCommand(const std::vector<std::string>& args) {
     for (std::string item; std::getline(list, item, ',');) {
         if (item == "features") continue;
         if (item == "vertices") job.writeVertices = true;
+        else if (item == "mesh") job.writeMesh = true;
         else if (item == "gradients") job.writeGradients = true;
-        else throw ValueError("--write: unknown output '" + item + "' (features, vertices, gradients)");
+        else throw ValueError("--write: unknown output '" + item + "' (features, vertices, mesh, gradients)");
     }
+    if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
+    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl)");
     const bool quiet = vm.count("quiet") > 0;
     if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
     job.stream.progress = !quiet;  // shown only when stderr is a terminal

@@ -1,5 +1,6 @@
 #include "sharpct/io/ply.hpp"
 
+#include "sharpct/detail/bytes.hpp"
 #include "sharpct/error.hpp"
 
 #include <algorithm>
@@ -24,27 +25,9 @@ constexpr std::size_t kBufferBytes = std::size_t{1} << 20;
 
 std::string errnoText(int err) { return std::error_code(err, std::generic_category()).message(); }
 
-// Explicit little-endian stores, so the file is the same on any host and no alignment or
-// padding of a C++ struct can leak into it.
-inline unsigned char* putU8(unsigned char* p, std::uint8_t v) {
-    *p = v;
-    return p + 1;
-}
-inline unsigned char* putU32(unsigned char* p, std::uint32_t v) {
-    p[0] = static_cast<unsigned char>(v);
-    p[1] = static_cast<unsigned char>(v >> 8);
-    p[2] = static_cast<unsigned char>(v >> 16);
-    p[3] = static_cast<unsigned char>(v >> 24);
-    return p + 4;
-}
-inline unsigned char* putF32(unsigned char* p, float v) {
-    std::uint32_t bits;
-    std::memcpy(&bits, &v, sizeof bits);
-    return putU32(p, bits);
-}
-inline unsigned char* putI32(unsigned char* p, std::int32_t v) {
-    return putU32(p, static_cast<std::uint32_t>(v));
-}
+using detail::putF32;
+using detail::putI32;
+using detail::putU8;
 
 std::string header(const std::string& comment, long& countOffset) {
     std::string h = "ply\nformat binary_little_endian 1.0\n";

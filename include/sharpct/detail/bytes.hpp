@@ -1,5 +1,6 @@
 /// @file detail/bytes.hpp
-/// @brief Byte-order helpers shared by the volume readers and writers (NRRD, raw, MetaImage).
+/// @brief Byte-order helpers shared by the volume readers and writers (NRRD, raw, MetaImage)
+///        and the PLY and STL outputs.
 #pragma once
 
 #include <algorithm>
@@ -56,6 +57,34 @@ inline void swapBytes(std::byte* p, std::size_t count, std::size_t size) {
 /// Swap `count` samples of `size` bytes in place if the file's byte order is not the host's.
 inline void toHostOrder(std::byte* p, std::size_t count, std::size_t size, bool fileBigEndian) {
     if (size > 1 && fileBigEndian == hostIsLittleEndian()) swapBytes(p, count, size);
+}
+
+/// Explicit little-endian stores for sharpct's binary outputs (PLY, STL), so a file is the
+/// same on any host and no alignment or padding of a C++ struct can leak into it. Each returns
+/// the position after what it stored.
+inline unsigned char* putU8(unsigned char* p, std::uint8_t v) {
+    *p = v;
+    return p + 1;
+}
+inline unsigned char* putU16(unsigned char* p, std::uint16_t v) {
+    p[0] = static_cast<unsigned char>(v);
+    p[1] = static_cast<unsigned char>(v >> 8);
+    return p + 2;
+}
+inline unsigned char* putU32(unsigned char* p, std::uint32_t v) {
+    p[0] = static_cast<unsigned char>(v);
+    p[1] = static_cast<unsigned char>(v >> 8);
+    p[2] = static_cast<unsigned char>(v >> 16);
+    p[3] = static_cast<unsigned char>(v >> 24);
+    return p + 4;
+}
+inline unsigned char* putF32(unsigned char* p, float v) {
+    std::uint32_t bits;
+    std::memcpy(&bits, &v, sizeof bits);
+    return putU32(p, bits);
+}
+inline unsigned char* putI32(unsigned char* p, std::int32_t v) {
+    return putU32(p, static_cast<std::uint32_t>(v));
 }
 
 }  // namespace sharpct::detail

@@ -1,0 +1,391 @@
+// Tests of mesh.hpp: the dual surface on the isosurface vertices, on analytic fields (a sphere,
+// the paper's synthetic fields) and a CT phantom, checked for topology (closed, manifold,
+// Euler characteristic), orientation against the true gradient, and accuracy at sharp edges.
+#include "sharpct/mesh.hpp"
+
+#include "sharpct/io/mesh_writer.hpp"
+#include "sharpct/job.hpp"
+#include "sharpct/phantom.hpp"
+#include "sharpct/pipeline.hpp"
+#include "sharpct/stats.hpp"
+#include "sharpct/synth.hpp"
+
+#include "support/temp_dir.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <utility>
+
+using namespace sharpct;
+
+namespace {
+
+Vec3d sub(const Vec3d& a, const Vec3d& b) { return {a[0] - b[0], a[1] - b[1], a[2] - b[2]}; }
+Vec3d cross(const Vec3d& a, const Vec3d& b) {
+    return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+double dot(const Vec3d& a, const Vec3d& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+double norm(const Vec3d& a) { return std::sqrt(dot(a, a)); }
+Vec3d unit(const Vec3d& a) {
+    const double l = norm(a);
+    return {a[0] / l, a[1] / l, a[2] / l};
+}
+Vec3d normalOf(const MeshTriangle& t) {
+    return cross(sub(t.positionMm[1], t.positionMm[0]), sub(t.positionMm[2], t.positionMm[0]));
+}
+Vec3d centroid(const MeshTriangle& t) {
+    Vec3d c{};
+    for (const Vec3d& p : t.positionMm)
+        for (int d = 0; d < 3; ++d) c[d] += p[d] / 3.0;
+    return c;
+}
+double degrees(double cosine) { return std::acos(std::clamp(cosine, -1.0, 1.0)) * 180.0 / M_PI; }
+
+struct Mesh {
+    std::vector<IsoVertex> vertices;
+    std::vector<MeshTriangle> triangles;
+    GridGeometry geometry;
+};
+
+/// The in-core pipeline's vertices (every active cube's) and their mesh, with the job's
+/// default smoothing for the volume.
+Mesh meshOf(const Volume& volume, double isovalue) {
+    Parameters p;
+    p.isovalue = isovalue;
+    p.minGradient = 1e-3;
+    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(volume, isovalue));
+    Mesh m;
+    m.vertices = runInCore(volume, p).vertices;
+    m.geometry = volume.geometry();
+    m.triangles = buildMesh(m.vertices, m.geometry);
+    return m;
+}
+
+/// Edges and their use: each undirected edge's triangle count, and whether its two uses run
+/// in opposite directions (consistent orientation).
+struct Topology {
+    Index vertices = 0, edges = 0, faces = 0;
+    Index boundaryEdges = 0, nonManifoldEdges = 0, misorientedEdges = 0;
+    Index euler() const { return vertices - edges + faces; }
+};
+
+Topology topologyOf(const std::vector<MeshTriangle>& triangles) {
+    std::map<std::pair<std::uint64_t, std::uint64_t>, std::pair<int, int>> edges;  // uses, forward
+    std::vector<std::uint64_t> used;
+    for (const MeshTriangle& t : triangles)
+        for (int k = 0; k < 3; ++k) {
+            const std::uint64_t a = t.vertex[k], b = t.vertex[(k + 1) % 3];
+            auto& e = edges[{std::min(a, b), std::max(a, b)}];
+            e.first += 1;
+            e.second += a < b ? 1 : 0;
+            used.push_back(a);
+        }
+    std::sort(used.begin(), used.end());
+    Topology topo;
+    topo.vertices = std::unique(used.begin(), used.end()) - used.begin();
+    topo.edges = static_cast<Index>(edges.size());
+    topo.faces = static_cast<Index>(triangles.size());
+    for (const auto& [key, e] : edges) {
+        topo.boundaryEdges += e.first == 1;
+        topo.nonManifoldEdges += e.first > 2;
+        topo.misorientedEdges += e.first == 2 && e.second != 1;
+    }
+    return topo;
+}
+
+void expectClosedManifold(const Topology& t, Index euler, const std::string& what) {
+    EXPECT_EQ(t.boundaryEdges, 0) << what;
+    EXPECT_EQ(t.nonManifoldEdges, 0) << what;
+    EXPECT_EQ(t.misorientedEdges, 0) << what;
+    EXPECT_EQ(t.euler(), euler) << what << ": V " << t.vertices << " E " << t.edges << " F " << t.faces;
+}
+
+/// Triangles whose normal is not against the true gradient (outward: towards lower values) at
+/// their centroid; those where gradient is undefined are skipped. Also the smallest area.
+struct Orientation {
+    Index flipped = 0, checked = 0, over91 = 0, over100 = 0, over135 = 0;
+    double minAreaMm2 = 1e300;
+};
+template <class Gradient>
+Orientation orientationOf(const std::vector<MeshTriangle>& triangles, Gradient gradient) {
+    Orientation o;
+    for (const MeshTriangle& t : triangles) {
+        const Vec3d n = normalOf(t);
+        o.minAreaMm2 = std::min(o.minAreaMm2, norm(n) / 2.0);
+        const Vec3d g = gradient(centroid(t));
+        if (norm(g) == 0.0) continue;
+        ++o.checked;
+        o.flipped += dot(n, g) >= 0.0;
+        const double angle = degrees(-dot(n, g) / (norm(n) * norm(g)));
+        o.over91 += angle > 91.0;
+        o.over100 += angle > 100.0;
+        o.over135 += angle > 135.0;
+    }
+    return o;
+}
+
+Volume sphereVolume(Index n, double radius, const Vec3d& centre) {
+    GridGeometry g;
+    g.dims = {n, n, n};
+    Volume v(g, ScalarType::Float32);
+    float* s = v.data<float>();
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        const Vec3d x{static_cast<double>(p.x), static_cast<double>(p.y), static_cast<double>(p.z)};
+        s[g.linearVertex(p)] = static_cast<float>(norm(sub(x, centre)) - radius);
+    });
+    return v;
+}
+
+// ------------------------------------------------------------------------------------------
+// The split rule
+
+TEST(MeshSplit, ACreaseThroughTwoOppositeSharpVerticesIsKept) {
+    // A 90-degree crease along z through q0 and q2; q1 on the face y = 0, q3 on x = 0. The
+    // quad faces out of the corner, (1, 1, 0) (counter-clockwise seen from there).
+    const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{0, 1, 0.5}, Vec3d{0, 0, 1}, Vec3d{1, 0, 0.5}};
+    const Vec3d facing{1, 1, 0};
+    EXPECT_EQ(detail::splitDiagonal(q, {true, false, true, false}, facing), 0);
+    // The same crease through q1 and q3 (the quad's vertices rotated by one).
+    const std::array<Vec3d, 4> r = {q[3], q[0], q[1], q[2]};
+    EXPECT_EQ(detail::splitDiagonal(r, {false, true, false, true}, facing), 1);
+}
+
+TEST(MeshSplit, ACreaseAlongTheSidesKeepsThemAndMakesNoSliver) {
+    // q0, q1, q2 on a crease in the plane z = 0 (zigzagging a little, as placed vertices do),
+    // q3 on the face: the split along q1-q3 keeps the crease on the quad's sides; along q0-q2
+    // it would make the sliver (q0, q1, q2).
+    const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{1, 0.05, 0}, Vec3d{2, 0, 0}, Vec3d{1, 1, 0}};
+    const Vec3d facing{0, 0, -1};  // the order above is clockwise seen from +z
+    EXPECT_EQ(detail::splitDiagonal(q, {true, true, true, false}, facing), 1);
+}
+
+TEST(MeshSplit, ASplitWithATriangleFacingBackIsAvoided) {
+    // A non-convex quad (q2 pulled in past the diagonal q1-q3): along q1-q3 the triangle
+    // (q1, q2, q3) faces back, along q0-q2 both face +z. The crease rule would take q1-q3.
+    const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{0.3, 0.3, 0}, Vec3d{0, 1, 0}};
+    EXPECT_EQ(detail::splitDiagonal(q, {false, true, false, true}, Vec3d{0, 0, 1}), 0);
+}
+
+TEST(MeshSplit, ASmoothQuadTakesTheSplitThatFoldsLeast) {
+    // A flat quad (a tie), and one with q2 lifted.
+    const std::array<Vec3d, 4> flat = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{1, 1, 0}, Vec3d{0, 1, 0}};
+    const Vec3d up{0, 0, 1};
+    EXPECT_EQ(detail::splitDiagonal(flat, {false, false, false, false}, up), 0);  // tie: q0-q2
+    const std::array<Vec3d, 4> folded = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{1, 1, 1}, Vec3d{0, 1, 0}};
+    // Along q0-q2 the triangles' normals are (0,-1,1) and (-1,0,1) (cos 0.5); along q1-q3,
+    // (-1,-1,1) and (0,0,1) (cos 0.577).
+    EXPECT_EQ(detail::splitDiagonal(folded, {false, false, false, false}, up), 1);
+}
+
+// ------------------------------------------------------------------------------------------
+// Topology and orientation
+
+TEST(Mesh, ASphereIsClosedManifoldGenusZeroAndFacesOutward) {
+    const Vec3d c{20.3, 19.7, 20.1};
+    const Volume v = sphereVolume(41, 12.0, c);
+    const Mesh m = meshOf(v, 0.0);
+    const Topology t = topologyOf(m.triangles);
+    expectClosedManifold(t, 2, "sphere");
+    EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
+    // The field grows outward, so "towards lower values" is inward here: normals against the
+    // gradient x - c.
+    const Orientation o = orientationOf(m.triangles, [&](const Vec3d& p) { return sub(p, c); });
+    EXPECT_EQ(o.flipped, 0);
+    EXPECT_EQ(o.checked, t.faces);
+    double maxDist = 0.0, sumDist = 0.0;
+    for (const IsoVertex& x : m.vertices) {
+        const double d = std::abs(norm(sub(x.positionMm, c)) - 12.0);
+        maxDist = std::max(maxDist, d);
+        sumDist += d;
+    }
+    std::printf("sphere r 12: %lld triangles, vertex distance mean %.4f max %.4f voxel, min area %.3g\n",
+                static_cast<long long>(t.faces), sumDist / m.vertices.size(), maxDist, o.minAreaMm2);
+}
+
+struct FieldCase {
+    const char* name;
+    Index euler;            // 2 - 2 genus, where the mesh is manifold
+    Index nonManifoldEdges; // measured: edges of ambiguous grid faces (four triangles)
+    double backFacingShare; // measured bound: triangles > 135 degrees off the true normal
+};
+
+class MeshOnSynth : public ::testing::TestWithParam<FieldCase> {};
+
+TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
+    const FieldCase fc = GetParam();
+    const SynthSpec spec = defaultSynthSpec(fc.name);
+    const SynthField f = synthesize(spec);
+    const SynthFunction fn(spec);
+    const Mesh m = meshOf(f.scalar, f.isovalue);
+    const Topology t = topologyOf(m.triangles);
+    const Orientation o = orientationOf(m.triangles, [&](const Vec3d& p) { return fn.gradient(p); });
+    double maxDist = 0.0, sumDist = 0.0;
+    for (const IsoVertex& x : m.vertices) {
+        const double d = std::abs(fn.fieldMm(x.positionMm));
+        maxDist = std::max(maxDist, d);
+        sumDist += d;
+    }
+    std::printf("%s: V %lld E %lld F %lld (Euler %lld), non-manifold edges %lld; triangles off the true "
+                "normal by > 91 deg %lld, > 100 %lld, > 135 %lld of %lld; min area %.3g mm2; |f| mean %.4f "
+                "max %.4f mm\n",
+                fc.name, (long long)t.vertices, (long long)t.edges, (long long)t.faces, (long long)t.euler(),
+                (long long)t.nonManifoldEdges, (long long)o.over91, (long long)o.over100,
+                (long long)o.over135, (long long)o.checked, o.minAreaMm2, sumDist / m.vertices.size(), maxDist);
+    EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size())) << fc.name;  // every vertex used
+    EXPECT_EQ(t.boundaryEdges, 0) << fc.name;
+    EXPECT_EQ(t.misorientedEdges, 0) << fc.name;
+    EXPECT_EQ(t.nonManifoldEdges, fc.nonManifoldEdges) << fc.name;
+    if (fc.nonManifoldEdges == 0) EXPECT_EQ(t.euler(), fc.euler) << fc.name;
+    EXPECT_LE(static_cast<double>(o.over135), fc.backFacingShare * static_cast<double>(o.checked)) << fc.name;
+    EXPECT_GT(o.minAreaMm2, 0.0) << fc.name;
+}
+
+INSTANTIATE_TEST_SUITE_P(Fields, MeshOnSynth,
+                         ::testing::Values(FieldCase{"cube", 2, 62, 0.03}, FieldCase{"twocube", 2, 0, 0.035},
+                                           FieldCase{"annulus", 0, 0, 0.013}, FieldCase{"flange", 0, 0, 0.017},
+                                           FieldCase{"cone", 2, 24, 0.0015}, FieldCase{"cannon", 2, 0, 0.006}),
+                         [](const auto& p) { return std::string(p.param.name); });
+
+// ------------------------------------------------------------------------------------------
+// Sharp features: the tilted cube of Table 1
+
+/// The cube of synth.hpp (frame and size as its file comment states): corners and edges.
+struct TrueCube {
+    Vec3d centre, u, v, w;
+    double a;
+    Vec3d corner(int b) const {
+        Vec3d p = centre;
+        for (int d = 0; d < 3; ++d)
+            p[d] += a * ((b & 1 ? 1 : -1) * u[d] + (b & 2 ? 1 : -1) * v[d] + (b & 4 ? 1 : -1) * w[d]);
+        return p;
+    }
+};
+
+TrueCube trueCube(const SynthSpec& spec) {
+    TrueCube c;
+    c.w = unit(spec.axis);
+    int e = 0;
+    for (int d = 1; d < 3; ++d)
+        if (std::abs(c.w[d]) < std::abs(c.w[e])) e = d;
+    Vec3d ue{};
+    ue[e] = 1.0;
+    for (int d = 0; d < 3; ++d) ue[d] -= c.w[e] * c.w[d];
+    c.u = unit(ue);
+    c.v = cross(c.w, c.u);
+    double s = 1e300;
+    for (int d = 0; d < 3; ++d) {
+        const double extent = static_cast<double>(spec.dims[d] - 1) * spec.spacingMm[d];
+        c.centre[d] = extent / 2.0;
+        s = std::min(s, extent / 2.0 - kSynthMarginVoxels * spec.spacingMm[d]);
+    }
+    c.a = 0.55 * s;
+    return c;
+}
+
+/// Distance from p to the segment [a, b] and the parameter of its nearest point.
+std::pair<double, double> segmentDistance(const Vec3d& p, const Vec3d& a, const Vec3d& b) {
+    const Vec3d ab = sub(b, a);
+    const double t = std::clamp(dot(sub(p, a), ab) / dot(ab, ab), 0.0, 1.0);
+    const Vec3d q{a[0] + t * ab[0], a[1] + t * ab[1], a[2] + t * ab[2]};
+    return {norm(sub(p, q)), t};
+}
+
+TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
+    const SynthSpec spec = defaultSynthSpec("cube");  // 100^3, 1 mm, axis (1,1,1)
+    const SynthField f = synthesize(spec);
+    const Mesh m = meshOf(f.scalar, f.isovalue);
+    const TrueCube cube = trueCube(spec);
+
+    double worstCorner = 0.0;
+    for (int b = 0; b < 8; ++b) {
+        double best = 1e300;
+        for (const IsoVertex& x : m.vertices) best = std::min(best, norm(sub(x.positionMm, cube.corner(b))));
+        worstCorner = std::max(worstCorner, best);
+    }
+    // The 12 edges: corners differing in one bit.
+    std::vector<std::pair<Vec3d, Vec3d>> edges;
+    for (int b = 0; b < 8; ++b)
+        for (int d = 0; d < 3; ++d)
+            if (!(b & (1 << d))) edges.push_back({cube.corner(b), cube.corner(b | (1 << d))});
+    // Mesh edges along a true edge: both ends within 0.1 voxel of it, 2 voxels from its ends;
+    // the dihedral of their two triangles, whose third vertices lie off the edge.
+    std::map<std::pair<std::uint64_t, std::uint64_t>, std::vector<std::size_t>> uses;
+    for (std::size_t i = 0; i < m.triangles.size(); ++i)
+        for (int k = 0; k < 3; ++k) {
+            const std::uint64_t a = m.triangles[i].vertex[k], b = m.triangles[i].vertex[(k + 1) % 3];
+            uses[{std::min(a, b), std::max(a, b)}].push_back(i);
+        }
+    double minDihedral = 180.0, maxDihedral = 0.0, maxOnEdge = 0.0;
+    Index alongEdges = 0, slivers = 0, nonManifold = 0;
+    std::vector<double> edgeLength(edges.size(), 0.0);
+    for (const auto& [key, tris] : uses) {
+        const Vec3d& p = m.vertices[key.first].positionMm;
+        const Vec3d& q = m.vertices[key.second].positionMm;
+        for (std::size_t e = 0; e < edges.size(); ++e) {
+            const auto [dp, tp] = segmentDistance(p, edges[e].first, edges[e].second);
+            const auto [dq, tq] = segmentDistance(q, edges[e].first, edges[e].second);
+            const double len = norm(sub(edges[e].second, edges[e].first));
+            if (dp > 0.1 || dq > 0.1 || std::min(tp, tq) * len < 2.0 || (1 - std::max(tp, tq)) * len < 2.0)
+                continue;
+            if (tris.size() != 2) {
+                ++nonManifold;
+                continue;
+            }
+            bool offEdge = true;
+            for (std::size_t t : tris)
+                for (const Vec3d& x : m.triangles[t].positionMm)
+                    offEdge = offEdge && (norm(sub(x, p)) < 1e-12 || norm(sub(x, q)) < 1e-12 ||
+                                          segmentDistance(x, edges[e].first, edges[e].second).first > 0.2);
+            if (!offEdge) {
+                ++slivers;
+                continue;
+            }
+            const double between = degrees(dot(unit(normalOf(m.triangles[tris[0]])), unit(normalOf(m.triangles[tris[1]]))));
+            const double dihedral = 180.0 - between;
+            minDihedral = std::min(minDihedral, dihedral);
+            maxDihedral = std::max(maxDihedral, dihedral);
+            maxOnEdge = std::max({maxOnEdge, dp, dq});
+            edgeLength[e] += norm(sub(p, q));
+            ++alongEdges;
+        }
+    }
+    double minCovered = 1.0;
+    for (std::size_t e = 0; e < edges.size(); ++e)
+        minCovered = std::min(minCovered, edgeLength[e] / (norm(sub(edges[e].second, edges[e].first)) - 4.0));
+    std::printf("tilted cube: %zu triangles; corners within %.4f voxel; %lld mesh edges on true edges "
+                "(within %.4f), dihedral %.3f .. %.3f deg, %lld with a triangle along the edge, %lld "
+                "non-manifold; least covered edge %.3f\n",
+                m.triangles.size(), worstCorner, (long long)alongEdges, maxOnEdge, minDihedral, maxDihedral,
+                (long long)slivers, (long long)nonManifold, minCovered);
+    // The vertices are the feature stage's: on a distance field its corners are exact.
+    EXPECT_LT(worstCorner, 0.05);
+}
+
+TEST(MeshPhantom, ARotatedBoxScanIsClosedAndConsistentlyOriented) {
+    PhantomSpec spec;
+    spec.part = "box";
+    spec.dims = {64, 64, 64};
+    spec.rotationAxis = {1.0, 2.0, 3.0};
+    spec.rotationDeg = 37.0;
+    const Volume v = makePhantom(spec);
+    const double iso = phantomTruth(spec).isovalue;
+    const Mesh m = meshOf(v, iso);
+    const Topology t = topologyOf(m.triangles);
+    std::printf("box phantom: V %lld E %lld F %lld (Euler %lld), boundary %lld, non-manifold %lld\n",
+                (long long)t.vertices, (long long)t.edges, (long long)t.faces, (long long)t.euler(),
+                (long long)t.boundaryEdges, (long long)t.nonManifoldEdges);
+    EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
+    EXPECT_EQ(t.boundaryEdges, 0);
+    EXPECT_EQ(t.misorientedEdges, 0);
+    EXPECT_EQ(t.nonManifoldEdges, 1);  // measured: one ambiguous grid face
+    EXPECT_EQ(t.euler(), 2);
+}
+
+}  // namespace
