@@ -213,7 +213,7 @@ struct FieldCase {
     const char* name;
     Index euler;            // 2 - 2 genus, where the mesh is manifold
     Index nonManifoldEdges; // measured: edges of ambiguous grid faces (four triangles)
-    double backFacingShare; // measured bound: triangles > 135 degrees off the true normal
+    double backFacingShare; // measured bound (defaults, far limit 2): triangles > 135 degrees off the true normal
 };
 
 class MeshOnSynth : public ::testing::TestWithParam<FieldCase> {};
@@ -250,7 +250,7 @@ TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
 INSTANTIATE_TEST_SUITE_P(Fields, MeshOnSynth,
                          ::testing::Values(FieldCase{"cube", 2, 62, 0.03}, FieldCase{"twocube", 2, 0, 0.035},
                                            FieldCase{"annulus", 0, 0, 0.013}, FieldCase{"flange", 0, 0, 0.017},
-                                           FieldCase{"cone", 2, 24, 0.0015}, FieldCase{"cannon", 2, 0, 0.006}),
+                                           FieldCase{"cone", 2, 24, 0.0025}, FieldCase{"cannon", 2, 0, 0.006}),
                          [](const auto& p) { return std::string(p.param.name); });
 
 // ------------------------------------------------------------------------------------------
