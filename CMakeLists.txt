@@ -12,7 +12,10 @@ endif()
 message(STATUS "sharpct: build type ${CMAKE_BUILD_TYPE}")
 
 option(SHARPCT_WERROR "Treat warnings as errors" OFF)
-option(SHARPCT_BUILD_TESTS "Build the tests" ON)
+# Tests, benchmarks, fuzz targets and the tool are on by default only when sharpct is the
+# project being built, not a subproject of another (add_subdirectory, FetchContent).
+option(SHARPCT_BUILD_TESTS "Build the tests" ${PROJECT_IS_TOP_LEVEL})
+option(SHARPCT_INSTALL "Generate the install target (library, headers, CMake package)" ${PROJECT_IS_TOP_LEVEL})
 option(SHARPCT_ASSERTS "Enable internal invariant checks (SHARPCT_ASSERT)" OFF)
 set(SHARPCT_SANITIZE "" CACHE STRING "Sanitizer: address|thread|undefined (empty: none)")
 
@@ -51,12 +54,18 @@ endif()
 add_library(sharpct_lib ${SHARPCT_LIB_SOURCES})
 add_library(sharpct::sharpct ALIAS sharpct_lib)
 set_target_properties(sharpct_lib PROPERTIES OUTPUT_NAME sharpct)
+set_target_properties(sharpct_lib PROPERTIES EXPORT_NAME sharpct)
+include(GNUInstallDirs)
 target_include_directories(sharpct_lib PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_include_directories(sharpct_lib SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+# Public headers include nlohmann/json (job, phantom, score) and nothing else of the
+# dependencies; Eigen is header-only and used in src/ alone, so it is not exported at all.
 target_link_libraries(sharpct_lib
-  PUBLIC TBB::tbb Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE ${HDF5_C_LIBRARIES} ZLIB::ZLIB TIFF::TIFF)
+  PUBLIC nlohmann_json::nlohmann_json
+  PRIVATE TBB::tbb Threads::Threads $<BUILD_INTERFACE:Eigen3::Eigen> ${HDF5_C_LIBRARIES}
+          ZLIB::ZLIB TIFF::TIFF)
 target_compile_options(sharpct_lib PRIVATE ${SHARPCT_WARNINGS})
 set_source_files_properties(src/version.cpp PROPERTIES COMPILE_DEFINITIONS SHARPCT_VERSION="${PROJECT_VERSION}")
 # The normals kernel's square root vectorises only without errno (its argument is never
@@ -67,7 +76,7 @@ if(SHARPCT_ASSERTS)
 endif()
 
 # The command-line tool: a thin layer over the library.
-option(SHARPCT_BUILD_CLI "Build the sharpct command-line tool" ON)
+option(SHARPCT_BUILD_CLI "Build the sharpct command-line tool" ${PROJECT_IS_TOP_LEVEL})
 if(SHARPCT_BUILD_CLI)
   # Its option parsing (INI configs, triples, raw options) is a library of its own, which the
   # fuzz targets call too.
@@ -92,12 +101,18 @@ endif()
 
 # Fuzz targets of every header parser (fuzz/): replayed over their corpora by ctest, fuzzed
 # with libFuzzer by scripts/fuzz.sh (SHARPCT_FUZZ_ENGINE=libfuzzer, clang).
-option(SHARPCT_BUILD_FUZZ "Build the fuzz targets (fuzz/)" ON)
+option(SHARPCT_BUILD_FUZZ "Build the fuzz targets (fuzz/)" ${PROJECT_IS_TOP_LEVEL})
 if(SHARPCT_BUILD_FUZZ AND SHARPCT_BUILD_CLI)
   add_subdirectory(fuzz)
 endif()
 
-option(SHARPCT_BUILD_BENCH "Build the micro-benchmarks (bench/)" ON)
+option(SHARPCT_BUILD_BENCH "Build the micro-benchmarks (bench/)" ${PROJECT_IS_TOP_LEVEL})
 if(SHARPCT_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+
+# Installation: the library with its public headers and a CMake package, so that a project
+# can `find_package(sharpct CONFIG REQUIRED)` and link `sharpct::sharpct` (cmake/install.cmake).
+if(SHARPCT_INSTALL)
+  include(cmake/install.cmake)
 endif()

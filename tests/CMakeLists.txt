@@ -15,7 +15,9 @@ endif()
 foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gmock GTest::gtest_main)
+  # Tests also use oneTBB and Eigen directly, which the library keeps private.
+  target_link_libraries(${name} PRIVATE sharpct::sharpct TBB::tbb Eigen3::Eigen
+                        GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${SHARPCT_TEST_WARNINGS})
   target_compile_definitions(${name} PRIVATE
@@ -36,4 +38,14 @@ if(TARGET sharpct)
   add_test(NAME memory.StreamingStaysUnderTheLimit
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/memory/streaming_memory.sh $<TARGET_FILE:sharpct>)
   set_tests_properties(memory.StreamingStaysUnderTheLimit PROPERTIES LABELS memory TIMEOUT 900)
+endif()
+
+# The installed package: install into a temporary prefix and build a consumer against it.
+if(SHARPCT_INSTALL)
+  add_test(NAME install.ConsumerFindsThePackageAndFindsTheCubesCorners
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install-test -DGENERATOR=${CMAKE_GENERATOR}
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.cmake)
+  set_tests_properties(install.ConsumerFindsThePackageAndFindsTheCubesCorners PROPERTIES
+                       LABELS install TIMEOUT 300)
 endif()
