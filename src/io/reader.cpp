@@ -376,10 +376,6 @@ void checkFiniteSamples(const Box& box, const void* data, ScalarType type,
     });
 }
 
-namespace {
-
-/// The geometry every volume must have, whatever its format: spacings in kMinSpacingMm ..
-/// kMaxSpacingMm, a finite origin.
 void checkGeometry(const VolumeInfo& info) {
     const GridGeometry& g = info.geometry;
     for (int d = 0; d < 3; ++d) {
@@ -395,6 +391,8 @@ void checkGeometry(const VolumeInfo& info) {
             throw FormatError(info.sourcePath + ": origin of axis " + std::to_string(d) + " is not finite");
     }
 }
+
+namespace {
 
 std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOptions& raw);
 

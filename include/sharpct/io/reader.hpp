@@ -87,6 +87,10 @@ std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptio
 /// positions of any grid stay finite and distinct.
 inline constexpr double kMinSpacingMm = 1e-9, kMaxSpacingMm = 1e9;
 
+/// The geometry every volume must have, whatever its format: spacings in kMinSpacingMm ..
+/// kMaxSpacingMm, a finite origin. Throws FormatError naming info.sourcePath.
+void checkGeometry(const VolumeInfo& info);
+
 /// Read a whole volume through a reader (the in-memory path).
 Volume readWholeVolume(VolumeReader& reader);
 
