@@ -90,6 +90,27 @@ if(SHARPCT_BUILD_CLI)
   target_compile_options(sharpct PRIVATE ${SHARPCT_WARNINGS})
 endif()
 
+# The Python module (python/): on by default where pybind11 and the Python headers are found,
+# for the top-level project. It takes the tool's option parsing too, so both libraries are
+# built position-independent for it. The interpreter defaults to Debian's, which has numpy.
+if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python interpreter of the module and its tests")
+endif()
+set(PYBIND11_FINDPYTHON ON)
+find_package(pybind11 CONFIG QUIET)
+set(SHARPCT_PYTHON_DEFAULT OFF)
+if(pybind11_FOUND AND PROJECT_IS_TOP_LEVEL AND SHARPCT_BUILD_CLI)
+  set(SHARPCT_PYTHON_DEFAULT ON)
+endif()
+option(SHARPCT_BUILD_PYTHON "Build the Python module (pybind11)" ${SHARPCT_PYTHON_DEFAULT})
+if(SHARPCT_BUILD_PYTHON)
+  if(NOT pybind11_FOUND OR NOT SHARPCT_BUILD_CLI)
+    message(FATAL_ERROR "SHARPCT_BUILD_PYTHON needs pybind11 (Debian: pybind11-dev) and SHARPCT_BUILD_CLI")
+  endif()
+  set_target_properties(sharpct_lib sharpct_cli_options PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  add_subdirectory(python)
+endif()
+
 # The authors' small test volumes live beside the repository in shared/.
 set(SHARPCT_TESTDATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/data/sharpiso-testdata"
     CACHE PATH "Folder of the sharpiso test volumes")

@@ -45,7 +45,25 @@ if(SHARPCT_INSTALL)
   add_test(NAME install.ConsumerFindsThePackageAndFindsTheCubesCorners
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
                    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install-test -DGENERATOR=${CMAKE_GENERATOR}
+                   "-DPYTHON=$<$<TARGET_EXISTS:sharpct_python>:${Python_EXECUTABLE}>"
+                   -DPYTHON_DIR=${SHARPCT_INSTALL_PYTHONDIR}
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.cmake)
   set_tests_properties(install.ConsumerFindsThePackageAndFindsTheCubesCorners PROPERTIES
                        LABELS install TIMEOUT 300)
+endif()
+
+# The Python module's tests (pytest), against the module in the build tree and the tool.
+if(TARGET sharpct_python AND TARGET sharpct)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE SHARPCT_PYTEST_MISSING
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(SHARPCT_PYTEST_MISSING)
+    message(WARNING "sharpct: ${Python_EXECUTABLE} lacks numpy or pytest (python3-numpy, python3-pytest): "
+                    "the Python module is built but not tested")
+  endif()
+endif()
+if(TARGET sharpct_python AND TARGET sharpct AND NOT SHARPCT_PYTEST_MISSING)
+  add_test(NAME python.pytest
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python.pytest PROPERTIES LABELS python TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;SHARPCT_CLI=$<TARGET_FILE:sharpct>")
 endif()
