@@ -99,7 +99,10 @@ endif()
 set(PYBIND11_FINDPYTHON ON)
 find_package(pybind11 CONFIG QUIET)
 set(SHARPCT_PYTHON_DEFAULT OFF)
-if(pybind11_FOUND AND PROJECT_IS_TOP_LEVEL AND SHARPCT_BUILD_CLI)
+# (Not in sanitized or fuzzing builds: python3 cannot load a module built with a sanitizer's
+# runtime unless that runtime is preloaded.)
+if(pybind11_FOUND AND PROJECT_IS_TOP_LEVEL AND SHARPCT_BUILD_CLI AND NOT SHARPCT_SANITIZE
+   AND SHARPCT_FUZZ_ENGINE STREQUAL "standalone")
   set(SHARPCT_PYTHON_DEFAULT ON)
 endif()
 option(SHARPCT_BUILD_PYTHON "Build the Python module (pybind11)" ${SHARPCT_PYTHON_DEFAULT})

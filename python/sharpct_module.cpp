@@ -11,8 +11,11 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <future>
 #include <string>
 #include <vector>
 
@@ -202,16 +205,43 @@ py::dict countsOf(const Features& f) {
     return c;
 }
 
+/// Stops a run when asked to (from Python's side) and keeps the share done.
+struct FlagInterrupter final : Interrupter {
+    std::atomic<bool> stop{false};
+    bool wasInterrupted(double) override { return stop.load(); }
+};
+
+/// findFeatures on a thread of its own, without the GIL (the array stays referenced by the
+/// caller's frame), while this thread looks for signals every 50 ms: Ctrl-C (or any signal
+/// handler that raises) stops the run at its next chunk and raises here.
+Features runInterruptibly(const VolumeView& view, const Options& options) {
+    FlagInterrupter interrupter;
+    bool interrupted = false;
+    Features f;
+    {
+        py::gil_scoped_release release;
+        auto run = std::async(std::launch::async, [&] { return findFeatures(view, options, &interrupter); });
+        while (run.wait_for(std::chrono::milliseconds(50)) != std::future_status::ready) {
+            if (interrupted) continue;
+            py::gil_scoped_acquire gil;
+            if (PyErr_CheckSignals() != 0) interrupted = interrupter.stop = true;
+        }
+        try {
+            f = run.get();
+        } catch (const sharpct::Cancelled&) {
+            if (!interrupted) throw;
+        }
+    }
+    if (interrupted) throw py::error_already_set();  // the signal handler's exception
+    return f;
+}
+
 py::object findFeaturesPy(const py::array& array, const py::object& spacing, const py::object& origin,
                           const py::object& isovalue, bool vertices, const py::kwargs& kwargs) {
     const VolumeView view = viewOfArray(array, toVec3(spacing, "spacing"), toVec3(origin, "origin"));
     Options options = optionsOf(isovalue, kwargs);
     options.vertices = vertices;
-    Features f;
-    {
-        py::gil_scoped_release release;  // the array stays referenced by the caller's frame
-        f = findFeatures(view, options);
-    }
+    const Features f = runInterruptibly(view, options);
     py::module_ types = py::module_::import("types");
     py::dict r;
     r["features"] = toArray(f.features);
@@ -275,7 +305,8 @@ PYBIND11_MODULE(sharpct, m) {
 
 array: axes (z, y, x) (numpy and SimpleITK's GetArrayViewFromImage order), uint8, int8, uint16,
   int16, uint32, int32, float32 or float64, read in place (any strides, no copy); the GIL is
-  released while it runs, so the array must not change meanwhile.
+  released while it runs, so the array must not change meanwhile; Ctrl-C stops it at its
+  next chunk of planes (KeyboardInterrupt).
 spacing, origin: (x, y, z) in mm, SimpleITK's GetSpacing() / GetOrigin() order.
 isovalue: None: ISO-50 (one extra read of the samples).
 vertices: also return every isosurface vertex.

@@ -46,7 +46,7 @@ if(SHARPCT_INSTALL)
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
                    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install-test -DGENERATOR=${CMAKE_GENERATOR}
                    "-DPYTHON=$<$<TARGET_EXISTS:sharpct_python>:${Python_EXECUTABLE}>"
-                   -DPYTHON_DIR=${SHARPCT_INSTALL_PYTHONDIR}
+                   -DPYTHON_DIR=${SHARPCT_INSTALL_PYTHONDIR} "-DSANITIZE=${SHARPCT_SANITIZE}"
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.cmake)
   set_tests_properties(install.ConsumerFindsThePackageAndFindsTheCubesCorners PROPERTIES
                        LABELS install TIMEOUT 300)

@@ -3,6 +3,7 @@ file (several dtypes), read_volume reads every format, the GIL is released, erro
 
 Run by ctest (label python) with PYTHONPATH at the build's python/ and SHARPCT_CLI the tool."""
 import os
+import signal
 import subprocess
 import threading
 import time
@@ -182,3 +183,21 @@ def test_errors_raise_with_the_librarys_messages(tmp_path):
         sharpct.find_features(nan)
     with pytest.raises(OSError, match="no-such.nrrd"):
         sharpct.read_volume(str(tmp_path / "no-such.nrrd"))
+
+
+def test_ctrl_c_stops_a_run_and_raises_keyboard_interrupt():
+    rng = np.random.default_rng(2)
+    z, y, x = np.mgrid[0:192, 0:192, 0:192].astype(np.float32)
+    field = np.maximum.reduce([abs(x - 95.3), abs(y - 96.1), abs(z - 95.7)]) + \
+        rng.normal(0, 0.3, size=x.shape).astype(np.float32)
+    start = time.perf_counter()
+    sharpct.find_features(field, isovalue=60.0, threads=1)
+    whole = time.perf_counter() - start
+    timer = threading.Timer(0.1 * whole, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    start = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        sharpct.find_features(field, isovalue=60.0, threads=1)
+    stopped = time.perf_counter() - start
+    timer.join()
+    assert stopped < 0.7 * whole, f"stopped after {stopped:.2f} s of a {whole:.2f} s run"
