@@ -15,7 +15,9 @@ endif()
 foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE sharpct::sharpct GTest::gtest GTest::gmock GTest::gtest_main)
+  # Tests also use oneTBB and Eigen directly, which the library keeps private.
+  target_link_libraries(${name} PRIVATE sharpct::sharpct TBB::tbb Eigen3::Eigen
+                        GTest::gtest GTest::gmock GTest::gtest_main)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_options(${name} PRIVATE ${SHARPCT_TEST_WARNINGS})
   target_compile_definitions(${name} PRIVATE
@@ -36,4 +38,32 @@ if(TARGET sharpct)
   add_test(NAME memory.StreamingStaysUnderTheLimit
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/memory/streaming_memory.sh $<TARGET_FILE:sharpct>)
   set_tests_properties(memory.StreamingStaysUnderTheLimit PROPERTIES LABELS memory TIMEOUT 900)
+endif()
+
+# The installed package: install into a temporary prefix and build a consumer against it.
+if(SHARPCT_INSTALL)
+  add_test(NAME install.ConsumerFindsThePackageAndFindsTheCubesCorners
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install-test -DGENERATOR=${CMAKE_GENERATOR}
+                   "-DPYTHON=$<$<TARGET_EXISTS:sharpct_python>:${Python_EXECUTABLE}>"
+                   -DPYTHON_DIR=${SHARPCT_INSTALL_PYTHONDIR} "-DSANITIZE=${SHARPCT_SANITIZE}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.cmake)
+  set_tests_properties(install.ConsumerFindsThePackageAndFindsTheCubesCorners PROPERTIES
+                       LABELS install TIMEOUT 300)
+endif()
+
+# The Python module's tests (pytest), against the module in the build tree and the tool.
+if(TARGET sharpct_python AND TARGET sharpct)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE SHARPCT_PYTEST_MISSING
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(SHARPCT_PYTEST_MISSING)
+    message(WARNING "sharpct: ${Python_EXECUTABLE} lacks numpy or pytest (python3-numpy, python3-pytest): "
+                    "the Python module is built but not tested")
+  endif()
+endif()
+if(TARGET sharpct_python AND TARGET sharpct AND NOT SHARPCT_PYTEST_MISSING)
+  add_test(NAME python.pytest
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python.pytest PROPERTIES LABELS python TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;SHARPCT_CLI=$<TARGET_FILE:sharpct>")
 endif()
