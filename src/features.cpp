@@ -301,10 +301,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             }
         }
         v.type = static_cast<VertexType>(std::clamp(type, 1, 3));
-        if (v.type == VertexType::Edge)
-            v.direction = {static_cast<float>(solve.edgeDirection[0]),
-                           static_cast<float>(solve.edgeDirection[1]),
-                           static_cast<float>(solve.edgeDirection[2])};
+        if (v.type == VertexType::Edge) {
+            const Vec3d e = geom.worldVector(solve.edgeDirection);
+            v.direction = {static_cast<float>(e[0]), static_cast<float>(e[1]),
+                           static_cast<float>(e[2])};
+        }
         for (int d = 0; d < 3; ++d)
             v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);

@@ -1,9 +1,13 @@
 /// @file grid.hpp
-/// @brief Index boxes and the geometry of a regular grid (dims, spacing, origin).
+/// @brief Index boxes and the geometry of a regular grid (dims, spacing, origin, directions).
 ///
 /// Conventions used everywhere in sharpct:
-/// - Voxel (grid vertex) (i,j,k) sits at world position origin + (i*sx, j*sy, k*sz) in
-///   millimetres; x is the fastest index in memory.
+/// - Every stage works in the grid-aligned frame: voxel (grid vertex) (i,j,k) sits at
+///   (i*sx, j*sy, k*sz) millimetres from voxel 0; x is the fastest index in memory.
+/// - The world (scanner) position of that voxel is origin + D (i*sx, j*sy, k*sz), D the
+///   direction matrix whose columns are the unit world vectors of the grid axes (identity
+///   unless the header says otherwise; orthonormal, a flip allowed). Positions and vectors are
+///   mapped into the world only where they leave the library, by worldFromGrid / worldVector.
 /// - Cube (i,j,k) is the grid cube whose minimum corner is vertex (i,j,k); cubes exist for
 ///   0 <= i < nx-1 (and likewise for y, z).
 /// - Boxes are half-open: [lo, hi).
@@ -63,11 +67,23 @@ struct Box {
     friend bool operator==(const Box& a, const Box& b) { return a.lo == b.lo && a.hi == b.hi; }
 };
 
-/// Geometry of a regular grid: vertex counts, spacing and origin (world millimetres).
+/// Geometry of a regular grid: vertex counts, spacing, origin and axis directions (world
+/// millimetres).
 struct GridGeometry {
     Index3 dims;
     Vec3d spacingMm{1.0, 1.0, 1.0};
     Vec3d originMm{0.0, 0.0, 0.0};
+    /// directions[d]: the unit world vector of grid axis d (column d of D). Readers check
+    /// that they are orthonormal (io::openVolume).
+    std::array<Vec3d, 3> directions{{{1.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, {0.0, 0.0, 1.0}}};
+
+    /// D is the identity: world and grid-aligned axes agree.
+    bool axisAligned() const {
+        for (int c = 0; c < 3; ++c)
+            for (int r = 0; r < 3; ++r)
+                if (directions[c][r] != (c == r ? 1.0 : 0.0)) return false;
+        return true;
+    }
 
     Box vertexBox() const { return {{0, 0, 0}, dims}; }
     /// Cubes are indexed by their minimum vertex; there are dims-1 per axis.
@@ -84,10 +100,21 @@ struct GridGeometry {
         const Index3 n = cubeBox().hi;
         return c.x + n.x * (c.y + n.y * c.z);
     }
-    /// World position (mm) of a point given in grid coordinates.
+    /// World position (mm) of a point given in grid coordinates (voxel units):
+    /// origin + D (g * spacing). The one place grid positions become world positions.
     Vec3d worldFromGrid(const Vec3d& g) const {
-        return {originMm[0] + g[0] * spacingMm[0], originMm[1] + g[1] * spacingMm[1],
-                originMm[2] + g[2] * spacingMm[2]};
+        const Vec3d a{g[0] * spacingMm[0], g[1] * spacingMm[1], g[2] * spacingMm[2]};
+        const Vec3d w = worldVector(a);
+        return {originMm[0] + w[0], originMm[1] + w[1], originMm[2] + w[2]};
+    }
+    /// A vector of the grid-aligned frame (an edge direction, a gradient in value/mm) in
+    /// world axes: D v. For orthonormal D this is right for gradients too (D^-T = D).
+    Vec3d worldVector(const Vec3d& v) const {
+        if (axisAligned()) return v;  // the same bits, -0 included
+        Vec3d w{};
+        for (int r = 0; r < 3; ++r)
+            w[r] = directions[0][r] * v[0] + directions[1][r] * v[1] + directions[2][r] * v[2];
+        return w;
     }
 };
 

@@ -44,8 +44,7 @@ Handle check(hid_t id, Handle::Closer closer, const fs::path& file, const std::s
 }
 
 void writeAttribute(hid_t file, const fs::path& path, const char* name, hid_t fileType,
-                    hid_t memType, const void* data) {
-    const hsize_t n = 3;
+                    hid_t memType, const void* data, hsize_t n = 3) {
     Handle space = check(H5Screate_simple(1, &n, nullptr), H5Sclose, path,
                          std::string("cannot create attribute '") + name + "'");
     Handle attr = check(H5Acreate2(file, name, fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
@@ -119,6 +118,7 @@ struct GradientH5Writer::Impl {
     fs::path path;
     GridGeometry geometry;
     Handle file, gradient, reliable;
+    std::vector<float> rotated;  // a box's gradients in world axes, for a rotated grid
 };
 
 GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geometry)
@@ -152,6 +152,11 @@ GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geo
                    geometry.spacingMm.data());
     writeAttribute(file, path, "origin", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
                    geometry.originMm.data());
+    // The gradients are in world axes; a file of a rotated or flipped grid says how its
+    // axes lie (the unit world vectors of grid x, y, z, one after the other).
+    if (!geometry.axisAligned())
+        writeAttribute(file, path, "directions", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                       geometry.directions.data(), 9);
 
     const auto nz = static_cast<hsize_t>(d.z), ny = static_cast<hsize_t>(d.y),
                nx = static_cast<hsize_t>(d.x);
@@ -197,6 +202,15 @@ void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
     if (!gradientXYZ || !reliable)
         throw ValueError("gradients file '" + mImpl->path.string() + "': null data for box " +
                          boxText(box));
+    const GridGeometry& g = mImpl->geometry;
+    if (!g.axisAligned()) {  // world gradient = D g (D orthonormal)
+        mImpl->rotated.resize(static_cast<std::size_t>(box.count()) * 3);
+        for (std::size_t i = 0; i < mImpl->rotated.size(); i += 3) {
+            const Vec3d w = g.worldVector({gradientXYZ[i], gradientXYZ[i + 1], gradientXYZ[i + 2]});
+            for (int c = 0; c < 3; ++c) mImpl->rotated[i + c] = static_cast<float>(w[c]);
+        }
+        gradientXYZ = mImpl->rotated.data();
+    }
     writeHyperslab(mImpl->gradient.get(), mImpl->path, kGradient, box, 3, H5T_NATIVE_FLOAT,
                    gradientXYZ);
     writeHyperslab(mImpl->reliable.get(), mImpl->path, kReliable, box, 1, H5T_NATIVE_UINT8,
@@ -252,6 +266,21 @@ void readAttribute3(hid_t file, const fs::path& path, const char* name, hid_t me
         formatFail(path, "cannot read " + what + " as numbers");
 }
 
+// The optional 'directions' attribute (9 numbers); absent: the identity.
+void readDirections(hid_t file, const fs::path& path, GridGeometry& geom) {
+    const htri_t exists = H5Aexists(file, "directions");
+    if (exists < 0) ioFail(path, "cannot look up attribute 'directions'");
+    if (exists == 0) return;
+    Handle attr = check(H5Aopen(file, "directions", H5P_DEFAULT), H5Aclose, path,
+                        "cannot open attribute 'directions'");
+    const std::vector<hsize_t> shape = shapeOf(attr.get(), true, path, "attribute 'directions'");
+    if (shape != std::vector<hsize_t>{9})
+        formatFail(path, "attribute 'directions' has shape " + shapeText(shape) +
+                             ", expected (9,)");
+    if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, geom.directions.data()) < 0)
+        formatFail(path, "cannot read attribute 'directions' as numbers");
+}
+
 void readDataset(hid_t file, const fs::path& path, const char* name,
                  const std::vector<hsize_t>& expected, H5T_class_t expectedClass, hid_t memType,
                  void* out) {
@@ -294,6 +323,7 @@ GradientH5Contents readGradientH5(const fs::path& path) {
     readAttribute3(file.get(), path, "dims", H5T_NATIVE_INT64, dims.data());
     readAttribute3(file.get(), path, "spacing", H5T_NATIVE_DOUBLE, out.geom.spacingMm.data());
     readAttribute3(file.get(), path, "origin", H5T_NATIVE_DOUBLE, out.geom.originMm.data());
+    readDirections(file.get(), path, out.geom);
     if (dims[0] <= 0 || dims[1] <= 0 || dims[2] <= 0)
         formatFail(path, "attribute 'dims' is (" + std::to_string(dims[0]) + ", " +
                              std::to_string(dims[1]) + ", " + std::to_string(dims[2]) +

@@ -7,6 +7,7 @@
 #include "sharpct/detail/zstream.hpp"
 #include "sharpct/detail/file_readers.hpp"
 #include "sharpct/error.hpp"
+#include "sharpct/io/reader.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -499,6 +500,29 @@ private:
         return out;
     }
 
+    // `"mm" "mm" "mm"`: the quoted strings of a description; a word without quotes counts as
+    // one string (writers that forget the quotes).
+    std::vector<std::string> parseQuoted(const FieldEntry& f) const {
+        std::vector<std::string> out;
+        const std::string& s = f.value;
+        for (std::size_t i = 0; i < s.size();) {
+            if (std::isspace(static_cast<unsigned char>(s[i]))) {
+                ++i;
+            } else if (s[i] == '"') {
+                const std::size_t close = s.find('"', i + 1);
+                if (close == std::string::npos) fieldError(f, "unbalanced '\"' in " + excerpt(s));
+                out.push_back(s.substr(i + 1, close - i - 1));
+                i = close + 1;
+            } else {
+                std::size_t e = i;
+                while (e < s.size() && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
+                out.push_back(s.substr(i, e - i));
+                i = e;
+            }
+        }
+        return out;
+    }
+
     // Parse "(a,b,c)" vectors and "none" from a description; returns one entry per item
     // (empty for "none").
     std::vector<std::vector<double>> parseVectors(const FieldEntry& f) const {
@@ -602,6 +626,19 @@ private:
                                          " components, found " + excerpt(fOrigin->value));
             h.spaceOrigin = v[0];
         }
+        if (const FieldEntry* f = find("spaceunits")) {
+            h.spaceUnits = parseQuoted(*f);
+            if (h.spaceUnits.size() != sdim)
+                fieldError(*f, "expected " + std::to_string(sdim) +
+                                   " units (space dimension), found " +
+                                   std::to_string(h.spaceUnits.size()) + ": " + excerpt(f->value));
+        }
+        if (const FieldEntry* f = find("units")) {
+            h.units = parseQuoted(*f);
+            if (h.units.size() != dim)
+                fieldError(*f, "expected " + std::to_string(dim) + " units (one per axis), found " +
+                                   std::to_string(h.units.size()) + ": " + excerpt(f->value));
+        }
         if (const FieldEntry* f = find("axismins")) h.axisMins = parseDoubles(*f, dim, "values");
         const FieldEntry* fCenters = find("centers");
         if (!fCenters) fCenters = find("centerings");
@@ -619,13 +656,39 @@ private:
         }
     }
 
+    // Millimetres per unit of `units[i]`, for i < n: 1 where the field is absent; an empty
+    // unit is taken as mm with a warning; an unknown one is an error (a wrong scale would
+    // move every feature).
+    std::vector<double> unitScales(const std::vector<std::string>& units, std::size_t n,
+                                   const char* field) const {
+        std::vector<double> scale(n, 1.0);
+        for (std::size_t i = 0; i < units.size() && i < n; ++i) {
+            const std::string u = trim(units[i]);
+            if (u.empty() || u == "???") {
+                mWarn(mFile.string() + ": " + field + " of axis " + std::to_string(i) +
+                      " is not given; assuming mm");
+                continue;
+            }
+            scale[i] = detail::millimetresPerUnit(u);
+            if (scale[i] == 0.0)
+                formatError(mFile, std::string(field) + ": unknown unit " + excerpt(u) +
+                                       " (expected mm, um, nm, cm, m or in)");
+        }
+        return scale;
+    }
+
     void deriveGeometry(NrrdHeader& h) const {
         const int first = h.dimension - 3;  // first spatial axis: 0, or 1 after the vector axis
         GridGeometry& g = h.geometry;
         g.dims = {h.sizes[first], h.sizes[first + 1], h.sizes[first + 2]};
         const std::string file = mFile.string();
+        const std::vector<double> spaceMm =
+            unitScales(h.spaceUnits, static_cast<std::size_t>(h.spaceDimension), "space units");
+        const std::vector<double> axisMm =
+            unitScales(h.units, static_cast<std::size_t>(h.dimension), "units");
 
-        bool orientationDropped = false;
+        // The orientation is kept when every spatial axis has a finite 3-D direction.
+        bool oriented = !h.spaceDirections.empty() && h.spaceDimension == 3;
         if (h.spaceDirections.empty() && h.spacings.empty())
             mWarn(file + ": no spacing given, using 1");
         for (int d = 0; d < 3; ++d) {
@@ -633,7 +696,8 @@ private:
             const std::string axisName = "axis " + std::to_string(axis);
             double s = 1.0;
             if (!h.spaceDirections.empty()) {
-                const std::vector<double>& v = h.spaceDirections[axis];
+                std::vector<double> v = h.spaceDirections[axis];
+                for (std::size_t c = 0; c < v.size() && c < spaceMm.size(); ++c) v[c] *= spaceMm[c];
                 double norm2 = 0.0;
                 bool finite = !v.empty();
                 double largest = 0.0;  // lengths scaled by it: 1e200 stays 1e200, not inf
@@ -646,19 +710,15 @@ private:
                 if (!finite) {
                     mWarn(file + ": space direction of " + axisName +
                           (v.empty() ? " is 'none'" : " is not finite") + ", using spacing 1");
+                    oriented = false;
                 } else {
                     s = largest * std::sqrt(norm2);
                     if (!(s > 0.0))
                         formatError(file, "space direction of " + axisName +
                                               " has zero length (expected a positive spacing)");
-                    // Axis-aligned and pointing along +x/+y/+z is what GridGeometry can hold;
-                    // anything else loses its orientation.
-                    for (std::size_t c = 0; c < v.size(); ++c) {
-                        const bool own = static_cast<int>(c) == d;
-                        if ((own && !(v[c] > 0.0)) || (!own && std::abs(v[c]) > 1e-9 * s))
-                            orientationDropped = true;
-                    }
-                    if (v.size() < 3) orientationDropped = true;
+                    if (oriented)
+                        for (int c = 0; c < 3; ++c)
+                            g.directions[d][c] = (v[c] / largest) / std::sqrt(norm2);
                 }
             } else if (!h.spacings.empty()) {
                 const double x = h.spacings[axis];
@@ -669,14 +729,22 @@ private:
                                           " must be positive and finite, found " +
                                           formatDouble(x));
                 } else {
-                    s = x;
+                    s = x * axisMm[axis];
                 }
             }
             g.spacingMm[d] = s;
         }
-        if (orientationDropped)
-            mWarn(file + ": space directions are not along +x, +y, +z; sharpct keeps their "
-                         "lengths as the spacing and drops the orientation");
+        if (oriented) {
+            // Axis-aligned directions come out exactly (1, 0, 0): the identity stays the
+            // identity, so its outputs are those of a plain grid.
+            checkDirections(g, file, "space directions");
+        } else {
+            g.directions = GridGeometry{}.directions;
+            if (!h.spaceDirections.empty() && h.spaceDimension != 3)
+                mWarn(file + ": space directions of a " + std::to_string(h.spaceDimension) +
+                      "-D space; sharpct keeps their lengths as the spacing and drops the "
+                      "orientation");
+        }
 
         g.originMm = {0.0, 0.0, 0.0};
         if (!h.spaceOrigin.empty()) {
@@ -685,11 +753,11 @@ private:
                     formatError(file, "space origin must be finite, found a component " +
                                           formatDouble(x));
             for (std::size_t d = 0; d < 3 && d < h.spaceOrigin.size(); ++d)
-                g.originMm[d] = h.spaceOrigin[d];
+                g.originMm[d] = h.spaceOrigin[d] * spaceMm[d];
         } else if (!h.axisMins.empty()) {
             for (int d = 0; d < 3; ++d) {
                 const int axis = first + d;
-                const double m = h.axisMins[axis];
+                const double m = h.axisMins[axis] * axisMm[axis];
                 if (!std::isfinite(m)) continue;
                 // Axis mins is the edge of the first cell for cell-centred axes, while
                 // GridGeometry's origin is the first sample.
@@ -1106,9 +1174,20 @@ std::string nrrdHeaderText(const NrrdHeaderSpec& spec) {
     for (int d = 0; d < 3; ++d) hdr += " " + std::to_string(g.dims[d]);
     hdr += "\nspace directions:";
     if (vector) hdr += " none";
-    hdr += " (" + formatDouble(g.spacingMm[0]) + ",0,0)";
-    hdr += " (0," + formatDouble(g.spacingMm[1]) + ",0)";
-    hdr += " (0,0," + formatDouble(g.spacingMm[2]) + ")\n";
+    if (g.axisAligned()) {  // exact zeros, as every reader expects of a plain grid
+        hdr += " (" + formatDouble(g.spacingMm[0]) + ",0,0)";
+        hdr += " (0," + formatDouble(g.spacingMm[1]) + ",0)";
+        hdr += " (0,0," + formatDouble(g.spacingMm[2]) + ")\n";
+    } else {
+        for (int d = 0; d < 3; ++d) {
+            const Vec3d& u = g.directions[d];
+            const double s = g.spacingMm[d];
+            hdr += " (" + formatDouble(u[0] * s) + "," + formatDouble(u[1] * s) + "," +
+                   formatDouble(u[2] * s) + ")";
+        }
+        hdr += "\n";
+    }
+    hdr += "space units: \"mm\" \"mm\" \"mm\"\n";
     hdr += vector ? "kinds: vector domain domain domain\n" : "kinds: domain domain domain\n";
     if (scalarSize(spec.type) > 1) hdr += "endian: little\n";
     hdr += spec.gzip ? "encoding: gzip\n" : "encoding: raw\n";

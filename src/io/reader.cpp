@@ -400,6 +400,35 @@ std::unique_ptr<VolumeReader> openByFormat(const std::string& spec, const RawOpt
 
 }  // namespace
 
+void checkDirections(const GridGeometry& geometry, const std::string& source,
+                     const std::string& what) {
+    const auto& d = geometry.directions;
+    const auto dot = [&d](int a, int b) {
+        return d[a][0] * d[b][0] + d[a][1] * d[b][1] + d[a][2] * d[b][2];
+    };
+    for (int a = 0; a < 3; ++a) {
+        const double len = std::sqrt(dot(a, a));
+        if (!(std::abs(len - 1.0) <= 1e-6)) {
+            char text[32];
+            std::snprintf(text, sizeof text, "%g", len);
+            throw FormatError(source + ": " + what + ": the direction of axis " +
+                              std::to_string(a) + " has length " + text +
+                              " (expected a unit vector)");
+        }
+    }
+    for (int a = 0; a < 3; ++a)
+        for (int b = a + 1; b < 3; ++b)
+            if (!(std::abs(dot(a, b)) <= 1e-4)) {
+                char text[32];
+                std::snprintf(text, sizeof text, "%.3f",
+                              std::acos(std::clamp(dot(a, b), -1.0, 1.0)) * 180.0 / 3.14159265358979323846);
+                throw FormatError(source + ": " + what + " are not at right angles: axes " +
+                                  std::to_string(a) + " and " + std::to_string(b) + " meet at " +
+                                  text + " degrees (sharpct needs a rotation or a flip, not a "
+                                  "shear or a degenerate matrix)");
+            }
+}
+
 std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw,
                                          const std::optional<Vec3d>& spacingMm) {
     std::unique_ptr<VolumeReader> reader;
@@ -409,6 +438,7 @@ std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptio
     }
     if (spacingMm) reader->overrideSpacing(*spacingMm);
     checkGeometry(reader->info());
+    checkDirections(reader->info().geometry, reader->info().sourcePath);
     return reader;
 }
 

@@ -664,7 +664,10 @@ TEST_F(NrrdTest, SpaceDirectionsAndOrigin) {
     ASSERT_EQ(h.spaceDirections.size(), 3u);
     EXPECT_EQ(h.spaceDirections[1], (std::vector<double>{0, 0.25, 0}));
 
-    // Rotated axes: the lengths become the spacing, with a warning.
+    EXPECT_TRUE(v.geometry().axisAligned());
+
+    // Rotated axes (45 degrees about z, printed to 6 digits): the lengths become the
+    // spacing, the unit vectors the directions.
     mWarnings.clear();
     const double c = std::sqrt(0.5);
     const fs::path rot = floatFile(
@@ -677,8 +680,18 @@ TEST_F(NrrdTest, SpaceDirectionsAndOrigin) {
     EXPECT_NEAR(r.geometry().spacingMm[0], 1.0, 1e-5);
     EXPECT_NEAR(r.geometry().spacingMm[1], 1.0, 1e-5);
     EXPECT_EQ(r.geometry().spacingMm[2], 3.0);
-    EXPECT_TRUE(warned(rot.string())) << mWarnings.size();
-    EXPECT_TRUE(warned("drops the orientation"));
+    EXPECT_TRUE(mWarnings.empty()) << mWarnings.front();
+    const auto& d = r.geometry().directions;
+    EXPECT_NEAR(d[0][0], c, 1e-12);
+    EXPECT_NEAR(d[0][1], c, 1e-12);
+    EXPECT_NEAR(d[1][0], -c, 1e-12);
+    EXPECT_NEAR(d[1][1], c, 1e-12);
+    EXPECT_EQ(d[2], (Vec3d{0, 0, 1}));
+    // Voxel (1, 0, 2) lies at D (1, 0, 6).
+    const Vec3d w = r.geometry().worldFromGrid({1, 0, 2});
+    EXPECT_NEAR(w[0], c, 1e-6);
+    EXPECT_NEAR(w[1], c, 1e-6);
+    EXPECT_NEAR(w[2], 6.0, 1e-12);
 
     // A vector volume: the vector axis is "none", kinds say vector.
     mWarnings.clear();
@@ -693,6 +706,101 @@ TEST_F(NrrdTest, SpaceDirectionsAndOrigin) {
     EXPECT_EQ(g.components(), 3);
     EXPECT_EQ(g.dims(), (Index3{2, 3, 4}));
     EXPECT_EQ(g.geometry().spacingMm, (Vec3d{2, 3, 4}));
+}
+
+TEST_F(NrrdTest, SpaceUnitsAreConvertedToMillimetres) {
+    const std::string data = bytesOf(ramp(24));
+    // 500 um voxels, a flip of y, the origin in um.
+    const fs::path um = floatFile(
+        "um.nrrd",
+        with(with(with(with(kNoGeometry, "space: scanner-xyz"),
+                       "space directions: (500,0,0) (0,-500,0) (0,0,250)"),
+                  "space units: \"um\" \"\xc2\xb5m\" \"micron\""),
+             "space origin: (1000,-2500,30000)"),
+        data);
+    const Volume v = readNrrd(um, capture());
+    EXPECT_TRUE(mWarnings.empty());
+    EXPECT_EQ(v.geometry().spacingMm, (Vec3d{0.5, 0.5, 0.25}));
+    EXPECT_EQ(v.geometry().originMm, (Vec3d{1, -2.5, 30}));
+    EXPECT_EQ(v.geometry().directions[1], (Vec3d{0, -1, 0}));
+    const Vec3d w = v.geometry().worldFromGrid({1, 2, 3});
+    EXPECT_EQ(w, (Vec3d{1.5, -3.5, 30.75}));
+
+    // Metres and centimetres; `units:` scales `spacings:` and `axis mins:`.
+    const fs::path m = floatFile(
+        "m.nrrd",
+        with(with(with(kNoGeometry, "space dimension: 3"),
+                  "space directions: (0.001,0,0) (0,0.01,0) (0,0,0.002)"),
+             "space units: m cm m"),
+        data);
+    const Volume mv = readNrrd(m, capture());
+    EXPECT_NEAR(mv.geometry().spacingMm[0], 1.0, 1e-12);
+    EXPECT_NEAR(mv.geometry().spacingMm[1], 0.1, 1e-12);
+    EXPECT_NEAR(mv.geometry().spacingMm[2], 2.0, 1e-12);
+    const fs::path axes = floatFile(
+        "axes.nrrd",
+        with(with(with(kNoGeometry, "spacings: 20 20 40"), "units: \"um\" \"um\" \"um\""),
+             "axis mins: 100 200 300"),
+        data);
+    const Volume av = readNrrd(axes, capture());
+    EXPECT_NEAR(av.geometry().spacingMm[0], 0.02, 1e-15);
+    EXPECT_NEAR(av.geometry().spacingMm[2], 0.04, 1e-15);
+    EXPECT_NEAR(av.geometry().originMm[1], 0.2, 1e-15);
+
+    // An unknown unit is an error naming it; an empty one is mm with a warning.
+    const fs::path bad = floatFile(
+        "furlong.nrrd",
+        with(with(with(kNoGeometry, "space dimension: 3"),
+                  "space directions: (1,0,0) (0,1,0) (0,0,1)"),
+             "space units: \"mm\" \"furlong\" \"mm\""),
+        data);
+    EXPECT_THROW_WITH(readNrrd(bad), FormatError, bad.string(), "space units", "'furlong'");
+    const fs::path count = floatFile(
+        "count.nrrd",
+        with(with(with(kNoGeometry, "space dimension: 3"),
+                  "space directions: (1,0,0) (0,1,0) (0,0,1)"),
+             "space units: \"mm\" \"mm\""),
+        data);
+    EXPECT_THROW_WITH(readNrrd(count), FormatError, count.string(), "expected 3 units");
+    mWarnings.clear();
+    const fs::path empty = floatFile(
+        "empty.nrrd",
+        with(with(with(kNoGeometry, "space dimension: 3"),
+                  "space directions: (2,0,0) (0,1,0) (0,0,1)"),
+             "space units: \"\" \"mm\" \"mm\""),
+        data);
+    EXPECT_EQ(readNrrd(empty, capture()).geometry().spacingMm, (Vec3d{2, 1, 1}));
+    EXPECT_TRUE(warned("space units of axis 0 is not given; assuming mm"));
+}
+
+TEST_F(NrrdTest, ShearedOrDegenerateDirectionsAreErrors) {
+    const std::string data = bytesOf(ramp(24));
+    for (const char* dirs : {"(1,0,0) (0.5,1,0) (0,0,1)", "(1,0,0) (2,0,0) (0,0,1)",
+                             "(1,1,0) (1,1,0) (0,0,1)"}) {
+        SCOPED_TRACE(dirs);
+        const fs::path p = floatFile(
+            "shear.nrrd",
+            with(with(kNoGeometry, "space dimension: 3"), std::string("space directions: ") + dirs),
+            data);
+        EXPECT_THROW_WITH(readNrrd(p), FormatError, p.string(), "space directions",
+                          "not at right angles");
+    }
+}
+
+TEST_F(NrrdTest, WrittenDirectionsReadBack) {
+    Volume v(GridGeometry{{2, 3, 4}, {0.5, 0.25, 2.0}, {1, 2, 3}}, ScalarType::Float32);
+    const double c = 0.6, s = 0.8;  // a rotation about x, then a flip of x
+    v.geometry().directions = {{{-1, 0, 0}, {0, c, s}, {0, -s, c}}};
+    const fs::path p = mDir / "dirs.nrrd";
+    writeNrrd(p, v);
+    const Volume r = readNrrd(p, capture());
+    EXPECT_TRUE(mWarnings.empty());
+    for (int d = 0; d < 3; ++d) {
+        EXPECT_NEAR(r.geometry().spacingMm[d], v.geometry().spacingMm[d], 1e-15);
+        for (int k = 0; k < 3; ++k)
+            EXPECT_NEAR(r.geometry().directions[d][k], v.geometry().directions[d][k], 1e-15);
+    }
+    EXPECT_EQ(r.geometry().originMm, v.geometry().originMm);
 }
 
 TEST_F(NrrdTest, SpacingEdgeCases) {

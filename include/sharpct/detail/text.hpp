@@ -1,12 +1,13 @@
 /// @file detail/text.hpp
 /// @brief Small, locale-independent text helpers for the header parsers and writers of the
-///        volume formats (VGI, MetaImage, raw options).
+///        volume formats (VGI, MetaImage, NRRD, TIFF, raw options).
 #pragma once
 
 #include <cctype>
 #include <charconv>
 #include <cstdint>
 #include <cstdio>
+#include <initializer_list>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -80,6 +81,28 @@ inline std::string excerpt(std::string_view s, std::size_t maxLen = 60) {
     }
     if (s.size() > maxLen) out += "...";
     return out + "'";
+}
+
+/// Millimetres per unit of a length unit as headers write it (case ignored): mm, millimeter(s),
+/// millimetre(s); um, µm (UTF-8 or Latin-1), micron(s), micrometer(s), micrometre(s); nm; cm;
+/// m, meter(s), metre(s); in, inch. 0 for anything else.
+inline double millimetresPerUnit(std::string_view unit) {
+    std::string u;
+    for (char c : unit) u += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    const auto any = [&u](std::initializer_list<const char*> names) {
+        for (const char* n : names)
+            if (u == n) return true;
+        return false;
+    };
+    if (any({"mm", "millimeter", "millimeters", "millimetre", "millimetres"})) return 1.0;
+    if (any({"um", "\xc2\xb5m", "\xb5m", "\xce\xbcm", "micron", "microns", "micrometer",
+             "micrometers", "micrometre", "micrometres"}))
+        return 1e-3;
+    if (any({"nm", "nanometer", "nanometers", "nanometre", "nanometres"})) return 1e-6;
+    if (any({"cm", "centimeter", "centimeters", "centimetre", "centimetres"})) return 10.0;
+    if (any({"m", "meter", "meters", "metre", "metres"})) return 1000.0;
+    if (any({"in", "inch", "inches"})) return 25.4;
+    return 0.0;
 }
 
 }  // namespace sharpct::detail

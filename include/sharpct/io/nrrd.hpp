@@ -11,7 +11,8 @@
 ///   integers and "block" are rejected;
 /// - dimension 3 (a scalar volume) or dimension 4 with a first axis of size 3 (a vector volume,
 ///   vector component fastest: the `*.grad.nrrd` layout). Nothing else;
-/// - geometry from `spacings:` or `space directions:` + `space origin:` (or `axis mins:`);
+/// - geometry from `spacings:` or `space directions:` (a full 3x3 matrix: flips, rotations)
+///   + `space origin:` (or `axis mins:`), in `space units:` / `units:` (mm when absent);
 /// - `line skip:` and `byte skip:` (including -1, "data at the end of the file", raw only);
 /// - detached headers with `data file:` (or `datafile:`), relative to the header's folder.
 ///   Multi-file data (`data file: LIST`, or a printf pattern with min/max/step) is rejected.
@@ -65,6 +66,10 @@ struct NrrdHeader {
     /// the field is absent.
     std::vector<std::vector<double>> spaceDirections;
     std::vector<double> spaceOrigin;    ///< `space origin:`; empty if absent
+    /// `space units:` per world axis ("mm", "um", ...); empty if absent (millimetres).
+    std::vector<std::string> spaceUnits;
+    /// `units:` per axis, the unit of `spacings:` and `axis mins:`; empty if absent.
+    std::vector<std::string> units;
     std::vector<double> axisMins;       ///< `axis mins:` (NaN for "nan"); empty if absent
     std::vector<std::string> centers;   ///< `centers:` ("cell", "node", "???"); may be empty
     std::vector<std::string> kinds;     ///< `kinds:`; may be empty
@@ -88,10 +93,14 @@ struct NrrdHeader {
 
     /// Derived: 1 for dimension 3, 3 for the 4-D vector layout.
     int components = 1;
-    /// Derived: dims from the spatial axes; spacing from `spacings:` or the norms of
-    /// `space directions:` (1 with a warning where neither gives a finite value); origin from
-    /// `space origin:`, else `axis mins:` (shifted by half a spacing for cell-centred axes),
-    /// else 0. Orientation is not kept: GridGeometry is axis-aligned.
+    /// Derived, in millimetres (`space units:` / `units:` converted: mm, um/µm/micron, nm,
+    /// cm, m, in; an unknown unit is a FormatError, an empty one mm with a warning): dims from
+    /// the spatial axes; spacing from `spacings:` or the lengths of `space directions:` (1
+    /// with a warning where neither gives a finite value); directions the unit `space
+    /// directions:` of a 3-D space (a rotation, possibly flipped: anything else is a
+    /// FormatError; identity when absent or some axis is 'none'); origin from `space origin:`,
+    /// else `axis mins:` (shifted by half a spacing for cell-centred axes), else 0. World
+    /// coordinates are the header's own space (RAS, LPS, scanner-xyz: not converted).
     GridGeometry geometry;
 
     /// Bytes of decoded sample data the header announces (sizes x sample size).
@@ -130,7 +139,8 @@ struct NrrdWriteOptions {
 ///
 /// Scalar volumes are written with dimension 3; components == 3 with dimension 4, sizes
 /// "3 nx ny nz", kinds "vector domain domain domain". Geometry goes into `space dimension: 3`,
-/// axis-aligned `space directions:` and `space origin:` (values printed with %.17g, so they
+/// `space directions:` (the unit directions times the spacing), `space units:` mm and
+/// `space origin:` (values printed with %.17g, so they
 /// read back exactly); `keyValues` as `key:=value` lines and `isovalueHint` as
 /// `isovalue:=<%.17g>` (replacing any "isovalue" entry of keyValues). The file is written at
 /// `path` directly; callers that need atomic replacement write to a temporary name and rename.

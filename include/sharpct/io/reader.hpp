@@ -49,6 +49,8 @@ public:
 
     /// Replace the spacing the file gave (or did not give: TIFF stacks) by the user's.
     void overrideSpacing(const Vec3d& spacingMm) { mInfo.geometry.spacingMm = spacingMm; }
+    /// Replace the origin the file gave by the user's (world mm).
+    void overrideOrigin(const Vec3d& originMm) { mInfo.geometry.originMm = originMm; }
 
     /// Stop checking float samples for NaN/Inf, for a pass over a file whose every sample an
     /// earlier pass has checked (the job's main pass after its statistics pass).
@@ -86,6 +88,14 @@ std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptio
 /// The spacings a volume may have: a picometre to a thousand kilometres, so that the world
 /// positions of any grid stay finite and distinct.
 inline constexpr double kMinSpacingMm = 1e-9, kMaxSpacingMm = 1e9;
+
+/// Throws FormatError "<source>: <what> ..." unless geometry.directions are unit vectors
+/// (within 1e-6) at right angles (|cos| <= 1e-4): a rotation, possibly with a flip. A sheared
+/// or degenerate (non-invertible) matrix cannot be worked on in the grid-aligned frame.
+/// `what` names the header field ("space directions", "TransformMatrix"). openVolume calls it
+/// for every format.
+void checkDirections(const GridGeometry& geometry, const std::string& source,
+                     const std::string& what = "the axis directions");
 
 /// Read a whole volume through a reader (the in-memory path).
 Volume readWholeVolume(VolumeReader& reader);
