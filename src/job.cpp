@@ -63,6 +63,12 @@ Volume loadVolume(const std::string& spec, const io::RawOptions& raw) {
     return io::readWholeVolume(*reader);
 }
 
+nlohmann::json directionsJson(const GridGeometry& geometry) {
+    nlohmann::json j = nlohmann::json::array();
+    for (const Vec3d& u : geometry.directions) j.push_back(toJson(u));
+    return j;
+}
+
 IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
                               std::optional<double> option, double minValue, double maxValue,
                               double iso50) {
@@ -198,8 +204,9 @@ public:
     std::unique_ptr<io::VolumeReader> open() const {
         std::unique_ptr<io::VolumeReader> r;
         if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
-        else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm);
+        else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm, mOptions.originMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
+        if (mOptions.originMm) r->overrideOrigin(*mOptions.originMm);
         return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ) : std::move(r);
     }
     std::string name() const {
@@ -459,6 +466,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["dims"] = toJson(inputGeom.dims);
     j["spacing"] = toJson(inputGeom.spacingMm);
     j["origin"] = toJson(inputGeom.originMm);
+    // World positions (features.ply, vertices.ply, gradients.h5) are origin + D (index * spacing).
+    j["units"] = "mm";
+    j["directions"] = directionsJson(inputGeom);
     j["dtype"] = scalarTypeName(input.type);
     // The grid the run worked on, which cube indices (and gradients.h5) refer to.
     j["grid"] = {{"dims", toJson(geom.dims)},

@@ -25,6 +25,7 @@ struct JobOptions {
     std::string input;                  ///< a path or reader spec (file.h5:/ds); empty: demo
     io::RawOptions raw;                 ///< for headerless raw input
     std::optional<Vec3d> spacingMm;     ///< overrides the file's spacing (e.g. TIFF stacks)
+    std::optional<Vec3d> originMm;      ///< overrides the file's origin (world mm)
     bool inCore = false;                ///< the in-memory reference path instead of streaming
     /// Brick, memory limit, progress (streaming only); its interrupter is asked after every
     /// chunk and between the job's passes (in-core: before and after the pipeline).
@@ -45,6 +46,10 @@ struct JobReport {
 
 /// Load a whole scalar volume through openVolume (any supported format).
 Volume loadVolume(const std::string& spec, const io::RawOptions& raw = {});
+
+/// The grid's axis directions for summaries (summary.json, `info`): the unit world vectors of
+/// grid x, y, z, one array each (the columns of D).
+nlohmann::json directionsJson(const GridGeometry& geometry);
 
 /// Isovalue for a volume: the option if given, else the header's hint, else ISO-50 (the
 /// midpoint of the two main histogram peaks). Throws ValueError if it is outside the data

@@ -95,8 +95,6 @@ int runCommand(const std::vector<std::string>& args) {
         ("write", po::value<std::string>()->default_value("features"),
          "comma list of outputs: features (always), vertices, gradients")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
-        ("spacing", po::value<std::string>(),
-         "sx,sy,sz in mm: overrides the file's spacing (TIFF stacks have none)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
         ("single-pass", "throughput baseline: only read the volume and compute central "
                         "differences (same chunks and threads); writes summary.json only")
@@ -110,7 +108,7 @@ int runCommand(const std::vector<std::string>& args) {
     po::options_description hidden;
     hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk");
     po::options_description visible;
-    visible.add(general).add(rawInputOptions()).add(algorithmOptions());
+    visible.add(general).add(geometryOptions()).add(rawInputOptions()).add(algorithmOptions());
     po::options_description all;
     all.add(visible).add(hidden);
     po::positional_options_description pos;
@@ -123,13 +121,7 @@ int runCommand(const std::vector<std::string>& args) {
     JobOptions job;
     if (vm.count("input")) job.input = vm["input"].as<std::string>();
     job.raw = readRawOptions(vm);
-    if (vm.count("spacing")) {
-        job.spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
-        for (double v : *job.spacingMm)
-            if (!(v >= io::kMinSpacingMm && v <= io::kMaxSpacingMm))
-                throw ValueError("--spacing must be in 1e-9 .. 1e9 mm, got '" +
-                                 vm["spacing"].as<std::string>() + "'");
-    }
+    readGeometryOptions(vm, job.spacingMm, job.originMm);
     if (job.raw.given() && job.input.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;
     job.stream.singlePass = vm.count("single-pass") > 0;
@@ -415,7 +407,7 @@ int convertCommand(const std::vector<std::string>& args) {
         ("format", po::value<std::string>(),
          "nrrd, nrrd-gzip, raw, mha, hdf5, tiff (default: from the output's extension)");
     po::options_description all;
-    all.add(general).add(rawInputOptions());
+    all.add(general).add(geometryOptions()).add(rawInputOptions());
     po::positional_options_description pos;
     pos.add("input", 1).add("output", 1);
     const po::variables_map vm = parse(args, all, pos);
@@ -427,7 +419,10 @@ int convertCommand(const std::vector<std::string>& args) {
     const io::VolumeFormat format = vm.count("format")
                                         ? io::formatFromName(vm["format"].as<std::string>())
                                         : io::formatFromPath(out);
-    io::convertVolume(vm["input"].as<std::string>(), out, format, readRawOptions(vm));
+    std::optional<Vec3d> spacing, origin;
+    readGeometryOptions(vm, spacing, origin);
+    io::convertVolume(vm["input"].as<std::string>(), out, format, readRawOptions(vm), spacing,
+                      origin);
     std::cerr << "sharpct: wrote " << out << "\n";
     return 0;
 }
@@ -515,7 +510,7 @@ int evalCommand(const std::vector<std::string>& args) {
 int infoCommand(const std::vector<std::string>& args) {
     po::options_description d("sharpct info options");
     d.add_options()("help,h", "show this help")("input", po::value<std::string>(), "volume");
-    d.add(rawInputOptions());
+    d.add(geometryOptions()).add(rawInputOptions());
     po::positional_options_description pos;
     pos.add("input", 1);
     const po::variables_map vm = parse(args, d, pos);
@@ -524,8 +519,10 @@ int infoCommand(const std::vector<std::string>& args) {
         return vm.count("help") ? 0 : 2;
     }
     // Read slab by slab: info works on volumes larger than memory.
+    std::optional<Vec3d> spacing, origin;
+    readGeometryOptions(vm, spacing, origin);
     const std::unique_ptr<io::VolumeReader> reader =
-        io::openVolume(vm["input"].as<std::string>(), readRawOptions(vm));
+        io::openVolume(vm["input"].as<std::string>(), readRawOptions(vm), spacing, origin);
     const io::VolumeInfo& v = reader->info();
     const VolumeStats s = computeStats(*reader, 16);
     const GridGeometry& g = v.geometry;
@@ -535,6 +532,8 @@ int infoCommand(const std::vector<std::string>& args) {
     j["dims"] = {g.dims.x, g.dims.y, g.dims.z};
     j["spacing"] = {g.spacingMm[0], g.spacingMm[1], g.spacingMm[2]};
     j["origin"] = {g.originMm[0], g.originMm[1], g.originMm[2]};
+    j["directions"] = directionsJson(g);
+    j["units"] = "mm";
     j["dtype"] = scalarTypeName(v.type);
     j["value_range"] = {s.minValue, s.maxValue};
     j["histogram_peaks"] = s.peaks;

@@ -169,6 +169,33 @@ po::options_description rawInputOptions() {
     return d;
 }
 
+po::options_description geometryOptions() {
+    po::options_description d("Geometry (replaces the file's)");
+    d.add_options()
+        ("spacing", po::value<std::string>(),
+         "sx,sy,sz in mm: the voxel spacing (TIFF stacks without ImageJ metadata have none)")
+        ("origin", po::value<std::string>(), "ox,oy,oz in mm: the world position of voxel 0");
+    return d;
+}
+
+void readGeometryOptions(const po::variables_map& vm, std::optional<Vec3d>& spacingMm,
+                         std::optional<Vec3d>& originMm) {
+    if (vm.count("spacing")) {
+        spacingMm = parseTriple(vm["spacing"].as<std::string>(), "--spacing");
+        for (double v : *spacingMm)
+            if (!(v >= io::kMinSpacingMm && v <= io::kMaxSpacingMm))
+                throw ValueError("--spacing must be in 1e-9 .. 1e9 mm, got '" +
+                                 vm["spacing"].as<std::string>() + "'");
+    }
+    if (vm.count("origin")) {
+        originMm = parseTriple(vm["origin"].as<std::string>(), "--origin");
+        for (double v : *originMm)
+            if (!std::isfinite(v))
+                throw ValueError("--origin must be finite, got '" +
+                                 vm["origin"].as<std::string>() + "'");
+    }
+}
+
 io::RawOptions readRawOptions(const po::variables_map& vm) {
     io::RawOptions raw;
     if (!vm.count("raw-dims")) return raw;

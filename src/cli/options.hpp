@@ -10,6 +10,7 @@
 #include <boost/program_options.hpp>
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,13 @@ po::variables_map parse(const std::vector<std::string>& args, const po::options_
 po::options_description rawInputOptions();
 /// RawOptions from parsed options (dims all zero when --raw-dims is absent).
 io::RawOptions readRawOptions(const po::variables_map& vm);
+
+/// --spacing and --origin: the user's geometry for any input (TIFF stacks have no z spacing).
+po::options_description geometryOptions();
+/// The parsed --spacing (each in io::kMinSpacingMm .. kMaxSpacingMm) and --origin (finite);
+/// throws ValueError naming the option.
+void readGeometryOptions(const po::variables_map& vm, std::optional<Vec3d>& spacingMm,
+                         std::optional<Vec3d>& originMm);
 
 /// "256M", "2G", "512K" (binary multiples) or plain bytes; throws ValueError naming the option.
 std::uint64_t parseByteSize(const std::string& text, const std::string& option);

@@ -6,8 +6,8 @@
 // Keys are matched case-insensitively. Understood: ObjectType (Image), NDims (3), DimSize,
 // ElementType (MET_UCHAR, MET_CHAR, MET_USHORT, MET_SHORT, MET_UINT, MET_INT, MET_ULONG,
 // MET_LONG, MET_FLOAT, MET_DOUBLE; MetaIO's LONG types are 32-bit), ElementSpacing (else
-// ElementSize), Offset / Origin / Position, TransformMatrix / Rotation / Orientation (anything
-// but the identity is dropped with a warning: the geometry stays axis-aligned),
+// ElementSize), Offset / Origin / Position, TransformMatrix / Rotation / Orientation and
+// AnatomicalOrientation (see readDirections; world coordinates are the file's, LPS for ITK),
 // BinaryData (True), BinaryDataByteOrderMSB / ByteOrderMSB / ElementByteOrderMSB,
 // CompressedData (zlib), CompressedDataSize, HeaderSize (bytes to skip in a separate data file;
 // -1: the data are the last bytes of the file, uncompressed only), ElementNumberOfChannels (1),
@@ -20,6 +20,8 @@
 #include "sharpct/io/formats.hpp"
 
 #include <algorithm>
+#include <array>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <initializer_list>
@@ -215,6 +217,75 @@ const char* metaTypeName(ScalarType t) {
     return "MET_NONE";
 }
 
+// AnatomicalOrientation in ITK's convention: letter d names the side grid axis d comes from,
+// in ITK's LPS world (+x left, +y posterior, +z superior): the identity is "RAI".
+constexpr const char* kFromSide[3][2] = {{"R", "L"}, {"A", "P"}, {"I", "S"}};
+
+// The code of directions, each axis named by its largest world component.
+std::string orientationCode(const GridGeometry& g) {
+    std::string code;
+    for (const Vec3d& u : g.directions) {
+        int k = 0;
+        for (int c = 1; c < 3; ++c)
+            if (std::abs(u[c]) > std::abs(u[k])) k = c;
+        code += kFromSide[k][u[k] < 0.0 ? 1 : 0];
+    }
+    return code;
+}
+
+// Directions from a code such as "RAI" or "LPS"; nullopt unless it names each axis once.
+std::optional<std::array<Vec3d, 3>> directionsOfCode(const std::string& value) {
+    const std::string code = detail::toLower(value);
+    if (code.size() != 3) return std::nullopt;
+    std::array<Vec3d, 3> dirs{};
+    bool used[3] = {false, false, false};
+    for (int d = 0; d < 3; ++d) {
+        bool found = false;
+        for (int k = 0; k < 3 && !found; ++k)
+            for (int sign = 0; sign < 2 && !found; ++sign)
+                if (code[d] == std::tolower(static_cast<unsigned char>(kFromSide[k][sign][0])) &&
+                    !used[k]) {
+                    used[k] = found = true;
+                    dirs[d][k] = sign ? -1.0 : 1.0;
+                }
+        if (!found) return std::nullopt;
+    }
+    return dirs;
+}
+
+// TransformMatrix (alias Rotation, Orientation): nine numbers, the unit world vectors of grid
+// axes x, y, z one after the other (ITK's direction matrix column by column). Without it,
+// AnatomicalOrientation gives the directions; with both, TransformMatrix wins and a code
+// that disagrees is reported.
+void readDirections(const MetaHeader& h, const std::string& path, GridGeometry& g) {
+    const MetaEntry* fCode = h.find("anatomicalorientation");
+    std::optional<std::array<Vec3d, 3>> fromCode;
+    if (fCode && fCode->value.find('?') == std::string::npos) {
+        fromCode = directionsOfCode(fCode->value);
+        if (!fromCode)
+            h.entryError(*fCode, "expected three of R/L, A/P, I/S, one for each axis (e.g. "
+                                 "RAI), found " + excerpt(fCode->value));
+    }
+    const MetaEntry* e = h.findAny({"transformmatrix", "rotation", "orientation"}, sameNumbers);
+    if (!e) {
+        if (fromCode) g.directions = *fromCode;
+        return;
+    }
+    const std::vector<double> m = parseNumbers(h, *e, 9);
+    for (int d = 0; d < 3; ++d) {
+        const Vec3d v{m[3 * d], m[3 * d + 1], m[3 * d + 2]};
+        const double len = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        if (!(len > 0.0))
+            h.entryError(*e, "the direction of axis " + std::to_string(d) + " is zero");
+        // Exact unit vectors (1 0 0) stay exact: the identity stays the identity.
+        for (int c = 0; c < 3; ++c) g.directions[d][c] = len == 1.0 ? v[c] : v[c] / len;
+    }
+    checkDirections(g, path, e->key + " (header line " + std::to_string(e->lineNo) + ")");
+    if (fromCode && detail::toLower(orientationCode(g)) != detail::toLower(fCode->value))
+        detail::warn(path + ": AnatomicalOrientation " + fCode->value + " disagrees with " +
+                     e->key + " (" + orientationCode(g) + " in ITK's convention); using " + e->key);
+}
+
 }  // namespace
 
 std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
@@ -268,16 +339,7 @@ std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
         const std::vector<double> o = parseNumbers(h, *e, 3);
         g.originMm = {o[0], o[1], o[2]};
     }
-    if (const MetaEntry* e =
-            h.findAny({"transformmatrix", "rotation", "orientation"}, sameNumbers)) {
-        const std::vector<double> m = parseNumbers(h, *e, 9);
-        bool identity = true;
-        for (int i = 0; i < 9; ++i)
-            identity = identity && std::abs(m[i] - (i % 4 == 0 ? 1.0 : 0.0)) <= 1e-9;
-        if (!identity)
-            detail::warn(path + ": " + e->key + " is not the identity; sharpct keeps the "
-                                                "spacing and origin and drops the orientation");
-    }
+    readDirections(h, path, g);
     bool bigEndian = false;
     if (const MetaEntry* e = h.findAny(
             {"binarydatabyteordermsb", "byteordermsb", "elementbyteordermsb"}, sameText))
@@ -392,10 +454,11 @@ std::unique_ptr<VolumeWriter> createMetaImageWriter(const std::string& path,
                detail::formatDouble(static_cast<double>(v[2]));
     };
     std::string hdr = "ObjectType = Image\nNDims = 3\nBinaryData = True\n"
-                      "BinaryDataByteOrderMSB = False\nCompressedData = False\n"
-                      "TransformMatrix = 1 0 0 0 1 0 0 0 1\n";
+                      "BinaryDataByteOrderMSB = False\nCompressedData = False\n";
+    hdr += "TransformMatrix = " + triple(g.directions[0]) + " " + triple(g.directions[1]) + " " +
+           triple(g.directions[2]) + "\n";
     hdr += "Offset = " + triple(g.originMm) + "\n";
-    hdr += "CenterOfRotation = 0 0 0\nAnatomicalOrientation = RAI\n";
+    hdr += "CenterOfRotation = 0 0 0\nAnatomicalOrientation = " + orientationCode(g) + "\n";
     hdr += "ElementSpacing = " + triple(g.spacingMm) + "\n";
     hdr += "DimSize = " + std::to_string(g.dims.x) + " " + std::to_string(g.dims.y) + " " +
            std::to_string(g.dims.z) + "\n";

@@ -430,13 +430,15 @@ void checkDirections(const GridGeometry& geometry, const std::string& source,
 }
 
 std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw,
-                                         const std::optional<Vec3d>& spacingMm) {
+                                         const std::optional<Vec3d>& spacingMm,
+                                         const std::optional<Vec3d>& originMm) {
     std::unique_ptr<VolumeReader> reader;
     {
         const detail::SpacingGiven quiet(spacingMm.has_value());
         reader = openByFormat(spec, raw);
     }
     if (spacingMm) reader->overrideSpacing(*spacingMm);
+    if (originMm) reader->overrideOrigin(*originMm);
     checkGeometry(reader->info());
     checkDirections(reader->info().geometry, reader->info().sourcePath);
     return reader;

@@ -251,8 +251,9 @@ std::unique_ptr<VolumeWriter> createVolumeWriter(const std::string& path, const 
 }
 
 void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
-                   const RawOptions& raw) {
-    const std::unique_ptr<VolumeReader> reader = openVolume(input, raw);
+                   const RawOptions& raw, const std::optional<Vec3d>& spacingMm,
+                   const std::optional<Vec3d>& originMm) {
+    const std::unique_ptr<VolumeReader> reader = openVolume(input, raw, spacingMm, originMm);
     const VolumeInfo& info = reader->info();
     const fs::path out(output);
     const std::string name = out.filename().string();

@@ -677,10 +677,13 @@ TEST_F(ReaderTest, MetaImageBigEndianHeaderSizeAndTransform) {
     write("e.raw", std::string(17, 'h') + fileBytes(v));
     auto re = openVolume(write("e.mhd", metaHeader(v, "e.raw", "HeaderSize = -1\n")));
     EXPECT_EQ(readBoxBytes(*re, all), boxBytes(v, all));
-    // A rotation is dropped with a warning; the data still read.
+    // A rotation is kept: the triples are the directions of grid x, y, z.
     auto rt = openVolume(write(
         "t.mha", metaHeader(v, "LOCAL", "TransformMatrix = 0 1 0 -1 0 0 0 0 1\n") + fileBytes(v)));
     EXPECT_EQ(readBoxBytes(*rt, all), boxBytes(v, all));
+    EXPECT_EQ(rt->info().geometry.directions[0], (Vec3d{0, 1, 0}));
+    EXPECT_EQ(rt->info().geometry.directions[1], (Vec3d{-1, 0, 0}));
+    EXPECT_EQ(rt->info().geometry.directions[2], (Vec3d{0, 0, 1}));
 }
 
 TEST_F(ReaderTest, MetaImageZlibSlabsAndTheBackLimit) {

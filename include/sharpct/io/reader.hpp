@@ -80,10 +80,13 @@ struct RawOptions {
 /// `.nrrd`/`.nhdr`, `.mhd`/`.mha`, `.h5`/`.hdf5` (optionally `file.h5:/path/to/dataset`),
 /// `.vgi`, a folder or glob of `.tif`/`.tiff` slices, or any file when `raw.given()`.
 /// Validates the header and the file size up front; throws IoError / FormatError.
-/// `spacingMm`, when given, replaces the header's spacing before the geometry is checked
-/// (every spacing finite, in kMinSpacingMm .. kMaxSpacingMm; the origin finite).
+/// `spacingMm` and `originMm`, when given, replace the header's before the geometry is
+/// checked (every spacing finite, in kMinSpacingMm .. kMaxSpacingMm; the origin finite; the
+/// directions a rotation: checkDirections); a given spacing also silences the readers'
+/// warnings about a missing one.
 std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw = {},
-                                         const std::optional<Vec3d>& spacingMm = {});
+                                         const std::optional<Vec3d>& spacingMm = {},
+                                         const std::optional<Vec3d>& originMm = {});
 
 /// The spacings a volume may have: a picometre to a thousand kilometres, so that the world
 /// positions of any grid stay finite and distinct.

@@ -7,6 +7,7 @@
 #include "sharpct/io/reader.hpp"
 
 #include <memory>
+#include <optional>
 #include <string>
 
 namespace sharpct::io {
@@ -36,8 +37,10 @@ std::unique_ptr<VolumeWriter> createVolumeWriter(const std::string& path, const 
                                                  VolumeFormat format);
 
 /// Convert between formats slab by slab (bounded memory), writing under a temporary name and
-/// renaming when complete.
+/// renaming when complete. Geometry (spacing, origin, directions) and the isovalue hint go
+/// with the samples; `spacingMm` / `originMm` replace the input's (as openVolume).
 void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
-                   const RawOptions& raw = {});
+                   const RawOptions& raw = {}, const std::optional<Vec3d>& spacingMm = {},
+                   const std::optional<Vec3d>& originMm = {});
 
 }  // namespace sharpct::io
