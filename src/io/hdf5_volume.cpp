@@ -8,6 +8,9 @@
 //     ElementSpacing   3 numbers, (x, y, z) order, millimetres (MetaImage's name and order)
 //     element_size_um  3 numbers, (z, y, x) order, micrometres (Fiji's HDF5 plugin and ilastik)
 //     origin / Offset  3 numbers, (x, y, z) order, millimetres (Offset: MetaImage's name)
+//     directions /     9 numbers: the unit world vectors of grid x, y, z, one after the other
+//     TransformMatrix  (a rotation, possibly flipped; absent: the identity, which the writer
+//                      then leaves out); MetaImage's name and order
 //     isovalue         1 number: the isovalue hint
 //   The first name found wins, in the order listed. Scalar string attributes of the dataset
 //   become VolumeInfo::keyValues, which the writer stores the same way (round trips).
@@ -66,10 +69,12 @@ constexpr const char* kElementSizeZyxUm = "element_size_um";
 constexpr const char* kOriginXyzMm = "origin";
 constexpr const char* kOffsetXyzMm = "Offset";
 constexpr const char* kIsovalue = "isovalue";
+constexpr const char* kDirections = "directions";
+constexpr const char* kTransformMatrix = "TransformMatrix";
 
 bool isReservedAttribute(const std::string& name) {
     for (const char* r : {kSpacingXyzMm, kElementSpacingXyzMm, kElementSizeZyxUm, kOriginXyzMm,
-                          kOffsetXyzMm, kIsovalue})
+                          kOffsetXyzMm, kIsovalue, kDirections, kTransformMatrix})
         if (name == r) return true;
     return false;
 }
@@ -626,6 +631,14 @@ void Hdf5VolumeReader::readGeometry() {
                               ", expected 3 finite numbers (x, y, z)");
         mInfo.geometry.originMm = {v[0], v[1], v[2]};
     }
+    if (auto m = find({kDirections, kTransformMatrix})) {
+        const std::vector<double>& v = m->values;
+        if (v.size() != 9 || !finite(v))
+            throw FormatError(m->who + " is " + numbersText(v) +
+                              ", expected 9 finite numbers (the directions of x, y, z)");
+        for (int i = 0; i < 9; ++i) mInfo.geometry.directions[i / 3][i % 3] = v[i];
+        checkDirections(mInfo.geometry, m->who);
+    }
     if (auto iso = find({kIsovalue})) {
         if (iso->values.size() != 1 || !finite(iso->values))
             throw FormatError(iso->who + " is " + numbersText(iso->values) +
@@ -792,6 +805,11 @@ void Hdf5VolumeWriter::writeAttributes() {
     // The same spacing in Fiji's convention, so Fiji and ilastik show the right aspect ratio.
     writeNumberAttribute(ds, mWho, kElementSizeZyxUm, {s[2] * 1000.0, s[1] * 1000.0, s[0] * 1000.0},
                          false);
+    if (!mInfo.geometry.axisAligned()) {
+        std::vector<double> d;
+        for (const Vec3d& u : mInfo.geometry.directions) d.insert(d.end(), u.begin(), u.end());
+        writeNumberAttribute(ds, mWho, kDirections, d, false);
+    }
     if (mInfo.isovalueHint) writeNumberAttribute(ds, mWho, kIsovalue, {*mInfo.isovalueHint}, true);
     for (const auto& [key, value] : mInfo.keyValues)
         if (!key.empty() && !isReservedAttribute(key)) writeStringAttribute(ds, mWho, key, value);

@@ -14,10 +14,15 @@
 // when a box needs it, and checked against the first then, so that opening a stack of
 // thousands of slices costs one file, not thousands.
 //
-// Spacing: TIFF has no z spacing. x and y come from XResolution/YResolution when
-// ResolutionUnit is centimetre (pixels per cm, converted to mm); otherwise 1 mm. z is 1 mm.
+// Geometry: TIFF itself has no z spacing or origin. They come from the first slice's
+// ImageDescription (ImageJ's keys, or the exact ones our writer adds: see parseDescription),
+// x and y otherwise from XResolution/YResolution when ResolutionUnit is centimetre; what is
+// missing is 1 mm with a warning. The writer puts ImageJ's keys (unit=mm, spacing=, the
+// resolution tags in pixels per mm without a unit, as ImageJ writes them), sharpct's exact
+// spacing, origin, directions and the isovalue hint in every page's description.
 
 #include "sharpct/detail/file_readers.hpp"
+#include "sharpct/detail/text.hpp"
 #include "sharpct/error.hpp"
 #include "sharpct/io/formats.hpp"
 
@@ -165,7 +170,9 @@ struct SliceLayout {
     std::uint32_t rowsPerStrip = 0;
     std::uint32_t tileWidth = 0;
     std::uint32_t tileHeight = 0;
-    std::optional<std::array<double, 2>> pixelMm;  // from the resolution tags, if in cm
+    std::optional<std::array<double, 2>> pixelMm;  // from the resolution tags, if in cm/inch
+    std::optional<std::array<double, 2>> pixelsPerUnit;  // the tags without a unit (ImageJ)
+    std::string description;                             // ImageDescription
 };
 
 std::optional<ScalarType> typeFor(std::uint16_t bits, std::uint16_t format) {
@@ -258,11 +265,17 @@ SliceLayout describe(TiffFile& file, const std::string& name) {
     std::uint16_t unit = RESUNIT_INCH;
     float xres = 0, yres = 0;
     TIFFGetFieldDefaulted(tif, TIFFTAG_RESOLUTIONUNIT, &unit);
-    if (unit == RESUNIT_CENTIMETER && TIFFGetField(tif, TIFFTAG_XRESOLUTION, &xres) &&
+    if (TIFFGetField(tif, TIFFTAG_XRESOLUTION, &xres) &&
         TIFFGetField(tif, TIFFTAG_YRESOLUTION, &yres) && std::isfinite(xres) &&
-        std::isfinite(yres) && xres > 0 && yres > 0)
-        l.pixelMm = std::array<double, 2>{10.0 / static_cast<double>(xres),
-                                          10.0 / static_cast<double>(yres)};
+        std::isfinite(yres) && xres > 0 && yres > 0) {
+        const std::array<double, 2> res{static_cast<double>(xres), static_cast<double>(yres)};
+        // Only centimetres are taken without a description: "inch" is every writer's default.
+        if (unit == RESUNIT_CENTIMETER) l.pixelMm = std::array<double, 2>{10.0 / res[0], 10.0 / res[1]};
+        if (unit == RESUNIT_NONE) l.pixelsPerUnit = res;
+    }
+    char* text = nullptr;
+    if (TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &text) && text)
+        l.description.assign(text, ::strnlen(text, std::size_t{1} << 16));
     (void)file.takeError();  // defaulted look-ups may have complained about nothing
     return l;
 }
@@ -305,6 +318,96 @@ std::vector<Slice> listSlices(const std::string& spec) {
 }
 
 // ------------------------------------------------------------------------------------------
+// ImageDescription: `key=value` lines. ImageJ's keys (ImageJ=, unit=, spacing= for z,
+// xorigin=/yorigin=/zorigin= in pixels) for ImageJ and Fiji; sharpct's own, exact and in
+// millimetres, for a round trip through our writer (sharpct.spacing=, sharpct.origin=,
+// sharpct.directions= nine numbers, the unit vectors of grid x, y, z; isovalue=).
+
+struct ImageDescription {
+    double unitMm = 0.0;  // ImageJ's unit= in mm; 0: none or unknown
+    std::optional<double> zSpacing;  // ImageJ's spacing=, in unit
+    std::array<std::optional<double>, 3> originPixels;
+    std::optional<Vec3d> spacingMm, originMm;
+    std::optional<std::array<Vec3d, 3>> directions;
+    std::optional<double> isovalue;
+};
+
+std::optional<std::vector<double>> parseNumberList(const std::string& text, std::size_t n) {
+    std::vector<double> v;
+    std::string item;
+    std::istringstream in(text);
+    while (std::getline(in, item, ',')) {
+        double x = 0;
+        if (!detail::parseDouble(detail::trim(item), x) || !std::isfinite(x)) return std::nullopt;
+        v.push_back(x);
+    }
+    if (v.size() != n) return std::nullopt;
+    return v;
+}
+
+ImageDescription parseDescription(const std::string& text, const std::string& slice) {
+    ImageDescription d;
+    std::istringstream in(text);
+    std::string line;
+    const bool imageJ = text.rfind("ImageJ=", 0) == 0;
+    const auto bad = [&slice](const std::string& key, const std::string& value) {
+        throw FormatError(slice + ": ImageDescription " + key + "=" + detail::excerpt(value) +
+                          " is not what sharpct writes (expected finite numbers, comma "
+                          "separated)");
+    };
+    while (std::getline(in, line)) {
+        const std::size_t eq = line.find('=');
+        if (eq == std::string::npos) continue;
+        const std::string key = detail::trim(line.substr(0, eq));
+        const std::string value = detail::trim(line.substr(eq + 1));
+        if (key == "sharpct.spacing" || key == "sharpct.origin") {
+            const auto v = parseNumberList(value, 3);
+            if (!v) bad(key, value);
+            (key == "sharpct.spacing" ? d.spacingMm : d.originMm) = Vec3d{(*v)[0], (*v)[1], (*v)[2]};
+        } else if (key == "sharpct.directions") {
+            const auto v = parseNumberList(value, 9);
+            if (!v) bad(key, value);
+            std::array<Vec3d, 3> m{};
+            for (int i = 0; i < 9; ++i) m[i / 3][i % 3] = (*v)[i];
+            d.directions = m;
+        } else if (key == "isovalue") {
+            const auto v = parseNumberList(value, 1);
+            if (!v) bad(key, value);
+            d.isovalue = (*v)[0];
+        } else if (imageJ) {
+            double x = 0;
+            const bool number = detail::parseDouble(value, x) && std::isfinite(x);
+            if (key == "unit") d.unitMm = detail::millimetresPerUnit(value);
+            if (key == "spacing" && number && x > 0) d.zSpacing = x;
+            for (int a = 0; a < 3; ++a)
+                if (key == std::string(1, "xyz"[a]) + "origin" && number) d.originPixels[a] = x;
+        }
+    }
+    return d;
+}
+
+// What our writer puts in the description (the same on every page or slice).
+std::string formatDescription(const VolumeInfo& info) {
+    const GridGeometry& g = info.geometry;
+    const auto list = [](const double* v, int n) {
+        std::string t;
+        for (int i = 0; i < n; ++i) t += (i ? "," : "") + detail::formatDouble(v[i]);
+        return t;
+    };
+    std::string t = "ImageJ=1.11a\nunit=mm\nspacing=" + detail::formatDouble(g.spacingMm[2]) +
+                    "\nloop=false\n";
+    for (int a = 0; a < 3; ++a)
+        if (g.originMm[a] != 0.0)
+            t += std::string(1, "xyz"[a]) + "origin=" +
+                 detail::formatDouble(-g.originMm[a] / g.spacingMm[a]) + "\n";
+    t += "sharpct.spacing=" + list(g.spacingMm.data(), 3) + "\n";
+    t += "sharpct.origin=" + list(g.originMm.data(), 3) + "\n";
+    if (!g.axisAligned()) t += "sharpct.directions=" + list(g.directions[0].data(), 9) + "\n";
+    if (info.isovalueHint) t += "isovalue=" + detail::formatDouble(*info.isovalueHint) + "\n";
+    return t;
+}
+
+// ------------------------------------------------------------------------------------------
 // Reader
 
 class TiffStackReader final : public VolumeReader {
@@ -314,6 +417,7 @@ public:
 
 private:
     TiffFile& openSlice(Index z);
+    void readGeometry(const std::string& slice);
     void readStrips(Index z, const Box& box, std::byte* out);
     void readTiles(Index z, const Box& box, std::byte* out);
 
@@ -346,16 +450,57 @@ TiffStackReader::TiffStackReader(const std::string& spec) : mSpec(spec) {
     mInfo.type = mFirst.type;
     mInfo.geometry.dims = {static_cast<Index>(mFirst.width), static_cast<Index>(mFirst.height),
                            static_cast<Index>(mSlices.size())};
-    if (mFirst.pixelMm)
-        mInfo.geometry.spacingMm = {(*mFirst.pixelMm)[0], (*mFirst.pixelMm)[1], 1.0};
-    const Vec3d& s = mInfo.geometry.spacingMm;
+    readGeometry(sliceName(mSlices[0]));
+}
+
+// Spacing, origin, directions and the isovalue hint of the stack, from the first slice:
+// the description's sharpct keys (exact, millimetres: what our writer puts there), else
+// ImageJ's (`unit=`, `spacing=` for z, the resolution tags in pixels per unit for x and y,
+// `xorigin=` ... in pixels), else the resolution tags in centimetres; what is still missing
+// is 1 mm, with one warning.
+void TiffStackReader::readGeometry(const std::string& slice) {
+    const ImageDescription d = parseDescription(mFirst.description, slice);
+    GridGeometry& g = mInfo.geometry;
+    std::array<bool, 3> known{false, false, false};
+    if (d.unitMm > 0.0) {
+        if (mFirst.pixelsPerUnit) {
+            g.spacingMm[0] = d.unitMm / (*mFirst.pixelsPerUnit)[0];
+            g.spacingMm[1] = d.unitMm / (*mFirst.pixelsPerUnit)[1];
+            known[0] = known[1] = true;
+        }
+        if (d.zSpacing) {
+            g.spacingMm[2] = *d.zSpacing * d.unitMm;
+            known[2] = true;
+        }
+    }
+    if (!known[0] && mFirst.pixelMm) {
+        g.spacingMm[0] = (*mFirst.pixelMm)[0];
+        g.spacingMm[1] = (*mFirst.pixelMm)[1];
+        known[0] = known[1] = true;
+    }
+    if (d.spacingMm) {
+        g.spacingMm = *d.spacingMm;
+        known = {true, true, true};
+    }
+    for (int a = 0; a < 3; ++a)
+        if (d.originPixels[a]) g.originMm[a] = -*d.originPixels[a] * g.spacingMm[a];
+    if (d.originMm) g.originMm = *d.originMm;
+    if (d.directions) g.directions = *d.directions;
+    mInfo.isovalueHint = d.isovalue;
+    if (known[0] && known[2]) return;
+
+    const Vec3d& s = g.spacingMm;
     std::ostringstream msg;
-    msg << "TIFF stack '" << spec << "': TIFF has no z spacing";
-    if (mFirst.pixelMm)
-        msg << "; using x,y spacing " << s[0] << ", " << s[1]
-            << " mm from the resolution tags and z spacing 1 mm";
+    msg << "TIFF stack '" << mSpec << "': ";
+    if (known[0])
+        msg << "no z spacing in the slices' metadata; using x,y spacing " << s[0] << ", " << s[1]
+            << " mm and z spacing 1 mm";
+    else if (known[2])
+        msg << "no x,y spacing in the slices' metadata; using 1 mm and z spacing " << s[2]
+            << " mm";
     else
-        msg << " and these slices no x,y spacing in centimetres; using 1 mm for all three";
+        msg << "no spacing in the slices' metadata (resolution tags in centimetres or an "
+               "ImageJ description); using 1 mm for all three";
     msg << "; give the real spacing with --spacing sx,sy,sz";
     sharpct::detail::warn(msg.str());
 }
@@ -547,6 +692,7 @@ private:
     NamePattern mNames;                // Folder and Pattern modes
     std::unique_ptr<TiffFile> mMulti;  // MultiPage mode
     std::vector<std::byte> mStrip;
+    std::string mDescription;  // formatDescription(mInfo)
     Index mNextZ = 0;
     bool mClosed = false;
 };
@@ -562,6 +708,7 @@ TiffStackWriter::TiffStackWriter(const std::string& path, const VolumeInfo& info
                          " must be positive (and x, y below 2^32)");
     for (double s : info.geometry.spacingMm)
         if (!std::isfinite(s) || s <= 0) throw ValueError(who + ": the spacing must be positive");
+    mDescription = formatDescription(info);
 
     std::error_code ec;
     const fs::path outName = fs::path(path).filename();
@@ -634,9 +781,10 @@ void TiffStackWriter::writePage(TiffFile& file, const std::string& name, Index z
               TIFFSetField(tif, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG) &&
               TIFFSetField(tif, TIFFTAG_COMPRESSION, COMPRESSION_NONE) &&
               TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, rps) &&
-              TIFFSetField(tif, TIFFTAG_RESOLUTIONUNIT, RESUNIT_CENTIMETER) &&
-              TIFFSetField(tif, TIFFTAG_XRESOLUTION, 10.0 / s[0]) &&
-              TIFFSetField(tif, TIFFTAG_YRESOLUTION, 10.0 / s[1]);
+              TIFFSetField(tif, TIFFTAG_RESOLUTIONUNIT, RESUNIT_NONE) &&
+              TIFFSetField(tif, TIFFTAG_XRESOLUTION, 1.0 / s[0]) &&
+              TIFFSetField(tif, TIFFTAG_YRESOLUTION, 1.0 / s[1]) &&
+              TIFFSetField(tif, TIFFTAG_IMAGEDESCRIPTION, mDescription.c_str());
     if (ok && mMode == Mode::MultiPage) {
         ok = TIFFSetField(tif, TIFFTAG_SUBFILETYPE, FILETYPE_PAGE);
         if (ok && d.z <= 0xffff)

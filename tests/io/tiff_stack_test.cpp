@@ -78,6 +78,7 @@ struct SliceSpec {
     bool bigEndian = false;
     std::optional<int> resolutionUnit;
     float xResolution = 0, yResolution = 0;
+    std::string description;  // ImageDescription, when not empty
 };
 
 // Writes one slice; `data` holds height rows of TIFFScanlineSize bytes (x fastest).
@@ -98,6 +99,7 @@ void writeSlice(const std::string& path, const SliceSpec& s, const void* data) {
         TIFFSetField(tif, TIFFTAG_XRESOLUTION, double(s.xResolution));
         TIFFSetField(tif, TIFFTAG_YRESOLUTION, double(s.yResolution));
     }
+    if (!s.description.empty()) TIFFSetField(tif, TIFFTAG_IMAGEDESCRIPTION, s.description.c_str());
     const auto* bytes = static_cast<const std::uint8_t*>(data);
     const auto line = static_cast<std::size_t>(TIFFScanlineSize64(tif));
     if (s.tiled) {
@@ -213,8 +215,8 @@ TYPED_TEST(TiffRoundTrip, FolderReadsBackExactly) {
     EXPECT_EQ(r->info().type, info.type);
     EXPECT_EQ(r->info().format, "tiff");
     EXPECT_EQ(r->info().sourcePath, dir);
-    // x, y travel in the resolution tags (exactly, for these values); z does not.
-    EXPECT_EQ(r->info().geometry.spacingMm, (sharpct::Vec3d{0.5, 0.25, 1.0}));
+    // The spacing travels exactly in the description.
+    EXPECT_EQ(r->info().geometry.spacingMm, (sharpct::Vec3d{0.5, 0.25, 1.5}));
     expectAllPatterns<T>(*r);
 }
 
@@ -261,10 +263,66 @@ TEST_F(TiffStackTest, WriterIsDeterministic) {
     EXPECT_TRUE(readBytes(file("a.tif")) == readBytes(file("b.tif")));
 }
 
-TEST_F(TiffStackTest, SpacingFromResolutionTags) {
-    VolumeInfo info = makeInfo({8, 6, 3}, ScalarType::UInt8);
-    info.geometry.spacingMm = {0.123, 0.0456, 7.0};
-    writeField<std::uint8_t>(file("out"), info);
+TEST_F(TiffStackTest, GeometryAndIsovalueSurviveTheWriter) {
+    for (const char* out : {"out", "out.tif"}) {
+        SCOPED_TRACE(out);
+        VolumeInfo info = makeInfo({8, 6, 3}, ScalarType::UInt8);
+        info.geometry.spacingMm = {0.123, 0.0456, 7.0};
+        info.geometry.originMm = {-1.5, 2.25, 1e-3};
+        info.geometry.directions = {{{0, 0, 1}, {0, -1, 0}, {1, 0, 0}}};
+        info.isovalueHint = 99.5;
+        writeField<std::uint8_t>(file(out), info);
+        ::testing::internal::CaptureStderr();
+        auto r = openTiffStack(file(out));
+        EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+        EXPECT_EQ(r->info().geometry.spacingMm, info.geometry.spacingMm);
+        EXPECT_EQ(r->info().geometry.originMm, info.geometry.originMm);
+        EXPECT_EQ(r->info().geometry.directions, info.geometry.directions);
+        EXPECT_EQ(r->info().isovalueHint, 99.5);
+    }
+}
+
+TEST_F(TiffStackTest, SpacingFromImageJAndResolutionTags) {
+    // What ImageJ writes: pixels per unit without a TIFF unit, the unit and z spacing and
+    // the origin (in pixels) in the description.
+    SliceSpec ij;
+    ij.resolutionUnit = RESUNIT_NONE;
+    ij.xResolution = ij.yResolution = 0.5f;  // 2 um pixels
+    ij.description = "ImageJ=1.54f\nimages=2\nslices=2\nunit=micron\nspacing=4.0\n"
+                     "xorigin=10\nloop=false\n";
+    fs::create_directories(file("ij"));
+    writeFieldSlice<std::uint8_t>(file("ij/a0.tif"), ij, 0);
+    writeFieldSlice<std::uint8_t>(file("ij/a1.tif"), ij, 1);
+    ::testing::internal::CaptureStderr();
+    auto j = openTiffStack(file("ij"));
+    EXPECT_EQ(::testing::internal::GetCapturedStderr(), "");
+    EXPECT_NEAR(j->info().geometry.spacingMm[0], 0.002, 1e-15);
+    EXPECT_NEAR(j->info().geometry.spacingMm[1], 0.002, 1e-15);
+    EXPECT_NEAR(j->info().geometry.spacingMm[2], 0.004, 1e-15);
+    EXPECT_NEAR(j->info().geometry.originMm[0], -0.02, 1e-15);
+    // ImageJ's unit= without z spacing: x, y known, z 1 mm with the warning.
+    ij.description = "ImageJ=1.54f\nunit=um\n";
+    fs::create_directories(file("ij2"));
+    writeFieldSlice<std::uint8_t>(file("ij2/a0.tif"), ij, 0);
+    ::testing::internal::CaptureStderr();
+    auto j2 = openTiffStack(file("ij2"));
+    const std::string err2 = ::testing::internal::GetCapturedStderr();
+    EXPECT_NEAR(j2->info().geometry.spacingMm[0], 0.002, 1e-15);
+    EXPECT_EQ(j2->info().geometry.spacingMm[2], 1.0);
+    EXPECT_NE(err2.find("no z spacing"), std::string::npos) << err2;
+    // A sharpct key that is not numbers is an error naming the slice.
+    ij.description = "sharpct.spacing=1,2\n";
+    fs::create_directories(file("bad"));
+    writeFieldSlice<std::uint8_t>(file("bad/a0.tif"), ij, 0);
+    expectThrows<FormatError>([&] { openTiffStack(file("bad")); }, {"a0.tif", "sharpct.spacing"});
+
+    // Resolution tags in centimetres without a description: x, y from them, z missing.
+    SliceSpec cm;
+    cm.resolutionUnit = RESUNIT_CENTIMETER;
+    cm.xResolution = 10.0f / 0.123f;
+    cm.yResolution = 10.0f / 0.0456f;
+    fs::create_directories(file("out"));
+    writeFieldSlice<std::uint8_t>(file("out/a.tif"), cm, 0);
     ::testing::internal::CaptureStderr();
     auto r = openTiffStack(file("out"));
     const std::string err = ::testing::internal::GetCapturedStderr();
