@@ -26,6 +26,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <iterator>
+#include <limits>
 #include <map>
 #include <optional>
 #include <vector>
@@ -277,8 +278,10 @@ void readDirections(const MetaHeader& h, const std::string& path, GridGeometry& 
         const double len = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
         if (!(len > 0.0))
             h.entryError(*e, "the direction of axis " + std::to_string(d) + " is zero");
-        // Exact unit vectors (1 0 0) stay exact: the identity stays the identity.
-        for (int c = 0; c < 3; ++c) g.directions[d][c] = len == 1.0 ? v[c] : v[c] / len;
+        // Unit vectors within rounding are kept as written, so a round trip keeps the bits
+        // (and the identity stays the identity).
+        const bool unit = std::abs(len - 1.0) <= 4 * std::numeric_limits<double>::epsilon();
+        for (int c = 0; c < 3; ++c) g.directions[d][c] = unit ? v[c] : v[c] / len;
     }
     checkDirections(g, path, e->key + " (header line " + std::to_string(e->lineNo) + ")");
     if (fromCode && detail::toLower(orientationCode(g)) != detail::toLower(fCode->value))
