@@ -204,7 +204,9 @@ public:
     std::unique_ptr<io::VolumeReader> open() const {
         std::unique_ptr<io::VolumeReader> r;
         if (mOptions.input.empty()) r = std::make_unique<io::MemoryReader>(mDemo);
-        else r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm, mOptions.originMm);
+        else
+            r = io::openVolume(mOptions.input, mOptions.raw, mOptions.spacingMm,
+                               mOptions.originMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
         if (mOptions.originMm) r->overrideOrigin(*mOptions.originMm);
         return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ) : std::move(r);

@@ -20,7 +20,7 @@ struct IsoVertex {
     Index3 cube;                         ///< the active cube that produced it (min vertex)
     Vec3d positionMm{};                  ///< world position, millimetres
     Vec3d positionGrid{};                ///< same point in grid units (vertex (i,j,k) at (i,j,k))
-    std::array<float, 3> direction{};    ///< unit edge direction (u1 x u2), world axes, for edges; else 0
+    std::array<float, 3> direction{};    ///< unit edge direction (u1 x u2, world axes), else 0
     VertexType type = VertexType::Smooth;
     std::uint8_t selectedCount = 0;      ///< gradients used (saturated at 255)
     bool fallback = false;               ///< no gradient, or solution too far: placed at q

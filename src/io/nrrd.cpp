@@ -657,12 +657,12 @@ private:
     }
 
     // Millimetres per unit of `units[i]`, for i < n: 1 where the field is absent; an empty
-    // unit is taken as mm with a warning; an unknown one is an error (a wrong scale would
-    // move every feature).
+    // unit is taken as mm with a warning; an unknown one is an error (a wrong scale would move
+    // every feature). Entries before `first` (a vector axis) are not lengths and are skipped.
     std::vector<double> unitScales(const std::vector<std::string>& units, std::size_t n,
-                                   const char* field) const {
+                                   const char* field, std::size_t first = 0) const {
         std::vector<double> scale(n, 1.0);
-        for (std::size_t i = 0; i < units.size() && i < n; ++i) {
+        for (std::size_t i = first; i < units.size() && i < n; ++i) {
             const std::string u = trim(units[i]);
             if (u.empty() || u == "???") {
                 mWarn(mFile.string() + ": " + field + " of axis " + std::to_string(i) +
@@ -685,7 +685,8 @@ private:
         const std::vector<double> spaceMm =
             unitScales(h.spaceUnits, static_cast<std::size_t>(h.spaceDimension), "space units");
         const std::vector<double> axisMm =
-            unitScales(h.units, static_cast<std::size_t>(h.dimension), "units");
+            unitScales(h.units, static_cast<std::size_t>(h.dimension), "units",
+                       static_cast<std::size_t>(first));
 
         // The orientation is kept when every spatial axis has a finite 3-D direction.
         bool oriented = !h.spaceDirections.empty() && h.spaceDimension == 3;

@@ -419,9 +419,10 @@ void checkDirections(const GridGeometry& geometry, const std::string& source,
     for (int a = 0; a < 3; ++a)
         for (int b = a + 1; b < 3; ++b)
             if (!(std::abs(dot(a, b)) <= 1e-4)) {
+                constexpr double kDegPerRad = 180.0 / 3.14159265358979323846;
                 char text[32];
                 std::snprintf(text, sizeof text, "%.3f",
-                              std::acos(std::clamp(dot(a, b), -1.0, 1.0)) * 180.0 / 3.14159265358979323846);
+                              std::acos(std::clamp(dot(a, b), -1.0, 1.0)) * kDegPerRad);
                 throw FormatError(source + ": " + what + " are not at right angles: axes " +
                                   std::to_string(a) + " and " + std::to_string(b) + " meet at " +
                                   text + " degrees (sharpct needs a rotation or a flip, not a "

@@ -270,7 +270,8 @@ SliceLayout describe(TiffFile& file, const std::string& name) {
         std::isfinite(yres) && xres > 0 && yres > 0) {
         const std::array<double, 2> res{static_cast<double>(xres), static_cast<double>(yres)};
         // Only centimetres are taken without a description: "inch" is every writer's default.
-        if (unit == RESUNIT_CENTIMETER) l.pixelMm = std::array<double, 2>{10.0 / res[0], 10.0 / res[1]};
+        if (unit == RESUNIT_CENTIMETER)
+            l.pixelMm = std::array<double, 2>{10.0 / res[0], 10.0 / res[1]};
         if (unit == RESUNIT_NONE) l.pixelsPerUnit = res;
     }
     char* text = nullptr;
@@ -363,7 +364,8 @@ ImageDescription parseDescription(const std::string& text, const std::string& sl
         if (key == "sharpct.spacing" || key == "sharpct.origin") {
             const auto v = parseNumberList(value, 3);
             if (!v) bad(key, value);
-            (key == "sharpct.spacing" ? d.spacingMm : d.originMm) = Vec3d{(*v)[0], (*v)[1], (*v)[2]};
+            (key == "sharpct.spacing" ? d.spacingMm : d.originMm) =
+                Vec3d{(*v)[0], (*v)[1], (*v)[2]};
         } else if (key == "sharpct.directions") {
             const auto v = parseNumberList(value, 9);
             if (!v) bad(key, value);

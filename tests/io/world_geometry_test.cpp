@@ -109,7 +109,8 @@ protected:
 
     std::vector<IsoVertex> features(const fs::path& input, const std::string& out,
                                     const std::string& extra = "") {
-        const Result r = run("run " + input.string() + " -q -o " + (mDir / out).string() + " " + extra);
+        const Result r =
+            run("run " + input.string() + " -q -o " + (mDir / out).string() + " " + extra);
         EXPECT_EQ(r.exitCode, 0) << r.err;
         return io::readPly(mDir / out / "features.ply");
     }
@@ -228,7 +229,8 @@ TEST_F(WorldGeometry, SpacingAndOriginOptionsForRunInfoAndConvert) {
                   .exitCode,
               0);
     const std::string opts = " --spacing 0.5,0.5,2 --origin 1,2,3";
-    const Result info = run("info " + (mDir / "s.tif").string() + opts, (mDir / "info.json").string());
+    const Result info =
+        run("info " + (mDir / "s.tif").string() + opts, (mDir / "info.json").string());
     ASSERT_EQ(info.exitCode, 0) << info.err;
     const auto j = nlohmann::json::parse(slurp(mDir / "info.json"));
     EXPECT_EQ(j["spacing"], nlohmann::json({0.5, 0.5, 2.0}));

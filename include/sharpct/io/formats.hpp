@@ -24,7 +24,9 @@ namespace sharpct::io {
 
 /// HDF5 dataset reader; `dataset` empty: the only 3-D dataset of the file.
 std::unique_ptr<VolumeReader> openHdf5Volume(const std::string& path, const std::string& dataset);
-/// A stack of 2-D TIFF slices: a folder, a glob pattern or one multi-page file.
+/// A stack of 2-D TIFF slices: a folder, a glob pattern or one multi-page file. Geometry and
+/// isovalue hint from the first slice's ImageDescription (ImageJ's keys, or the exact ones
+/// createTiffWriter adds) or its resolution tags; see src/io/tiff_stack.cpp.
 std::unique_ptr<VolumeReader> openTiffStack(const std::string& folderOrGlob);
 std::unique_ptr<VolumeWriter> createHdf5Writer(const std::string& path, const VolumeInfo& info);
 std::unique_ptr<VolumeWriter> createTiffWriter(const std::string& path, const VolumeInfo& info);
@@ -57,7 +59,9 @@ std::unique_ptr<VolumeWriter> createNrrdWriter(const std::string& path, const Vo
 /// itself: open it as `<stem>.nhdr`, or as `<stem>.raw` (openVolume finds the .nhdr).
 std::unique_ptr<VolumeWriter> createRawWriter(const std::string& path, const VolumeInfo& info);
 /// MetaImage, little-endian, uncompressed: `.mha` (header then data, ElementDataFile = LOCAL)
-/// or `.mhd` (header written by close(), data in `<stem>.raw`). The isovalue hint goes in as
+/// or `.mhd` (header written by close(), data in `<stem>.raw`); geometry as ElementSpacing,
+/// Offset, TransformMatrix (the directions) and AnatomicalOrientation (their ITK code). The
+/// isovalue hint goes in as
 /// `Isovalue = v`; keyValues that MetaImage can hold (one-word keys that are not MetaIO's own,
 /// one-line values) as `key = value`, others are dropped with a warning. Other extensions:
 /// ValueError.

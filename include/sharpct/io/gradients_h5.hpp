@@ -4,10 +4,13 @@
 ///
 /// Layout (HDF5 1.10 file format, C order, so the last axis is the fastest):
 /// - `/gradient`  float32, shape (nz, ny, nx, 3): gradient (gx, gy, gz) of vertex (i, j, k) at
-///   [k][j][i][0..2]; units as the caller computed them (sharpct: value units per mm).
+///   [k][j][i][0..2]; units as the caller computed them (sharpct: value units per mm), in
+///   world axes: writeBox turns the grid-frame gradients it is given by D
+///   (GridGeometry::worldVector) when the grid is not axis-aligned.
 /// - `/reliable`  uint8, shape (nz, ny, nx): 1 where the gradient is reliable, else 0.
 /// - root attributes `dims` int64[3], `spacing` float64[3] (mm), `origin` float64[3] (mm),
-///   all in x, y, z order.
+///   all in x, y, z order; `directions` float64[9] (the world vectors of grid x, y, z) only
+///   for a grid that is not axis-aligned, so a plain grid's file is unchanged.
 ///
 /// Both datasets are chunked (up to 32 x 32 x 32 vertices per chunk, bounded by dims), not
 /// compressed, and have all their chunks allocated when the file is created, in chunk order.
