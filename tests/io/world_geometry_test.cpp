@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include <sys/wait.h>
+#include <tiffio.h>
 
 #include <array>
 #include <cmath>
@@ -273,6 +274,57 @@ TEST_F(WorldGeometry, SpacingAndOriginOptionsForRunInfoAndConvert) {
         ASSERT_EQ(quiet.exitCode, 0) << quiet.err;
         EXPECT_EQ(quiet.err.find("warning"), std::string::npos) << quiet.err;
     }
+}
+
+TEST_F(WorldGeometry, ATiffStackWithoutMetadataWarnsOncePerCommand) {
+    // Slices as a scanner writes them: samples, no resolution, no description.
+    const Volume v = synthesize(mSpec).scalar;
+    const fs::path dir = mDir / "bare";
+    fs::create_directories(dir);
+    const auto* samples = reinterpret_cast<const float*>(v.bytes());
+    for (Index z = 0; z < mSpec.dims.z; ++z) {
+        const std::string name = (dir / ("s" + std::to_string(z) + ".tif")).string();
+        TIFF* tif = TIFFOpen(name.c_str(), "w");
+        ASSERT_NE(tif, nullptr);
+        TIFFSetField(tif, TIFFTAG_IMAGEWIDTH, std::uint32_t(mSpec.dims.x));
+        TIFFSetField(tif, TIFFTAG_IMAGELENGTH, std::uint32_t(mSpec.dims.y));
+        TIFFSetField(tif, TIFFTAG_BITSPERSAMPLE, 32);
+        TIFFSetField(tif, TIFFTAG_SAMPLESPERPIXEL, 1);
+        TIFFSetField(tif, TIFFTAG_SAMPLEFORMAT, SAMPLEFORMAT_IEEEFP);
+        TIFFSetField(tif, TIFFTAG_PHOTOMETRIC, PHOTOMETRIC_MINISBLACK);
+        TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, std::uint32_t(mSpec.dims.y));
+        std::vector<float> plane(samples + z * mSpec.dims.x * mSpec.dims.y,
+                                 samples + (z + 1) * mSpec.dims.x * mSpec.dims.y);
+        ASSERT_GE(TIFFWriteEncodedStrip(tif, 0, plane.data(),
+                                        static_cast<tmsize_t>(plane.size() * sizeof(float))),
+                  0);
+        TIFFClose(tif);
+    }
+    for (const std::string& command :
+         {"info " + dir.string(), "run " + dir.string() + " -o " + (mDir / "w").string(),
+          "convert " + dir.string() + " " + (mDir / "w.nrrd").string()}) {
+        SCOPED_TRACE(command);
+        const Result w = run(command);
+        ASSERT_EQ(w.exitCode, 0) << w.err;
+        std::size_t n = 0;
+        for (std::size_t at = w.err.find("warning"); at != std::string::npos;
+             at = w.err.find("warning", at + 1))
+            ++n;
+        EXPECT_EQ(n, 1u) << w.err;
+        EXPECT_NE(w.err.find("--spacing"), std::string::npos) << w.err;
+        const Result quiet = run(command + " --spacing 0.5,0.5,2");
+        ASSERT_EQ(quiet.exitCode, 0) << quiet.err;
+        EXPECT_EQ(quiet.err.find("warning"), std::string::npos) << quiet.err;
+    }
+    // The spacing given to convert is in the TIFF it writes, z included.
+    ASSERT_EQ(run("convert " + dir.string() + " " + (mDir / "cal.tif").string() +
+                  " --spacing 0.5,0.5,2 --origin 0,0,-7")
+                  .exitCode,
+              0);
+    ASSERT_EQ(run("info " + (mDir / "cal.tif").string(), (mDir / "cal.json").string()).exitCode, 0);
+    const auto j = nlohmann::json::parse(slurp(mDir / "cal.json"));
+    EXPECT_EQ(j["spacing"], nlohmann::json({0.5, 0.5, 2.0}));
+    EXPECT_EQ(j["origin"], nlohmann::json({0.0, 0.0, -7.0}));
 }
 
 TEST_F(WorldGeometry, BadGeometryIsOneErrorNamingTheFile) {
