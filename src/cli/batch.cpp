@@ -149,7 +149,7 @@ int runBatch(const std::vector<BatchItem>& items, const fs::path& dir, JobOption
     std::vector<Outcome> outcomes(items.size());
     for (std::size_t i = 0; i < items.size(); ++i) {
         try {
-            io::openVolume(items[i].input, job.raw, job.spacingMm);
+            io::openVolume(items[i].input, job.raw, job.spacingMm, job.originMm);
         } catch (const Error& e) {
             if (!options.keepGoing) throw;
             outcomes[i].status = "failed";

@@ -49,6 +49,8 @@ public:
 
     /// Replace the spacing the file gave (or did not give: TIFF stacks) by the user's.
     void overrideSpacing(const Vec3d& spacingMm) { mInfo.geometry.spacingMm = spacingMm; }
+    /// Replace the origin the file gave by the user's (world mm).
+    void overrideOrigin(const Vec3d& originMm) { mInfo.geometry.originMm = originMm; }
 
     /// Stop checking float samples for NaN/Inf, for a pass over a file whose every sample an
     /// earlier pass has checked (the job's main pass after its statistics pass).
@@ -78,10 +80,13 @@ struct RawOptions {
 /// `.nrrd`/`.nhdr`, `.mhd`/`.mha`, `.h5`/`.hdf5` (optionally `file.h5:/path/to/dataset`),
 /// `.vgi`, a folder or glob of `.tif`/`.tiff` slices, or any file when `raw.given()`.
 /// Validates the header and the file size up front; throws IoError / FormatError.
-/// `spacingMm`, when given, replaces the header's spacing before the geometry is checked
-/// (every spacing finite, in kMinSpacingMm .. kMaxSpacingMm; the origin finite).
+/// `spacingMm` and `originMm`, when given, replace the header's before the geometry is
+/// checked (every spacing finite, in kMinSpacingMm .. kMaxSpacingMm; the origin finite; the
+/// directions a rotation: checkDirections); a given spacing also silences the readers'
+/// warnings about a missing one.
 std::unique_ptr<VolumeReader> openVolume(const std::string& spec, const RawOptions& raw = {},
-                                         const std::optional<Vec3d>& spacingMm = {});
+                                         const std::optional<Vec3d>& spacingMm = {},
+                                         const std::optional<Vec3d>& originMm = {});
 
 /// The spacings a volume may have: a picometre to a thousand kilometres, so that the world
 /// positions of any grid stay finite and distinct.
@@ -90,6 +95,14 @@ inline constexpr double kMinSpacingMm = 1e-9, kMaxSpacingMm = 1e9;
 /// The geometry every volume must have, whatever its format: spacings in kMinSpacingMm ..
 /// kMaxSpacingMm, a finite origin. Throws FormatError naming info.sourcePath.
 void checkGeometry(const VolumeInfo& info);
+
+/// Throws FormatError "<source>: <what> ..." unless geometry.directions are unit vectors
+/// (within 1e-6) at right angles (|cos| <= 1e-4): a rotation, possibly with a flip. A sheared
+/// or degenerate (non-invertible) matrix cannot be worked on in the grid-aligned frame.
+/// `what` names the header field ("space directions", "TransformMatrix"). openVolume calls it
+/// for every format.
+void checkDirections(const GridGeometry& geometry, const std::string& source,
+                     const std::string& what = "the axis directions");
 
 /// Read a whole volume through a reader (the in-memory path).
 Volume readWholeVolume(VolumeReader& reader);
