@@ -1,6 +1,7 @@
 // End-to-end tests of the sharpct tool: outputs, determinism, and every kind of bad input
 // (clear message naming the file, exit code 2, no output left behind).
 #include "sharpct/io/nrrd.hpp"
+#include "sharpct/io/output_set.hpp"
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
 
@@ -560,6 +561,60 @@ TEST_F(Cli, ARunRemovesThePreviousRunsOutputsItDoesNotWriteAgain) {
     EXPECT_TRUE(fs::exists(out / "features.ply"));
     EXPECT_TRUE(fs::exists(out / "summary.json"));
     EXPECT_EQ(slurp(out / "notes.txt"), "mine");
+}
+
+TEST_F(Cli, SigtermStopsSynthPhantomAndConvertWithNothingWrittenAndTheEarlierFileKept) {
+    // Each writes into a temporary folder beside its output (io::writeVolume); SIGTERM while it
+    // exists: exit 2, "stopped", the folder gone, the earlier file of that name as it was.
+    const fs::path dir = mDir / "vols", big = mDir / "big.nrrd";
+    fs::create_directories(dir);
+    ASSERT_EQ(run("synth flange -o " + big.string() + " --dims 300,300,300 --no-exact").exitCode, 0);
+    const std::vector<std::pair<std::string, std::vector<std::string>>> commands = {
+        {"synth.nrrd", {"synth", "flange", "--dims", "300,300,300", "-o"}},
+        {"phantom.nrrd", {"phantom", "block", "--dims", "300,300,300", "-o"}},
+        {"converted.mha", {"convert", big.string()}},
+    };
+    for (const auto& [name, args] : commands) {
+        SCOPED_TRACE(name);
+        const fs::path out = dir / name;
+        std::ofstream(out) << "earlier";
+        const pid_t pid = ::fork();
+        ASSERT_GE(pid, 0);
+        if (pid == 0) {
+            std::freopen((mDir / "err.txt").c_str(), "w", stderr);
+            std::vector<const char*> argv{SHARPCT_CLI};
+            for (const std::string& a : args) argv.push_back(a.c_str());
+            argv.push_back(out.c_str());
+            argv.push_back(nullptr);
+            ::execv(SHARPCT_CLI, const_cast<char* const*>(argv.data()));
+            std::_Exit(127);
+        }
+        auto temporaries = [&] {
+            int n = 0;
+            for (const auto& e : fs::directory_iterator(dir))
+                n += e.path().filename().string().rfind(io::kTemporaryFolderPrefix, 0) == 0;
+            return n;
+        };
+        int status = 0;
+        bool signalled = false;
+        for (int i = 0; i < 60000 && !signalled; ++i) {  // up to 60 s
+            if (::waitpid(pid, &status, WNOHANG) == pid) break;
+            if (temporaries() > 0) {
+                ::kill(pid, SIGTERM);
+                signalled = true;
+            } else {
+                ::usleep(1000);
+            }
+        }
+        ASSERT_TRUE(signalled) << "it ended before its temporary folder was seen";
+        ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+        ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << WTERMSIG(status);
+        const std::string err = slurp(mDir / "err.txt");
+        EXPECT_EQ(WEXITSTATUS(status), 2) << err;
+        EXPECT_NE(err.find("sharpct: error: " + out.string() + ": stopped"), std::string::npos) << err;
+        EXPECT_EQ(temporaries(), 0);
+        EXPECT_EQ(slurp(out), "earlier");
+    }
 }
 
 TEST_F(Cli, SigtermStopsARunAtItsNextChunkWithExitTwoAndTheEarlierOutputsKept) {

@@ -21,6 +21,7 @@
 #include <unistd.h>
 
 #include <csignal>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -247,35 +248,17 @@ int synthCommand(const std::vector<std::string>& args) {
     info.type = spec.type;
     info.isovalueHint = fn.isovalue();
     info.keyValues = {{"synth", spec.name}};
-    const std::string tmp = out + ".tmp";
-    std::filesystem::path grad = out;
-    grad.replace_extension();
-    grad += ".grad.nrrd";
-    try {
-        std::unique_ptr<io::VolumeWriter> writer = io::createVolumeWriter(tmp, info, format);
-        const Index plane = spec.dims.x * spec.dims.y;
-        const Index slab = std::max<Index>(1, (Index(64) << 20) / (plane * Index(scalarSize(spec.type))));
-        std::vector<std::byte> buffer(static_cast<std::size_t>(plane * slab) * scalarSize(spec.type));
-        for (Index z = 0; z < spec.dims.z; z += slab) {
-            const Index z1 = std::min(spec.dims.z, z + slab);
-            synthesizeSlab(spec, z, z1, buffer.data(), nullptr);
-            writer->writeSlab(z, z1, buffer.data());
-        }
-        writer->close();
-        if (exact) {
-            if (spec.dims.volume() > (Index(1) << 28))
-                throw ValueError("the exact gradients of " + std::to_string(spec.dims.volume()) +
-                                 " voxels would take 12 bytes each; add --no-exact");
-            io::writeNrrd(grad.string() + ".tmp", synthesize(spec).gradient);
-            std::filesystem::rename(grad.string() + ".tmp", grad);
-        }
-        std::filesystem::rename(tmp, out);
-    } catch (...) {
-        std::error_code ec;
-        std::filesystem::remove_all(tmp, ec);
-        std::filesystem::remove(grad.string() + ".tmp", ec);
-        throw;
-    }
+    const std::filesystem::path grad = std::filesystem::path(out).replace_extension().string() + ".grad.nrrd";
+    if (exact && spec.dims.volume() > (Index(1) << 28))
+        throw ValueError("the exact gradients of " + std::to_string(spec.dims.volume()) +
+                         " voxels would take 12 bytes each; add --no-exact");
+    StopSignals stopSignals;
+    io::writeVolume(
+        out, info, format, [&](Index z0, Index z1, void* buf) { synthesizeSlab(spec, z0, z1, buf, nullptr); },
+        &stopSignals, [&](const std::filesystem::path& folder) {
+            // The exact gradients go beside the volume, moved into place with it.
+            if (exact) io::writeNrrd(folder / grad.filename(), synthesize(spec).gradient);
+        });
     std::cout.precision(17);
     std::cout << "isovalue " << fn.isovalue() << "\n";
     std::cerr << "sharpct: wrote " << out << (exact ? " and " + grad.string() : std::string()) << "\n";
@@ -368,18 +351,22 @@ int phantomCommand(const std::vector<std::string>& args) {
     info.geometry = volume.geometry();
     info.type = volume.scalarType();
     info.keyValues = volume.keyValues;
-    const std::string tmp = out + ".tmp";
-    try {
-        std::unique_ptr<io::VolumeWriter> writer = io::createVolumeWriter(tmp, info, format);
-        writer->writeSlab(0, spec.dims.z, volume.bytes());
-        writer->close();
-        writeTextFile(truthPath, truthToJson(truth).dump() + "\n");
-        std::filesystem::rename(tmp, out);
-    } catch (...) {
-        std::error_code ec;
-        std::filesystem::remove_all(tmp, ec);
-        throw;
-    }
+    // The truth moves into place with the volume when it goes beside it (the default).
+    const std::string truthText = truthToJson(truth).dump() + "\n";
+    const bool truthBeside = std::filesystem::absolute(truthPath).parent_path() ==
+                             std::filesystem::absolute(std::filesystem::path(out)).parent_path();
+    const std::size_t planeBytes = static_cast<std::size_t>(spec.dims.x * spec.dims.y) * scalarSize(info.type);
+    StopSignals stopSignals;
+    io::writeVolume(
+        out, info, format,
+        [&](Index z0, Index z1, void* buf) {
+            std::memcpy(buf, volume.bytes() + static_cast<std::size_t>(z0) * planeBytes,
+                        static_cast<std::size_t>(z1 - z0) * planeBytes);
+        },
+        &stopSignals, [&](const std::filesystem::path& folder) {
+            if (truthBeside) writeTextFile(folder / truthPath.filename(), truthText);
+        });
+    if (!truthBeside) writeTextFile(truthPath, truthText);
     std::cerr << "sharpct: wrote " << out << " and " << truthPath.string() << " (" << truth.edges.size()
               << " edges, " << truth.corners.size() << " corners)\n";
     return 0;
@@ -441,8 +428,9 @@ int convertCommand(const std::vector<std::string>& args) {
                                         : io::formatFromPath(out);
     std::optional<Vec3d> spacing, origin;
     readGeometryOptions(vm, spacing, origin);
+    StopSignals stopSignals;
     io::convertVolume(vm["input"].as<std::string>(), out, format, readRawOptions(vm), spacing,
-                      origin);
+                      origin, &stopSignals);
     std::cerr << "sharpct: wrote " << out << "\n";
     return 0;
 }

@@ -251,11 +251,8 @@ std::unique_ptr<VolumeWriter> createVolumeWriter(const std::string& path, const 
     throw ValueError(path + ": unknown output format");
 }
 
-void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
-                   const RawOptions& raw, const std::optional<Vec3d>& spacingMm,
-                   const std::optional<Vec3d>& originMm) {
-    const std::unique_ptr<VolumeReader> reader = openVolume(input, raw, spacingMm, originMm);
-    const VolumeInfo& info = reader->info();
+void writeVolume(const std::string& output, const VolumeInfo& info, VolumeFormat format,
+                 const SlabSource& fill, Interrupter* interrupter, const SidecarWriter& sidecars) {
     const fs::path out(output);
     const std::string name = out.filename().string();
     if (name.empty() || name == "." || name == "..")
@@ -279,16 +276,22 @@ void convertVolume(const std::string& input, const std::string& output, VolumeFo
         try {
             buf.resize(static_cast<std::size_t>(planes * static_cast<Index>(planeBytes)));
         } catch (const std::bad_alloc&) {
-            throw IoError(input + ": cannot allocate a slab of " +
+            throw IoError(output + ": cannot allocate a slab of " +
                           std::to_string(planes * static_cast<Index>(planeBytes)) + " bytes");
         }
         for (Index z0 = 0; z0 < n.z; z0 += planes) {
+            if (interrupter && interrupter->wasInterrupted(double(z0) / double(n.z)))
+                throw Cancelled(output + ": stopped after " + std::to_string(z0) + " of " +
+                                std::to_string(n.z) + " planes; nothing written");
             const Index z1 = std::min(n.z, z0 + planes);
-            reader->readBox({{0, 0, z0}, {n.x, n.y, z1}}, buf.data());
+            fill(z0, z1, buf.data());
             writer->writeSlab(z0, z1, buf.data());
         }
         writer->close();
         writer.reset();
+        if (sidecars) sidecars(tmp);
+        if (interrupter && interrupter->wasInterrupted(1.0))
+            throw Cancelled(output + ": stopped before putting it in place; nothing written");
 
         // The volume's own file last: once it is in place, its sidecars are too.
         std::vector<fs::path> made;
@@ -307,6 +310,16 @@ void convertVolume(const std::string& input, const std::string& output, VolumeFo
         fs::remove_all(tmp, ec);
         throw;
     }
+}
+
+void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
+                   const RawOptions& raw, const std::optional<Vec3d>& spacingMm,
+                   const std::optional<Vec3d>& originMm, Interrupter* interrupter) {
+    const std::unique_ptr<VolumeReader> reader = openVolume(input, raw, spacingMm, originMm);
+    const Index3 n = reader->info().geometry.dims;
+    writeVolume(output, reader->info(), format,
+                [&](Index z0, Index z1, void* out) { reader->readBox({{0, 0, z0}, {n.x, n.y, z1}}, out); },
+                interrupter);
 }
 
 }  // namespace io

@@ -4,8 +4,11 @@
 ///        `convertVolume` built on the readers of reader.hpp.
 #pragma once
 
+#include "sharpct/interrupt.hpp"
 #include "sharpct/io/reader.hpp"
 
+#include <filesystem>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -36,11 +39,26 @@ public:
 std::unique_ptr<VolumeWriter> createVolumeWriter(const std::string& path, const VolumeInfo& info,
                                                  VolumeFormat format);
 
-/// Convert between formats slab by slab (bounded memory), writing under a temporary name and
-/// renaming when complete. Geometry (spacing, origin, directions) and the isovalue hint go
-/// with the samples; `spacingMm` / `originMm` replace the input's (as openVolume).
+/// Convert between formats: writeVolume with the input's samples. Geometry (spacing, origin,
+/// directions) and the isovalue hint go with the samples; `spacingMm` / `originMm` replace the
+/// input's (as openVolume). `interrupter`: as writeVolume's.
 void convertVolume(const std::string& input, const std::string& output, VolumeFormat format,
                    const RawOptions& raw = {}, const std::optional<Vec3d>& spacingMm = {},
-                   const std::optional<Vec3d>& originMm = {});
+                   const std::optional<Vec3d>& originMm = {}, Interrupter* interrupter = nullptr);
+
+/// Fills planes [z0, z1) of the volume into `out` ((z1-z0)*nx*ny samples of the volume's type).
+using SlabSource = std::function<void(Index z0, Index z1, void* out)>;
+
+/// Writes the volume that `fill` makes, slab by slab (bounded memory), as `output` in `format`:
+/// into a temporary folder beside it, every file moved into place only once all are complete
+/// (the volume's own file last), so a failure or a stop leaves nothing under a final name.
+/// `interrupter` is asked before every slab and before the moves: Cancelled, nothing written.
+/// `sidecars`, if given, writes further files (under their final names) into the temporary
+/// folder it is passed once the volume is complete; they are moved into place with it, before
+/// it. Throws IoError naming `output` for a missing folder or a write error.
+using SidecarWriter = std::function<void(const std::filesystem::path& folder)>;
+void writeVolume(const std::string& output, const VolumeInfo& info, VolumeFormat format,
+                 const SlabSource& fill, Interrupter* interrupter = nullptr,
+                 const SidecarWriter& sidecars = {});
 
 }  // namespace sharpct::io
