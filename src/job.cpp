@@ -376,7 +376,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         if (geom.dims.z != input.geometry.dims.z) s << ", resampled along z to " << geom.dims.z << " planes";
         s << ", isovalue " << iso.value << " ("
           << iso.source << "), " << (options.inCore ? "in-core" : "streaming") << ", " << threads
-          << " threads";
+          << (threads == 1 ? " thread" : " threads");
         log(s.str());
     }
 

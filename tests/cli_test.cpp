@@ -460,6 +460,16 @@ TEST_F(Cli, ABatchStopsAtAFailureOrWithKeepGoingRunsTheRestAndRecordsEach) {
     expectSameFiles(go / "a", {go / "c", stop / "a"}, {"features.ply"});
 }
 
+TEST_F(Cli, HelpShowsDefaultsAsWrittenAndTheLogCountsThreadsInEnglish) {
+    const Result help = run("run --help");
+    ASSERT_EQ(help.exitCode, 0);
+    EXPECT_NE(help.out.find("--eigen-threshold arg (=0.1)"), std::string::npos) << help.out;
+    EXPECT_EQ(help.out.find("0000000"), std::string::npos) << help.out;
+    const Result one = run("run " + smallCube().string() + " --threads 1 -o " + (mDir / "o").string());
+    ASSERT_EQ(one.exitCode, 0) << one.err;
+    EXPECT_NE(one.err.find(", 1 thread\n"), std::string::npos) << one.err;
+}
+
 TEST_F(Cli, MoreThreadsThanTheMachineRunsIsANoteAndTheSameOutputs) {
     const fs::path in = smallCube();
     const Result a = run("run " + in.string() + " --threads 1 -q -o " + (mDir / "a").string());

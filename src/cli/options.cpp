@@ -3,6 +3,7 @@
 #include "sharpct/error.hpp"
 #include "sharpct/volume.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -11,14 +12,26 @@
 
 namespace sharpct::cli {
 
+namespace {
+
+/// A double option whose help shows its default as the shortest text that reads back as it
+/// (0.1, not Boost's 0.10000000000000001).
+po::typed_value<double>* realValue(double v) {
+    char text[32];
+    const auto end = std::to_chars(text, text + sizeof text, v).ptr;
+    return po::value<double>()->default_value(v, std::string(text, end));
+}
+
+}  // namespace
+
 po::options_description algorithmOptions(const Parameters& p) {
     po::options_description d("Algorithm parameters (also as INI keys in --config)");
     d.add_options()
-        ("alpha1", po::value<double>()->default_value(p.reliable.alpha1Deg),
+        ("alpha1", realValue(p.reliable.alpha1Deg),
          "angle bound (deg) for two gradients to agree (DOESORTHMATCHA/B)")
-        ("alpha2", po::value<double>()->default_value(p.reliable.alpha2Deg),
+        ("alpha2", realValue(p.reliable.alpha2Deg),
          "angle bound (deg) on predicted gradients (phi, phi2 tests, EXTENDRELIABLE)")
-        ("tangent-angle", po::value<double>()->default_value(p.reliable.tangentAngleDeg),
+        ("tangent-angle", realValue(p.reliable.tangentAngleDeg),
          "angle (deg) splitting tangent and orthogonal neighbours")
         ("extend-iterations", po::value<int>()->default_value(p.reliable.extendIterations),
          "EXTENDRELIABLE iterations (numIter)")
@@ -27,18 +40,18 @@ po::options_description algorithmOptions(const Parameters& p) {
          "1e-3 * (max - min) / max(spacing)")
         ("region-radius", po::value<int>()->default_value(p.features.select.regionRadius),
          "selection region: vertices within this L-inf distance of the cube (9x9x9 cubes)")
-        ("cube-scale", po::value<double>()->default_value(p.features.select.cubeScale),
+        ("cube-scale", realValue(p.features.select.cubeScale),
          "tangent planes must meet the cube scaled by this factor")
-        ("eigen-threshold", po::value<double>()->default_value(p.features.eigenThreshold),
+        ("eigen-threshold", realValue(p.features.eigenThreshold),
          "singular values <= this fraction of the largest are dropped")
-        ("far-limit", po::value<double>()->default_value(p.features.farLimitCubes),
+        ("far-limit", realValue(p.features.farLimitCubes),
          "solutions farther than this many cube widths outside their cube fall back to q")
         ("sparsify-order", po::value<std::string>()->default_value("corners-first"),
          "corners-first, or distance (the paper's plain order)")
         ("resample-z", po::value<std::string>()->default_value(p.resampleZ ? "auto" : "off"),
          "auto: where z is coarser than x and y and the field is not linear across its isovalue "
          "(a scan), work on planes resampled to their spacing; off")
-        ("edge-gap-spread", po::value<double>()->default_value(p.features.edgeGapSpreadFactor),
+        ("edge-gap-spread", realValue(p.features.edgeGapSpreadFactor),
          "an edge's normal gap must also be this many times the spread on either side")
         ("smooth", po::value<std::string>()->default_value("auto"),
          "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.8 unless the "
@@ -47,20 +60,20 @@ po::options_description algorithmOptions(const Parameters& p) {
          "G' grows only through unreliable vertices next to the isosurface")
         ("crossing-anchors", po::value<bool>()->default_value(p.features.crossingAnchors),
          "planes pass through their vertex's isosurface crossings")
-        ("plane-weight-radius", po::value<double>()->default_value(p.features.planeWeightRadiusVoxels),
+        ("plane-weight-radius", realValue(p.features.planeWeightRadiusVoxels),
          "weight planes by exp(-d^2/2r^2), d the distance to the cube (voxels; 0: off)")
-        ("corner-threshold", po::value<double>()->default_value(p.features.cornerThreshold),
+        ("corner-threshold", realValue(p.features.cornerThreshold),
          "the third singular value must exceed this fraction of the largest for a corner (0: eigen-threshold)")
-        ("edge-gap", po::value<double>()->default_value(p.features.edgeGapDeg),
+        ("edge-gap", realValue(p.features.edgeGapDeg),
          "keep an edge only if its normals leave a gap of this many degrees (0: off)")
-        ("sparsify-distance", po::value<double>()->default_value(p.sparsify.minDistanceVoxels),
+        ("sparsify-distance", realValue(p.sparsify.minDistanceVoxels),
          "keep sharp points at least this far apart (voxels) instead of the paper's 27-cube rule")
         ("reliability", po::value<std::string>()->default_value(
              p.reliable.model == ReliabilityModel::Curvature ? "curvature" : "paper"),
          "paper (Algorithm 5) or curvature (smooth-surface bound, for CT)")
-        ("curvature-radius", po::value<double>()->default_value(p.reliable.curvatureRadiusVoxels),
+        ("curvature-radius", realValue(p.reliable.curvatureRadiusVoxels),
          "curvature model: smallest surface radius counted smooth, voxels")
-        ("alpha0", po::value<double>()->default_value(p.reliable.alpha0Deg),
+        ("alpha0", realValue(p.reliable.alpha0Deg),
          "curvature model: angle allowance for noise (deg)")
         ("curvature-steps", po::value<int>()->default_value(p.reliable.curvatureSteps),
          "curvature model: neighbours compared along the finest axis (1-3); a coarser axis compares those within as far");
