@@ -224,6 +224,11 @@ private:
     double mResampleZ = 1.0;
 };
 
+/// Tells the job's interrupter that `phase` begins.
+void startPhase(const JobOptions& options, const char* phase) {
+    if (options.stream.interrupter) options.stream.interrupter->start(phase);
+}
+
 /// Throws Cancelled when the job's interrupter asks to stop, between passes.
 void stopIfInterrupted(const JobOptions& options, const char* after) {
     Interrupter* i = options.stream.interrupter;
@@ -308,6 +313,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     double readSeconds = 0.0;
     // Formats read by offset take the passes on every thread, each with its own reader.
     const bool byOffset = info.format == "nrrd" || info.format == "raw" || info.format == "vgi";
+    if (options.inCore || statsPass) startPhase(options, options.inCore ? "reading" : "statistics pass");
     if (options.inCore) {
         volume = io::readWholeVolume(*reader);
         readSeconds = since(t0);
@@ -397,6 +403,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         mesh = std::make_unique<io::MeshWriter>(outputs.add(io::meshFileName(options.meshFormat)),
                                                 options.meshFormat, geom, "sharpct surface mesh");
     if (options.inCore) {
+        startPhase(options, "in-core pipeline");
         r = runInCore(volume, params);
         stopIfInterrupted(options, "the in-core pipeline");
         stageSeconds = r.stageSeconds;
@@ -455,6 +462,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                            stats.maxValue, stats.iso50);
         }
     }
+    startPhase(options, "writing outputs");
     t0 = Clock::now();
     if (mesh) mesh->close();
     {

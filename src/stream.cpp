@@ -231,29 +231,6 @@ void gather(const BoxArray<T>& a, const Box& box, T* out) {
         }
 }
 
-class Progress {
-public:
-    Progress(bool enabled, Index chunks, Index voxels)
-        : mEnabled(enabled && ::isatty(STDERR_FILENO)), mChunks(chunks), mVoxels(voxels),
-          mStart(Clock::now()) {}
-    void update(Index done) {
-        if (!mEnabled) return;
-        const double s = std::chrono::duration<double>(Clock::now() - mStart).count();
-        const double fraction = double(done) / double(mChunks);
-        const double mvps = s > 0 ? fraction * double(mVoxels) / s / 1e6 : 0.0;
-        const double eta = fraction > 0 ? s * (1.0 - fraction) / fraction : 0.0;
-        std::fprintf(stderr, "\rsharpct: chunk %ld/%ld  %.1f Mvoxel/s  ETA %.0f s   ", long(done),
-                     long(mChunks), mvps, eta);
-        if (done == mChunks) std::fprintf(stderr, "\n");
-        std::fflush(stderr);
-    }
-
-private:
-    bool mEnabled;
-    Index mChunks, mVoxels;
-    Clock::time_point mStart;
-};
-
 /// The engine over samples of type T, its stages reading scalars of type W: T itself, or
 /// float when the samples are smoothed first (a smooth stage fills a float ring).
 template <class T, class W>
@@ -301,7 +278,6 @@ public:
         mSeconds.assign(mLayout.stages.size() + 1, 0.0);
         mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
 
-        Progress progress(mOptions.progress, chunks, mGeom.vertexCount());
         flow::graph g;
         Index next = 0;
         flow::input_node<Index> source(g, [&](oneapi::tbb::flow_control& fc) -> Index {
@@ -326,9 +302,12 @@ public:
         Index collected = 0;
         flow::function_node<Index, flow::continue_msg> collect(g, flow::serial, [&](Index k) {
             timed(mLayout.stages.size(), [&] { this->collect(k); });
-            progress.update(++collected);
-            // Throwing here cancels the graph; wait_for_all rethrows it.
-            if (mOptions.interrupter && mOptions.interrupter->wasInterrupted(double(collected) / double(chunks)))
+            ++collected;
+            // The share done: planes the last stage has finished (its first chunks cover the
+            // planes before the grid, and count nothing). Throwing cancels the graph;
+            // wait_for_all rethrows it.
+            const double done = std::clamp(double(collected * bz - lastOffset) / double(n.z - 1), 0.0, 1.0);
+            if (mOptions.interrupter && mOptions.interrupter->wasInterrupted(done))
                 throw Cancelled("run cancelled after chunk " + std::to_string(collected) + " of " +
                                 std::to_string(chunks));
             return flow::continue_msg();
@@ -349,6 +328,7 @@ public:
         }
         flow::make_edge(*inOrder.back(), collect);
         flow::make_edge(collect, limiter.decrementer());
+        if (mOptions.interrupter) mOptions.interrupter->start("main pass");
         source.activate();
         // An exception in any node cancels the graph and is rethrown here.
         g.wait_for_all();
@@ -356,7 +336,10 @@ public:
         for (std::size_t s = 0; s < mLayout.stages.size(); ++s)
             mResult.stageSeconds[mLayout.stages[s].name] = mSeconds[s];
         mResult.stageSeconds["collect"] = mSeconds.back();
-        if (!mLayout.singlePass) mResult.features = sparsify(mCandidates, mParams.sparsify, mGeom.spacingMm);
+        if (!mLayout.singlePass) {
+            if (mOptions.interrupter) mOptions.interrupter->start("sparsification");
+            mResult.features = sparsify(mCandidates, mParams.sparsify, mGeom.spacingMm);
+        }
         mResult.valueRange = mRange;
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
     }

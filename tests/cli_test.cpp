@@ -470,6 +470,25 @@ TEST_F(Cli, HelpShowsDefaultsAsWrittenAndTheLogCountsThreadsInEnglish) {
     EXPECT_NE(one.err.find(", 1 thread\n"), std::string::npos) << one.err;
 }
 
+TEST_F(Cli, OnATerminalTheRunDrawsEachPhaseWithItsShareDoneAndNothingWithQuiet) {
+    // script(1) (util-linux) gives the run a terminal; its output comes back on stdout.
+    const fs::path in = smallCube();
+    for (const bool quiet : {false, true}) {
+        SCOPED_TRACE(quiet);
+        const std::string cli = std::string(SHARPCT_CLI) + " run " + in.string() + (quiet ? " -q" : "") +
+                                " -o " + (mDir / (quiet ? "q" : "p")).string();
+        const fs::path out = mDir / "tty.txt";
+        const std::string cmd = "script -qec '" + cli + "' /dev/null >" + out.string() + " 2>&1";
+        ASSERT_EQ(std::system(cmd.c_str()), 0) << slurp(out);
+        const std::string tty = slurp(out);
+        for (const char* phase : {"main pass", "sparsification", "writing outputs"})  // isovalue in the header: no statistics pass
+            EXPECT_EQ(tty.find(std::string("\rsharpct: ") + phase) != std::string::npos, !quiet) << phase << tty;
+        EXPECT_EQ(tty.find("main pass 100 %") != std::string::npos, !quiet) << tty;
+        // The last line starts a line of its own: the progress line was ended first.
+        if (!quiet) EXPECT_NE(tty.find("\nsharpct: ", tty.rfind("writing outputs")), std::string::npos) << tty;
+    }
+}
+
 TEST_F(Cli, MoreThreadsThanTheMachineRunsIsANoteAndTheSameOutputs) {
     const fs::path in = smallCube();
     const Result a = run("run " + in.string() + " --threads 1 -q -o " + (mDir / "a").string());

@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <string>
+#include <vector>
 
 using namespace sharpct;
 
@@ -213,24 +215,27 @@ TEST(Stream, AnInterrupterStopsTheRunAfterTheChunkItAnswersTrue) {
     sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
     EXPECT_THROW(runStreaming(reader, parametersFor(f), o, sinks), Cancelled);
     ASSERT_EQ(stop.asked.size(), 3u);  // asked once per chunk, never again after true
-    EXPECT_GT(stop.asked[0], 0.0);
-    EXPECT_LT(stop.asked[0], stop.asked[1]);
     EXPECT_LT(stop.asked[2], 1.0);
     EXPECT_EQ(delivered, 3);
-    // Never true: every chunk asked, the last at 1.
+    // Never true: told the phases, every chunk asked with the share of planes the last stage
+    // has finished (none after the first chunk, whose planes lie before the grid), the last at 1.
     struct Never final : Interrupter {
-        double last = 0.0;
-        int calls = 0;
+        std::vector<std::string> phases;
+        std::vector<double> asked;
+        void start(const char* phase) override { phases.emplace_back(phase); }
         bool wasInterrupted(double done) override {
-            last = done;
-            ++calls;
+            asked.push_back(done);
             return false;
         }
     } never;
     o.interrupter = &never;
     const StreamResult r = runStreaming(reader, parametersFor(f), o, {});
-    EXPECT_EQ(never.calls, r.chunks);
-    EXPECT_EQ(never.last, 1.0);
+    EXPECT_EQ(never.phases, (std::vector<std::string>{"main pass", "sparsification"}));
+    ASSERT_EQ(never.asked.size(), static_cast<std::size_t>(r.chunks));
+    EXPECT_EQ(never.asked.front(), 0.0);
+    for (std::size_t i = 1; i < never.asked.size(); ++i) EXPECT_LE(never.asked[i - 1], never.asked[i]);
+    EXPECT_GT(never.asked[never.asked.size() - 2], 0.0);
+    EXPECT_EQ(never.asked.back(), 1.0);
 }
 
 TEST(Stream, Table1FieldsAtFullSizeEqualInCore) {

@@ -55,8 +55,8 @@ constexpr std::uint64_t kReservedBytes = 24ull << 20;
 struct StreamOptions {
     Index3 brick{0, 0, 0};  ///< tile x,y (0: whole rows, 16 deep) and chunk thickness z (0: from memory)
     std::uint64_t memoryLimitBytes = 0;  ///< 0: half the physical memory
-    bool progress = false;               ///< progress line on stderr
-    /// Asked after every chunk; true stops the run with Cancelled. May be null.
+    /// Told the phases (main pass, sparsification) and asked after every chunk with the share
+    /// of planes done; true stops the run with Cancelled. May be null.
     Interrupter* interrupter = nullptr;
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
     bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache

@@ -10,7 +10,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
-#include <iostream>
+#include <functional>
 #include <map>
 #include <sstream>
 
@@ -95,25 +95,26 @@ Outcome runItem(const BatchItem& item, JobOptions job) {
 }
 
 void printTable(const std::vector<BatchItem>& items, const std::vector<Outcome>& outcomes,
-                const fs::path& record) {
+                const fs::path& record, const std::function<void(const std::string&)>& log) {
     std::size_t ok = 0, width = 0;
     for (std::size_t i = 0; i < items.size(); ++i) {
         ok += outcomes[i].status == "ok";
         width = std::max(width, items[i].input.size());
     }
-    std::cerr << "sharpct: batch of " << items.size() << ": " << ok << " succeeded, "
-              << items.size() - ok << " not -> " << record.string() << "\n";
+    log("sharpct: batch of " + std::to_string(items.size()) + ": " + std::to_string(ok) + " succeeded, " +
+        std::to_string(items.size() - ok) + " not -> " + record.string());
     for (std::size_t i = 0; i < items.size(); ++i) {
         const Outcome& o = outcomes[i];
         char head[64];
         std::snprintf(head, sizeof head, "  %-9s %6.1f s  ", o.status.c_str(), o.seconds);
-        std::cerr << head << items[i].input << std::string(width - items[i].input.size(), ' ') << "  ";
+        std::ostringstream line;
+        line << head << items[i].input << std::string(width - items[i].input.size(), ' ') << "  ";
         if (o.status == "ok")
-            std::cerr << o.counts["features"] << " features (" << o.counts["features_edge"] << " edge, "
-                      << o.counts["features_corner"] << " corner) -> " << items[i].outputDir.string();
+            line << o.counts["features"] << " features (" << o.counts["features_edge"] << " edge, "
+                 << o.counts["features_corner"] << " corner) -> " << items[i].outputDir.string();
         else
-            std::cerr << o.error;
-        std::cerr << "\n";
+            line << o.error;
+        log(line.str());
     }
 }
 
@@ -171,7 +172,7 @@ int runBatch(const std::vector<BatchItem>& items, const fs::path& dir, JobOption
     }
     writeRecord(items, outcomes, record);
     record.commit();
-    if (!options.quiet) printTable(items, outcomes, dir / "batch.json");
+    if (job.log) printTable(items, outcomes, dir / "batch.json", job.log);
     for (const Outcome& o : outcomes)
         if (o.status != "ok") return 2;
     return 0;

@@ -39,7 +39,7 @@ std::vector<BatchItem> planBatch(const std::vector<std::string>& inputs, const s
 
 struct BatchOptions {
     bool keepGoing = false;  ///< go on after a volume fails (else the rest are skipped)
-    bool quiet = false;      ///< no per-volume log lines and no table
+    bool quiet = false;      ///< no per-volume log lines and no table (the table goes to job.log)
 };
 
 /// Runs every item with `job` (input and outputDir replaced per item), writes DIR/batch.json

@@ -20,6 +20,7 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 #include <cstring>
 #include <cstdio>
@@ -51,10 +52,12 @@ extern "C" void onStopSignal(int signal) { gSignal = signal; }
 /// For the span of a run, SIGINT and SIGTERM (Ctrl-C, `kill`, Slurm's pre-emption and time
 /// limit) ask the run to stop at its next chunk instead of killing it, so that its
 /// temporaries are removed; the previous handlers come back afterwards. System calls restart
-/// (SA_RESTART): a read in progress completes, and the run stops after it.
+/// (SA_RESTART): a read in progress completes, and the run stops after it. With `progress`
+/// and stderr a terminal, it also draws the run's progress line from what the run tells it:
+/// the phase, its share done, the time in it and the time left at that rate.
 class StopSignals final : public Interrupter {
 public:
-    StopSignals() {
+    explicit StopSignals(bool progress = false) : mProgress(progress && ::isatty(STDERR_FILENO)) {
         gSignal = 0;
         struct sigaction a {};
         a.sa_handler = onStopSignal;
@@ -67,17 +70,50 @@ public:
         if (mOldTerm.sa_handler == SIG_IGN) sigaction(SIGTERM, &mOldTerm, nullptr);
     }
     ~StopSignals() override {
+        endLine();
         sigaction(SIGINT, &mOldInt, nullptr);
         sigaction(SIGTERM, &mOldTerm, nullptr);
     }
     StopSignals(const StopSignals&) = delete;
     StopSignals& operator=(const StopSignals&) = delete;
 
-    bool wasInterrupted(double) override { return gSignal != 0; }
+    void start(const char* phase) override {
+        endLine();
+        mPhase = phase;
+        mPhaseStart = Clock::now();
+        draw(0.0, true);
+    }
+    bool wasInterrupted(double fraction) override {
+        draw(fraction, false);
+        return gSignal != 0;
+    }
     static const char* name() { return gSignal == SIGINT ? "SIGINT" : "SIGTERM"; }
+    /// Ends a progress line drawn on the terminal, so that the next message starts a line.
+    void endLine() {
+        if (!mDrawn) return;
+        std::fputc('\n', stderr);
+        mDrawn = false;
+    }
 
 private:
+    using Clock = std::chrono::steady_clock;
+    void draw(double fraction, bool force) {
+        if (!mProgress || mPhase.empty()) return;
+        const auto now = Clock::now();
+        if (!force && fraction < 1.0 && now - mLastDraw < std::chrono::milliseconds(100)) return;
+        mLastDraw = now;
+        const double elapsed = std::chrono::duration<double>(now - mPhaseStart).count();
+        char eta[32] = "";
+        if (fraction >= 0.02 && fraction < 1.0)
+            std::snprintf(eta, sizeof eta, ", ETA %.0f s", elapsed * (1.0 - fraction) / fraction);
+        std::fprintf(stderr, "\rsharpct: %s %3.0f %%, %.1f s%s   ", mPhase.c_str(), 100.0 * fraction, elapsed, eta);
+        std::fflush(stderr);
+        mDrawn = true;
+    }
     struct sigaction mOldInt {}, mOldTerm {};
+    bool mProgress = false, mDrawn = false;
+    std::string mPhase;
+    Clock::time_point mPhaseStart{}, mLastDraw{};
 };
 
 void printHelp(const std::string& usage, const po::options_description& d) {
@@ -172,9 +208,12 @@ int runCommand(const std::vector<std::string>& args) {
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
     else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl)");
     const bool quiet = vm.count("quiet") > 0;
-    if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
-    job.stream.progress = !quiet;  // shown only when stderr is a terminal
-    StopSignals stopSignals;
+    StopSignals stopSignals(!quiet);  // the progress line: only when stderr is a terminal
+    if (!quiet)
+        job.log = [&stopSignals](const std::string& s) {
+            stopSignals.endLine();
+            std::cerr << s << "\n";
+        };
     job.stream.interrupter = &stopSignals;
     if (batch)
         return runBatch(planBatch(inputs, job.outputDir), job.outputDir, job,
@@ -186,6 +225,7 @@ int runCommand(const std::vector<std::string>& args) {
         throw Cancelled(std::string("run: stopped by ") + StopSignals::name() + "; nothing written to " +
                         job.outputDir.string() + " (its earlier outputs, if any, are as they were)");
     }
+    stopSignals.endLine();
     if (!quiet && job.stream.singlePass) {  // the baseline finds nothing: say what it did
         std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
                   << " voxels read and differentiated in " << report.summary["seconds"]["total"]
