@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Builds and tests sharpct under the sanitizers (gcc): AddressSanitizer + UndefinedBehavior-
 # Sanitizer over the whole test suite (build-asan/), ThreadSanitizer over the tests that run
-# the engine on several threads (build-tsan/). Suppressions (scripts/tsan.supp) cover
-# third-party frames only.
+# the engine on several threads (build-tsan/). Suppressions (scripts/ubsan.supp,
+# scripts/tsan.supp) cover third-party frames only.
 #     scripts/sanitize.sh [asan|tsan|all]      (default all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,7 +14,7 @@ if [ "$which" = asan ] || [ "$which" = all ]; then
     -DSHARPCT_SANITIZE=address,undefined -DSHARPCT_BUILD_BENCH=OFF >/dev/null
   cmake --build build-asan -j "$jobs"
   # halt_on_error: an undefined-behaviour report fails its test. Leak checks stay on.
-  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 \
+  UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$(pwd)/scripts/ubsan.supp" \
     ctest --test-dir build-asan --output-on-failure -j "$jobs" --timeout 1800 -LE memory
 fi
 if [ "$which" = tsan ] || [ "$which" = all ]; then
