@@ -18,6 +18,10 @@ namespace {
 constexpr int kCubeEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
                                    {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
 
+// placeForMesh's tolerance for a cube's own planes, in smallest spacings: a quarter voxel
+// takes a face's planes whose crossings linear interpolation puts a little off it.
+constexpr double kMeshOwnPlaneVoxels = 0.25;
+
 /// The selection's view of one grid row (y, z) of the scalars: values, and physical
 /// gradients with physicalGradient()'s expressions (the same bits) from row pointers set once.
 template <class T>
@@ -188,11 +192,15 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
     const SmoothCone cone =
         params.smoothVertices ? SmoothCone{} : smoothCone(params.eigenThreshold, nearReachMm);
     const double maxDistance2 = cone.maxDistanceMm * cone.maxDistanceMm;
+    const Vec3d halfCubeMm{0.5 * sp[0], 0.5 * sp[1], 0.5 * sp[2]};
+    const double ownToleranceMm = kMeshOwnPlaneVoxels * std::min({sp[0], sp[1], sp[2]});
+    std::vector<PlaneSample> ownPlanes;
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
         // cube centre (a local frame keeps the solve accurate far from the origin).
         Vec3d q{0.0, 0.0, 0.0};
+        Vec3d crossing[12];
         int crossings = 0;
         double value[8];
         unsigned belowCorners = 0;
@@ -206,7 +214,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             const double t = (isovalue - s0) / (s1 - s0);
             for (int d = 0; d < 3; ++d) {
                 const double g0 = (e[0] >> d) & 1, g1 = (e[1] >> d) & 1;
-                q[d] += ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
+                crossing[crossings][d] = ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
+                q[d] += crossing[crossings][d];
             }
             ++crossings;
         }
@@ -312,6 +321,21 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         for (int d = 0; d < 3; ++d)
             v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);
+        if (params.smoothVertices) {
+            const MeshPlacement m =
+                placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                             static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
+                             solve.edgeDirection, params.eigenThreshold, ownToleranceMm, ownPlanes);
+            v.meshType = m.type;
+            // The normal in the world frame, as the positions: the map's linear part applied
+            // to the physical normal's grid-unit steps.
+            const Vec3d o = geom.worldFromGrid({0.0, 0.0, 0.0});
+            const Vec3d n = geom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
+            for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
+            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(c.x) + 0.5 + m.x[0] / sp[0],
+                                                   static_cast<double>(c.y) + 0.5 + m.x[1] / sp[1],
+                                                   static_cast<double>(c.z) + 0.5 + m.x[2] / sp[2]});
+        }
         switch (v.type) {
             case VertexType::Smooth: ++counts.smooth; break;
             case VertexType::Edge: ++counts.edge; break;

@@ -37,22 +37,31 @@ bool mirrored(const GridGeometry& g) {
 namespace detail {
 
 int splitDiagonal(const std::array<Vec3d, 4>& q, const std::array<bool, 4>& sharp,
-                  const Vec3d& facing) {
+                  const std::array<Vec3d, 4>& normal, const Vec3d& facing) {
     // Split d's triangles: (q_d, q_d+1, q_d+2) and (q_d, q_d+2, q_d+3).
     const auto triangle = [&](int d, int k) {
         const int i = d, j = (d + 1 + k) % 4, l = (d + 2 + k) % 4;
         return std::array<int, 3>{i, j, l};
     };
     bool faces[2], allSharp[2];
+    double agree[2];  // the least cosine between a triangle's normal and its vertices' normals
     for (int d = 0; d < 2; ++d) {
         faces[d] = true;
         allSharp[d] = false;
+        agree[d] = 1.0;
         for (int k = 0; k < 2; ++k) {
             const auto t = triangle(d, k);
-            faces[d] = faces[d] && dot(normalOf(q[t[0]], q[t[1]], q[t[2]]), facing) > 0.0;
+            const Vec3d n = normalOf(q[t[0]], q[t[1]], q[t[2]]);
+            faces[d] = faces[d] && dot(n, facing) > 0.0;
             allSharp[d] = allSharp[d] || (sharp[t[0]] && sharp[t[1]] && sharp[t[2]]);
+            for (const int i : t) {
+                const double l = std::sqrt(dot(n, n) * dot(normal[i], normal[i]));
+                if (dot(normal[i], normal[i]) > 0.0)
+                    agree[d] = std::min(agree[d], l > 0.0 ? dot(n, normal[i]) / l : -1.0);
+            }
         }
     }
+    if (std::min(agree[0], agree[1]) <= 0.0 && agree[0] != agree[1]) return agree[0] > agree[1] ? 0 : 1;
     if (faces[0] != faces[1]) return faces[0] ? 0 : 1;
     if (sharp[0] && sharp[2] && !sharp[1] && !sharp[3]) return 0;
     if (sharp[1] && sharp[3] && !sharp[0] && !sharp[2]) return 1;
@@ -96,7 +105,9 @@ void MeshBuilder::addOne(const IsoVertex& v, std::vector<MeshTriangle>& out) {
     }
     if (key <= mLastKey) throw std::logic_error("MeshBuilder: vertices out of cube order");
     mLastKey = key;
-    mCurrent.push_back({key, mCount++, v.positionMm, v.type != VertexType::Smooth});
+    mCurrent.push_back({key, mCount++, v.meshPositionMm,
+                        {v.meshNormal[0], v.meshNormal[1], v.meshNormal[2]},
+                        v.meshType != VertexType::Smooth});
 
     // The three grid edges from the cube's minimum corner; corner bit 0 is that corner, bit
     // 1 << a the edge's other end along axis a.
@@ -120,7 +131,8 @@ void MeshBuilder::addOne(const IsoVertex& v, std::vector<MeshTriangle>& out) {
         Vec3d facing = sub(mWorld.worldFromGrid(Vec3d{a == 0 ? 1.0 : 0.0, a == 1 ? 1.0 : 0.0, a == 2 ? 1.0 : 0.0}),
                            mWorld.worldFromGrid(Vec3d{0.0, 0.0, 0.0}));
         if (lowBelow) facing = {-facing[0], -facing[1], -facing[2]};
-        const int d = detail::splitDiagonal(q, {e[0]->sharp, e[1]->sharp, e[2]->sharp, e[3]->sharp}, facing);
+        const int d = detail::splitDiagonal(q, {e[0]->sharp, e[1]->sharp, e[2]->sharp, e[3]->sharp},
+                                            {e[0]->normal, e[1]->normal, e[2]->normal, e[3]->normal}, facing);
         // Diagonal 0: (0,1,2), (0,2,3); diagonal 1: (1,2,3), (1,3,0) — both keep the quad's order.
         for (const std::array<int, 3> t : {std::array<int, 3>{d, d + 1, d + 2},
                                            std::array<int, 3>{d, d + 2, (d + 3) % 4}}) {

@@ -124,4 +124,101 @@ VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t coun
     return solveSystem(sys, qv, eps);
 }
 
+namespace {
+
+bool insideCube(const Vec3d& x, const Vec3d& halfCubeMm) {
+    return std::abs(x[0]) <= halfCubeMm[0] && std::abs(x[1]) <= halfCubeMm[1] &&
+           std::abs(x[2]) <= halfCubeMm[2];
+}
+
+Vec3d unitOrZero(const Vec3d& v) {
+    const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    return l > 0.0 ? Vec3d{v[0] / l, v[1] / l, v[2] / l} : Vec3d{};
+}
+
+/// The point of the line x + t dir (dir non-zero) inside the cube |y_d| <= halfCubeMm[d]
+/// nearest x, if the line meets the cube.
+bool clipLineToCube(const Vec3d& x, const Vec3d& dir, const Vec3d& halfCubeMm, Vec3d& out) {
+    double lo = -1e300, hi = 1e300;
+    for (int d = 0; d < 3; ++d) {
+        if (dir[d] == 0.0) {
+            if (std::abs(x[d]) > halfCubeMm[d]) return false;
+            continue;
+        }
+        const double a = (-halfCubeMm[d] - x[d]) / dir[d], b = (halfCubeMm[d] - x[d]) / dir[d];
+        lo = std::max(lo, std::min(a, b));
+        hi = std::min(hi, std::max(a, b));
+    }
+    if (lo > hi) return false;
+    const double t = std::clamp(0.0, lo, hi);
+    for (int d = 0; d < 3; ++d)
+        out[d] = std::clamp(x[d] + t * dir[d], -halfCubeMm[d], halfCubeMm[d]);  // rounding
+    return true;
+}
+
+/// Signed distance (mm) of x from the plane g.(x - p) + s = sigma, positive where g points.
+double planeDistance(const PlaneSample& s, const Vec3d& x, double isovalue) {
+    const Vec3d& g = s.gradient;
+    const double r = g[0] * (x[0] - s.pointMm[0]) + g[1] * (x[1] - s.pointMm[1]) +
+                     g[2] * (x[2] - s.pointMm[2]) + s.scalar - isovalue;
+    return r / std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+}
+
+}  // namespace
+
+MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double isovalue,
+                           const Vec3d& q, const Vec3d* crossings, std::size_t crossingCount,
+                           const Vec3d& halfCubeMm, const Vec3d& x, VertexType type,
+                           const Vec3d& direction, double eps, double ownToleranceMm,
+                           std::vector<PlaneSample>& own) {
+    if (count == 0) return {x, type, {}};
+    if (type == VertexType::Smooth) {
+        Vec3d n{};
+        for (std::size_t i = 0; i < count; ++i) {
+            const Vec3d& g = planes[i].gradient;
+            const double w = planes[i].weight / std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+            for (int d = 0; d < 3; ++d) n[d] -= w * g[d];
+        }
+        return {x, type, unitOrZero(n)};
+    }
+    if (insideCube(x, halfCubeMm)) return {x, type, {}};
+    Vec3d clipped;
+    if (type == VertexType::Edge && clipLineToCube(x, direction, halfCubeMm, clipped))
+        return {clipped, type, {}};
+    const auto distance = [&](const PlaneSample& s, const Vec3d& at) { return planeDistance(s, at, isovalue); };
+    // Each plane's distance to the nearest crossing; the cube's own planes are those within
+    // the tolerance of the least such distance.
+    std::vector<double> near(count, 1e300);
+    double least = 1e300;
+    for (std::size_t i = 0; i < count; ++i) {
+        for (std::size_t k = 0; k < crossingCount; ++k)
+            near[i] = std::min(near[i], std::abs(distance(planes[i], crossings[k])));
+        least = std::min(least, near[i]);
+    }
+    own.clear();
+    for (std::size_t i = 0; i < count; ++i)
+        if (near[i] <= least + ownToleranceMm) own.push_back(planes[i]);
+    const VertexSolve s = solveVertex(own.data(), own.size(), isovalue, q, eps);
+    if (s.largeValues >= 2 && insideCube(s.x, halfCubeMm))
+        return {s.x, static_cast<VertexType>(std::min(s.largeValues, static_cast<int>(type))), {}};
+    if (s.largeValues == 2 && clipLineToCube(s.x, s.edgeDirection, halfCubeMm, clipped))
+        return {clipped, VertexType::Edge, {}};
+    // q onto its nearest plane.
+    std::size_t best = 0;
+    double bestDistance = 1e300;
+    for (std::size_t i = 0; i < count; ++i) {
+        const double d = distance(planes[i], q);
+        if (std::abs(d) < bestDistance) {
+            bestDistance = std::abs(d);
+            best = i;
+        }
+    }
+    const Vec3d& g = planes[best].gradient;
+    const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const double d = distance(planes[best], q);
+    return {{q[0] - d * g[0] / gl, q[1] - d * g[1] / gl, q[2] - d * g[2] / gl},
+            VertexType::Smooth,
+            {-g[0] / gl, -g[1] / gl, -g[2] / gl}};
+}
+
 }  // namespace sharpct

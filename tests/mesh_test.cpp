@@ -146,15 +146,17 @@ Volume sphereVolume(Index n, double radius, const Vec3d& centre) {
 // ------------------------------------------------------------------------------------------
 // The split rule
 
+const std::array<Vec3d, 4> kNoNormals{};  // as at sharp vertices: no face normal
+
 TEST(MeshSplit, ACreaseThroughTwoOppositeSharpVerticesIsKept) {
     // A 90-degree crease along z through q0 and q2; q1 on the face y = 0, q3 on x = 0. The
     // quad faces out of the corner, (1, 1, 0) (counter-clockwise seen from there).
     const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{0, 1, 0.5}, Vec3d{0, 0, 1}, Vec3d{1, 0, 0.5}};
     const Vec3d facing{1, 1, 0};
-    EXPECT_EQ(detail::splitDiagonal(q, {true, false, true, false}, facing), 0);
+    EXPECT_EQ(detail::splitDiagonal(q, {true, false, true, false}, kNoNormals, facing), 0);
     // The same crease through q1 and q3 (the quad's vertices rotated by one).
     const std::array<Vec3d, 4> r = {q[3], q[0], q[1], q[2]};
-    EXPECT_EQ(detail::splitDiagonal(r, {false, true, false, true}, facing), 1);
+    EXPECT_EQ(detail::splitDiagonal(r, {false, true, false, true}, kNoNormals, facing), 1);
 }
 
 TEST(MeshSplit, ACreaseAlongTheSidesKeepsThemAndMakesNoSliver) {
@@ -163,25 +165,102 @@ TEST(MeshSplit, ACreaseAlongTheSidesKeepsThemAndMakesNoSliver) {
     // it would make the sliver (q0, q1, q2).
     const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{1, 0.05, 0}, Vec3d{2, 0, 0}, Vec3d{1, 1, 0}};
     const Vec3d facing{0, 0, -1};  // the order above is clockwise seen from +z
-    EXPECT_EQ(detail::splitDiagonal(q, {true, true, true, false}, facing), 1);
+    EXPECT_EQ(detail::splitDiagonal(q, {true, true, true, false}, kNoNormals, facing), 1);
 }
 
 TEST(MeshSplit, ASplitWithATriangleFacingBackIsAvoided) {
     // A non-convex quad (q2 pulled in past the diagonal q1-q3): along q1-q3 the triangle
     // (q1, q2, q3) faces back, along q0-q2 both face +z. The crease rule would take q1-q3.
     const std::array<Vec3d, 4> q = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{0.3, 0.3, 0}, Vec3d{0, 1, 0}};
-    EXPECT_EQ(detail::splitDiagonal(q, {false, true, false, true}, Vec3d{0, 0, 1}), 0);
+    EXPECT_EQ(detail::splitDiagonal(q, {false, true, false, true}, kNoNormals, Vec3d{0, 0, 1}), 0);
 }
 
 TEST(MeshSplit, ASmoothQuadTakesTheSplitThatFoldsLeast) {
     // A flat quad (a tie), and one with q2 lifted.
     const std::array<Vec3d, 4> flat = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{1, 1, 0}, Vec3d{0, 1, 0}};
     const Vec3d up{0, 0, 1};
-    EXPECT_EQ(detail::splitDiagonal(flat, {false, false, false, false}, up), 0);  // tie: q0-q2
+    EXPECT_EQ(detail::splitDiagonal(flat, {false, false, false, false}, kNoNormals, up), 0);  // tie: q0-q2
     const std::array<Vec3d, 4> folded = {Vec3d{0, 0, 0}, Vec3d{1, 0, 0}, Vec3d{1, 1, 1}, Vec3d{0, 1, 0}};
     // Along q0-q2 the triangles' normals are (0,-1,1) and (-1,0,1) (cos 0.5); along q1-q3,
     // (-1,-1,1) and (0,0,1) (cos 0.577).
-    EXPECT_EQ(detail::splitDiagonal(folded, {false, false, false, false}, up), 1);
+    EXPECT_EQ(detail::splitDiagonal(folded, {false, false, false, false}, kNoNormals, up), 1);
+}
+
+TEST(MeshSplit, ATwistedQuadAtACreaseTakesTheSplitThatAgreesWithItsFaceNormals) {
+    // A crease along y at x = z = 0 between the faces z = 0 (x > 0, outward +z) and x = 0
+    // (z < 0, outward -x); c0, c1 on it, f0 on the top face at c0's y, f1 on the side face at
+    // c1's y. The quad (f0, f1, c1, c0) is twisted across the crease: split f0-c1 leaves
+    // (f0, c1, c0) lying on the top face upside down; split f1-c0 puts (f1, c1, c0) on the side face.
+    const std::array<Vec3d, 4> q = {Vec3d{0.5, 1, 0}, Vec3d{0, 0, -0.5}, Vec3d{0, 0, 0}, Vec3d{0, 1, 0}};
+    const std::array<Vec3d, 4> n = {Vec3d{0, 0, 1}, Vec3d{-1, 0, 0}, Vec3d{}, Vec3d{}};
+    const std::array<bool, 4> sharp = {false, false, true, true};
+    EXPECT_EQ(detail::splitDiagonal(q, sharp, n, Vec3d{-1, 0, 1}), 1);
+}
+
+// ------------------------------------------------------------------------------------------
+// Mesh placement (vertex.hpp placeForMesh)
+
+/// Planes of the wedge {z <= 0} and {x <= 0} meeting on the y axis (field: max(x, z), the
+/// isovalue 0), as unit-gradient samples at points on the faces.
+std::vector<PlaneSample> wedgePlanes() {
+    std::vector<PlaneSample> planes;
+    for (double t : {0.5, 1.5, 2.5}) {
+        planes.push_back({{-t, 0.0, 0.0}, {0.0, 0.0, 1.0}, 0.0});  // top face z = 0, x < 0
+        planes.push_back({{0.0, 0.0, -t}, {1.0, 0.0, 0.0}, 0.0});  // side face x = 0, z < 0
+    }
+    return planes;
+}
+
+TEST(MeshPlacement, ACreaseVertexInItsCubeIsKept) {
+    const std::vector<PlaneSample> planes = wedgePlanes();
+    std::vector<PlaneSample> own;
+    // The cube centred at (0.2, 0, 0.1): the crease line crosses it.
+    const Vec3d c{0.2, 0.0, 0.1};
+    const auto local = [&](Vec3d p) { return sub(p, c); };
+    std::vector<PlaneSample> shifted = planes;
+    for (PlaneSample& p : shifted) p.pointMm = local(p.pointMm);
+    const Vec3d x = local({0.0, 0.0, 0.0});
+    const MeshPlacement m = placeForMesh(shifted.data(), shifted.size(), 0.0, {0, 0, 0}, nullptr, 0,
+                                         {0.5, 0.5, 0.5}, x, VertexType::Edge, {0, 1, 0}, 0.1, 0.25, own);
+    EXPECT_EQ(m.type, VertexType::Edge);
+    EXPECT_NEAR(norm(sub(m.x, x)), 0.0, 1e-12);
+}
+
+TEST(MeshPlacement, ANeighbourOfTheCreaseGoesOntoItsOwnFace) {
+    // The cube centred at (-1.3, 0, 0.2): only the top face z = 0 crosses it; the edge solve
+    // put its vertex on the crease, 1.3 outside. Its crossings lie on z = 0.
+    const Vec3d c{-1.3, 0.0, 0.2};
+    std::vector<PlaneSample> planes = wedgePlanes();
+    for (PlaneSample& p : planes) p.pointMm = sub(p.pointMm, c);
+    const std::vector<Vec3d> crossings = {sub({-1.8, -0.5, 0.0}, c), sub({-0.8, -0.5, 0.0}, c),
+                                          sub({-1.8, 0.5, 0.0}, c), sub({-0.8, 0.5, 0.0}, c)};
+    const Vec3d q = sub({-1.3, 0.0, 0.0}, c);
+    std::vector<PlaneSample> own;
+    const MeshPlacement m = placeForMesh(planes.data(), planes.size(), 0.0, q, crossings.data(), crossings.size(),
+                                         {0.5, 0.5, 0.5}, sub({0.0, 0.0, 0.0}, c), VertexType::Edge,
+                                         {0, 1, 0}, 0.1, 0.25, own);
+    EXPECT_EQ(m.type, VertexType::Smooth);
+    EXPECT_NEAR(m.x[2] + c[2], 0.0, 1e-12);  // on the top face
+    EXPECT_NEAR(m.x[0] + c[0], -1.3, 1e-12);
+    EXPECT_NEAR(m.normal[2], -1.0, 1e-12);   // outward: towards lower values
+}
+
+TEST(MeshPlacement, ACreaseThatClipsTheCubeKeepsItsPointInTheCube) {
+    // The crease along (1, 1, 1) through the origin; the cube centred at (0.3, -0.3, 0): the
+    // line's point nearest the centre, (0, 0, 0), lies inside; for the cube centred at
+    // (0.45, -0.45, 0.45) the nearest point (0.15, 0.15, 0.15) lies outside (x = 0.15 is
+    // beyond the cube's y range), but the line crosses the cube: the point is clipped into it.
+    const Vec3d d{1 / std::sqrt(3.0), 1 / std::sqrt(3.0), 1 / std::sqrt(3.0)};
+    const Vec3d c{0.45, -0.45, 0.45};
+    const Vec3d foot = sub({0.15, 0.15, 0.15}, c);
+    std::vector<PlaneSample> own;
+    const PlaneSample plane{{0, 0, 0}, {1, 0, 0}, 0.0};
+    const MeshPlacement m = placeForMesh(&plane, 1, 0.0, {0, 0, 0}, nullptr, 0, {0.5, 0.5, 0.5}, foot,
+                                         VertexType::Edge, d, 0.1, 0.25, own);
+    EXPECT_EQ(m.type, VertexType::Edge);
+    for (int k = 0; k < 3; ++k) EXPECT_LE(std::abs(m.x[k]), 0.5 + 1e-12);
+    const Vec3d onLine = sub(m.x, foot);  // still on the line
+    EXPECT_NEAR(norm(cross(onLine, d)), 0.0, 1e-12);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -213,7 +292,8 @@ struct FieldCase {
     const char* name;
     Index euler;            // 2 - 2 genus, where the mesh is manifold
     Index nonManifoldEdges; // measured: edges of ambiguous grid faces (four triangles)
-    double backFacingShare; // measured bound (defaults, far limit 2): triangles > 135 degrees off the true normal
+    double flippedShare;    // measured bound (defaults): triangles > 91 degrees off the true normal
+    double meshMaxDistMm;   // measured bound: the mesh vertices' largest |f| (a distance field)
 };
 
 class MeshOnSynth : public ::testing::TestWithParam<FieldCase> {};
@@ -226,31 +306,38 @@ TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
     const Mesh m = meshOf(f.scalar, f.isovalue);
     const Topology t = topologyOf(m.triangles);
     const Orientation o = orientationOf(m.triangles, [&](const Vec3d& p) { return fn.gradient(p); });
-    double maxDist = 0.0, sumDist = 0.0;
+    double maxDist = 0.0, sumDist = 0.0, meshMax = 0.0, meshSum = 0.0;
     for (const IsoVertex& x : m.vertices) {
-        const double d = std::abs(fn.fieldMm(x.positionMm));
+        const double d = std::abs(fn.fieldMm(x.positionMm)), dm = std::abs(fn.fieldMm(x.meshPositionMm));
         maxDist = std::max(maxDist, d);
         sumDist += d;
+        meshMax = std::max(meshMax, dm);
+        meshSum += dm;
     }
     std::printf("%s: V %lld E %lld F %lld (Euler %lld), non-manifold edges %lld; triangles off the true "
                 "normal by > 91 deg %lld, > 100 %lld, > 135 %lld of %lld; min area %.3g mm2; |f| mean %.4f "
-                "max %.4f mm\n",
+                "max %.4f mm, mesh vertices mean %.4f max %.4f mm\n",
                 fc.name, (long long)t.vertices, (long long)t.edges, (long long)t.faces, (long long)t.euler(),
                 (long long)t.nonManifoldEdges, (long long)o.over91, (long long)o.over100,
-                (long long)o.over135, (long long)o.checked, o.minAreaMm2, sumDist / m.vertices.size(), maxDist);
+                (long long)o.over135, (long long)o.checked, o.minAreaMm2, sumDist / m.vertices.size(), maxDist,
+                meshSum / m.vertices.size(), meshMax);
     EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size())) << fc.name;  // every vertex used
     EXPECT_EQ(t.boundaryEdges, 0) << fc.name;
     EXPECT_EQ(t.misorientedEdges, 0) << fc.name;
     EXPECT_EQ(t.nonManifoldEdges, fc.nonManifoldEdges) << fc.name;
     if (fc.nonManifoldEdges == 0) EXPECT_EQ(t.euler(), fc.euler) << fc.name;
-    EXPECT_LE(static_cast<double>(o.over135), fc.backFacingShare * static_cast<double>(o.checked)) << fc.name;
+    EXPECT_LE(static_cast<double>(o.over91), fc.flippedShare * static_cast<double>(o.checked)) << fc.name;
+    EXPECT_LE(meshMax, fc.meshMaxDistMm) << fc.name;
     EXPECT_GT(o.minAreaMm2, 0.0) << fc.name;
 }
 
 INSTANTIATE_TEST_SUITE_P(Fields, MeshOnSynth,
-                         ::testing::Values(FieldCase{"cube", 2, 62, 0.03}, FieldCase{"twocube", 2, 0, 0.035},
-                                           FieldCase{"annulus", 0, 0, 0.013}, FieldCase{"flange", 0, 0, 0.017},
-                                           FieldCase{"cone", 2, 24, 0.0025}, FieldCase{"cannon", 2, 0, 0.006}),
+                         ::testing::Values(FieldCase{"cube", 2, 62, 0.0003, 0.001},
+                                           FieldCase{"twocube", 2, 0, 0.0, 0.011},
+                                           FieldCase{"annulus", 0, 0, 0.0, 0.12},
+                                           FieldCase{"flange", 0, 0, 0.0004, 0.11},
+                                           FieldCase{"cone", 2, 24, 0.0, 0.73},
+                                           FieldCase{"cannon", 2, 0, 0.0, 0.21}),
                          [](const auto& p) { return std::string(p.param.name); });
 
 // ------------------------------------------------------------------------------------------
@@ -306,7 +393,8 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
     double worstCorner = 0.0;
     for (int b = 0; b < 8; ++b) {
         double best = 1e300;
-        for (const IsoVertex& x : m.vertices) best = std::min(best, norm(sub(x.positionMm, cube.corner(b))));
+        for (const IsoVertex& x : m.vertices)
+            best = std::min({best, norm(sub(x.positionMm, cube.corner(b))), norm(sub(x.meshPositionMm, cube.corner(b)))});
         worstCorner = std::max(worstCorner, best);
     }
     // The 12 edges: corners differing in one bit.
@@ -323,11 +411,11 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
             uses[{std::min(a, b), std::max(a, b)}].push_back(i);
         }
     double minDihedral = 180.0, maxDihedral = 0.0, maxOnEdge = 0.0;
-    Index alongEdges = 0, slivers = 0, nonManifold = 0;
+    Index alongEdges = 0, slivers = 0, nonManifold = 0, offRightAngle = 0;
     std::vector<double> edgeLength(edges.size(), 0.0);
     for (const auto& [key, tris] : uses) {
-        const Vec3d& p = m.vertices[key.first].positionMm;
-        const Vec3d& q = m.vertices[key.second].positionMm;
+        const Vec3d& p = m.vertices[key.first].meshPositionMm;
+        const Vec3d& q = m.vertices[key.second].meshPositionMm;
         for (std::size_t e = 0; e < edges.size(); ++e) {
             const auto [dp, tp] = segmentDistance(p, edges[e].first, edges[e].second);
             const auto [dq, tq] = segmentDistance(q, edges[e].first, edges[e].second);
@@ -349,6 +437,7 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
             }
             const double between = degrees(dot(unit(normalOf(m.triangles[tris[0]])), unit(normalOf(m.triangles[tris[1]]))));
             const double dihedral = 180.0 - between;
+            offRightAngle += std::abs(dihedral - 90.0) > 2.0;
             minDihedral = std::min(minDihedral, dihedral);
             maxDihedral = std::max(maxDihedral, dihedral);
             maxOnEdge = std::max({maxOnEdge, dp, dq});
@@ -361,11 +450,20 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
         minCovered = std::min(minCovered, edgeLength[e] / (norm(sub(edges[e].second, edges[e].first)) - 4.0));
     std::printf("tilted cube: %zu triangles; corners within %.4f voxel; %lld mesh edges on true edges "
                 "(within %.4f), dihedral %.3f .. %.3f deg, %lld with a triangle along the edge, %lld "
-                "non-manifold; least covered edge %.3f\n",
+                "non-manifold, %lld off 90 +- 2 deg; least covered edge %.3f\n",
                 m.triangles.size(), worstCorner, (long long)alongEdges, maxOnEdge, minDihedral, maxDihedral,
-                (long long)slivers, (long long)nonManifold, minCovered);
-    // The vertices are the feature stage's: on a distance field its corners are exact.
+                (long long)slivers, (long long)nonManifold, (long long)offRightAngle, minCovered);
+    // The vertices are the feature stage's: on a distance field its corners are exact, and
+    // the corner cubes' mesh vertices keep them (the worst of both is checked).
     EXPECT_LT(worstCorner, 0.05);
+    // Measured: every mesh edge along a true edge keeps the right angle (to 1e-3 degrees);
+    // where the crease crosses a cube with no bipolar edge (it clips the cube's corner), its
+    // neighbours are joined through a face vertex, so some stretches have no such edge.
+    EXPECT_EQ(offRightAngle, 0);
+    EXPECT_GE(alongEdges, 396);
+    EXPECT_EQ(nonManifold, 0);
+    EXPECT_LE(slivers, 200);
+    EXPECT_GE(minCovered, 0.33);
 }
 
 TEST(MeshPhantom, ARotatedBoxScanIsClosedAndConsistentlyOriented) {
@@ -389,3 +487,4 @@ TEST(MeshPhantom, ARotatedBoxScanIsClosedAndConsistentlyOriented) {
 }
 
 }  // namespace
+

@@ -4,12 +4,19 @@
 ///        built in one streaming pass over the vertices in cube order.
 ///
 /// Every bipolar grid edge (one endpoint below the isovalue, the other not) is surrounded by
-/// four cubes, all active; their four vertices make one quad. A quad is split into two
-/// triangles along one of its diagonals, by the first of these rules that decides:
+/// four cubes, all active; their four vertices make one quad. The vertices are the cubes'
+/// mesh positions (IsoVertex::meshPositionMm, vertex.hpp placeForMesh): a sharp vertex stays
+/// where it lies in its cube, the others lie on their cube's own face, with that face's
+/// normal. A quad is split into two triangles along one of its diagonals, by the first of these
+/// rules that decides:
 ///
+/// - the split whose triangles agree with their vertices' face normals, where the other has a
+///   triangle facing against one (cosine <= 0): a quad with a crease along one side and its
+///   other two vertices on different faces is twisted across the crease, and only one split
+///   puts a triangle on a face the right way up;
 /// - the split whose two triangles both face the way the grid edge does (towards its endpoint
 ///   below the isovalue; the true normal has that sign along a bipolar edge), where only one
-///   does: vertices placed at creases and corners can leave their cube and fold a quad over;
+///   does;
 /// - a diagonal whose two vertices are sharp (edge or corner) while the other two are smooth
 ///   is a crease crossing the quad: it is kept (the triangles lie on the two faces);
 /// - the split without a triangle of three sharp vertices (a sliver along a crease that runs
@@ -48,7 +55,8 @@
 namespace sharpct {
 
 /// One triangle of the mesh: global vertex indices (the vertices' order in cube order, as in
-/// vertices.ply) and the world positions (mm) of those vertices, counter-clockwise outward.
+/// vertices.ply) and the mesh positions (world mm, IsoVertex::meshPositionMm) of those
+/// vertices, counter-clockwise outward.
 struct MeshTriangle {
     std::array<std::uint64_t, 3> vertex{};
     std::array<Vec3d, 3> positionMm{};
@@ -77,6 +85,7 @@ private:
         Index key;             ///< y * cubes.x + x in its plane
         std::uint64_t index;   ///< global vertex index
         Vec3d positionMm;
+        Vec3d normal;  ///< IsoVertex::meshNormal
         bool sharp;
     };
     const Entry& find(Index3 cube) const;
@@ -97,10 +106,11 @@ std::vector<MeshTriangle> buildMesh(const std::vector<IsoVertex>& vertices,
 
 namespace detail {
 /// The diagonal of the quad q (four world positions in cyclic order; sharp: edge or corner
-/// vertex) that MeshBuilder splits it along: 0 for q0-q2, 1 for q1-q3 (mesh.hpp's rule);
-/// `facing`: the world direction of its grid edge, towards the endpoint below the isovalue.
+/// vertex; normal: each vertex's outward face normal, zero where it has none) that MeshBuilder
+/// splits it along: 0 for q0-q2, 1 for q1-q3 (mesh.hpp's rule); `facing`: the world direction
+/// of its grid edge, towards the endpoint below the isovalue.
 int splitDiagonal(const std::array<Vec3d, 4>& q, const std::array<bool, 4>& sharp,
-                  const Vec3d& facing);
+                  const std::array<Vec3d, 4>& normal, const Vec3d& facing);
 }  // namespace detail
 
 }  // namespace sharpct

@@ -27,6 +27,14 @@ struct IsoVertex {
     /// cube + (b & 1, (b >> 1) & 1, b >> 2); the mesh (mesh.hpp) finds its bipolar edges here.
     std::uint8_t belowCorners = 0;
     bool fallback = false;               ///< no gradient, or solution too far: placed at q
+    /// Where the mesh (mesh.hpp) puts this cube's vertex (placeForMesh): positionMm where that
+    /// lies in the cube, else on the cube's own face. Set where every vertex is placed
+    /// (FeatureParams::smoothVertices).
+    Vec3d meshPositionMm{};
+    VertexType meshType = VertexType::Smooth;  ///< the mesh's type of meshPositionMm
+    /// The outward unit normal (towards lower values, world frame) of the face meshPositionMm
+    /// lies on; zero at a sharp one (meshType edge or corner) or without gradients.
+    std::array<float, 3> meshNormal{};
 };
 
 /// A tangent plane h_i = {x : g_i . (x - p_i) + s_i = sigma} (Section 5).
@@ -79,5 +87,29 @@ SmoothCone smoothCone(double eps, const Vec3d& reachMm);
 /// applied with a 1 % margin, far beyond the eigensolve's error (about 1e-8 trace(A)).
 VertexSolve solveVertexUnlessSmooth(const PlaneSample* samples, std::size_t count, double isovalue,
                                     const Vec3d& q, double eps, const Vec3d& reachMm);
+
+/// The mesh's vertex of a cube (mesh.hpp), in the solve's frame (the cube centre at 0).
+struct MeshPlacement {
+    Vec3d x{};
+    VertexType type = VertexType::Smooth;
+    Vec3d normal{};  ///< unit, towards lower values, where smooth: IsoVertex::meshNormal
+};
+
+/// Where the dual mesh puts a cube's vertex. The selection reaches beyond the cube, so the
+/// solve puts the vertices of a band of cubes around a crease on the crease line (or a corner),
+/// most of them outside their cubes: on the mesh they would lie along the crease in a zigzag
+/// and fold its triangles. As in dual contouring (Ju et al. 2002), a cube's mesh vertex stays
+/// in the cube, on the part of the surface that crosses it:
+/// - a sharp solve x inside the cube (L-infinity, within halfCubeMm per axis) is kept;
+/// - else the cube's own planes (those within ownToleranceMm of the nearest plane's distance to
+///   some bipolar-edge crossing of the cube: the faces that cross it) are solved again with
+///   eps; a sharp result inside the cube is kept, typed no sharper than `type`;
+/// - else q moves onto the plane nearest it, typed smooth, with that plane's normal.
+/// A smooth vertex keeps x, with its planes' weighted mean normal. `own`: scratch.
+MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double isovalue,
+                           const Vec3d& q, const Vec3d* crossings, std::size_t crossingCount,
+                           const Vec3d& halfCubeMm, const Vec3d& x, VertexType type,
+                           const Vec3d& direction, double eps, double ownToleranceMm,
+                           std::vector<PlaneSample>& own);
 
 }  // namespace sharpct

@@ -181,10 +181,10 @@ void MeshWriter::writePlyVertices(const IsoVertex* vertices, std::size_t n) {
     for (std::size_t i = 0; i < n; ++i) {
         const IsoVertex& v = vertices[i];
         unsigned char* p = mOut->reserve(kPlyMeshVertexBytes);
-        p = putF32(p, static_cast<float>(v.positionMm[0]));
-        p = putF32(p, static_cast<float>(v.positionMm[1]));
-        p = putF32(p, static_cast<float>(v.positionMm[2]));
-        putU8(p, static_cast<std::uint8_t>(v.type));
+        p = putF32(p, static_cast<float>(v.meshPositionMm[0]));
+        p = putF32(p, static_cast<float>(v.meshPositionMm[1]));
+        p = putF32(p, static_cast<float>(v.meshPositionMm[2]));
+        putU8(p, static_cast<std::uint8_t>(v.meshType));
         mOut->commit(kPlyMeshVertexBytes);
     }
 }

@@ -16,8 +16,10 @@
 ///     property list uchar int vertex_indices
 ///     end_header
 /// @endcode
-/// then 13 bytes per vertex (x, y, z world millimetres as in vertices.ply, type 1 smooth,
-/// 2 edge, 3 corner), in cube order — the vertices of vertices.ply, in its order — and
+/// then 13 bytes per vertex (x, y, z world millimetres and type — 1 smooth, 2 edge, 3 corner —
+/// of the mesh position, IsoVertex::meshPositionMm / meshType: vertices.ply's point where it
+/// lies in its cube, else on the cube's own face), in cube order — one per vertex of
+/// vertices.ply, in its order — and
 /// 13 bytes per triangle (the count 3, three int vertex indices, counter-clockwise seen from
 /// outside, i.e. from the side below the isovalue). The counts are fixed-width zero-padded fields
 /// patched at close, as in ply.hpp. The triangles are kept in an unnamed scratch file in the
