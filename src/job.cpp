@@ -7,6 +7,7 @@
 #include "sharpct/io/output_set.hpp"
 #include "sharpct/io/ply.hpp"
 #include "sharpct/io/resample_z.hpp"
+#include "sharpct/io/vtp_writer.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
@@ -225,7 +226,8 @@ void stopIfInterrupted(const JobOptions& options, const char* after) {
 /// the files beside it are complete and of that run (io/output_set.hpp).
 void claimOutputs(io::OutputSet& outputs) {
     outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "mesh.ply", "mesh.stl",
-                                       "gradients.h5", "summary.json"});
+                                       "mesh.vtp", "features.vtp", "vertices.vtp", "gradients.h5",
+                                       "summary.json"});
     outputs.claimExistingFolder();
 }
 
@@ -397,6 +399,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
             ply.write(r.vertices.data(), r.vertices.size());
             ply.close();
         }
+        if (options.writeVertices && options.writeVtp) {
+            io::VtpWriter vtp(outputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
+            vtp.writePoints(r.vertices.data(), r.vertices.size());
+            vtp.close();
+        }
         if (mesh) mesh->write(r.vertices.data(), r.vertices.size());
         if (options.writeGradients) {
             io::GradientH5Writer h5(outputs.add("gradients.h5"), geom);
@@ -410,10 +417,13 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         reader = source.open();
         if (statsPass) reader->skipSampleCheck();
         std::unique_ptr<io::PlyPointWriter> vertices;
+        std::unique_ptr<io::VtpWriter> verticesVtp;
         std::unique_ptr<io::GradientH5Writer> gradients;
         if (options.writeVertices)
             vertices = std::make_unique<io::PlyPointWriter>(outputs.add("vertices.ply"),
                                                             "sharpct isosurface vertices");
+        if (options.writeVertices && options.writeVtp)
+            verticesVtp = std::make_unique<io::VtpWriter>(outputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
         if (options.writeGradients)
             gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"), geom);
         StreamSinks sinks;
@@ -421,6 +431,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
                 const auto w0 = Clock::now();
                 if (vertices) vertices->write(v.data(), v.size());
+                if (verticesVtp) verticesVtp->writePoints(v.data(), v.size());
                 if (mesh) mesh->write(v.data(), v.size());
                 writeSeconds += since(w0);
             };
@@ -433,6 +444,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         streamed = runStreaming(*reader, params, streamOptions, sinks);
         t0 = Clock::now();
         if (vertices) vertices->close();
+        if (verticesVtp) verticesVtp->close();
         if (gradients) gradients->close();
         writeSeconds += since(t0);
         bytesRead += reader->bytesRead();
@@ -452,6 +464,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
         ply.write(r.features.data(), r.features.size());
         ply.close();
+    }
+    if (options.writeVtp) {
+        io::VtpWriter vtp(outputs.add("features.vtp"), io::VtpWriter::Kind::Points);
+        vtp.writePoints(r.features.data(), r.features.size());
+        vtp.close();
     }
     writeSeconds += since(t0);
 
@@ -535,6 +552,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     j["bytes_read"] = bytesRead;
     j["outputs"] = nlohmann::json::array({"features.ply"});
     if (options.writeVertices) j["outputs"].push_back("vertices.ply");
+    if (options.writeVtp) j["outputs"].push_back("features.vtp");
+    if (options.writeVtp && options.writeVertices) j["outputs"].push_back("vertices.vtp");
     if (mesh) {
         j["outputs"].push_back(io::meshFileName(options.meshFormat));
         j["mesh"] = {{"vertices", mesh->vertexCount()}, {"triangles", mesh->triangleCount()}};

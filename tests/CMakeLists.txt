@@ -37,3 +37,10 @@ if(TARGET sharpct)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/memory/streaming_memory.sh $<TARGET_FILE:sharpct>)
   set_tests_properties(memory.StreamingStaysUnderTheLimit PROPERTIES LABELS memory TIMEOUT 900)
 endif()
+
+# The VTP outputs read back with VTK's own Python reader (python3-vtk9); skipped, with the
+# reason printed, where `import vtk` fails.
+add_test(NAME python.VtpFilesReadWithVtk
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/vtp_check.py $<TARGET_FILE:sharpct>
+                 ${CMAKE_CURRENT_BINARY_DIR}/vtp_check)
+set_tests_properties(python.VtpFilesReadWithVtk PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -46,7 +46,7 @@ protected:
     /// Outputs of a run, with summary.json reduced to its counts (timings differ).
     std::vector<std::string> outputs(const fs::path& dir) {
         std::vector<std::string> out;
-        for (const char* f : {"features.ply", "vertices.ply", "mesh.ply", "gradients.h5"})
+        for (const char* f : {"features.ply", "vertices.ply", "mesh.ply", "gradients.h5", "features.vtp", "vertices.vtp"})
             out.push_back(slurp(dir / f));
         const std::string s = slurp(dir / "summary.json");
         const std::size_t a = s.find("\"counts\""), b = s.find('}', a);
@@ -61,7 +61,7 @@ protected:
     }
 };
 
-const std::string kAll = " --write features,vertices,mesh,gradients -q";
+const std::string kAll = " --write features,vertices,mesh,gradients --vtp -q";
 
 }  // namespace
 
@@ -144,6 +144,23 @@ TEST_F(StreamCli, TooSmallMemoryLimitFailsBeforeWritingAnything) {
     EXPECT_EQ(r.exitCode, 2);
     EXPECT_NE(r.err.find("--memory-limit 32 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
     EXPECT_TRUE(!fs::exists(out) || fs::is_empty(out));
+}
+
+TEST_F(StreamCli, MeshVtpIsTheSameBytesForEveryBrickThreadCountAndEngine) {
+    const fs::path src = mDir / "flange.nrrd";
+    ASSERT_EQ(run("synth flange -o " + src.string() + " --dims 48,44,40 --no-exact").exitCode, 0);
+    const std::string args = " --write mesh --mesh-format vtp -q -o ";
+    const fs::path ref = mDir / "ref";
+    ASSERT_EQ(run("run " + src.string() + " --in-core" + args + ref.string()).exitCode, 0);
+    const std::string expected = slurp(ref / "mesh.vtp");
+    ASSERT_GT(expected.size(), 10000u);
+    for (const char* options : {" --brick 8 --threads 1", " --brick 23 --threads 2", " --brick 10,10,10"}) {
+        const fs::path out = mDir / "out";
+        const Result r = run("run " + src.string() + options + args + out.string());
+        ASSERT_EQ(r.exitCode, 0) << options << ": " << r.err;
+        EXPECT_TRUE(slurp(out / "mesh.vtp") == expected) << options;
+        fs::remove_all(out);
+    }
 }
 
 TEST_F(StreamCli, MeshPlyAndStlHoldTheSameTrianglesAndBadFormatsAreRefused) {

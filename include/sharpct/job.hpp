@@ -37,10 +37,12 @@ struct JobOptions {
     std::optional<Vec3d> smoothSigmaVoxels;
     Parameters params;                  ///< isovalue and minGradient are filled in by runJob
     bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
-    /// The surface mesh (mesh.hpp) as meshFormat's file (mesh.ply or mesh.stl); like
+    /// The surface mesh (mesh.hpp) as meshFormat's file (mesh.ply, mesh.stl or mesh.vtp); like
     /// writeVertices it places every active cube's vertex.
     bool writeMesh = false;
     io::MeshFormat meshFormat = io::MeshFormat::Ply;
+    /// Also features.vtp, and vertices.vtp where writeVertices (io/vtp_writer.hpp).
+    bool writeVtp = false;
     std::function<void(const std::string&)> log;          ///< progress lines; may be empty
 };
 

@@ -99,7 +99,10 @@ int runCommand(const std::vector<std::string>& args) {
         ("write", po::value<std::string>()->default_value("features"),
          "comma list of outputs: features (always), vertices, mesh, gradients")
         ("mesh-format", po::value<std::string>()->default_value("ply"),
-         "the mesh's file (--write mesh): ply (mesh.ply) or stl (mesh.stl)")
+         "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
+        ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
+                "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
+                "gradient_count)")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
         ("spacing", po::value<std::string>(),
          "sx,sy,sz in mm: overrides the file's spacing (TIFF stacks have none)")
@@ -177,7 +180,9 @@ int runCommand(const std::vector<std::string>& args) {
         else throw ValueError("--write: unknown output '" + item + "' (features, vertices, mesh, gradients)");
     }
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
-    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl)");
+    else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
+    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
+    job.writeVtp = vm.count("vtp") > 0;
     const bool quiet = vm.count("quiet") > 0;
     if (!quiet) job.log = [](const std::string& s) { std::cerr << s << "\n"; };
     job.stream.progress = !quiet;  // shown only when stderr is a terminal

@@ -3,9 +3,9 @@
 #include "sharpct/detail/bytes.hpp"
 #include "sharpct/error.hpp"
 #include "sharpct/io/ply.hpp"
+#include "sharpct/io/vtp_writer.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
+#include "record_file.hpp"
 
 #include <cerrno>
 #include <cmath>
@@ -19,6 +19,7 @@
 namespace sharpct::io {
 
 namespace fs = std::filesystem;
+using File = detail::RecordFile;
 using detail::putF32;
 using detail::putI32;
 using detail::putU16;
@@ -27,11 +28,8 @@ using detail::putU8;
 
 namespace {
 
-constexpr std::size_t kBufferBytes = std::size_t{1} << 20;
 constexpr std::size_t kPlyMeshVertexBytes = 13, kPlyFaceBytes = 13, kStlTriangleBytes = 50;
 constexpr std::size_t kStlHeaderBytes = 80;
-
-std::string errnoText(int err) { return std::error_code(err, std::generic_category()).message(); }
 
 std::string countField() { return std::string(static_cast<std::size_t>(kPlyCountDigits), '0'); }
 
@@ -62,103 +60,25 @@ std::string stlHeader(const std::string& comment) {
 
 }  // namespace
 
-/// A FILE with a buffer of records in front of it; every error names the output's path.
-class MeshWriter::File {
-public:
-    File(std::FILE* f, fs::path path) : mFile(f), mPath(std::move(path)), mBuffer(kBufferBytes) {}
-    ~File() {
-        if (mFile) std::fclose(mFile);
-    }
-    File(const File&) = delete;
-    File& operator=(const File&) = delete;
-
-    /// Room for n bytes at the returned pointer; commit(n) keeps them.
-    unsigned char* reserve(std::size_t n) {
-        if (mBuffer.size() - mFill < n) flush();
-        return mBuffer.data() + mFill;
-    }
-    void commit(std::size_t n) { mFill += n; }
-    void put(const std::string& bytes) {
-        std::memcpy(reserve(bytes.size()), bytes.data(), bytes.size());
-        commit(bytes.size());
-    }
-    void flush() {
-        if (mFill != 0 && std::fwrite(mBuffer.data(), 1, mFill, mFile) != mFill) fail("cannot write to");
-        mFill = 0;
-    }
-    /// Appends everything `from` holds (its buffer flushed) at the end of this file.
-    void append(File& from) {
-        from.flush();
-        if (std::fflush(from.mFile) != 0 || std::fseek(from.mFile, 0, SEEK_SET) != 0)
-            from.fail("cannot read back");
-        flush();
-        for (;;) {
-            const std::size_t n = std::fread(mBuffer.data(), 1, mBuffer.size(), from.mFile);
-            if (n == 0) break;
-            if (std::fwrite(mBuffer.data(), 1, n, mFile) != n) fail("cannot write to");
-        }
-        if (std::ferror(from.mFile)) from.fail("cannot read back");
-    }
-    /// Rewrites bytes at offset (a count field), leaving the file's length as it is.
-    void patch(long offset, const void* bytes, std::size_t n) {
-        flush();
-        if (std::fseek(mFile, offset, SEEK_SET) != 0 || std::fwrite(bytes, 1, n, mFile) != n)
-            fail("cannot patch the counts in");
-    }
-    void close() {
-        flush();
-        std::FILE* f = std::exchange(mFile, nullptr);
-        if (std::fclose(f) != 0) fail("cannot close");
-    }
-    [[noreturn]] void fail(const char* what) const {
-        const int err = errno;
-        throw IoError(std::string(what) + " mesh file '" + mPath.string() + "': " + errnoText(err));
-    }
-
-private:
-    std::FILE* mFile;
-    fs::path mPath;
-    std::vector<unsigned char> mBuffer;
-    std::size_t mFill = 0;
-};
-
 const char* meshFileName(MeshFormat format) {
-    return format == MeshFormat::Stl ? "mesh.stl" : "mesh.ply";
-}
-
-namespace {
-
-std::FILE* openOrThrow(const fs::path& path) {
-    std::FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) {
-        const int err = errno;
-        throw IoError("cannot create mesh file '" + path.string() + "': " + errnoText(err));
+    switch (format) {
+        case MeshFormat::Stl: return "mesh.stl";
+        case MeshFormat::Vtp: return "mesh.vtp";
+        case MeshFormat::Ply: break;
     }
-    return f;
+    return "mesh.ply";
 }
-
-/// An unnamed file in `dir` (O_TMPFILE: gone when closed or when the process dies), or,
-/// where the file system lacks those, tmpfile()'s.
-std::FILE* openScratch(const fs::path& dir, const fs::path& forPath) {
-    const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_TMPFILE | O_RDWR | O_CLOEXEC, 0600);
-    std::FILE* f = fd >= 0 ? ::fdopen(fd, "w+b") : std::tmpfile();
-    if (!f) {
-        const int err = errno;
-        if (fd >= 0) ::close(fd);
-        throw IoError("cannot create a scratch file for mesh file '" + forPath.string() +
-                      "': " + errnoText(err));
-    }
-    return f;
-}
-
-}  // namespace
 
 MeshWriter::MeshWriter(const fs::path& path, MeshFormat format, const GridGeometry& geometry,
                        const std::string& comment)
     : mPath(path), mFormat(format), mBuilder(geometry) {
-    mOut = std::make_unique<File>(openOrThrow(path), path);
+    if (format == MeshFormat::Vtp) {
+        mVtp = std::make_unique<VtpWriter>(path, VtpWriter::Kind::Mesh);
+        return;
+    }
+    mOut = std::make_unique<File>(detail::openForWrite(path, "mesh file"), path, "mesh file");
     if (format == MeshFormat::Ply) {
-        mScratch = std::make_unique<File>(openScratch(path.parent_path(), path), path);
+        mScratch = std::make_unique<File>(detail::openScratch(path.parent_path(), path, "mesh file"), path, "mesh file");
         mOut->put(plyHeader(comment, mVertexCountOffset, mFaceCountOffset));
     } else {
         mOut->put(stlHeader(comment) + std::string(4, '\0'));  // the count, patched at close
@@ -170,9 +90,15 @@ MeshWriter::~MeshWriter() = default;  // a writer not closed leaves a partial fi
 std::uint64_t MeshWriter::vertexCount() const { return mBuilder.vertexCount(); }
 
 void MeshWriter::write(const IsoVertex* vertices, std::size_t n) {
-    if (!mOut) throw std::logic_error("MeshWriter::write after close() of '" + mPath.string() + "'");
+    if (!mOut && !mVtp) throw std::logic_error("MeshWriter::write after close() of '" + mPath.string() + "'");
     mPending.clear();
     mBuilder.add(vertices, n, mPending);
+    if (mVtp) {
+        mVtp->writePoints(vertices, n);
+        mVtp->writeTriangles(mPending.data(), mPending.size());
+        mTriangles += mPending.size();
+        return;
+    }
     if (mFormat == MeshFormat::Ply) writePlyVertices(vertices, n);
     writeTriangles();
 }
@@ -225,6 +151,11 @@ void MeshWriter::writeTriangles() {
 }
 
 void MeshWriter::close() {
+    if (mVtp) {
+        std::unique_ptr<VtpWriter> vtp = std::move(mVtp);
+        vtp->close();
+        return;
+    }
     if (!mOut) return;
     if (mFormat == MeshFormat::Ply) finishPly();
     else finishStl();

@@ -59,7 +59,7 @@ inline void toHostOrder(std::byte* p, std::size_t count, std::size_t size, bool 
     if (size > 1 && fileBigEndian == hostIsLittleEndian()) swapBytes(p, count, size);
 }
 
-/// Explicit little-endian stores for sharpct's binary outputs (PLY, STL), so a file is the
+/// Explicit little-endian stores for sharpct's binary outputs (PLY, STL, VTP), so a file is the
 /// same on any host and no alignment or padding of a C++ struct can leak into it. Each returns
 /// the position after what it stored.
 inline unsigned char* putU8(unsigned char* p, std::uint8_t v) {
@@ -85,6 +85,10 @@ inline unsigned char* putF32(unsigned char* p, float v) {
 }
 inline unsigned char* putI32(unsigned char* p, std::int32_t v) {
     return putU32(p, static_cast<std::uint32_t>(v));
+}
+inline unsigned char* putU64(unsigned char* p, std::uint64_t v) {
+    p = putU32(p, static_cast<std::uint32_t>(v));
+    return putU32(p, static_cast<std::uint32_t>(v >> 32));
 }
 
 }  // namespace sharpct::detail

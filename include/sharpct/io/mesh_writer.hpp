@@ -1,5 +1,5 @@
 /// @file io/mesh_writer.hpp
-/// @brief The surface mesh (mesh.hpp) as binary little-endian PLY or binary STL, written in one
+/// @brief The surface mesh (mesh.hpp) as binary little-endian PLY, binary STL or VTP, written in one
 ///        streaming pass over the isosurface vertices in cube order.
 ///
 /// PLY (`mesh.ply`): the header is exactly
@@ -30,6 +30,9 @@
 /// normal, the three vertices as float32 world millimetres, a zero uint16). Same triangles and
 /// order as the PLY.
 ///
+/// VTP (`mesh.vtp`): vtp_writer.hpp's Mesh kind (triangle cells, point arrays type and cube;
+/// the comment is not written). Same triangles and order as the PLY.
+///
 /// Same vertices and comment give the same bytes, whatever pieces they come in.
 #pragma once
 
@@ -44,11 +47,17 @@
 #include <string>
 #include <vector>
 
+namespace sharpct::detail {
+class RecordFile;
+}
+
 namespace sharpct::io {
 
-enum class MeshFormat { Ply, Stl };
+class VtpWriter;
 
-/// The output's file name for a format: "mesh.ply" or "mesh.stl".
+enum class MeshFormat { Ply, Stl, Vtp };
+
+/// The output's file name for a format: "mesh.ply", "mesh.stl" or "mesh.vtp".
 const char* meshFileName(MeshFormat format);
 
 /// Streams the mesh of isosurface vertices to a file. Not thread-safe: feed it from one
@@ -75,7 +84,7 @@ public:
     std::uint64_t triangleCount() const { return mTriangles; }
 
 private:
-    class File;
+    using File = detail::RecordFile;
     void writePlyVertices(const IsoVertex* vertices, std::size_t n);
     void writeTriangles();
     void finishPly();
@@ -86,6 +95,7 @@ private:
     MeshBuilder mBuilder;
     std::unique_ptr<File> mOut;      ///< the file itself
     std::unique_ptr<File> mScratch;  ///< PLY: the triangles until close()
+    std::unique_ptr<VtpWriter> mVtp; ///< VTP: the whole file (vtp_writer.hpp); mOut unused
     std::vector<MeshTriangle> mPending;
     std::uint64_t mTriangles = 0;
     long mVertexCountOffset = 0, mFaceCountOffset = 0;
