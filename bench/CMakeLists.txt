@@ -10,3 +10,8 @@ target_compile_options(stage_bench PRIVATE ${SHARPCT_WARNINGS})
 add_executable(band_census band_census.cpp)
 target_link_libraries(band_census PRIVATE sharpct::sharpct)
 target_compile_options(band_census PRIVATE ${SHARPCT_WARNINGS})
+
+# The analytic surface's distance and normal at points (bench/compare_flying_edges.py).
+add_executable(surface_distance surface_distance.cpp)
+target_link_libraries(surface_distance PRIVATE sharpct::sharpct)
+target_compile_options(surface_distance PRIVATE ${SHARPCT_WARNINGS})
