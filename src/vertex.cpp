@@ -131,11 +131,6 @@ bool insideCube(const Vec3d& x, const Vec3d& halfCubeMm) {
            std::abs(x[2]) <= halfCubeMm[2];
 }
 
-Vec3d unitOrZero(const Vec3d& v) {
-    const double l = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    return l > 0.0 ? Vec3d{v[0] / l, v[1] / l, v[2] / l} : Vec3d{};
-}
-
 /// The point of the line x + t dir (dir non-zero) inside the cube |y_d| <= halfCubeMm[d]
 /// nearest x, if the line meets the cube.
 bool clipLineToCube(const Vec3d& x, const Vec3d& dir, const Vec3d& halfCubeMm, Vec3d& out) {
@@ -164,6 +159,28 @@ double planeDistance(const PlaneSample& s, const Vec3d& x, double isovalue) {
     return r / std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
 }
 
+/// q moved onto the plane nearest it, with that plane's outward normal (towards lower values).
+MeshPlacement ontoNearestPlane(const PlaneSample* planes, std::size_t count, double isovalue, const Vec3d& q) {
+    std::size_t best = 0;
+    double bestDistance2 = 1e300;
+    for (std::size_t i = 0; i < count; ++i) {
+        const Vec3d& g = planes[i].gradient;
+        const double r = g[0] * (q[0] - planes[i].pointMm[0]) + g[1] * (q[1] - planes[i].pointMm[1]) +
+                         g[2] * (q[2] - planes[i].pointMm[2]) + planes[i].scalar - isovalue;
+        const double d2 = r * r / (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+        if (d2 < bestDistance2) {
+            bestDistance2 = d2;
+            best = i;
+        }
+    }
+    const Vec3d& g = planes[best].gradient;
+    const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    const double d = planeDistance(planes[best], q, isovalue);
+    return {{q[0] - d * g[0] / gl, q[1] - d * g[1] / gl, q[2] - d * g[2] / gl},
+            VertexType::Smooth,
+            {-g[0] / gl, -g[1] / gl, -g[2] / gl}};
+}
+
 }  // namespace
 
 MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double isovalue,
@@ -172,15 +189,7 @@ MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double 
                            const Vec3d& direction, double eps, double ownToleranceMm,
                            std::vector<PlaneSample>& own) {
     if (count == 0) return {x, type, {}};
-    if (type == VertexType::Smooth) {
-        Vec3d n{};
-        for (std::size_t i = 0; i < count; ++i) {
-            const Vec3d& g = planes[i].gradient;
-            const double w = planes[i].weight / std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-            for (int d = 0; d < 3; ++d) n[d] -= w * g[d];
-        }
-        return {x, type, unitOrZero(n)};
-    }
+    if (type == VertexType::Smooth) return ontoNearestPlane(planes, count, isovalue, q);
     if (insideCube(x, halfCubeMm)) return {x, type, {}};
     Vec3d clipped;
     if (type == VertexType::Edge && clipLineToCube(x, direction, halfCubeMm, clipped))
@@ -203,22 +212,7 @@ MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double 
         return {s.x, static_cast<VertexType>(std::min(s.largeValues, static_cast<int>(type))), {}};
     if (s.largeValues == 2 && clipLineToCube(s.x, s.edgeDirection, halfCubeMm, clipped))
         return {clipped, VertexType::Edge, {}};
-    // q onto its nearest plane.
-    std::size_t best = 0;
-    double bestDistance = 1e300;
-    for (std::size_t i = 0; i < count; ++i) {
-        const double d = distance(planes[i], q);
-        if (std::abs(d) < bestDistance) {
-            bestDistance = std::abs(d);
-            best = i;
-        }
-    }
-    const Vec3d& g = planes[best].gradient;
-    const double gl = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-    const double d = distance(planes[best], q);
-    return {{q[0] - d * g[0] / gl, q[1] - d * g[1] / gl, q[2] - d * g[2] / gl},
-            VertexType::Smooth,
-            {-g[0] / gl, -g[1] / gl, -g[2] / gl}};
+    return ontoNearestPlane(planes, count, isovalue, q);
 }
 
 }  // namespace sharpct

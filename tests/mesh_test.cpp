@@ -278,14 +278,23 @@ TEST(Mesh, ASphereIsClosedManifoldGenusZeroAndFacesOutward) {
     const Orientation o = orientationOf(m.triangles, [&](const Vec3d& p) { return sub(p, c); });
     EXPECT_EQ(o.flipped, 0);
     EXPECT_EQ(o.checked, t.faces);
-    double maxDist = 0.0, sumDist = 0.0;
+    double maxDist = 0.0, sumDist = 0.0, meshMax = 0.0, meshSum = 0.0;
     for (const IsoVertex& x : m.vertices) {
         const double d = std::abs(norm(sub(x.positionMm, c)) - 12.0);
+        const double dm = std::abs(norm(sub(x.meshPositionMm, c)) - 12.0);
         maxDist = std::max(maxDist, d);
         sumDist += d;
+        meshMax = std::max(meshMax, dm);
+        meshSum += dm;
     }
-    std::printf("sphere r 12: %lld triangles, vertex distance mean %.4f max %.4f voxel, min area %.3g\n",
-                static_cast<long long>(t.faces), sumDist / m.vertices.size(), maxDist, o.minAreaMm2);
+    std::printf("sphere r 12: %lld triangles, vertex distance mean %.4f max %.4f voxel, mesh vertices "
+                "mean %.4f max %.4f, min area %.3g\n",
+                static_cast<long long>(t.faces), sumDist / m.vertices.size(), maxDist,
+                meshSum / m.vertices.size(), meshMax, o.minAreaMm2);
+    // Measured (0.0078 / 0.0269): the nearest tangent plane at q (placeForMesh), against
+    // 0.070 / 0.084 for the vertices' least-squares point.
+    EXPECT_LE(meshSum / static_cast<double>(m.vertices.size()), 0.008);
+    EXPECT_LE(meshMax, 0.027);
 }
 
 struct FieldCase {
@@ -294,6 +303,7 @@ struct FieldCase {
     Index nonManifoldEdges; // measured: edges of ambiguous grid faces (four triangles)
     double flippedShare;    // measured bound (defaults): triangles > 91 degrees off the true normal
     double meshMaxDistMm;   // measured bound: the mesh vertices' largest |f| (a distance field)
+    double meshMeanDistMm;  // measured bound: their mean |f|
 };
 
 class MeshOnSynth : public ::testing::TestWithParam<FieldCase> {};
@@ -328,16 +338,17 @@ TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
     if (fc.nonManifoldEdges == 0) EXPECT_EQ(t.euler(), fc.euler) << fc.name;
     EXPECT_LE(static_cast<double>(o.over91), fc.flippedShare * static_cast<double>(o.checked)) << fc.name;
     EXPECT_LE(meshMax, fc.meshMaxDistMm) << fc.name;
+    EXPECT_LE(meshSum / static_cast<double>(m.vertices.size()), fc.meshMeanDistMm) << fc.name;
     EXPECT_GT(o.minAreaMm2, 0.0) << fc.name;
 }
 
 INSTANTIATE_TEST_SUITE_P(Fields, MeshOnSynth,
-                         ::testing::Values(FieldCase{"cube", 2, 62, 0.0003, 0.001},
-                                           FieldCase{"twocube", 2, 0, 0.0, 0.011},
-                                           FieldCase{"annulus", 0, 0, 0.0, 0.12},
-                                           FieldCase{"flange", 0, 0, 0.0004, 0.11},
-                                           FieldCase{"cone", 2, 24, 0.0, 0.73},
-                                           FieldCase{"cannon", 2, 0, 0.0, 0.21}),
+                         ::testing::Values(FieldCase{"cube", 2, 62, 0.0003, 0.001, 1e-4},
+                                           FieldCase{"twocube", 2, 0, 0.0, 0.007, 1e-4},
+                                           FieldCase{"annulus", 0, 0, 0.0, 0.09, 0.0035},
+                                           FieldCase{"flange", 0, 0, 0.0004, 0.09, 0.0011},
+                                           FieldCase{"cone", 2, 24, 0.0, 0.73, 0.0025},
+                                           FieldCase{"cannon", 2, 0, 0.0, 0.14, 0.004}),
                          [](const auto& p) { return std::string(p.param.name); });
 
 // ------------------------------------------------------------------------------------------

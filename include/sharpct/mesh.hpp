@@ -6,8 +6,8 @@
 /// Every bipolar grid edge (one endpoint below the isovalue, the other not) is surrounded by
 /// four cubes, all active; their four vertices make one quad. The vertices are the cubes'
 /// mesh positions (IsoVertex::meshPositionMm, vertex.hpp placeForMesh): a sharp vertex stays
-/// where it lies in its cube, the others lie on their cube's own face, with that face's
-/// normal. A quad is split into two triangles along one of its diagonals, by the first of these
+/// where it lies in its cube, the others lie on their cube's own face (q on its nearest
+/// tangent plane), with that face's normal. A quad is split into two triangles along one of its diagonals, by the first of these
 /// rules that decides:
 ///
 /// - the split whose triangles agree with their vertices' face normals, where the other has a

@@ -27,8 +27,8 @@ struct IsoVertex {
     /// cube + (b & 1, (b >> 1) & 1, b >> 2); the mesh (mesh.hpp) finds its bipolar edges here.
     std::uint8_t belowCorners = 0;
     bool fallback = false;               ///< no gradient, or solution too far: placed at q
-    /// Where the mesh (mesh.hpp) puts this cube's vertex (placeForMesh): positionMm where that
-    /// lies in the cube, else on the cube's own face. Set where every vertex is placed
+    /// Where the mesh (mesh.hpp) puts this cube's vertex (placeForMesh): a sharp positionMm where
+    /// that lies in the cube, else a point of the cube's own face. Set where every vertex is placed
     /// (FeatureParams::smoothVertices).
     Vec3d meshPositionMm{};
     VertexType meshType = VertexType::Smooth;  ///< the mesh's type of meshPositionMm
@@ -105,7 +105,9 @@ struct MeshPlacement {
 ///   some bipolar-edge crossing of the cube: the faces that cross it) are solved again with
 ///   eps; a sharp result inside the cube is kept, typed no sharper than `type`;
 /// - else q moves onto the plane nearest it, typed smooth, with that plane's normal.
-/// A smooth vertex keeps x, with its planes' weighted mean normal. `own`: scratch.
+/// A smooth vertex, too, is q moved onto its nearest plane: on a curved surface the solve's
+/// least-squares point of the selection's planes lies off it by a few hundredths of a voxel,
+/// the nearest tangent plane at q by a few thousandths (bench/README.md). `own`: scratch.
 MeshPlacement placeForMesh(const PlaneSample* planes, std::size_t count, double isovalue,
                            const Vec3d& q, const Vec3d* crossings, std::size_t crossingCount,
                            const Vec3d& halfCubeMm, const Vec3d& x, VertexType type,
