@@ -189,8 +189,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
     // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
     const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
                             params.farLimitCubes * sp[2]};
+    // Solve every vertex only where vertices.ply wants smooth ones' solved points; a mesh
+    // alone takes a smooth vertex's mesh position, which needs no solve.
+    const bool solveSmooth = params.smoothVertices && params.solveSmoothVertices;
     const SmoothCone cone =
-        params.smoothVertices ? SmoothCone{} : smoothCone(params.eigenThreshold, nearReachMm);
+        solveSmooth ? SmoothCone{} : smoothCone(params.eigenThreshold, nearReachMm);
     const double maxDistance2 = cone.maxDistanceMm * cone.maxDistanceMm;
     const Vec3d halfCubeMm{0.5 * sp[0], 0.5 * sp[1], 0.5 * sp[2]};
     const double ownToleranceMm = kMeshOwnPlaneVoxels * std::min({sp[0], sp[1], sp[2]});
@@ -222,6 +225,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
 
         selected.clear();
+        bool settled = false;  // certainly smooth and not far, unsolved (placed at its mesh position)
         if (cone.usable) {
             // Features only: the selected planes' cone settles most smooth cubes, no solve.
             bool inCone = true;
@@ -241,8 +245,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                         inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
                 });
             if (inCone && !selected.empty()) {
-                ++counts.smooth;
-                return;
+                if (!params.smoothVertices) {
+                    ++counts.smooth;
+                    return;
+                }
+                settled = true;
             }
         } else {
             selector.select(c, scalarRow, selected);
@@ -262,7 +269,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                 p.weight = std::sqrt(gx * gx + gy * gy + gz * gz);  // grid units
             }
         }
-        if (weightRadius > 0.0 && !planes.empty()) {
+        if (weightRadius > 0.0 && !planes.empty() && !settled) {
             // Distances (in weight) relative to the nearest plane's.
             double nearest = planes[0].weight;
             for (const PlaneSample& p : planes) nearest = std::min(nearest, p.weight);
@@ -271,13 +278,42 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                 p.weight = std::exp(-0.5 * d * d);
             }
         }
-        const VertexSolve solved =
-            params.smoothVertices
-                ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
-                : solveVertexUnlessSmooth(planes.data(), planes.size(), isovalue, q,
-                                          params.eigenThreshold, nearReachMm);
-        if (!solved.solved) {  // certainly smooth and not far: counted, not placed
+        const auto setMeshPlacement = [&](IsoVertex& v, const MeshPlacement& m) {
+            v.meshType = m.type;
+            // The normal in the world frame, as the positions: the map's linear part applied
+            // to the physical normal's grid-unit steps.
+            const Vec3d o = geom.worldFromGrid({0.0, 0.0, 0.0});
+            const Vec3d n = geom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
+            for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
+            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(c.x) + 0.5 + m.x[0] / sp[0],
+                                                   static_cast<double>(c.y) + 0.5 + m.x[1] / sp[1],
+                                                   static_cast<double>(c.z) + 0.5 + m.x[2] / sp[2]});
+        };
+        VertexSolve solved;
+        if (!settled) {
+            solved = solveSmooth ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
+                                 : solveVertexUnlessSmooth(planes.data(), planes.size(), isovalue, q,
+                                                           params.eigenThreshold, nearReachMm);
+            if (!solved.solved && !params.smoothVertices) {  // certainly smooth and not far: counted, not placed
+                ++counts.smooth;
+                return;
+            }
+            settled = !solved.solved;
+        }
+        if (settled) {  // a mesh without vertices.ply: the smooth vertex at its mesh position
+            IsoVertex v;
+            v.cube = c;
+            v.belowCorners = static_cast<std::uint8_t>(belowCorners);
+            v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
+            const MeshPlacement m = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                                                 static_cast<std::size_t>(crossings), halfCubeMm, q,
+                                                 VertexType::Smooth, {}, params.eigenThreshold,
+                                                 ownToleranceMm, ownPlanes);
+            setMeshPlacement(v, m);
+            for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + m.x[d] / sp[d];
+            v.positionMm = v.meshPositionMm;
             ++counts.smooth;
+            vertices.push_back(v);
             return;
         }
 
@@ -321,21 +357,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         for (int d = 0; d < 3; ++d)
             v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);
-        if (params.smoothVertices) {
-            const MeshPlacement m =
-                placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                             static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
-                             solve.edgeDirection, params.eigenThreshold, ownToleranceMm, ownPlanes);
-            v.meshType = m.type;
-            // The normal in the world frame, as the positions: the map's linear part applied
-            // to the physical normal's grid-unit steps.
-            const Vec3d o = geom.worldFromGrid({0.0, 0.0, 0.0});
-            const Vec3d n = geom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
-            for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
-            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(c.x) + 0.5 + m.x[0] / sp[0],
-                                                   static_cast<double>(c.y) + 0.5 + m.x[1] / sp[1],
-                                                   static_cast<double>(c.z) + 0.5 + m.x[2] / sp[2]});
-        }
+        if (params.smoothVertices)
+            setMeshPlacement(v, placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                                             static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
+                                             solve.edgeDirection, params.eigenThreshold,
+                                             ownToleranceMm, ownPlanes));
         switch (v.type) {
             case VertexType::Smooth: ++counts.smooth; break;
             case VertexType::Edge: ++counts.edge; break;

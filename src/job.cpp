@@ -353,6 +353,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
     // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
     params.features.smoothVertices = options.writeVertices || options.writeMesh;
+    params.features.solveSmoothVertices = options.writeVertices;  // the mesh needs no smooth solve
     params.isovalue = iso.value;
     params.minGradient = options.minGradient
                              ? *options.minGradient

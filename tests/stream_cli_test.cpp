@@ -163,6 +163,25 @@ TEST_F(StreamCli, MeshVtpIsTheSameBytesForEveryBrickThreadCountAndEngine) {
     }
 }
 
+TEST_F(StreamCli, TheMeshIsTheSameWithAndWithoutVerticesPly) {
+    // Without vertices.ply the smooth vertices the bounds settle are not solved (their mesh
+    // position needs no solve): mesh.ply, features.ply and the counts must not change.
+    const fs::path src = mDir / "flange.nrrd";
+    ASSERT_EQ(run("synth flange -o " + src.string() + " --dims 48,44,40 --dtype uint16 --noise 40 --no-exact").exitCode, 0);
+    const fs::path both = mDir / "both", mesh = mDir / "mesh";
+    for (const char* engine : {"", " --in-core"}) {
+        ASSERT_EQ(run("run " + src.string() + engine + " --write vertices,mesh -q -o " + both.string()).exitCode, 0);
+        ASSERT_EQ(run("run " + src.string() + engine + " --write mesh -q -o " + mesh.string()).exitCode, 0);
+        const auto x = outputs(both), y = outputs(mesh);
+        EXPECT_GT(x[2].size(), 10000u);
+        EXPECT_TRUE(x[0] == y[0]) << "features.ply" << engine;
+        EXPECT_TRUE(x[2] == y[2]) << "mesh.ply" << engine;
+        EXPECT_TRUE(x.back() == y.back()) << "counts" << engine;
+        fs::remove_all(both);
+        fs::remove_all(mesh);
+    }
+}
+
 TEST_F(StreamCli, MeshPlyAndStlHoldTheSameTrianglesAndBadFormatsAreRefused) {
     const fs::path src = mDir / "twocube.nrrd";
     ASSERT_EQ(run("synth twocube -o " + src.string() + " --dims 40,40,40 --no-exact").exitCode, 0);

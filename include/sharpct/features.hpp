@@ -25,6 +25,11 @@ struct FeatureParams {
     /// not placed where solveVertexUnlessSmooth settles them without the eigensolve. Edge and
     /// corner vertices, and every count, are the same either way.
     bool smoothVertices = true;
+    /// false (a run that writes the mesh but no vertices.ply): a smooth vertex whose solve the
+    /// bounds settle (as with smoothVertices false) is not solved; its positionMm is its mesh
+    /// position (placeForMesh, which needs no solve for a smooth vertex). The mesh and every
+    /// count are the same either way.
+    bool solveSmoothVertices = true;
     /// Beyond the paper: each plane passes through the isosurface crossings of its vertex's
     /// bipolar edges (linear interpolation) instead of the vertex's first-order extrapolation
     /// g.(x - p) + s = sigma, which is off by a fraction of a voxel on a blurred step.
