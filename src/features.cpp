@@ -227,7 +227,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         selected.clear();
         bool settled = false;  // certainly smooth and not far, unsolved (placed at its mesh position)
         if (cone.usable) {
-            // Features only: the selected planes' cone settles most smooth cubes, no solve.
+            // No smooth solve wanted (features only, or a mesh alone): the selected planes' cone
+            // settles most smooth cubes.
             bool inCone = true;
             double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
             selector.select(
