@@ -67,3 +67,12 @@ if(TARGET sharpct_python AND TARGET sharpct AND NOT SHARPCT_PYTEST_MISSING)
   set_tests_properties(python.pytest PROPERTIES LABELS python TIMEOUT 600
     ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;SHARPCT_CLI=$<TARGET_FILE:sharpct>")
 endif()
+
+# The VTP outputs read back with VTK's own Python reader (python3-vtk9); skipped, with the
+# reason printed, where `import vtk` fails.
+if(TARGET sharpct)
+  add_test(NAME python.VtpFilesReadWithVtk
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/vtp_check.py $<TARGET_FILE:sharpct>
+                   ${CMAKE_CURRENT_BINARY_DIR}/vtp_check)
+  set_tests_properties(python.VtpFilesReadWithVtk PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+endif()

@@ -136,7 +136,10 @@ int runCommand(const std::vector<std::string>& args) {
         ("write", po::value<std::string>()->default_value("features"),
          "comma list of outputs: features (always), vertices, mesh, gradients")
         ("mesh-format", po::value<std::string>()->default_value("ply"),
-         "the mesh's file (--write mesh): ply (mesh.ply) or stl (mesh.stl)")
+         "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
+        ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
+                "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
+                "gradient_count)")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
         ("single-pass", "throughput baseline: only read the volume and compute central "
@@ -206,7 +209,9 @@ int runCommand(const std::vector<std::string>& args) {
         else throw ValueError("--write: unknown output '" + item + "' (features, vertices, mesh, gradients)");
     }
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
-    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl)");
+    else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
+    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
+    job.writeVtp = vm.count("vtp") > 0;
     const bool quiet = vm.count("quiet") > 0;
     StopSignals stopSignals(!quiet);  // the progress line: only when stderr is a terminal
     if (!quiet)
