@@ -13,5 +13,6 @@ target_compile_options(band_census PRIVATE ${SHARPCT_WARNINGS})
 
 # The analytic surface's distance and normal at points (bench/compare_flying_edges.py).
 add_executable(surface_distance surface_distance.cpp)
-target_link_libraries(surface_distance PRIVATE sharpct::sharpct)
+# It reads the phantom parts of src/phantom_csg.hpp, which use Eigen.
+target_link_libraries(surface_distance PRIVATE sharpct::sharpct Eigen3::Eigen)
 target_compile_options(surface_distance PRIVATE ${SHARPCT_WARNINGS})
