@@ -17,6 +17,7 @@
 #include <sys/resource.h>
 
 #include <chrono>
+#include <ctime>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -224,6 +225,19 @@ private:
     Volume mDemo;
     double mResampleZ = 1.0;
 };
+
+/// Where a summary comes from: the version, the command line (if the caller gave one) and
+/// when it was made (UTC, ISO 8601).
+void recordProvenance(nlohmann::json& j, const JobOptions& options) {
+    j["sharpct_version"] = version();
+    if (!options.commandLine.empty()) j["command_line"] = options.commandLine;
+    const std::time_t now = std::time(nullptr);
+    std::tm utc{};
+    gmtime_r(&now, &utc);
+    char stamp[32];
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
+    j["created"] = stamp;
+}
 
 /// Tells the job's interrupter that `phase` begins.
 void startPhase(const JobOptions& options, const char* phase) {
@@ -496,7 +510,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
 
     JobReport report;
     nlohmann::json& j = report.summary;
-    j["sharpct_version"] = version();
+    recordProvenance(j, options);
     j["input"] = inputName;
     j["input_format"] = info.format;
     const GridGeometry& inputGeom = input.geometry;
@@ -608,7 +622,7 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads) {
 
     JobReport report;
     nlohmann::json& j = report.summary;
-    j["sharpct_version"] = version();
+    recordProvenance(j, options);
     j["input"] = source.name();
     j["input_format"] = info.format;
     j["dims"] = toJson(geom.dims);

@@ -489,6 +489,20 @@ TEST_F(Cli, OnATerminalTheRunDrawsEachPhaseWithItsShareDoneAndNothingWithQuiet) 
     }
 }
 
+TEST_F(Cli, TheSummaryRecordsVersionCommandLineTimeAndUnits) {
+    const fs::path in = smallCube(), out = mDir / "o";
+    ASSERT_EQ(run("run -q " + in.string() + " --alpha0 3 -o " + out.string()).exitCode, 0);
+    const nlohmann::json j = nlohmann::json::parse(slurp(out / "summary.json"));
+    EXPECT_EQ(j["sharpct_version"], version());
+    EXPECT_EQ(j["command_line"], (std::vector<std::string>{"sharpct", "run", "-q", in.string(), "--alpha0", "3",
+                                                           "-o", out.string()}));
+    const std::string created = j["created"];
+    EXPECT_EQ(created.size(), 20u) << created;  // YYYY-MM-DDTHH:MM:SSZ
+    EXPECT_EQ(created.substr(0, 2), "20");
+    EXPECT_EQ(created.back(), 'Z');
+    EXPECT_EQ(j["units"], "mm");
+}
+
 TEST_F(Cli, MoreThreadsThanTheMachineRunsIsANoteAndTheSameOutputs) {
     const fs::path in = smallCube();
     const Result a = run("run " + in.string() + " --threads 1 -q -o " + (mDir / "a").string());

@@ -16,6 +16,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace sharpct {
 
@@ -45,6 +46,7 @@ struct JobOptions {
     /// Also features.vtp, and vertices.vtp where writeVertices (io/vtp_writer.hpp).
     bool writeVtp = false;
     std::function<void(const std::string&)> log;          ///< progress lines; may be empty
+    std::vector<std::string> commandLine;  ///< recorded in summary.json when given (the tool's argv)
 };
 
 struct JobReport {

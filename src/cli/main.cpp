@@ -165,6 +165,8 @@ int runCommand(const std::vector<std::string>& args) {
         return 0;
     }
     JobOptions job;
+    job.commandLine = {"sharpct", "run"};
+    job.commandLine.insert(job.commandLine.end(), args.begin(), args.end());
     std::vector<std::string> inputs;
     if (vm.count("input")) inputs = vm["input"].as<std::vector<std::string>>();
     if (vm.count("inputs-from")) {
