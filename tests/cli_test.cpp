@@ -5,6 +5,7 @@
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
 
+#include "support/slurp.hpp"
 #include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -42,10 +43,7 @@ struct Result {
     std::string out, err;
 };
 
-std::string slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using sharpct_test::slurp;
 
 /// Each of `files` in `reference` is non-empty and byte-identical in every folder of `others`.
 void expectSameFiles(const fs::path& reference, std::initializer_list<fs::path> others,

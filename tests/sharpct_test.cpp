@@ -7,6 +7,7 @@
 #include "sharpct/io/ply.hpp"
 #include "sharpct/phantom.hpp"
 
+#include "support/slurp.hpp"
 #include "support/expect_throw.hpp"
 #include "support/temp_dir.hpp"
 
@@ -25,10 +26,7 @@ using namespace sharpct;
 
 namespace {
 
-std::string slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using sharpct_test::slurp;
 
 /// The "box" phantom (12 edges, 8 corners), blurred and noisy, with slices 1.5 times as thick as
 /// the pixels: every default choice of a run is made (ISO-50, smoothing, z resampling).

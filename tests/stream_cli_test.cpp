@@ -1,6 +1,7 @@
 // End-to-end tests of the streaming engine through the tool: byte-identical outputs to
 // --in-core on the authors' test volumes for every brick size and thread count, in every input
 // format, and the cancel path.
+#include "support/slurp.hpp"
 #include "support/shared_data.hpp"
 #include <gtest/gtest.h>
 
@@ -25,10 +26,7 @@ struct Result {
     std::string err;
 };
 
-std::string slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
-}
+using sharpct_test::slurp;
 
 class StreamCli : public sharpct_test::TempDirTest {
 protected:

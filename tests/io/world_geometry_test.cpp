@@ -7,6 +7,7 @@
 #include "sharpct/io/ply.hpp"
 #include "sharpct/synth.hpp"
 
+#include "support/slurp.hpp"
 #include "support/temp_dir.hpp"
 
 #include <gtest/gtest.h>
@@ -34,9 +35,13 @@ struct Result {
     std::string err;
 };
 
-std::string slurp(const fs::path& p) {
-    std::ifstream in(p, std::ios::binary);
-    return std::string(std::istreambuf_iterator<char>(in), {});
+using sharpct_test::slurp;
+
+/// How many times `word` occurs in `text`.
+std::size_t occurrences(const std::string& text, const std::string& word) {
+    std::size_t n = 0;
+    for (std::size_t at = text.find(word); at != std::string::npos; at = text.find(word, at + 1)) ++n;
+    return n;
 }
 
 std::string replaced(std::string s, const std::string& from, const std::string& to) {
@@ -265,11 +270,7 @@ TEST_F(WorldGeometry, SpacingAndOriginOptionsForRunInfoAndConvert) {
         SCOPED_TRACE(command);
         const Result w = run(command);
         ASSERT_EQ(w.exitCode, 0) << w.err;
-        std::size_t n = 0;
-        for (std::size_t at = w.err.find("warning"); at != std::string::npos;
-             at = w.err.find("warning", at + 1))
-            ++n;
-        EXPECT_EQ(n, 1u) << w.err;
+        EXPECT_EQ(occurrences(w.err, "warning"), 1u) << w.err;
         const Result quiet = run(command + " --spacing 1,1,1");
         ASSERT_EQ(quiet.exitCode, 0) << quiet.err;
         EXPECT_EQ(quiet.err.find("warning"), std::string::npos) << quiet.err;
@@ -306,11 +307,7 @@ TEST_F(WorldGeometry, ATiffStackWithoutMetadataWarnsOncePerCommand) {
         SCOPED_TRACE(command);
         const Result w = run(command);
         ASSERT_EQ(w.exitCode, 0) << w.err;
-        std::size_t n = 0;
-        for (std::size_t at = w.err.find("warning"); at != std::string::npos;
-             at = w.err.find("warning", at + 1))
-            ++n;
-        EXPECT_EQ(n, 1u) << w.err;
+        EXPECT_EQ(occurrences(w.err, "warning"), 1u) << w.err;
         EXPECT_NE(w.err.find("--spacing"), std::string::npos) << w.err;
         const Result quiet = run(command + " --spacing 0.5,0.5,2");
         ASSERT_EQ(quiet.exitCode, 0) << quiet.err;
