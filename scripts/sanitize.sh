@@ -2,7 +2,7 @@
 # Builds and tests sharpct under the sanitizers (gcc): AddressSanitizer + UndefinedBehavior-
 # Sanitizer over the whole test suite (build-asan/), ThreadSanitizer over the tests that run
 # the engine on several threads (build-tsan/). Suppressions (scripts/ubsan.supp,
-# scripts/tsan.supp) cover third-party frames only.
+# scripts/lsan.supp, scripts/tsan.supp) cover third-party frames only.
 #     scripts/sanitize.sh [asan|tsan|all]      (default all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -15,6 +15,7 @@ if [ "$which" = asan ] || [ "$which" = all ]; then
   cmake --build build-asan -j "$jobs"
   # halt_on_error: an undefined-behaviour report fails its test. Leak checks stay on.
   UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$(pwd)/scripts/ubsan.supp" \
+  LSAN_OPTIONS="suppressions=$(pwd)/scripts/lsan.supp:print_suppressions=0" \
     ctest --test-dir build-asan --output-on-failure -j "$jobs" --timeout 1800 -LE memory
 fi
 if [ "$which" = tsan ] || [ "$which" = all ]; then

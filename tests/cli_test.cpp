@@ -638,7 +638,7 @@ TEST_F(Cli, SigtermStopsSynthPhantomAndConvertWithNothingWrittenAndTheEarlierFil
         };
         int status = 0;
         bool signalled = false;
-        for (int i = 0; i < 60000 && !signalled; ++i) {  // up to 60 s
+        for (int i = 0; i < 300000 && !signalled; ++i) {  // up to 5 min: sanitized builds make the phantom slowly
             if (::waitpid(pid, &status, WNOHANG) == pid) break;
             if (temporaries() > 0) {
                 ::kill(pid, SIGTERM);
