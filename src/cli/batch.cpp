@@ -163,7 +163,6 @@ int runBatch(const std::vector<BatchItem>& items, const fs::path& dir, JobOption
     io::OutputSet record(dir);
     record.setRecord("batch.json", {"batch.json"});
     record.claimExistingFolder();  // a second batch on this folder stops here
-    if (options.quiet) job.log = nullptr;
     for (std::size_t i = 0; i < items.size(); ++i) {
         if (outcomes[i].status == "failed") continue;  // its header failed
         outcomes[i] = runItem(items[i], job);

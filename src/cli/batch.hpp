@@ -39,11 +39,10 @@ std::vector<BatchItem> planBatch(const std::vector<std::string>& inputs, const s
 
 struct BatchOptions {
     bool keepGoing = false;  ///< go on after a volume fails (else the rest are skipped)
-    bool quiet = false;      ///< no per-volume log lines and no table (the table goes to job.log)
 };
 
 /// Runs every item with `job` (input and outputDir replaced per item), writes DIR/batch.json
-/// and prints the table unless quiet. Returns 0 when every volume succeeded, 2 otherwise.
+/// and gives the table to job.log (none without one). Returns 0 when every volume succeeded, 2 otherwise.
 /// Every input's header is read first: one that fails throws (nothing is created), or with
 /// keepGoing is recorded as failed and the others run.
 /// `job.stream.interrupter` stops the batch: the running volume is cancelled, the rest skipped.

@@ -224,7 +224,7 @@ int runCommand(const std::vector<std::string>& args) {
     job.stream.interrupter = &stopSignals;
     if (batch)
         return runBatch(planBatch(inputs, job.outputDir), job.outputDir, job,
-                        {vm.count("keep-going") > 0, quiet});
+                        {vm.count("keep-going") > 0});
     JobReport report;
     try {
         report = runJob(job);
