@@ -200,6 +200,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
     std::vector<PlaneSample> ownPlanes;
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
+        const Index3 cg = c + geom.indexBase;  // the cube as reported (a window's: its grid's)
         // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
         // cube centre (a local frame keeps the solve accurate far from the origin).
         Vec3d q{0.0, 0.0, 0.0};
@@ -286,9 +287,9 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             const Vec3d o = geom.worldFromGrid({0.0, 0.0, 0.0});
             const Vec3d n = geom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
             for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
-            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(c.x) + 0.5 + m.x[0] / sp[0],
-                                                   static_cast<double>(c.y) + 0.5 + m.x[1] / sp[1],
-                                                   static_cast<double>(c.z) + 0.5 + m.x[2] / sp[2]});
+            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(cg.x) + 0.5 + m.x[0] / sp[0],
+                                                   static_cast<double>(cg.y) + 0.5 + m.x[1] / sp[1],
+                                                   static_cast<double>(cg.z) + 0.5 + m.x[2] / sp[2]});
         };
         VertexSolve solved;
         if (!settled) {
@@ -303,7 +304,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         }
         if (settled) {  // a mesh without vertices.ply: the smooth vertex at its mesh position
             IsoVertex v;
-            v.cube = c;
+            v.cube = cg;
             v.belowCorners = static_cast<std::uint8_t>(belowCorners);
             v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
             const MeshPlacement m = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
@@ -311,7 +312,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                                                  VertexType::Smooth, {}, params.eigenThreshold,
                                                  ownToleranceMm, ownPlanes);
             setMeshPlacement(v, m);
-            for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + m.x[d] / sp[d];
+            for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + m.x[d] / sp[d];
             v.positionMm = v.meshPositionMm;
             ++counts.smooth;
             vertices.push_back(v);
@@ -327,7 +328,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             !hasNormalGap(planes, solve.edgeDirection, params.edgeGapDeg, params.edgeGapSpreadFactor))
             solve = solveVertex(planes.data(), planes.size(), isovalue, q, 1.0 - 1e-12);
         IsoVertex v;
-        v.cube = c;
+        v.cube = cg;
         v.belowCorners = static_cast<std::uint8_t>(belowCorners);
         v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
         Vec3d x = solve.x;
@@ -357,7 +358,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                            static_cast<float>(e[2])};
         }
         for (int d = 0; d < 3; ++d)
-            v.positionGrid[d] = static_cast<double>(c[d]) + 0.5 + x[d] / sp[d];
+            v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);
         if (params.smoothVertices)
             setMeshPlacement(v, placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,

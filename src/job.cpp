@@ -5,9 +5,11 @@
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/io/output_set.hpp"
+#include "sharpct/io/plane_window.hpp"
 #include "sharpct/io/ply.hpp"
 #include "sharpct/io/resample_z.hpp"
 #include "sharpct/io/vtp_writer.hpp"
+#include "sharpct/shard.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
@@ -252,16 +254,20 @@ void stopIfInterrupted(const JobOptions& options, const char* after) {
 
 /// Every file a run may leave in its folder; summary.json, written last, is the record that
 /// the files beside it are complete and of that run (io/output_set.hpp).
-void claimOutputs(io::OutputSet& outputs) {
-    outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "mesh.ply", "mesh.stl",
-                                       "mesh.vtp", "features.vtp", "vertices.vtp", "gradients.h5",
-                                       "summary.json"});
+void claimOutputs(io::OutputSet& outputs, bool part = false) {
+    if (part)
+        outputs.setRecord("part.json", {"candidates.bin", "vertices.ply", "gradients.h5", "part.json"});
+    else
+        outputs.setRecord("summary.json", {"features.ply", "vertices.ply", "mesh.ply", "mesh.stl",
+                                           "mesh.vtp", "features.vtp", "vertices.vtp", "gradients.h5",
+                                           "summary.json"});
     outputs.claimExistingFolder();
 }
 
 /// summary.json, under a temporary name like every output.
-void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary) {
-    const std::filesystem::path tmp = outputs.add("summary.json");
+void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary,
+                  const char* name = "summary.json") {
+    const std::filesystem::path tmp = outputs.add(name);
     std::ofstream out(tmp);
     out << summary.dump(2) << "\n";
     out.close();
@@ -306,6 +312,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     // Everything that can fail on bad input happens before the first output file exists:
     // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
     // Without that pass (see below) they fail in the main pass, whose outputs stay temporary.
+    if (options.shard && options.inCore) throw ValueError("--shard streams: drop --in-core");
+    if (options.shard && (options.writeMesh || options.writeVtp))
+        throw ValueError("--shard: mesh and VTP files are made by a single run only (not by a merge yet)");
     Source source(options);
     const std::string inputName = source.name();
     std::unique_ptr<io::VolumeReader> reader = source.open();
@@ -407,9 +416,18 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     streamOptions.writesGradients = options.writeGradients;
     streamOptions.findValueRange = !statsPass;
     if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
+    // A shard: its planes of the worked grid, read with the halo their results depend on.
+    std::pair<Index, Index> own{0, geom.dims.z}, window = own;
+    if (options.shard) {
+        own = shardPlanes(geom.dims.z, *options.shard);
+        const Index halo = streamHaloPlanes(params);
+        window = {std::max<Index>(0, own.first - halo), std::min<Index>(geom.dims.z, own.second + halo)};
+        streamOptions.ownedPlanes = std::pair(own.first - window.first, own.second - window.first);
+        streamOptions.candidatesOnly = true;
+    }
 
     io::OutputSet outputs(options.outputDir);
-    claimOutputs(outputs);
+    claimOutputs(outputs, options.shard.has_value());
     RunResult r;                // in-core results
     StreamResult streamed;      // streaming results
     std::uint64_t bytesRead = sideBytes;
@@ -447,6 +465,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         // the statistics pass every sample has been checked for NaN/Inf already.
         reader = source.open();
         if (statsPass) reader->skipSampleCheck();
+        if (options.shard) reader = io::planeWindow(std::move(reader), window.first, window.second);
         std::unique_ptr<io::PlyPointWriter> vertices;
         std::unique_ptr<io::VtpWriter> verticesVtp;
         std::unique_ptr<io::GradientH5Writer> gradients;
@@ -455,8 +474,14 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                                                             "sharpct isosurface vertices");
         if (options.writeVertices && options.writeVtp)
             verticesVtp = std::make_unique<io::VtpWriter>(outputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
+        // A shard's gradients.h5 holds its planes, in the grid frame (merge turns them into
+        // the world's as one run does).
+        GridGeometry partGeom = geom;
+        partGeom.dims.z = own.second - own.first;
+        partGeom.directions = GridGeometry().directions;
         if (options.writeGradients)
-            gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"), geom);
+            gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"),
+                                                               options.shard ? partGeom : geom);
         StreamSinks sinks;
         if (vertices || mesh)
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
@@ -469,7 +494,8 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         if (gradients)
             sinks.gradients = [&](const Box& b, const float* g, const std::uint8_t* m) {
                 const auto w0 = Clock::now();
-                gradients->writeBox(b, g, m);
+                const Index3 shift{0, 0, own.first};  // 0 for a whole run
+                gradients->writeBox({b.lo - shift, b.hi - shift}, g, m);
                 writeSeconds += since(w0);
             };
         streamed = runStreaming(*reader, params, streamOptions, sinks);
@@ -483,7 +509,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         r.features = std::move(streamed.features);
         r.counts = streamed.counts;
         r.nearIsosurface = streamed.nearIsosurface;
-        if (!statsPass) {  // the check the statistics pass would have made, before any commit
+        if (!statsPass && !options.shard) {  // the check the statistics pass would have made, before any commit
             std::tie(stats.minValue, stats.maxValue) = streamed.valueRange.value();
             chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
                            stats.maxValue, stats.iso50);
@@ -492,7 +518,9 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     startPhase(options, "writing outputs");
     t0 = Clock::now();
     if (mesh) mesh->close();
-    {
+    if (options.shard) {  // its sharp candidates, sparsified by the merge
+        detail::writeCandidates(outputs.add("candidates.bin"), r.features);
+    } else {
         io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
         ply.write(r.features.data(), r.features.size());
         ply.close();
@@ -595,7 +623,29 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     }
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
     j["peak_rss_bytes"] = peakRssBytes();
-    writeSummary(outputs, j);
+    if (options.shard) {  // what the merge checks, sums and needs (shard.hpp)
+        j["part"] = {{"format", detail::kPartFormat},
+                     {"shard", {options.shard->index, options.shard->count}},
+                     {"planes", {own.first, own.second}},
+                     {"window", {window.first, window.second}},
+                     {"input_identity", detail::inputIdentity(options.input)},
+                     {"value_range_found", streamed.valueRange.has_value()},
+                     {"isovalue_hint", info.isovalueHint ? nlohmann::json(*info.isovalueHint) : nlohmann::json()},
+                     {"isovalue_option", options.isovalue ? nlohmann::json(*options.isovalue) : nlohmann::json()},
+                     {"candidates", r.features.size()},
+                     {"diagnosis_inputs",
+                      {{"paper_reliability", params.reliable.model == ReliabilityModel::Paper},
+                       {"smooth_sigma_voxels", toJson(params.smoothSigmaVoxels)},
+                       {"alpha0_deg", params.reliable.alpha0Deg},
+                       {"sampled", sample.has_value()},
+                       {"noise_sigma", sample ? sample->noiseSigma : 0.0},
+                       {"isosurface_step", sample ? sample->isosurfaceStep : 0.0}}}};
+        if (streamed.valueRange) j["value_range"] = {streamed.valueRange->first, streamed.valueRange->second};
+        j["outputs"].erase(0);  // features.ply is the merge's
+        writeSummary(outputs, j, "part.json");
+    } else {
+        writeSummary(outputs, j);
+    }
     stopIfInterrupted(options, "writing its outputs, before putting them in place");
     outputs.commit();
     return report;

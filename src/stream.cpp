@@ -338,7 +338,9 @@ public:
         mResult.stageSeconds["collect"] = mSeconds.back();
         if (!mLayout.singlePass) {
             if (mOptions.interrupter) mOptions.interrupter->start("sparsification");
-            mResult.features = sparsify(mCandidates, mParams.sparsify, mGeom.spacingMm);
+            mResult.features = mOptions.candidatesOnly
+                                   ? std::move(mCandidates)
+                                   : sparsify(mCandidates, mParams.sparsify, mGeom.spacingMm);
         }
         mResult.valueRange = mRange;
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
@@ -353,6 +355,14 @@ private:
     }
 
     const BandSpans* band() const { return mParams.bandLimited ? &mBand : nullptr; }
+    /// The part of a chunk (of vertices or cubes) whose results are this run's.
+    Box owned(Box chunk) const {
+        if (const auto& own = mOptions.ownedPlanes) {
+            chunk.lo.z = std::max(chunk.lo.z, own->first);
+            chunk.hi.z = std::max(chunk.lo.z, std::min(chunk.hi.z, own->second));
+        }
+        return chunk;
+    }
     /// Per-row flags of the band (RowFlag), when it is computed.
     const BoxArray<std::uint8_t>* rowFlags() const { return mParams.bandLimited ? &mRowNear : nullptr; }
 
@@ -425,7 +435,7 @@ private:
                                      radii.findReliable);
                 });
                 mResult.nearIsosurface.findReliable +=
-                    countReliableNear(mGradients.flags, mMarks[0], chunk, rowFlags());
+                    countReliableNear(mGradients.flags, mMarks[0], owned(chunk), rowFlags());
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
@@ -499,8 +509,9 @@ private:
         const BoxArray<std::uint8_t>& marks = mMarks.back();
         markBitsInto(mGradients.flags, marks, chunk, mMarkBits, mParams.features.select.componentNearSurface);
         NearIsosurfaceCounts& c = mResult.nearIsosurface;
-        for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
-            for (Index y = chunk.lo.y; y < chunk.hi.y; ++y) {
+        const Box mine = owned(chunk);
+        for (Index z = mine.lo.z; z < mine.hi.z; ++z)
+            for (Index y = mine.lo.y; y < mine.hi.y; ++y) {
                 if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
                 const detail::RowNearCounts row =
                     detail::countNear(mGradients.flags.data() + mGradients.flags.offset({0, y, z}),
@@ -509,22 +520,23 @@ private:
                 c.gradientsDefined += row.defined;
                 c.reliable += row.marked;
             }
-        if (!mSinks.gradients) return;
-        const std::size_t count = static_cast<std::size_t>(chunk.count());
+        if (!mSinks.gradients || mine.empty()) return;
+        const std::size_t count = static_cast<std::size_t>(mine.count());
         std::vector<Vec3f> g(count);
         std::vector<std::uint8_t> r(count);
         const BoxView<W> scalars = mScalars.view();
         std::size_t i = 0;
-        forEach(chunk, [&](const Index3& p) { g[i++] = physicalGradient(scalars, mGeom, p); });
-        gather(marks, chunk, r.data());
-        mSinks.gradients(chunk, g.data()->data(), r.data());
+        forEach(mine, [&](const Index3& p) { g[i++] = physicalGradient(scalars, mGeom, p); });
+        gather(marks, mine, r.data());
+        const Index3& base = mGeom.indexBase;
+        mSinks.gradients({mine.lo + base, mine.hi + base}, g.data()->data(), r.data());
     }
 
     void features(Index k) {
         std::vector<IsoVertex>& out = mVertices[static_cast<std::size_t>(k % kChunksInFlight)];
         out.clear();
         const Box cubes = mGeom.cubeBox();
-        const Box chunk = chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi);
+        const Box chunk = owned(chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi));
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
         // Per-tile vertex lists kept from chunk to chunk: their memory is reused, not faulted
         // in again.
@@ -554,6 +566,7 @@ private:
     /// same row of each tile of its band of tiles, taken in x order.
     void mergeInCubeOrder(const std::vector<Box>& t, const Box& chunk, std::vector<IsoVertex>& out) {
         std::vector<std::size_t> next(t.size(), 0);
+        const Index3& base = mGeom.indexBase;  // vertices carry the reported grid's cubes
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (std::size_t band = 0; band < t.size();) {
                 std::size_t bandEnd = band;
@@ -561,7 +574,8 @@ private:
                 for (Index y = t[band].lo.y; y < t[band].hi.y; ++y)
                     for (std::size_t i = band; i < bandEnd; ++i) {
                         const std::vector<IsoVertex>& v = mTileVertices[i];
-                        while (next[i] < v.size() && v[next[i]].cube.z == z && v[next[i]].cube.y == y)
+                        while (next[i] < v.size() && v[next[i]].cube.z == z + base.z &&
+                               v[next[i]].cube.y == y + base.y)
                             out.push_back(v[next[i]++]);
                     }
                 band = bandEnd;
@@ -632,6 +646,10 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
     return bytes;
 }
 
+Index streamHaloPlanes(const Parameters& params) {
+    return StageLayout(params, false).featureOffset + 2;
+}
+
 std::uint64_t defaultMemoryLimit() {
     const long pages = ::sysconf(_SC_PHYS_PAGES), pageSize = ::sysconf(_SC_PAGE_SIZE);
     if (pages <= 0 || pageSize <= 0) return 4ull << 30;
@@ -679,6 +697,10 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
     const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
         throw FormatError(info.sourcePath + ": needs at least 2 samples per axis");
+    if (const auto& own = options.ownedPlanes; own && !(0 <= own->first && own->first < own->second &&
+                                                      own->second <= geom.dims.z))
+        throw ValueError(info.sourcePath + ": owned planes [" + std::to_string(own->first) + ", " +
+                         std::to_string(own->second) + ") are not planes of the grid");
     const StageLayout layout(params, options.singlePass);
     StreamResult result;
     const Index3 brick = chooseBrick(info, params, options);

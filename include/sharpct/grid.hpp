@@ -76,6 +76,12 @@ struct GridGeometry {
     /// directions[d]: the unit world vector of grid axis d (column d of D). Readers check
     /// that they are orthonormal (io::openVolume).
     std::array<Vec3d, 3> directions{{{1.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, {0.0, 0.0, 1.0}}};
+    /// Where vertex 0 of this grid lies in the grid its results are reported in: zero, unless
+    /// the grid is a window of planes of a larger one (a shard, io/plane_window.hpp). The
+    /// kernels work on the window's own indices (its edges are grid edges to them); the
+    /// feature stage reports cubes and positions at index + indexBase, through the larger
+    /// grid's origin and directions (which a window keeps), so they carry its bits.
+    Index3 indexBase{0, 0, 0};
 
     /// D is the identity: world and grid-aligned axes agree.
     bool axisAligned() const {

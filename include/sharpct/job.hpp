@@ -23,6 +23,12 @@ namespace sharpct {
 /// The synthetic volume `sharpct run` uses when no input is given.
 constexpr const char* kDemoVolume = "twocube";
 
+/// Shard `index` (1-based) of `count`: the run computes that one of `count` contiguous
+/// ranges of planes of the grid it works on (shard.hpp).
+struct ShardSpec {
+    int index = 1, count = 1;
+};
+
 struct JobOptions {
     std::string input;                  ///< a path or reader spec (file.h5:/ds); empty: demo
     io::RawOptions raw;                 ///< for headerless raw input
@@ -47,6 +53,10 @@ struct JobOptions {
     bool writeVtp = false;
     std::function<void(const std::string&)> log;          ///< progress lines; may be empty
     std::vector<std::string> commandLine;  ///< recorded in summary.json when given (the tool's argv)
+    /// Compute one shard into outputDir as a part folder (part.json, candidates.bin and, as
+    /// asked for, vertices.ply and gradients.h5 of its planes) for mergeParts (shard.hpp),
+    /// which makes the outputs of the whole run. Streaming only; no mesh or VTP files.
+    std::optional<ShardSpec> shard;
 };
 
 struct JobReport {

@@ -66,13 +66,22 @@ struct StreamOptions {
     /// Also find the samples' range (StreamResult::valueRange): for runs that skip the
     /// statistics pass.
     bool findValueRange = false;
+    /// A shard's share of the grid (io/plane_window.hpp): vertex planes [first, second) of
+    /// the reader's grid are this run's, the planes around them its halo (streamHaloPlanes).
+    /// Vertices (of cubes first .. second - 1), counts and gradients cover these planes only.
+    /// Empty: every plane.
+    std::optional<std::pair<Index, Index>> ownedPlanes;
+    /// StreamResult::features holds the sharp candidates in cube order, not sparsified (a
+    /// shard's: the merge sparsifies every shard's together).
+    bool candidatesOnly = false;
 };
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
 struct StreamSinks {
     /// A chunk's isosurface vertices, in global cube order.
     std::function<void(const std::vector<IsoVertex>&)> vertices;
-    /// Central-difference gradients (box.count()*3 floats) and RELIGRAD marks of a z-slab box.
+    /// Central-difference gradients (box.count()*3 floats) and RELIGRAD marks of a z-slab box
+    /// (in the reported grid's indices: the reader's plus GridGeometry::indexBase).
     std::function<void(const Box&, const float*, const std::uint8_t*)> gradients;
 };
 
@@ -93,6 +102,11 @@ struct StreamResult {
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
                                  const Parameters& params, bool writesGradients = false,
                                  bool singlePass = false);
+
+/// Planes on either side of a shard's own planes (StreamOptions::ownedPlanes) whose samples
+/// its results depend on: every stage's reach added up (the feature stage's offset) and two
+/// more. A window of the grid with this halo gives its own planes the whole grid's bits.
+Index streamHaloPlanes(const Parameters& params);
 
 /// Half of physical memory: the default --memory-limit.
 std::uint64_t defaultMemoryLimit();

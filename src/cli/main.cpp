@@ -13,6 +13,7 @@
 #include "sharpct/job.hpp"
 #include "sharpct/phantom.hpp"
 #include "sharpct/score.hpp"
+#include "sharpct/shard.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/synth.hpp"
 #include "sharpct/version.hpp"
@@ -43,6 +44,7 @@ constexpr const char* kUsage =
     "  eval          the paper's Table 2/3 metrics against exact gradients\n"
     "  info INPUT    dims, spacing, type, value range, histogram peaks, suggested isovalue\n"
     "  convert IN OUT  convert a volume between formats, slab by slab\n"
+    "  merge PART...   join the part folders of a run made with --shard I/N into its outputs\n"
     "Run 'sharpct <command> --help' for its options; 'sharpct --version' for the version.\n";
 
 volatile std::sig_atomic_t gSignal = 0;
@@ -142,6 +144,9 @@ int runCommand(const std::vector<std::string>& args) {
                 "gradient_count)")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
+        ("shard", po::value<std::string>(),
+         "I/N: compute shard I of N (contiguous ranges of z planes, e.g. a Slurm array task) into "
+         "-o as a part folder; 'sharpct merge' joins the N parts into the run's outputs")
         ("single-pass", "throughput baseline: only read the volume and compute central "
                         "differences (same chunks and threads); writes summary.json only")
         ("brick", po::value<std::string>(),
@@ -197,6 +202,10 @@ int runCommand(const std::vector<std::string>& args) {
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
     if (vm.count("inject-failure")) job.stream.injectFailureAtChunk = vm["inject-failure"].as<Index>();
     job.outputDir = vm["output"].as<std::string>();
+    if (vm.count("shard")) {
+        if (batch) throw ValueError("--shard: one input at a time");
+        job.shard = parseShard(vm["shard"].as<std::string>());
+    }
     if (vm.count("isovalue")) job.isovalue = vm["isovalue"].as<double>();
     if (vm.count("min-gradient")) job.minGradient = vm["min-gradient"].as<double>();
     readAlgorithmOptions(vm, job.params);
@@ -237,12 +246,50 @@ int runCommand(const std::vector<std::string>& args) {
         std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
                   << " voxels read and differentiated in " << report.summary["seconds"]["total"]
                   << " s -> " << job.outputDir.string() << "\n";
+    } else if (!quiet && job.shard) {
+        const auto& part = report.summary["part"];
+        std::cerr << "sharpct: shard " << job.shard->index << "/" << job.shard->count << ": planes ["
+                  << part["planes"][0] << ", " << part["planes"][1] << "), " << part["candidates"]
+                  << " sharp candidates -> " << job.outputDir.string() << " (join with sharpct merge)\n";
     } else if (!quiet) {
         const auto& c = report.summary["counts"];
         std::cerr << "sharpct: " << c["active_cubes"] << " active cubes, " << c["vertices_edge"]
                   << " edge and " << c["vertices_corner"] << " corner vertices, "
                   << c["features"] << " features kept (" << c["features_edge"] << " edge, "
                   << c["features_corner"] << " corner) -> " << job.outputDir.string() << "\n";
+    }
+    return 0;
+}
+
+int mergeCommand(const std::vector<std::string>& args) {
+    po::options_description d("sharpct merge options");
+    d.add_options()
+        ("help,h", "show this help")
+        ("part", po::value<std::vector<std::string>>(), "part folders (of sharpct run --shard I/N)")
+        ("output,o", po::value<std::string>()->default_value("sharpct-out"), "output folder")
+        ("quiet,q", "print nothing but errors");
+    po::positional_options_description pos;
+    pos.add("part", -1);
+    const po::variables_map vm = parse(args, d, pos);
+    if (vm.count("help")) {
+        printHelp("usage: sharpct merge PART... -o DIR", d);
+        return 0;
+    }
+    if (!vm.count("part")) throw ValueError("merge: give the part folders (PART...)");
+    MergeOptions options;
+    options.outputDir = vm["output"].as<std::string>();
+    options.commandLine = {"sharpct", "merge"};
+    options.commandLine.insert(options.commandLine.end(), args.begin(), args.end());
+    const bool quiet = vm.count("quiet") > 0;
+    if (!quiet) options.log = [](const std::string& s) { std::cerr << s << "\n"; };
+    std::vector<std::filesystem::path> parts;
+    for (const std::string& p : vm["part"].as<std::vector<std::string>>()) parts.emplace_back(p);
+    const JobReport report = mergeParts(parts, options);
+    if (!quiet) {
+        const auto& c = report.summary["counts"];
+        std::cerr << "sharpct: " << parts.size() << " parts: " << c["active_cubes"] << " active cubes, "
+                  << c["features"] << " features kept (" << c["features_edge"] << " edge, "
+                  << c["features_corner"] << " corner) -> " << options.outputDir.string() << "\n";
     }
     return 0;
 }
@@ -256,7 +303,7 @@ int synthCommand(const std::vector<std::string>& args) {
         ("dims", po::value<std::string>(), "X,Y,Z vertex counts (default: the paper's Table 1)")
         ("spacing", po::value<std::string>(), "sx,sy,sz in mm")
         ("axis", po::value<std::string>(), "ax,ay,az rotation axis")
-        ("noise", po::value<double>()->default_value(0.0), "uniform noise +-U, stored units")
+        ("noise", realValue(0.0), "uniform noise +-U, stored units")
         ("seed", po::value<std::uint64_t>()->default_value(1), "noise seed")
         ("dtype", po::value<std::string>()->default_value("float"), "float or uint16")
         ("edge-angle", po::value<double>(), "planeedge only: dihedral angle in degrees")
@@ -347,14 +394,14 @@ int phantomCommand(const std::vector<std::string>& args) {
         ("spacing", po::value<std::string>()->default_value("0.1,0.1,0.1"), "sx,sy,sz in mm")
         ("origin", po::value<std::string>()->default_value("0,0,0"), "world position of voxel 0, mm")
         ("axis", po::value<std::string>()->default_value("0,0,1"), "ax,ay,az: the part is rotated about it")
-        ("angle", po::value<double>()->default_value(0.0), "rotation angle, degrees")
+        ("angle", realValue(0.0), "rotation angle, degrees")
         ("offset", po::value<std::string>()->default_value("0,0,0"), "shift of the part's centre, voxels")
-        ("fill", po::value<double>()->default_value(0.9), "size: share of the room the margin leaves")
+        ("fill", realValue(0.9), "size: share of the room the margin leaves")
         ("psf", po::value<std::string>()->default_value("0.8"), "Gaussian PSF sigma in voxels: S or sx,sy,sz")
-        ("noise", po::value<double>()->default_value(0.015), "Gaussian noise sigma, fraction of contrast")
-        ("noise-correlation", po::value<double>()->default_value(0.0), "noise blurred over this many voxels")
-        ("cupping", po::value<double>()->default_value(0.0), "material value drop at the scan axis, fraction")
-        ("rings", po::value<double>()->default_value(0.0), "ring artefact amplitude, fraction of contrast")
+        ("noise", realValue(0.015), "Gaussian noise sigma, fraction of contrast")
+        ("noise-correlation", realValue(0.0), "noise blurred over this many voxels")
+        ("cupping", realValue(0.0), "material value drop at the scan axis, fraction")
+        ("rings", realValue(0.0), "ring artefact amplitude, fraction of contrast")
         ("seed", po::value<std::uint64_t>()->default_value(1), "noise and ring seed")
         ("dtype", po::value<std::string>()->default_value("uint16"), "uint16 or float")
         ("format", po::value<std::string>(), "nrrd, nrrd-gzip, raw, mha, hdf5, tiff (default: from the extension)");
@@ -623,6 +670,7 @@ int main(int argc, char** argv) {
         if (command == "eval") return evalCommand(args);
         if (command == "info") return infoCommand(args);
         if (command == "convert") return convertCommand(args);
+        if (command == "merge") return mergeCommand(args);
         std::cerr << "sharpct: error: unknown command '" << command << "'\n" << kUsage;
         return 2;
     } catch (const sharpct::Error& e) {

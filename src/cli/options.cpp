@@ -12,17 +12,11 @@
 
 namespace sharpct::cli {
 
-namespace {
-
-/// A double option whose help shows its default as the shortest text that reads back as it
-/// (0.1, not Boost's 0.10000000000000001).
 po::typed_value<double>* realValue(double v) {
     char text[32];
     const auto end = std::to_chars(text, text + sizeof text, v).ptr;
     return po::value<double>()->default_value(v, std::string(text, end));
 }
-
-}  // namespace
 
 po::options_description algorithmOptions(const Parameters& p) {
     po::options_description d("Algorithm parameters (also as INI keys in --config)");

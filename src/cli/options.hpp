@@ -21,6 +21,10 @@ namespace po = boost::program_options;
 /// Options of every algorithm parameter, with the defaults of `defaults` (Parameters(): the
 /// CT method; eval takes Parameters::paper()). Names are the CLI's and the INI keys
 /// (`alpha2 = 30` in a config file equals `--alpha2 30`).
+/// A double option whose help shows its default as the shortest text that reads back as it
+/// (0.1, not Boost's 0.10000000000000001).
+po::typed_value<double>* realValue(double v);
+
 po::options_description algorithmOptions(const Parameters& defaults = Parameters());
 
 /// Fill `params` from parsed options (after notify).

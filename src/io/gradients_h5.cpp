@@ -282,9 +282,9 @@ void readDirections(hid_t file, const fs::path& path, GridGeometry& geom) {
         formatFail(path, "cannot read attribute 'directions' as numbers");
 }
 
-void readDataset(hid_t file, const fs::path& path, const char* name,
-                 const std::vector<hsize_t>& expected, H5T_class_t expectedClass, hid_t memType,
-                 void* out) {
+// Opens dataset `name`, checks its shape against `expected` and its type class.
+Handle openDataset(hid_t file, const fs::path& path, const char* name,
+                   const std::vector<hsize_t>& expected, H5T_class_t expectedClass) {
     const std::string what = std::string("dataset '") + name + "'";
     const htri_t exists = H5Lexists(file, name, H5P_DEFAULT);
     if (exists < 0) ioFail(path, "cannot look up " + what);
@@ -301,14 +301,40 @@ void readDataset(hid_t file, const fs::path& path, const char* name,
         formatFail(path, what + " has " +
                              (expectedClass == H5T_FLOAT ? "a non-float type, expected float32"
                                                          : "a non-integer type, expected uint8"));
-    if (H5Dread(ds.get(), memType, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0)
-        ioFail(path, "cannot read " + what);
+    return ds;
+}
+
+// Reads planes [z0, z1) of a dataset whose leading axes are (nz, ny, nx).
+void readSlab(hid_t dataset, const fs::path& path, const char* name, Index z0, Index z1,
+              hid_t memType, void* out) {
+    Handle fileSpace = check(H5Dget_space(dataset), H5Sclose, path,
+                             std::string("cannot get the dataspace of '") + name + "'");
+    const int rank = H5Sget_simple_extent_ndims(fileSpace.get());
+    std::vector<hsize_t> shape(static_cast<std::size_t>(rank));
+    H5Sget_simple_extent_dims(fileSpace.get(), shape.data(), nullptr);
+    std::vector<hsize_t> start(shape.size(), 0), count = shape;
+    start[0] = static_cast<hsize_t>(z0);
+    count[0] = static_cast<hsize_t>(z1 - z0);
+    Handle memSpace = check(H5Screate_simple(rank, count.data(), nullptr), H5Sclose, path,
+                            std::string("cannot create a memory dataspace for '") + name + "'");
+    if (H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                            nullptr) < 0)
+        ioFail(path, std::string("cannot select planes of '") + name + "'");
+    if (H5Dread(dataset, memType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, out) < 0)
+        ioFail(path, std::string("cannot read dataset '") + name + "'");
 }
 
 }  // namespace
 
-GradientH5Contents readGradientH5(const fs::path& path) {
+struct GradientH5Reader::Impl {
+    fs::path path;
+    GridGeometry geom;
+    Handle file, gradient, reliable;
+};
+
+GradientH5Reader::GradientH5Reader(const fs::path& path) : mImpl(std::make_unique<Impl>()) {
     silenceHdf5();
+    mImpl->path = path;
     std::error_code ec;
     if (!fs::is_regular_file(path, ec))
         throw IoError("gradients file '" + path.string() + "' " +
@@ -316,31 +342,47 @@ GradientH5Contents readGradientH5(const fs::path& path) {
     const htri_t isHdf5 = H5Fis_hdf5(path.c_str());
     if (isHdf5 < 0) ioFail(path, "cannot be read");
     if (isHdf5 == 0) formatFail(path, "is not an HDF5 file");
-    Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
-    if (!file.valid()) ioFail(path, "cannot open the file");
-
-    GradientH5Contents out;
+    mImpl->file = Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    if (!mImpl->file.valid()) ioFail(path, "cannot open the file");
+    const hid_t file = mImpl->file.get();
+    GridGeometry& geom = mImpl->geom;
     std::array<std::int64_t, 3> dims{};
-    readAttribute3(file.get(), path, "dims", H5T_NATIVE_INT64, dims.data());
-    readAttribute3(file.get(), path, "spacing", H5T_NATIVE_DOUBLE, out.geom.spacingMm.data());
-    readAttribute3(file.get(), path, "origin", H5T_NATIVE_DOUBLE, out.geom.originMm.data());
-    readDirections(file.get(), path, out.geom);
+    readAttribute3(file, path, "dims", H5T_NATIVE_INT64, dims.data());
+    readAttribute3(file, path, "spacing", H5T_NATIVE_DOUBLE, geom.spacingMm.data());
+    readAttribute3(file, path, "origin", H5T_NATIVE_DOUBLE, geom.originMm.data());
+    readDirections(file, path, geom);
     if (dims[0] <= 0 || dims[1] <= 0 || dims[2] <= 0)
         formatFail(path, "attribute 'dims' is (" + std::to_string(dims[0]) + ", " +
                              std::to_string(dims[1]) + ", " + std::to_string(dims[2]) +
                              "), expected positive sizes");
-    out.geom.dims = {dims[0], dims[1], dims[2]};
-
+    geom.dims = {dims[0], dims[1], dims[2]};
     const auto nz = static_cast<hsize_t>(dims[2]), ny = static_cast<hsize_t>(dims[1]),
                nx = static_cast<hsize_t>(dims[0]);
+    mImpl->gradient = openDataset(file, path, kGradient, {nz, ny, nx, 3}, H5T_FLOAT);
+    mImpl->reliable = openDataset(file, path, kReliable, {nz, ny, nx}, H5T_INTEGER);
+}
+
+GradientH5Reader::~GradientH5Reader() = default;
+
+const GridGeometry& GradientH5Reader::geometry() const { return mImpl->geom; }
+
+void GradientH5Reader::readPlanes(Index z0, Index z1, float* gradientXYZ, std::uint8_t* reliable) {
+    silenceHdf5();
+    if (z0 < 0 || z1 > mImpl->geom.dims.z || z1 <= z0)
+        throw ValueError("gradients file '" + mImpl->path.string() + "': planes [" + std::to_string(z0) +
+                         ", " + std::to_string(z1) + ") are not in the grid");
+    readSlab(mImpl->gradient.get(), mImpl->path, kGradient, z0, z1, H5T_NATIVE_FLOAT, gradientXYZ);
+    readSlab(mImpl->reliable.get(), mImpl->path, kReliable, z0, z1, H5T_NATIVE_UINT8, reliable);
+}
+
+GradientH5Contents readGradientH5(const fs::path& path) {
+    GradientH5Reader reader(path);
+    GradientH5Contents out;
+    out.geom = reader.geometry();
     const auto n = static_cast<std::size_t>(out.geom.vertexCount());
     out.gradient.resize(n * 3);
     out.reliable.resize(n);
-    readDataset(file.get(), path, kGradient, {nz, ny, nx, 3}, H5T_FLOAT, H5T_NATIVE_FLOAT,
-                out.gradient.data());
-    readDataset(file.get(), path, kReliable, {nz, ny, nx}, H5T_INTEGER, H5T_NATIVE_UINT8,
-                out.reliable.data());
-    if (!file.close()) ioFail(path, "cannot close the file");
+    reader.readPlanes(0, out.geom.dims.z, out.gradient.data(), out.reliable.data());
     return out;
 }
 

@@ -146,6 +146,62 @@ void PlyPointWriter::write(const IsoVertex* first, std::size_t n) {
     }
 }
 
+void PlyPointWriter::appendRecordsOf(const std::filesystem::path& ply) {
+    if (!mFile)
+        throw std::logic_error("PlyPointWriter::appendRecordsOf after close() of '" + mPath.string() + "'");
+    std::FILE* in = std::fopen(ply.c_str(), "rb");
+    if (!in) {
+        const int err = errno;
+        throw IoError("cannot open PLY file '" + ply.string() + "': " + errnoText(err));
+    }
+    struct Closer {
+        std::FILE* f;
+        ~Closer() { std::fclose(f); }
+    } closer{in};
+    // The header is the writer's for some comment: read it line by line up to end_header and
+    // compare it with the one header() makes for the comment lines found.
+    std::string text, comment, line, digits;
+    std::uint64_t count = 0;
+    bool counted = false;
+    for (int c; (c = std::fgetc(in)) != EOF;) {
+        text.push_back(static_cast<char>(c));
+        if (c != '\n') {
+            line.push_back(static_cast<char>(c));
+            if (line.size() > 4096) break;
+            continue;
+        }
+        if (line.rfind("comment ", 0) == 0) comment += (comment.empty() ? "" : "\n") + line.substr(8);
+        if (line.rfind("element vertex ", 0) == 0) {
+            digits = line.substr(15);
+            counted = digits.size() == static_cast<std::size_t>(kPlyCountDigits) &&
+                      digits.find_first_not_of("0123456789") == std::string::npos;
+            if (counted) count = std::stoull(digits);
+        }
+        if (line == "end_header") break;
+        line.clear();
+    }
+    long countOffset = 0;
+    std::string expected = header(comment, countOffset);
+    if (counted) expected.replace(static_cast<std::size_t>(countOffset), digits.size(), digits);
+    if (!counted || text != expected)
+        throw FormatError("PLY file '" + ply.string() + "': not a vertex file written by sharpct");
+    for (std::uint64_t left = count; left > 0;) {
+        if (mBuffer.size() - mFill < kPlyVertexBytes) flushBuffer();
+        const std::size_t records =
+            std::min<std::uint64_t>(left, (mBuffer.size() - mFill) / kPlyVertexBytes);
+        const std::size_t bytes = records * kPlyVertexBytes;
+        if (std::fread(mBuffer.data() + mFill, 1, bytes, in) != bytes)
+            throw FormatError("PLY file '" + ply.string() + "': ends before its " +
+                              std::to_string(count) + " vertices");
+        mFill += bytes;
+        mCount += records;
+        left -= records;
+    }
+    if (std::fgetc(in) != EOF)
+        throw FormatError("PLY file '" + ply.string() + "': holds more than its " +
+                          std::to_string(count) + " vertices");
+}
+
 void PlyPointWriter::flushBuffer() {
     if (mFill == 0) return;
     if (std::fwrite(mBuffer.data(), 1, mFill, mFile) != mFill) {

@@ -79,6 +79,26 @@ struct GradientH5Contents {
     std::vector<std::uint8_t> reliable;  ///< vertexCount(), x fastest
 };
 
+/// Reads a gradients.h5 a slab of planes at a time (a merge of shards' parts holds one slab,
+/// not the file). Opening checks what readGradientH5 checks.
+class GradientH5Reader {
+public:
+    /// Throws as readGradientH5 does.
+    explicit GradientH5Reader(const std::filesystem::path& path);
+    ~GradientH5Reader();
+    GradientH5Reader(const GradientH5Reader&) = delete;
+    GradientH5Reader& operator=(const GradientH5Reader&) = delete;
+
+    const GridGeometry& geometry() const;
+    /// Planes [z0, z1) (inside dims) as stored: (z1 - z0) * ny * nx * 3 floats and as many
+    /// marks / 3, x fastest. Throws IoError naming the file on a read failure.
+    void readPlanes(Index z0, Index z1, float* gradientXYZ, std::uint8_t* reliable);
+
+private:
+    struct Impl;
+    std::unique_ptr<Impl> mImpl;
+};
+
 /// Reads a whole gradients.h5 into memory (13 bytes per vertex). Throws IoError if the file
 /// does not exist or cannot be read, FormatError (naming the file and the dataset or
 /// attribute) if it is not HDF5, lacks a dataset or attribute, or a shape does not match

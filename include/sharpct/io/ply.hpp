@@ -77,6 +77,11 @@ public:
     void write(const IsoVertex& v);
     /// Appends n vertices starting at first.
     void write(const IsoVertex* first, std::size_t n);
+    /// Appends every vertex record of `ply`, a file this writer's class wrote (any comment),
+    /// byte for byte: a merge of shards' vertex files is the file one run writes. Throws
+    /// FormatError (naming `ply`) if its header is not the writer's or its body is not whole
+    /// records of its count, IoError if it cannot be read.
+    void appendRecordsOf(const std::filesystem::path& ply);
     /// Flushes, patches the vertex count into the header and closes the file. Throws IoError
     /// on failure (naming the file) and if more than 10^kPlyCountDigits - 1 vertices were
     /// written. A second call does nothing.

@@ -1,0 +1,234 @@
+// Shards and their merge (shard.hpp): `run --shard I/N` + `merge` give one run's outputs byte
+// for byte, for any N, brick and volume; the merge refuses parts that are not one run's.
+#include "sharpct/io/nrrd.hpp"
+#include "sharpct/shard.hpp"
+#include "sharpct/synth.hpp"
+
+#include "support/slurp.hpp"
+#include "support/temp_dir.hpp"
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+using namespace sharpct;
+namespace fs = std::filesystem;
+using sharpct_test::slurp;
+
+TEST(ShardPlanes, ShardsCoverThePlanesOnceInOrder) {
+    for (Index nz : {2, 7, 64, 1000})
+        for (int n = 1; n <= std::min<Index>(nz, 9); ++n) {
+            Index next = 0;
+            for (int i = 1; i <= n; ++i) {
+                const auto [lo, hi] = shardPlanes(nz, {i, n});
+                EXPECT_EQ(lo, next) << nz << " " << i << "/" << n;
+                EXPECT_GT(hi, lo);
+                next = hi;
+            }
+            EXPECT_EQ(next, nz);
+        }
+    EXPECT_THROW(shardPlanes(3, {1, 4}), ValueError);
+}
+
+TEST(ShardPlanes, ParsesIOfNAndRefusesAnythingElse) {
+    const ShardSpec s = parseShard("3/8");
+    EXPECT_EQ(s.index, 3);
+    EXPECT_EQ(s.count, 8);
+    for (const char* bad : {"0/4", "5/4", "1/0", "1", "/4", "2/", "-1/4", "a/4", "1/4/2", "1.5/4", ""})
+        EXPECT_THROW(parseShard(bad), ValueError) << bad;
+}
+
+namespace {
+
+struct Result {
+    int exitCode;
+    std::string err;
+};
+
+class Shards : public sharpct_test::TempDirTest {
+protected:
+    Shards() : TempDirTest("sharpct-shard") {}
+
+    Result run(const std::string& args, const std::string& env = "") {
+        const fs::path err = mDir / "stderr.txt";
+        const std::string cmd = env + " " + std::string(SHARPCT_CLI) + " " + args + " >/dev/null 2>" + err.string();
+        const int status = std::system(cmd.c_str());
+        Result r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(err)};
+        fs::remove(err);
+        return r;
+    }
+
+    /// A CT-like scan (blur, noise, z twice as coarse: smoothed and resampled by default).
+    fs::path phantom() {
+        const fs::path p = mDir / "scan.nrrd";
+        EXPECT_EQ(run("phantom block -o " + p.string() +
+                      " --dims 64,64,36 --spacing 0.1,0.1,0.2 --axis 1,2,3 --angle 30 --psf 1 --noise 0.02")
+                      .exitCode,
+                  0);
+        return p;
+    }
+
+    /// The paper's cube (a distance field: neither smoothed nor resampled), its grid rotated
+    /// in the world, so that gradients.h5 holds world vectors.
+    fs::path rotatedCube() {
+        SynthSpec spec = defaultSynthSpec("cube");
+        spec.dims = {36, 34, 33};
+        Volume v = synthesize(spec).scalar;
+        const double c = std::cos(0.3), s = std::sin(0.3);
+        v.geometry().directions = {{{c, s, 0.0}, {-s, c, 0.0}, {0.0, 0.0, 1.0}}};
+        v.geometry().originMm = {1.5, -2.0, 0.25};
+        const fs::path p = mDir / "cube.nrrd";
+        io::writeNrrd(p, v);
+        return p;
+    }
+
+    /// Runs `input` whole into `single` and as n shards (each with `brick`) merged into `merged`.
+    void runBoth(const fs::path& input, const std::string& options, int n, const std::string& brick,
+                 const fs::path& single, const fs::path& merged) {
+        if (!fs::exists(single / "summary.json"))
+            ASSERT_EQ(run("run " + input.string() + " -q -o " + single.string() + " " + options).exitCode, 0);
+        std::string parts;
+        for (int i = n; i >= 1; --i) {  // any order
+            const fs::path part = mDir / ("part" + std::to_string(n) + "-" + std::to_string(i));
+            const Result r = run("run " + input.string() + " -q --shard " + std::to_string(i) + "/" +
+                                 std::to_string(n) + " -o " + part.string() + " " + options + brick);
+            ASSERT_EQ(r.exitCode, 0) << r.err;
+            parts += " " + part.string();
+        }
+        const Result m = run("merge -q" + parts + " -o " + merged.string());
+        ASSERT_EQ(m.exitCode, 0) << m.err;
+    }
+
+    void expectSame(const fs::path& a, const fs::path& b, std::initializer_list<const char*> files) {
+        for (const char* f : files) {
+            const std::string x = slurp(a / f);
+            EXPECT_FALSE(x.empty()) << f;
+            EXPECT_TRUE(x == slurp(b / f)) << b << "/" << f << " differs from " << a;
+        }
+        const auto counts = [](const fs::path& d) {
+            std::ifstream in(d / "summary.json");
+            return nlohmann::json::parse(in)["counts"];
+        };
+        EXPECT_EQ(counts(a), counts(b)) << b;
+    }
+};
+
+}  // namespace
+
+TEST_F(Shards, OneToFourShardsMergeIntoTheSingleRunsBytesOnACtScan) {
+    const fs::path in = phantom();
+    const std::string out = "--write vertices,gradients";
+    const char* bricks[] = {"", " --brick 16,8,3", " --brick 1000,4,1", " --brick 24,12,5"};
+    for (int n = 1; n <= 4; ++n) {
+        const fs::path merged = mDir / ("merged" + std::to_string(n));
+        runBoth(in, out, n, bricks[n - 1], mDir / "single", merged);
+        expectSame(mDir / "single", merged, {"features.ply", "vertices.ply", "gradients.h5"});
+    }
+    std::ifstream in2(mDir / "single" / "summary.json");
+    const nlohmann::json single = nlohmann::json::parse(in2);
+    EXPECT_GT(single["grid"]["resample_z_factor"].get<double>(), 1.5);  // the scan was resampled
+    EXPECT_GT(single["counts"]["features_edge"].get<Index>(), 20);
+}
+
+TEST_F(Shards, ShardsOfARotatedDistanceFieldMergeIntoTheSameBytes) {
+    const fs::path in = rotatedCube();
+    runBoth(in, "--write vertices,gradients", 3, " --brick 12,12,2", mDir / "single", mDir / "merged");
+    expectSame(mDir / "single", mDir / "merged", {"features.ply", "vertices.ply", "gradients.h5"});
+    // Features only: the part folders hold no vertices or gradients, the merge none either.
+    runBoth(in, "", 2, "", mDir / "single-f", mDir / "merged-f");
+    expectSame(mDir / "single-f", mDir / "merged-f", {"features.ply"});
+    EXPECT_FALSE(fs::exists(mDir / "merged-f" / "vertices.ply"));
+    std::ifstream s(mDir / "merged-f" / "summary.json");
+    const nlohmann::json j = nlohmann::json::parse(s);
+    EXPECT_EQ(j["shards"].size(), 2u);
+    EXPECT_EQ(j["counts"]["features_corner"].get<Index>(), 8);  // the cube's corners
+}
+
+TEST_F(Shards, TheSlurmArrayExampleRunsItsTasksAndTheMerge) {
+    const fs::path in = rotatedCube();
+    ASSERT_EQ(run("run " + in.string() + " -q -o " + (mDir / "single").string() + " --write vertices").exitCode, 0);
+    const std::string examples = std::string(SHARPCT_SOURCE_DIR) + "/examples/slurm/";
+    const fs::path out = mDir / "job";
+    for (int task = 4; task <= 6; ++task) {  // an array --array=4-6: tasks 4, 5, 6 are shards 1..3
+        const std::string env = "SHARPCT=" + std::string(SHARPCT_CLI) + " SLURM_ARRAY_TASK_ID=" +
+                                std::to_string(task) + " SLURM_ARRAY_TASK_MIN=4 SLURM_ARRAY_TASK_MAX=6 " +
+                                "SLURM_CPUS_PER_TASK=1";
+        const std::string cmd = env + " bash " + examples + "sharpct-shard.sbatch " + in.string() + " " +
+                                out.string() + " -q --write vertices";
+        ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    }
+    EXPECT_TRUE(fs::exists(out / "parts" / "3" / "part.json"));
+    const std::string merge = "SHARPCT=" + std::string(SHARPCT_CLI) + " bash " + examples +
+                              "sharpct-merge.sbatch " + out.string() + " 3 2>/dev/null";
+    ASSERT_EQ(std::system(merge.c_str()), 0);
+    expectSame(mDir / "single", out, {"features.ply", "vertices.ply"});
+}
+
+TEST_F(Shards, MergeRefusesPartsThatAreNotOneWholeRun) {
+    const fs::path in = rotatedCube();
+    const auto shard = [&](const std::string& name, const std::string& spec, const std::string& extra = "") {
+        const Result r = run("run " + in.string() + " -q --shard " + spec + " -o " + (mDir / name).string() + extra);
+        ASSERT_EQ(r.exitCode, 0) << r.err;
+    };
+    shard("a1", "1/3");
+    shard("a2", "2/3");
+    shard("a3", "3/3");
+    shard("b2", "2/3", " --alpha0 3");
+    const auto merge = [&](const std::string& parts) {
+        std::string args;
+        std::istringstream names(parts);
+        for (std::string p; names >> p;) args += " " + (mDir / p).string();
+        return run("merge -q" + args + " -o " + (mDir / "out").string());
+    };
+    const auto refused = [&](const Result& r, const std::string& words) {
+        EXPECT_EQ(r.exitCode, 2) << r.err;
+        EXPECT_NE(r.err.find(words), std::string::npos) << r.err;
+        EXPECT_FALSE(fs::exists(mDir / "out" / "features.ply"));
+    };
+    refused(merge("a1 a3"), "shard 2 of 3 missing");
+    refused(merge("a1"), "shards 2, 3 of 3 missing");
+    refused(merge("a1 a2 a2 a3"), "shard 2/3 given twice");
+    refused(merge("a1 b2 a3"), "parameters differ");
+    fs::create_directories(mDir / "empty");
+    refused(merge("a1 empty a3"), "no part.json");
+    // A part of another input (same name, other contents).
+    fs::copy_file(in, mDir / "keep.nrrd");
+    SynthSpec spec = defaultSynthSpec("annulus");
+    spec.dims = {36, 34, 33};
+    io::writeNrrd(in, synthesize(spec).scalar);
+    shard("c3", "3/3");
+    refused(merge("a1 a2 c3"), "differ");
+    // A part of another version.
+    {
+        std::ifstream f(mDir / "a3" / "part.json");
+        nlohmann::json j = nlohmann::json::parse(f);
+        for (const char* p : {"a1", "a2", "a3"}) {
+            std::ifstream g(mDir / p / "part.json");
+            nlohmann::json k = nlohmann::json::parse(g);
+            k["sharpct_version"] = "0.0.1";
+            std::ofstream(mDir / p / "part.json") << k.dump();
+        }
+    }
+    refused(merge("a1 a2 a3"), "made by sharpct \"0.0.1\"");
+}
+
+TEST_F(Shards, RunRefusesShardsItCannotMake) {
+    const fs::path in = rotatedCube();
+    const auto refused = [&](const std::string& args, const std::string& words) {
+        const Result r = run("run " + in.string() + " -q -o " + (mDir / "p").string() + " " + args);
+        EXPECT_EQ(r.exitCode, 2) << args;
+        EXPECT_NE(r.err.find(words), std::string::npos) << r.err;
+        EXPECT_FALSE(fs::exists(mDir / "p" / "part.json"));
+    };
+    refused("--shard 1/34", "at most one shard a plane");
+    refused("--shard 2/1", "expected I/N");
+    refused("--shard 1/2 --in-core", "--shard streams");
+    refused("--shard 1/2 --write mesh", "single run only");
+}
