@@ -346,7 +346,7 @@ JobReport mergeParts(const std::vector<fs::path>& dirs, const MergeOptions& opti
         bytes += p.j["bytes_read"].get<std::uint64_t>();
         rss = std::max(rss, p.j["peak_rss_bytes"].get<std::uint64_t>());
     }
-    j["engine"] = {{"mode", "shards"}, {"shards", parts.size()}};
+    j["engine"] = {{"mode", options.engine}, {"shards", parts.size()}};
     j["shards"] = shards;
     j["seconds"] = {{"merge", std::chrono::duration<double>(Clock::now() - start).count()}};
     j["bytes_read"] = bytes;

@@ -45,6 +45,7 @@ struct MergeOptions {
     std::filesystem::path outputDir = "sharpct-out";
     std::function<void(const std::string&)> log;  ///< progress lines; may be empty
     std::vector<std::string> commandLine;         ///< recorded in summary.json when given
+    std::string engine = "shards";                ///< summary.json engine.mode ("mpi" for ranks)
 };
 
 /// Merge the part folders of one sharded run (every shard once, any order) into the run's

@@ -1,6 +1,7 @@
 // sharpct command-line tool: parses options, calls the library, and turns every error into one
 // message on stderr and exit code 2 (1 for an internal error: a bug).
 #include "batch.hpp"
+#include "mpi.hpp"
 #include "options.hpp"
 
 #include "sharpct/error.hpp"
@@ -48,6 +49,9 @@ constexpr const char* kUsage =
     "Run 'sharpct <command> --help' for its options; 'sharpct --version' for the version.\n";
 
 volatile std::sig_atomic_t gSignal = 0;
+
+/// MPI ranks, when a launcher started the tool (cli/mpi.hpp).
+const MpiSession* gMpi = nullptr;
 
 extern "C" void onStopSignal(int signal) { gSignal = signal; }
 
@@ -157,7 +161,8 @@ int runCommand(const std::vector<std::string>& args) {
          "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
         ("quiet,q", "print nothing but errors");
     po::options_description hidden;
-    hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk");
+    hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk")
+        ("inject-failure-rank", po::value<int>(), "testing aid: under MPI, only this rank fails");
     po::options_description visible;
     visible.add(general).add(geometryOptions()).add(rawInputOptions()).add(algorithmOptions());
     po::options_description all;
@@ -223,7 +228,10 @@ int runCommand(const std::vector<std::string>& args) {
     else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
     else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
     job.writeVtp = vm.count("vtp") > 0;
-    const bool quiet = vm.count("quiet") > 0;
+    const bool ranks = gMpi && gMpi->ranks();
+    if (ranks && (batch || job.shard))
+        throw ValueError("under mpirun: one input, and no --shard (each rank takes its shard)");
+    const bool quiet = vm.count("quiet") > 0 || (gMpi && gMpi->rank() != 0);
     StopSignals stopSignals(!quiet);  // the progress line: only when stderr is a terminal
     if (!quiet)
         job.log = [&stopSignals](const std::string& s) {
@@ -236,7 +244,8 @@ int runCommand(const std::vector<std::string>& args) {
                         {vm.count("keep-going") > 0});
     JobReport report;
     try {
-        report = runJob(job);
+        const int failRank = vm.count("inject-failure-rank") ? vm["inject-failure-rank"].as<int>() : -1;
+        report = runRanks(*gMpi, job, stopSignals, failRank);
     } catch (const Cancelled&) {
         throw Cancelled(std::string("run: stopped by ") + StopSignals::name() + "; nothing written to " +
                         job.outputDir.string() + " (its earlier outputs, if any, are as they were)");
@@ -652,6 +661,8 @@ int infoCommand(const std::vector<std::string>& args) {
 
 int main(int argc, char** argv) {
     using namespace sharpct::cli;
+    const MpiSession mpi(argc, argv);
+    gMpi = &mpi;
     if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
         std::cout << kUsage;
         return argc < 2 ? 2 : 0;
@@ -674,7 +685,7 @@ int main(int argc, char** argv) {
         std::cerr << "sharpct: error: unknown command '" << command << "'\n" << kUsage;
         return 2;
     } catch (const sharpct::Error& e) {
-        std::cerr << "sharpct: error: " << e.what() << "\n";
+        if (mpi.rank() == 0) std::cerr << "sharpct: error: " << e.what() << "\n";  // ranks agree on it
         return 2;
     } catch (const po::error& e) {
         std::cerr << "sharpct: error: " << command << ": " << e.what() << "\n";

@@ -1,0 +1,46 @@
+/// @file cli/mpi.hpp
+/// @brief `mpirun -np N sharpct run IN -o DIR`: each rank computes one shard (shard.hpp) into
+///        a part folder under DIR, rank 0 merges them into DIR; every rank ends with the same
+///        outcome.
+///
+/// Rank r computes shard r + 1 of N into `DIR/.sharpct-ranks-<id>/rank-<r>` (DIR on a file
+/// system every rank sees, as a cluster's scratch is) and reads only its planes, their halo
+/// and the sample planes. A rank that fails tells the others at once; they stop at their next
+/// chunk (the Interrupter), and every rank then throws the first failing rank's error (exit 2,
+/// one message, from rank 0), with no outputs in DIR and the part folders removed. When all
+/// succeed, rank 0 merges: the outputs are byte-identical to one process's for any N.
+///
+/// OpenMPI is optional: without it (SHARPCT_HAVE_MPI undefined) a process that a launcher
+/// started as one of several ranks refuses to run rather than compute the whole volume N times.
+#pragma once
+
+#include "sharpct/interrupt.hpp"
+#include "sharpct/job.hpp"
+
+namespace sharpct::cli {
+
+/// MPI for the life of the tool: initialised only when a launcher (mpirun, srun) started the
+/// process, finalised at the end.
+class MpiSession {
+public:
+    MpiSession(int& argc, char**& argv);
+    ~MpiSession();
+    MpiSession(const MpiSession&) = delete;
+    MpiSession& operator=(const MpiSession&) = delete;
+
+    int rank() const { return mRank; }
+    int size() const { return mSize; }
+    /// Started as one of several ranks (size() > 1).
+    bool ranks() const { return mSize > 1; }
+
+private:
+    int mRank = 0, mSize = 1;
+    bool mInitialised = false;
+};
+
+/// Runs `job` as this rank's shard and merges on rank 0 (see the file comment). `stop` is the
+/// tool's interrupter (signals, progress), asked as well. `failRank` >= 0: only that rank keeps
+/// job.stream.injectFailureAtChunk (a testing aid). Returns rank 0's report on every rank.
+JobReport runRanks(const MpiSession& mpi, JobOptions job, Interrupter& stop, int failRank);
+
+}  // namespace sharpct::cli
