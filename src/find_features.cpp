@@ -89,35 +89,41 @@ struct Policy {
     Parameters params;
 };
 
-Policy choosePolicy(const VolumeView& view, const Options& options, int threads,
-                    const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+using Opener = std::function<std::unique_ptr<io::VolumeReader>()>;
+
+Policy choosePolicy(const io::VolumeInfo& input, const Options& options, int threads, const Opener& open,
                     Interrupter* interrupter) {
     constexpr double kInf = std::numeric_limits<double>::infinity();
     Policy p;
-    const GridGeometry geom{view.dims, view.spacingMm, view.originMm};
-    p.statsPass = !options.isovalue;  // ISO-50 needs the histogram; a given isovalue does not
+    const GridGeometry& geom = input.geometry;
+    const std::string& name = input.sourcePath;
+    // ISO-50 needs the histogram; an isovalue given (or in the file's header) does not.
+    p.statsPass = !options.isovalue && !input.isovalueHint;
+    // Formats read by offset take the passes on every thread, each with its own reader (as
+    // runJob does); forward-only ones (compressed) one reader, in order.
+    const bool byOffset = input.format == "memory" || input.format == "nrrd" || input.format == "raw" ||
+                          input.format == "vgi";
     if (p.statsPass) {
-        const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) * scalarSize(view.type);
+        const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) * scalarSize(input.type);
         const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
         std::uint64_t bytes = 0;
-        p.stats = computeStatsParallel(open, slabPlanes, 256, true, bytes);
+        p.stats = byOffset ? computeStatsParallel(open, slabPlanes, 256, true, bytes)
+                           : computeStats(*open(), slabPlanes);
         stopIfInterrupted(interrupter, "the statistics pass");
     }
-    p.isovalue = p.statsPass ? chooseIsovalue(view.name, std::nullopt, options.isovalue, p.stats.minValue,
+    p.isovalue = p.statsPass ? chooseIsovalue(name, input.isovalueHint, options.isovalue, p.stats.minValue,
                                               p.stats.maxValue, p.stats.iso50)
-                             : chooseIsovalue(view.name, std::nullopt, options.isovalue, -kInf, kInf, 0.0);
+                             : chooseIsovalue(name, input.isovalueHint, options.isovalue, -kInf, kInf, 0.0);
     const bool mayResample = options.method.resampleZ && io::isotropicZFactor(geom) > 1.0;
     std::optional<SampledPlanes> sample;
     if (!options.minGradient || !options.smoothSigmaVoxels || mayResample) {
         std::uint64_t bytes = 0;
-        sample = samplePlanes(open, threads > 1, p.isovalue.value, bytes);
+        sample = samplePlanes(open, byOffset && threads > 1, p.isovalue.value, bytes);
         stopIfInterrupted(interrupter, "the sample planes");
     }
     if (mayResample) p.resampleZFactor = chooseResampleZ(geom, *sample);
     // The grid worked on: the minimum gradient is in value/mm of its central differences.
-    io::VolumeInfo info;
-    info.geometry = geom;
-    info.type = view.type;
+    io::VolumeInfo info = input;
     if (p.resampleZFactor > 1.0) info = io::resampledZInfo(info, p.resampleZFactor);
     p.params = options.method;
     p.params.features.smoothVertices = options.vertices;
@@ -130,15 +136,19 @@ Policy choosePolicy(const VolumeView& view, const Options& options, int threads,
     return p;
 }
 
-Features runOnView(const VolumeView& view, const Options& options, int threads, Interrupter* interrupter) {
+/// The run on the volume that `openInput` opens (afresh for each pass).
+Features run(const Opener& openInput, const Options& options, int threads, Interrupter* interrupter) {
     using Clock = std::chrono::steady_clock;
     const auto start = Clock::now();
     double resampleFactor = 1.0;
     auto open = [&]() -> std::unique_ptr<io::VolumeReader> {
-        std::unique_ptr<io::VolumeReader> r = std::make_unique<ViewReader>(view);
+        std::unique_ptr<io::VolumeReader> r = openInput();
         return resampleFactor > 1.0 ? io::resampleZ(std::move(r), resampleFactor) : std::move(r);
     };
-    const Policy policy = choosePolicy(view, options, threads, open, interrupter);
+    const io::VolumeInfo input = openInput()->info();
+    if (input.geometry.dims.x < 2 || input.geometry.dims.y < 2 || input.geometry.dims.z < 2)
+        throw FormatError(input.sourcePath + ": needs at least 2 samples per axis");
+    const Policy policy = choosePolicy(input, options, threads, open, interrupter);
     resampleFactor = policy.resampleZFactor;
     const double statsSeconds = std::chrono::duration<double>(Clock::now() - start).count();
 
@@ -157,7 +167,8 @@ Features runOnView(const VolumeView& view, const Options& options, int threads, 
     StreamResult r = runStreaming(*reader, policy.params, stream, sinks);
     f.valueRange = policy.statsPass ? std::pair{policy.stats.minValue, policy.stats.maxValue} : r.valueRange.value();
     if (!policy.statsPass)  // the check the statistics pass would have made
-        chooseIsovalue(view.name, std::nullopt, options.isovalue, f.valueRange.first, f.valueRange.second, 0.0);
+        chooseIsovalue(input.sourcePath, input.isovalueHint, options.isovalue, f.valueRange.first,
+                       f.valueRange.second, 0.0);
     f.features = std::move(r.features);
     f.counts = r.counts;
     f.nearIsosurface = r.nearIsosurface;
@@ -176,14 +187,22 @@ Features runOnView(const VolumeView& view, const Options& options, int threads, 
 
 }  // namespace
 
-Features findFeatures(const VolumeView& volume, const Options& options, Interrupter* interrupter) {
-    checkView(volume);
+Features findFeatures(const Opener& open, const Options& options, Interrupter* interrupter) {
     validateParameters(options.method);
     const int threads = workerThreads(options.method.threads);
     oneapi::tbb::task_arena arena(threads);
     Features f;
-    arena.execute([&] { f = runOnView(volume, options, threads, interrupter); });
+    arena.execute([&] { f = run(open, options, threads, interrupter); });
     return f;
+}
+
+Features findFeatures(const VolumeView& volume, const Options& options, Interrupter* interrupter) {
+    checkView(volume);
+    return findFeatures([&volume] { return std::make_unique<ViewReader>(volume); }, options, interrupter);
+}
+
+Features findFeatures(const std::string& path, const Options& options, Interrupter* interrupter) {
+    return findFeatures([&path] { return io::openVolume(path); }, options, interrupter);
 }
 
 }  // namespace sharpct

@@ -4,6 +4,7 @@
 #include "sharpct/sharpct.hpp"
 
 #include "sharpct/io/nrrd.hpp"
+#include "sharpct/io/writer.hpp"
 #include "sharpct/io/ply.hpp"
 #include "sharpct/phantom.hpp"
 
@@ -223,3 +224,32 @@ TEST_F(SharpctApi, AnInterrupterStopsTheRun) {
 }
 
 }  // namespace
+
+TEST_F(SharpctApi, AFileIsStreamedWithTheToolsChoicesInEveryFormat) {
+    Volume scan = boxScan();
+    const double c = std::cos(0.4), s = std::sin(0.4);  // the grid turned in the world
+    scan.geometry().directions = {{{c, 0.0, -s}, {0.0, 1.0, 0.0}, {s, 0.0, c}}};
+    const fs::path nrrd = mDir / "scan.nrrd";
+    io::writeNrrd(nrrd, scan);
+    const fs::path out = mDir / "tool";
+    const std::string cmd = std::string(SHARPCT_CLI) + " run " + nrrd.string() + " -q -o " + out.string();
+    ASSERT_EQ(std::system(cmd.c_str()), 0);
+    const std::string toolPly = slurp(out / "features.ply");
+    for (const char* name : {"scan.nrrd", "scan-gz.nrrd", "scan.h5", "scan.mha"}) {
+        SCOPED_TRACE(name);
+        const fs::path file = mDir / name;
+        if (!fs::exists(file))
+            io::convertVolume(nrrd.string(), file.string(),
+                              std::string(name) == "scan-gz.nrrd" ? io::VolumeFormat::NrrdGzip
+                                                                  : io::formatFromPath(file.string()));
+        const Features f = findFeatures(file.string());
+        EXPECT_EQ(f.isovalueSource, "iso50");
+        EXPECT_NEAR(f.resampleZFactor, 1.5, 1e-12);
+        EXPECT_GT(f.features.size(), 20u);
+        EXPECT_TRUE(featuresPly(f) == toolPly);  // world positions and directions: the tool's bits
+    }
+    // A reader of one's own, opened afresh for each pass.
+    const Features g = findFeatures([&] { return io::openVolume(nrrd.string()); });
+    EXPECT_TRUE(featuresPly(g) == toolPly);
+    EXPECT_THROW(findFeatures((mDir / "missing.nrrd").string()), IoError);
+}

@@ -22,11 +22,14 @@
 #include "sharpct/error.hpp"
 #include "sharpct/grid.hpp"
 #include "sharpct/interrupt.hpp"
+#include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 #include "sharpct/vertex.hpp"
 #include "sharpct/volume.hpp"
 
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <map>
 #include <optional>
 #include <string>
@@ -88,7 +91,7 @@ struct Features {
     FeatureCounts counts;                 ///< active cubes, vertices per type, fallbacks
     NearIsosurfaceCounts nearIsosurface;  ///< bipolar-edge endpoints and their marks
     double isovalue = 0.0;
-    std::string isovalueSource;           ///< "option" or "iso50"
+    std::string isovalueSource;           ///< "option", "header" or "iso50"
     std::pair<double, double> valueRange; ///< smallest and largest sample
     double minGradient = 0.0;
     Vec3d smoothSigmaVoxels{0.0, 0.0, 0.0};
@@ -107,5 +110,20 @@ struct Features {
 /// isovalue given, one read of the samples; without, two (the statistics pass finds ISO-50).
 Features findFeatures(const VolumeView& volume, const Options& options = {},
                       Interrupter* interrupter = nullptr);
+
+/// The sharp features of a volume file, streamed: any input of `sharpct run` (`.nrrd`/`.nhdr`,
+/// `.mha`/`.mhd`, `.h5[:/dataset]`, `.vgi`, a TIFF folder or glob), read a chunk of planes at a
+/// time, so memory stays bounded by Options::memoryLimitBytes for a volume of any size. The
+/// isovalue: the option, else the header's hint, else ISO-50. The file's spacing, origin and
+/// directions place the features in world millimetres; the same bits as `sharpct run PATH`.
+/// Throws IoError / FormatError naming the file, and as above.
+Features findFeatures(const std::string& path, const Options& options = {},
+                      Interrupter* interrupter = nullptr);
+
+/// The same over any reader: `open` returns a fresh reader of the volume for each pass over
+/// it (the statistics pass, the sample planes, the main pass; forward-only readers start at
+/// the top each time), e.g. a io::VolumeReader of one's own format.
+Features findFeatures(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                      const Options& options = {}, Interrupter* interrupter = nullptr);
 
 }  // namespace sharpct
