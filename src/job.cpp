@@ -18,6 +18,7 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <cmath>
@@ -274,11 +275,70 @@ void writeSummary(io::OutputSet& outputs, const nlohmann::json& summary,
     if (!out) throw IoError(io::publicPath(tmp).string() + ": cannot write summary");
 }
 
+/// The outputs besides features.ply that a run's options ask for, as part.json lists them.
+nlohmann::json partOutputs(const JobOptions& options) {
+    nlohmann::json list = nlohmann::json::array();
+    if (options.writeVertices) list.push_back("vertices.ply");
+    if (options.writeGradients) list.push_back("gradients.h5");
+    return list;
+}
+
+/// A resumed run is the run of its checkpoint: same input file, version, grid, parameters and
+/// outputs. Throws ValueError naming the checkpoint and what differs, before any work.
+void checkSameRunAs(const nlohmann::json& checkpoint, const std::string& input, const nlohmann::json& identity,
+                    const GridGeometry& grid, const nlohmann::json& parameters, const JobOptions& options) {
+    const auto same = [&](const nlohmann::json& theirs, const nlohmann::json& ours, const char* what) {
+        if (theirs != ours)
+            throw ValueError(checkpointDir(options.outputDir).string() + ": a checkpoint of another " + what + " (" +
+                             theirs.dump() + ", this run " + ours.dump() +
+                             "): run without --resume to start afresh (it replaces the checkpoint)");
+    };
+    same(checkpoint["sharpct_version"], version(), "sharpct version");
+    same(checkpoint["input"], input, "input");
+    same(checkpoint["part"]["input_identity"], identity, "input file (size or time)");
+    same(checkpoint["grid"]["dims"], toJson(grid.dims), "grid");
+    same(checkpoint["parameters"], parameters, "parameter set");
+    same(checkpoint["outputs"], partOutputs(options), "set of outputs");
+}
+
+/// A stopped whole run's files so far (closed, under temporary names in `outputs`) become the
+/// first part of a new checkpoint of `outputDir`, with `record` as its part.json.
+void keepAsCheckpoint(io::OutputSet& outputs, const std::filesystem::path& outputDir, const nlohmann::json& record) {
+    const std::filesystem::path dir = checkpointDir(outputDir);
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);  // an earlier checkpoint of this folder
+    io::OutputSet part(dir / "part-1");
+    claimOutputs(part, true);
+    for (const char* name : {"candidates.bin", "vertices.ply", "gradients.h5"}) {
+        const std::filesystem::path from = outputs.tempPath(name);
+        if (from.empty()) continue;
+        const std::filesystem::path to = part.add(name);
+        std::filesystem::rename(from, to, ec);
+        if (ec) throw IoError(io::publicPath(to).string() + ": cannot keep it for the checkpoint: " + ec.message());
+    }
+    writeSummary(part, record, "part.json");
+    part.commit();
+}
+
 }  // namespace
 
 namespace {
-JobReport runJobInArena(const JobOptions& options, int threads);
+
+/// A run that makes a part of a checkpoint's chain (runResume): planes from `from` to the end
+/// of the grid, into options.outputDir as a part folder, checked against `checkpoint` (the
+/// chain's first part.json) before any work.
+struct PartRun {
+    Index from = 0;
+    nlohmann::json checkpoint;
+};
+
+JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun = nullptr);
 JobReport runSinglePassInArena(const JobOptions& options, int threads);
+JobReport runResume(const JobOptions& options, int threads);
+}
+
+std::filesystem::path checkpointDir(const std::filesystem::path& outputDir) {
+    return outputDir / ".sharpct-checkpoint";
 }
 
 JobReport runJob(const JobOptions& options) {
@@ -292,14 +352,15 @@ JobReport runJob(const JobOptions& options) {
     JobReport report;
     arena.execute([&] {
         report = options.stream.singlePass ? runSinglePassInArena(options, threads)
-                                           : runJobInArena(options, threads);
+                 : options.resume         ? runResume(options, threads)
+                                          : runJobInArena(options, threads);
     });
     return report;
 }
 
 namespace {
 
-JobReport runJobInArena(const JobOptions& options, int threads) {
+JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun) {
     using Clock = std::chrono::steady_clock;
     const auto jobStart = Clock::now();
     auto log = [&](const std::string& s) {
@@ -312,9 +373,11 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     // Everything that can fail on bad input happens before the first output file exists:
     // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
     // Without that pass (see below) they fail in the main pass, whose outputs stay temporary.
-    if (options.shard && options.inCore) throw ValueError("--shard streams: drop --in-core");
-    if (options.shard && (options.writeMesh || options.writeVtp))
-        throw ValueError("--shard: mesh and VTP files are made by a single run only (not by a merge yet)");
+    const char* partOf = options.shard ? "--shard" : partRun ? "--resume" : nullptr;
+    if (partOf && options.inCore) throw ValueError(std::string(partOf) + " streams: drop --in-core");
+    if (partOf && (options.writeMesh || options.writeVtp))
+        throw ValueError(std::string(partOf) +
+                         ": mesh and VTP files are made by a single run only (not by a merge yet)");
     Source source(options);
     const std::string inputName = source.name();
     std::unique_ptr<io::VolumeReader> reader = source.open();
@@ -418,18 +481,25 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
     // A shard: its planes of the worked grid, read with the halo their results depend on.
     std::pair<Index, Index> own{0, geom.dims.z}, window = own;
-    if (options.shard) {
-        own = shardPlanes(geom.dims.z, *options.shard);
+    const bool isPart = options.shard || partRun;  // writes a part folder, not outputs
+    if (isPart) {
+        own = options.shard ? shardPlanes(geom.dims.z, *options.shard) : std::pair(partRun->from, geom.dims.z);
         const Index halo = streamHaloPlanes(params);
         window = {std::max<Index>(0, own.first - halo), std::min<Index>(geom.dims.z, own.second + halo)};
         streamOptions.ownedPlanes = std::pair(own.first - window.first, own.second - window.first);
         streamOptions.candidatesOnly = true;
     }
+    streamOptions.resumable = options.resumable && !options.shard && !options.inCore && !options.writeMesh &&
+                              !options.writeVtp;
+    if (partRun) checkSameRunAs(partRun->checkpoint, inputName, detail::inputIdentity(options.input), geom,
+                                parametersJson(params, params.minGradient), options);
 
     io::OutputSet outputs(options.outputDir);
-    claimOutputs(outputs, options.shard.has_value());
+    claimOutputs(outputs, isPart);
     RunResult r;                // in-core results
     StreamResult streamed;      // streaming results
+    std::optional<Index> stoppedAt;  // a resumable run's stop: cube planes below it are done
+    std::string stopMessage;
     std::uint64_t bytesRead = sideBytes;
     double writeSeconds = 0.0;
     std::map<std::string, double> stageSeconds;
@@ -465,7 +535,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         // the statistics pass every sample has been checked for NaN/Inf already.
         reader = source.open();
         if (statsPass) reader->skipSampleCheck();
-        if (options.shard) reader = io::planeWindow(std::move(reader), window.first, window.second);
+        if (isPart) reader = io::planeWindow(std::move(reader), window.first, window.second);
         std::unique_ptr<io::PlyPointWriter> vertices;
         std::unique_ptr<io::VtpWriter> verticesVtp;
         std::unique_ptr<io::GradientH5Writer> gradients;
@@ -481,7 +551,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         partGeom.directions = GridGeometry().directions;
         if (options.writeGradients)
             gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"),
-                                                               options.shard ? partGeom : geom);
+                                                               isPart ? partGeom : geom);
         StreamSinks sinks;
         if (vertices || mesh)
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
@@ -498,7 +568,13 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                 gradients->writeBox({b.lo - shift, b.hi - shift}, g, m);
                 writeSeconds += since(w0);
             };
-        streamed = runStreaming(*reader, params, streamOptions, sinks);
+        try {
+            streamed = runStreaming(*reader, params, streamOptions, sinks);
+        } catch (StreamStopped& stop) {  // a checkpoint: what is done is kept (below)
+            stoppedAt = stop.donePlane;
+            stopMessage = stop.what();
+            streamed = std::move(stop.partial);
+        }
         t0 = Clock::now();
         if (vertices) vertices->close();
         if (verticesVtp) verticesVtp->close();
@@ -509,7 +585,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
         r.features = std::move(streamed.features);
         r.counts = streamed.counts;
         r.nearIsosurface = streamed.nearIsosurface;
-        if (!statsPass && !options.shard) {  // the check the statistics pass would have made, before any commit
+        if (!statsPass && !isPart && !stoppedAt) {  // the check the statistics pass would have made, before any commit
             std::tie(stats.minValue, stats.maxValue) = streamed.valueRange.value();
             chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
                            stats.maxValue, stats.iso50);
@@ -518,7 +594,7 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     startPhase(options, "writing outputs");
     t0 = Clock::now();
     if (mesh) mesh->close();
-    if (options.shard) {  // its sharp candidates, sparsified by the merge
+    if (isPart || stoppedAt) {  // its sharp candidates, sparsified by the merge
         detail::writeCandidates(outputs.add("candidates.bin"), r.features);
     } else {
         io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
@@ -623,10 +699,14 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
     }
     if (options.writeGradients) j["outputs"].push_back("gradients.h5");
     j["peak_rss_bytes"] = peakRssBytes();
-    if (options.shard) {  // what the merge checks, sums and needs (shard.hpp)
+    if (isPart || stoppedAt) {  // what the merge checks, sums and needs (shard.hpp)
+        const ShardSpec shard = options.shard ? *options.shard : ShardSpec{0, 0};  // 0/0: a checkpoint's
         j["part"] = {{"format", detail::kPartFormat},
-                     {"shard", {options.shard->index, options.shard->count}},
-                     {"planes", {own.first, own.second}},
+                     {"shard", {shard.index, shard.count}},
+                     {"planes", {own.first, stoppedAt ? *stoppedAt : own.second}},
+                     // gradients.h5 of a part: in the grid frame from its first plane, or (a
+                     // whole run's, stopped) as the run writes it
+                     {"gradients_frame", isPart ? "grid" : "world"},
                      {"window", {window.first, window.second}},
                      {"input_identity", detail::inputIdentity(options.input)},
                      {"value_range_found", streamed.valueRange.has_value()},
@@ -642,12 +722,71 @@ JobReport runJobInArena(const JobOptions& options, int threads) {
                        {"isosurface_step", sample ? sample->isosurfaceStep : 0.0}}}};
         if (streamed.valueRange) j["value_range"] = {streamed.valueRange->first, streamed.valueRange->second};
         j["outputs"].erase(0);  // features.ply is the merge's
-        writeSummary(outputs, j, "part.json");
-    } else {
-        writeSummary(outputs, j);
+        if (stoppedAt && !isPart) {  // the files so far become the checkpoint's first part
+            keepAsCheckpoint(outputs, options.outputDir, j);
+        } else {
+            writeSummary(outputs, j, "part.json");
+            if (!stoppedAt) stopIfInterrupted(options, "writing its outputs, before putting them in place");
+            outputs.commit();
+        }
+        if (stoppedAt)
+            throw Cancelled(stopMessage + " (" + std::to_string(*stoppedAt) + " of " + std::to_string(geom.dims.z) +
+                            " planes done): a checkpoint is in " +
+                            (partRun ? options.outputDir.parent_path() : checkpointDir(options.outputDir)).string() +
+                            "; run again with --resume to finish");
+        return report;
     }
+    writeSummary(outputs, j);
     stopIfInterrupted(options, "writing its outputs, before putting them in place");
     outputs.commit();
+    std::error_code ec;  // a checkpoint of an earlier run of this folder is stale now
+    std::filesystem::remove_all(checkpointDir(options.outputDir), ec);
+    return report;
+}
+
+/// --resume: the planes the checkpoint lacks as one more part of its chain, then the merge of
+/// the chain into the outputs, and the checkpoint removed. A stop keeps the new part too.
+JobReport runResume(const JobOptions& options, int threads) {
+    namespace fs = std::filesystem;
+    const fs::path dir = checkpointDir(options.outputDir);
+    std::vector<std::pair<int, fs::path>> found;
+    std::error_code ec;
+    if (fs::is_directory(dir, ec))
+        for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
+            const std::string name = e.path().filename().string();
+            if (name.rfind("part-", 0) != 0) continue;
+            if (!fs::exists(e.path() / "part.json")) {  // a part stopped before it kept anything
+                fs::remove_all(e.path(), ec);
+                continue;
+            }
+            found.emplace_back(std::atoi(name.c_str() + 5), e.path());
+        }
+    std::sort(found.begin(), found.end());
+    JobOptions rest = options;
+    rest.resume = false;
+    if (found.empty()) {
+        if (options.log) options.log("sharpct: no checkpoint in " + options.outputDir.string() + ": running from the start");
+        return runJobInArena(rest, threads);
+    }
+    std::vector<fs::path> parts;
+    for (const auto& f : found) parts.push_back(f.second);
+    const nlohmann::json first = detail::readPartRecord(parts.front());
+    const Index from = detail::readPartRecord(parts.back())["part"]["planes"][1].get<Index>();
+    if (options.log)
+        options.log("sharpct: resuming from the checkpoint in " + dir.string() + ": planes " + std::to_string(from) +
+                    " on of " + first["grid"]["dims"][2].dump());
+    rest.outputDir = dir / ("part-" + std::to_string(found.back().first + 1));
+    rest.resumable = true;
+    const PartRun partRun{from, first};
+    runJobInArena(rest, threads, &partRun);
+    parts.push_back(rest.outputDir);
+    MergeOptions merge;
+    merge.outputDir = options.outputDir;
+    merge.log = options.log;
+    merge.commandLine = options.commandLine;
+    merge.engine = "streaming, resumed";
+    JobReport report = detail::mergeChain(parts, merge);
+    fs::remove_all(dir, ec);
     return report;
 }
 

@@ -208,19 +208,25 @@ void mergeGradients(const std::vector<Part>& parts, const GridGeometry& geom, co
         io::GradientH5Reader reader(p.dir / "gradients.h5");
         const GridGeometry& g = reader.geometry();
         const Index z0 = p.j["part"]["planes"][0].get<Index>();
-        if (g.dims.x != geom.dims.x || g.dims.y != geom.dims.y ||
-            g.dims.z != p.j["part"]["planes"][1].get<Index>() - z0)
+        const Index count = p.j["part"]["planes"][1].get<Index>() - z0;
+        // The file's plane 0 is the part's first (a shard's, in the grid frame) or the grid's
+        // (a stopped whole run's, in the world frame as the run writes it).
+        const bool world = p.j["part"].value("gradients_frame", "grid") == "world";
+        const Index first = world ? z0 : 0;
+        if (g.dims.x != geom.dims.x || g.dims.y != geom.dims.y || g.dims.z < first + count)
             throw FormatError((p.dir / "gradients.h5").string() + ": its planes are not the part's");
         const Index slab = std::max<Index>(1, (Index{64} << 20) / (13 * g.dims.x * g.dims.y));
         std::vector<float> grad;
         std::vector<std::uint8_t> marks;
-        for (Index z = 0; z < g.dims.z; z += slab) {
-            const Index z1 = std::min(g.dims.z, z + slab);
+        for (Index z = first; z < first + count; z += slab) {
+            const Index z1 = std::min(first + count, z + slab);
             const std::size_t n = static_cast<std::size_t>((z1 - z) * g.dims.x * g.dims.y);
             grad.resize(3 * n);
             marks.resize(n);
             reader.readPlanes(z, z1, grad.data(), marks.data());
-            writer.writeBox({{0, 0, z0 + z}, {geom.dims.x, geom.dims.y, z0 + z1}}, grad.data(), marks.data());
+            const Box box{{0, 0, z0 + z - first}, {geom.dims.x, geom.dims.y, z0 + z1 - first}};
+            if (world) writer.writeBoxAsStored(box, grad.data(), marks.data());
+            else writer.writeBox(box, grad.data(), marks.data());
         }
     }
     writer.close();
@@ -237,12 +243,10 @@ GridGeometry workedGrid(const nlohmann::json& j) {
     return g;
 }
 
-}  // namespace
-
-JobReport mergeParts(const std::vector<fs::path>& dirs, const MergeOptions& options) {
+/// The outputs of one run from its parts, in plane order (checked by the caller).
+JobReport mergeRun(const std::vector<Part>& parts, const MergeOptions& options) {
     using Clock = std::chrono::steady_clock;
     const auto start = Clock::now();
-    const std::vector<Part> parts = readParts(dirs);
     const nlohmann::json& first = parts.front().j;
     const std::string input = first["input"].get<std::string>();
     if (first["sharpct_version"] != version())
@@ -364,5 +368,34 @@ JobReport mergeParts(const std::vector<fs::path>& dirs, const MergeOptions& opti
     outputs.commit();
     return report;
 }
+
+}  // namespace
+
+JobReport mergeParts(const std::vector<fs::path>& dirs, const MergeOptions& options) {
+    return mergeRun(readParts(dirs), options);
+}
+
+namespace detail {
+
+nlohmann::json readPartRecord(const fs::path& dir) { return readPart(dir).j; }
+
+JobReport mergeChain(const std::vector<fs::path>& dirs, const MergeOptions& options) {
+    if (dirs.empty()) throw ValueError("merge: no parts");
+    std::vector<Part> parts;
+    for (const fs::path& d : dirs) parts.push_back(readPart(d));
+    Index next = 0;
+    for (const Part& p : parts) {
+        checkSameRun(parts.front(), p);
+        if (p.j["part"]["planes"][0].get<Index>() != next)
+            throw FormatError(p.dir.string() + ": its planes do not follow the part before it");
+        next = p.j["part"]["planes"][1].get<Index>();
+    }
+    if (next != parts.front().j["grid"]["dims"][2].get<Index>())
+        throw FormatError(parts.back().dir.string() + ": the parts end at plane " + std::to_string(next) +
+                          ", not at the grid's end");
+    return mergeRun(parts, options);
+}
+
+}  // namespace detail
 
 }  // namespace sharpct

@@ -275,6 +275,8 @@ public:
         const Index chunks = (n.z - 1 + lastOffset + bz - 1) / bz;
         mResult.chunks = chunks;
         mResult.ringPlanes = mLayout.largestRingPlanes(bz);
+        mNearByPlane.assign(static_cast<std::size_t>(n.z), {});
+        mChunkCounts.assign(static_cast<std::size_t>(chunks), {});
         mSeconds.assign(mLayout.stages.size() + 1, 0.0);
         mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
 
@@ -307,9 +309,12 @@ public:
             // planes before the grid, and count nothing). Throwing cancels the graph;
             // wait_for_all rethrows it.
             const double done = std::clamp(double(collected * bz - lastOffset) / double(n.z - 1), 0.0, 1.0);
-            if (mOptions.interrupter && mOptions.interrupter->wasInterrupted(done))
-                throw Cancelled("run cancelled after chunk " + std::to_string(collected) + " of " +
-                                std::to_string(chunks));
+            if (mOptions.interrupter && mOptions.interrupter->wasInterrupted(done)) {
+                const std::string what = "run cancelled after chunk " + std::to_string(collected) + " of " +
+                                         std::to_string(chunks);
+                if (mOptions.resumable && !mLayout.singlePass) stopped(collected, what);
+                throw Cancelled(what);
+            }
             return flow::continue_msg();
         });
         // A serial node runs one message at a time but may pass its results on out of order;
@@ -333,6 +338,8 @@ public:
         // An exception in any node cancels the graph and is rethrown here.
         g.wait_for_all();
 
+        mResult.nearIsosurface = nearCounts(0, n.z);
+        mResult.counts = featureCounts(chunks);
         for (std::size_t s = 0; s < mLayout.stages.size(); ++s)
             mResult.stageSeconds[mLayout.stages[s].name] = mSeconds[s];
         mResult.stageSeconds["collect"] = mSeconds.back();
@@ -355,6 +362,40 @@ private:
     }
 
     const BandSpans* band() const { return mParams.bandLimited ? &mBand : nullptr; }
+
+    /// Near-isosurface counts of vertex planes [z0, z1).
+    NearIsosurfaceCounts nearCounts(Index z0, Index z1) const {
+        NearIsosurfaceCounts sum;
+        for (Index z = z0; z < z1; ++z) {
+            const NearIsosurfaceCounts& c = mNearByPlane[static_cast<std::size_t>(z)];
+            sum.vertices += c.vertices;
+            sum.gradientsDefined += c.gradientsDefined;
+            sum.findReliable += c.findReliable;
+            sum.reliable += c.reliable;
+        }
+        return sum;
+    }
+    /// Feature counts of the feature stage's first `chunks` chunks.
+    FeatureCounts featureCounts(Index chunks) const {
+        FeatureCounts sum;
+        for (Index k = 0; k < chunks; ++k) sum += mChunkCounts[static_cast<std::size_t>(k)];
+        return sum;
+    }
+    /// A resumable run's stop after `collected` chunks: throws StreamStopped with what is done
+    /// (cube planes below the feature stage's last delivered chunk), or returns when nothing is.
+    void stopped(Index collected, const std::string& what) {
+        const Index3 n = mGeom.dims;
+        const Index lo = mOptions.ownedPlanes ? mOptions.ownedPlanes->first : 0;
+        const Index hi = mOptions.ownedPlanes ? mOptions.ownedPlanes->second : n.z;
+        const Index done = std::clamp<Index>(collected * mBrick.z - mLayout.featureOffset, lo, hi);
+        if (done <= lo || done >= hi) return;  // nothing to keep, or nothing left to do
+        StreamResult partial = mResult;
+        partial.features = mCandidates;
+        partial.nearIsosurface = nearCounts(lo, done);
+        partial.counts = featureCounts(collected);
+        partial.valueRange = mRange;
+        throw StreamStopped(what, done + mGeom.indexBase.z, std::move(partial));
+    }
     /// The part of a chunk (of vertices or cubes) whose results are this run's.
     Box owned(Box chunk) const {
         if (const auto& own = mOptions.ownedPlanes) {
@@ -434,8 +475,9 @@ private:
                                      ReliabilityTest::FindReliable, mMarks[0], band(),
                                      radii.findReliable);
                 });
-                mResult.nearIsosurface.findReliable +=
-                    countReliableNear(mGradients.flags, mMarks[0], owned(chunk), rowFlags());
+                for (Index z = owned(chunk).lo.z; z < owned(chunk).hi.z; ++z)  // per plane: a checkpoint's share
+                    mNearByPlane[static_cast<std::size_t>(z)].findReliable += countReliableNear(
+                        mGradients.flags, mMarks[0], {{0, 0, z}, {chunk.hi.x, chunk.hi.y, z + 1}}, rowFlags());
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
@@ -508,10 +550,10 @@ private:
     void finalMarks(const Box& chunk) {
         const BoxArray<std::uint8_t>& marks = mMarks.back();
         markBitsInto(mGradients.flags, marks, chunk, mMarkBits, mParams.features.select.componentNearSurface);
-        NearIsosurfaceCounts& c = mResult.nearIsosurface;
         const Box mine = owned(chunk);
         for (Index z = mine.lo.z; z < mine.hi.z; ++z)
             for (Index y = mine.lo.y; y < mine.hi.y; ++y) {
+                NearIsosurfaceCounts& c = mNearByPlane[static_cast<std::size_t>(z)];
                 if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
                 const detail::RowNearCounts row =
                     detail::countNear(mGradients.flags.data() + mGradients.flags.offset({0, y, z}),
@@ -555,7 +597,7 @@ private:
         std::size_t total = 0;
         for (std::size_t i = 0; i < t.size(); ++i) {
             total += mTileVertices[i].size();
-            mResult.counts += counts[i];
+            mChunkCounts[static_cast<std::size_t>(k)] += counts[i];
         }
         out.reserve(total);
         mergeInCubeOrder(t, chunk, out);
@@ -615,6 +657,8 @@ private:
     std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
     std::vector<std::vector<IsoVertex>> mTileVertices;  // the feature stage's, per tile
     std::vector<IsoVertex> mCandidates;
+    std::vector<NearIsosurfaceCounts> mNearByPlane;  // per vertex plane (a checkpoint takes a prefix)
+    std::vector<FeatureCounts> mChunkCounts;         // per feature-stage chunk
     std::vector<double> mSeconds;
     std::mutex mRangeGuard;                          // classify tiles merge their ranges
     std::optional<std::pair<double, double>> mRange;

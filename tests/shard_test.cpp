@@ -232,3 +232,73 @@ TEST_F(Shards, RunRefusesShardsItCannotMake) {
     refused("--shard 1/2 --in-core", "--shard streams");
     refused("--shard 1/2 --write mesh", "single run only");
 }
+
+// --- Stop and resume (JobOptions::resumable / resume): a checkpoint is a chain of parts.
+
+TEST_F(Shards, AStopKeepsACheckpointAndResumeFinishesWithTheSameBytes) {
+    const fs::path in = phantom();
+    const std::string opts = " -q --write vertices,gradients --brick 1000,8,2";
+    ASSERT_EQ(run("run " + in.string() + " -o " + (mDir / "single").string() + opts).exitCode, 0);
+    for (int stopAt : {15, 27, 40}) {  // the feature stage delivers from chunk 12 on
+        SCOPED_TRACE(stopAt);
+        const fs::path out = mDir / ("out" + std::to_string(stopAt));
+        const Result stopped = run("run " + in.string() + " -o " + out.string() + opts +
+                                   " --stop-after-chunk " + std::to_string(stopAt));
+        EXPECT_EQ(stopped.exitCode, 2);
+        EXPECT_NE(stopped.err.find("a checkpoint is in"), std::string::npos) << stopped.err;
+        EXPECT_FALSE(fs::exists(out / "features.ply"));
+        EXPECT_TRUE(fs::exists(out / ".sharpct-checkpoint" / "part-1" / "part.json"));
+        // Stopped once more while resuming, then finished.
+        EXPECT_EQ(run("run " + in.string() + " -o " + out.string() + opts + " --resume --stop-after-chunk 9").exitCode, 2);
+        const Result resumed = run("run " + in.string() + " -o " + out.string() + opts + " --resume");
+        ASSERT_EQ(resumed.exitCode, 0) << resumed.err;
+        expectSame(mDir / "single", out, {"features.ply", "vertices.ply", "gradients.h5"});
+        EXPECT_FALSE(fs::exists(out / ".sharpct-checkpoint"));
+        for (const auto& e : fs::directory_iterator(out))  // no temporaries either
+            EXPECT_NE(e.path().filename().string()[0], '.') << e.path();
+    }
+}
+
+TEST_F(Shards, AStopLeavesTheEarlierOutputsAndResumeRefusesAnotherRunsCheckpoint) {
+    const fs::path in = rotatedCube();
+    const fs::path out = mDir / "out";
+    const std::string opts = " -q --write vertices --brick 1000,8,1";
+    ASSERT_EQ(run("run " + in.string() + " -o " + out.string() + opts + " --alpha0 3").exitCode, 0);
+    const std::string earlier = slurp(out / "features.ply") + slurp(out / "summary.json");
+    ASSERT_EQ(run("run " + in.string() + " -o " + out.string() + opts + " --stop-after-chunk 40").exitCode, 2);
+    ASSERT_TRUE(fs::exists(out / ".sharpct-checkpoint" / "part-1" / "part.json"));
+    EXPECT_EQ(slurp(out / "features.ply") + slurp(out / "summary.json"), earlier);  // untouched
+    const Result other = run("run " + in.string() + " -o " + out.string() + opts + " --resume --alpha0 3");
+    EXPECT_EQ(other.exitCode, 2);
+    EXPECT_NE(other.err.find("a checkpoint of another parameter set"), std::string::npos) << other.err;
+    const Result vertices = run("run " + in.string() + " -o " + out.string() + " -q --brick 1000,8,1 --resume");
+    EXPECT_NE(vertices.err.find("a checkpoint of another set of outputs"), std::string::npos) << vertices.err;
+    EXPECT_EQ(slurp(out / "features.ply") + slurp(out / "summary.json"), earlier);
+    // A run without --resume starts afresh and drops the checkpoint; --resume without one runs.
+    ASSERT_EQ(run("run " + in.string() + " -o " + out.string() + opts).exitCode, 0);
+    EXPECT_FALSE(fs::exists(out / ".sharpct-checkpoint"));
+    ASSERT_EQ(run("run " + in.string() + " -o " + (mDir / "fresh").string() + opts + " --resume").exitCode, 0);
+    expectSame(out, mDir / "fresh", {"features.ply", "vertices.ply"});
+}
+
+TEST_F(Shards, SigtermMidRunThenResumeGivesTheSameBytes) {
+    const fs::path in = mDir / "big.nrrd";  // a run long enough for a signal to land in it
+    ASSERT_EQ(run("phantom block -o " + in.string() + " --dims 128,128,96 --axis 1,2,3 --angle 30").exitCode, 0);
+    const std::string opts = " -q --write vertices,gradients --threads 1 --brick 1000,4,1";
+    ASSERT_EQ(run("run " + in.string() + " -o " + (mDir / "single").string() + opts).exitCode, 0);
+    const fs::path out = mDir / "out";
+    bool checkpointed = false;
+    for (int delayMs = 40; delayMs <= 640 && !checkpointed; delayMs *= 2) {  // until a stop lands mid-run
+        fs::remove_all(out);
+        const std::string cmd = "(" + std::string(SHARPCT_CLI) + " run " + in.string() + " -o " + out.string() + opts +
+                                " 2>/dev/null & pid=$!; sleep " + std::to_string(delayMs / 1000.0) +
+                                "; kill -TERM $pid; wait $pid; exit $?)";
+        const int status = std::system(cmd.c_str());
+        checkpointed = fs::exists(out / ".sharpct-checkpoint" / "part-1" / "part.json");
+        if (checkpointed) EXPECT_EQ(WEXITSTATUS(status), 2);
+    }
+    if (!checkpointed) GTEST_SKIP() << "no SIGTERM landed in the main pass of this run";
+    const Result resumed = run("run " + in.string() + " -o " + out.string() + opts + " --resume");
+    ASSERT_EQ(resumed.exitCode, 0) << resumed.err;
+    expectSame(mDir / "single", out, {"features.ply", "vertices.ply", "gradients.h5"});
+}

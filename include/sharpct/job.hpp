@@ -57,7 +57,19 @@ struct JobOptions {
     /// asked for, vertices.ply and gradients.h5 of its planes) for mergeParts (shard.hpp),
     /// which makes the outputs of the whole run. Streaming only; no mesh or VTP files.
     std::optional<ShardSpec> shard;
+    /// A stop (the interrupter) in the main pass of a streaming run keeps what is done as a
+    /// checkpoint in outputDir/.sharpct-checkpoint (a part folder of the planes done, shard.hpp)
+    /// instead of discarding it; the run still ends with Cancelled and no new outputs. Not for
+    /// shards, meshes or VTP files.
+    bool resumable = false;
+    /// Continue from outputDir's checkpoint: compute the planes it lacks, then merge into the
+    /// outputs of one whole run, byte for byte. Refused for a checkpoint of another input,
+    /// version or parameters; without a checkpoint, a plain run.
+    bool resume = false;
 };
+
+/// The checkpoint folder of an output folder.
+std::filesystem::path checkpointDir(const std::filesystem::path& outputDir);
 
 struct JobReport {
     nlohmann::json summary;  ///< what summary.json holds

@@ -63,6 +63,14 @@ constexpr int kPartFormat = 1;
 void writeCandidates(const std::filesystem::path& path, const std::vector<IsoVertex>& candidates);
 std::vector<IsoVertex> readCandidates(const std::filesystem::path& path);
 
+/// The record (part.json) of a finished part folder; throws ValueError naming the folder if
+/// it is not one.
+nlohmann::json readPartRecord(const std::filesystem::path& dir);
+
+/// mergeParts for the parts of a checkpoint's chain (job.hpp, JobOptions::resume): given in
+/// plane order, each following the one before, from plane 0 to the grid's end.
+JobReport mergeChain(const std::vector<std::filesystem::path>& parts, const MergeOptions& options);
+
 /// What identifies an input file beyond its name: size and modification time of the file
 /// (for `f.h5:/ds`, of f.h5; for a folder of slices, of the folder), null for the demo.
 nlohmann::json inputIdentity(const std::string& spec);

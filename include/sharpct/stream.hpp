@@ -74,6 +74,9 @@ struct StreamOptions {
     /// StreamResult::features holds the sharp candidates in cube order, not sparsified (a
     /// shard's: the merge sparsifies every shard's together).
     bool candidatesOnly = false;
+    /// A stop asked by the interrupter throws StreamStopped (what was done before it) instead
+    /// of a plain Cancelled, so that the caller can keep it as a checkpoint (shard.hpp).
+    bool resumable = false;
 };
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
@@ -96,6 +99,18 @@ struct StreamResult {
     std::uint64_t estimatedBytes = 0;            ///< resident estimate the limit was checked on
     /// Smallest and largest sample, with StreamOptions::findValueRange.
     std::optional<std::pair<double, double>> valueRange;
+};
+
+/// A resumable run stopped by its interrupter after a chunk: everything before cube plane
+/// `donePlane` (of the reader's grid) is done. `partial` holds what a shard of vertex and cube
+/// planes [ownedPlanes.first, donePlane) would have made (its vertices went to the sinks):
+/// the sharp candidates unsparsified, the counts of those planes, the value range so far.
+class StreamStopped : public Cancelled {
+public:
+    StreamStopped(const std::string& what, Index done, StreamResult result)
+        : Cancelled(what), donePlane(done), partial(std::move(result)) {}
+    Index donePlane;
+    StreamResult partial;
 };
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).

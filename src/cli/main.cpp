@@ -91,8 +91,13 @@ public:
     }
     bool wasInterrupted(double fraction) override {
         draw(fraction, false);
+        if (mPhase == "main pass" && mStopAfterChunks > 0 && ++mMainPassAsks == mStopAfterChunks) {
+            gSignal = SIGTERM;  // the testing aid: as if SIGTERM came now
+        }
         return gSignal != 0;
     }
+    /// Testing aid: behave as if SIGTERM arrived after chunk `n` of the main pass.
+    void stopAfterChunk(Index n) { mStopAfterChunks = n; }
     static const char* name() { return gSignal == SIGINT ? "SIGINT" : "SIGTERM"; }
     /// Ends a progress line drawn on the terminal, so that the next message starts a line.
     void endLine() {
@@ -117,6 +122,7 @@ private:
         mDrawn = true;
     }
     struct sigaction mOldInt {}, mOldTerm {};
+    Index mStopAfterChunks = 0, mMainPassAsks = 0;
     bool mProgress = false, mDrawn = false;
     std::string mPhase;
     Clock::time_point mPhaseStart{}, mLastDraw{};
@@ -148,6 +154,8 @@ int runCommand(const std::vector<std::string>& args) {
                 "gradient_count)")
         ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
         ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
+        ("resume", "continue the run stopped (SIGINT, SIGTERM) in -o DIR from its checkpoint "
+                   "(DIR/.sharpct-checkpoint); without one, run from the start")
         ("shard", po::value<std::string>(),
          "I/N: compute shard I of N (contiguous ranges of z planes, e.g. a Slurm array task) into "
          "-o as a part folder; 'sharpct merge' joins the N parts into the run's outputs")
@@ -162,7 +170,8 @@ int runCommand(const std::vector<std::string>& args) {
         ("quiet,q", "print nothing but errors");
     po::options_description hidden;
     hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk")
-        ("inject-failure-rank", po::value<int>(), "testing aid: under MPI, only this rank fails");
+        ("inject-failure-rank", po::value<int>(), "testing aid: under MPI, only this rank fails")
+        ("stop-after-chunk", po::value<Index>(), "testing aid: stop as if by SIGTERM after this chunk");
     po::options_description visible;
     visible.add(general).add(geometryOptions()).add(rawInputOptions()).add(algorithmOptions());
     po::options_description all;
@@ -207,8 +216,12 @@ int runCommand(const std::vector<std::string>& args) {
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
     if (vm.count("inject-failure")) job.stream.injectFailureAtChunk = vm["inject-failure"].as<Index>();
     job.outputDir = vm["output"].as<std::string>();
+    job.resume = vm.count("resume") > 0;
+    job.resumable = !batch;  // a stop keeps a checkpoint in DIR
+    if (job.resume && batch) throw ValueError("--resume: one input at a time");
     if (vm.count("shard")) {
         if (batch) throw ValueError("--shard: one input at a time");
+        if (job.resume) throw ValueError("--resume: not for a shard (rerun the shard)");
         job.shard = parseShard(vm["shard"].as<std::string>());
     }
     if (vm.count("isovalue")) job.isovalue = vm["isovalue"].as<double>();
@@ -239,6 +252,7 @@ int runCommand(const std::vector<std::string>& args) {
             std::cerr << s << "\n";
         };
     job.stream.interrupter = &stopSignals;
+    if (vm.count("stop-after-chunk")) stopSignals.stopAfterChunk(vm["stop-after-chunk"].as<Index>());
     if (batch)
         return runBatch(planBatch(inputs, job.outputDir), job.outputDir, job,
                         {vm.count("keep-going") > 0});
@@ -246,9 +260,13 @@ int runCommand(const std::vector<std::string>& args) {
     try {
         const int failRank = vm.count("inject-failure-rank") ? vm["inject-failure-rank"].as<int>() : -1;
         report = runRanks(*gMpi, job, stopSignals, failRank);
-    } catch (const Cancelled&) {
-        throw Cancelled(std::string("run: stopped by ") + StopSignals::name() + "; nothing written to " +
-                        job.outputDir.string() + " (its earlier outputs, if any, are as they were)");
+    } catch (const Cancelled& c) {
+        const std::string what = c.what();
+        const std::size_t kept = what.find("planes done): a checkpoint");
+        throw Cancelled(std::string("run: stopped by ") + StopSignals::name() + "; " +
+                        (kept != std::string::npos ? what.substr(what.rfind('(', kept)) + ";"
+                                                   : std::string("nothing written to ") + job.outputDir.string() + ";") +
+                        " the earlier outputs of " + job.outputDir.string() + ", if any, are as they were");
     }
     stopSignals.endLine();
     if (!quiet && job.stream.singlePass) {  // the baseline finds nothing: say what it did

@@ -192,6 +192,16 @@ const GridGeometry& GradientH5Writer::geometry() const { return mImpl->geometry;
 
 void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
                                 const std::uint8_t* reliable) {
+    write(box, gradientXYZ, reliable, true);
+}
+
+void GradientH5Writer::writeBoxAsStored(const Box& box, const float* gradientXYZ,
+                                        const std::uint8_t* reliable) {
+    write(box, gradientXYZ, reliable, false);
+}
+
+void GradientH5Writer::write(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable,
+                             bool toWorld) {
     silenceHdf5();
     if (!mImpl || !mImpl->file.valid())
         throw IoError("gradients file '" + (mImpl ? mImpl->path.string() : std::string()) +
@@ -204,7 +214,7 @@ void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
         throw ValueError("gradients file '" + mImpl->path.string() + "': null data for box " +
                          boxText(box));
     const GridGeometry& g = mImpl->geometry;
-    if (!g.axisAligned()) {  // world gradient = D g (D orthonormal)
+    if (toWorld && !g.axisAligned()) {  // world gradient = D g (D orthonormal)
         mImpl->rotated.resize(static_cast<std::size_t>(box.count()) * 3);
         for (std::size_t i = 0; i < mImpl->rotated.size(); i += 3) {
             const Vec3d w = g.worldVector({gradientXYZ[i], gradientXYZ[i + 1], gradientXYZ[i + 2]});

@@ -62,12 +62,15 @@ public:
     /// wins) and come in any order. Throws ValueError for a box outside the grid, IoError on
     /// a write failure or after close().
     void writeBox(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
+    /// As writeBox, for gradients already in world axes (read back from such a file).
+    void writeBoxAsStored(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
     /// Flushes and closes the file. Throws IoError on failure. A second call does nothing.
     void close();
 
     const GridGeometry& geometry() const;
 
 private:
+    void write(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable, bool toWorld);
     struct Impl;
     std::unique_ptr<Impl> mImpl;
 };

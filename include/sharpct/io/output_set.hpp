@@ -95,6 +95,12 @@ public:
     void abandon() noexcept;
 
     const std::filesystem::path& dir() const { return mDir; }
+    /// The temporary path of an added output, or empty if finalName was not added.
+    std::filesystem::path tempPath(const std::string& finalName) const {
+        for (const Entry& e : mEntries)
+            if (e.finalName == finalName) return e.tempPath;
+        return {};
+    }
     /// Final path of an added output (DIR/finalName).
     std::filesystem::path finalPath(const std::string& finalName) const { return mDir / finalName; }
     bool committed() const { return mState == State::Committed; }
