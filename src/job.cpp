@@ -478,7 +478,10 @@ JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* p
     StreamOptions streamOptions = options.stream;
     streamOptions.writesGradients = options.writeGradients;
     streamOptions.findValueRange = !statsPass;
-    if (!options.inCore) chooseBrick(info, params, streamOptions);  // fails before any output
+    // Columns where the whole cross-section does not fit the memory limit (or as asked).
+    Index3 columns = options.columns;
+    if (!options.inCore && columns.x <= 0) columns = chooseColumns(info, params, streamOptions);
+    if (!options.inCore && columns.x <= 0) chooseBrick(info, params, streamOptions);  // fails before any output
     // A shard: its planes of the worked grid, read with the halo their results depend on.
     std::pair<Index, Index> own{0, geom.dims.z}, window = own;
     const bool isPart = options.shard || partRun;  // writes a part folder, not outputs
@@ -490,7 +493,7 @@ JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* p
         streamOptions.candidatesOnly = true;
     }
     streamOptions.resumable = options.resumable && !options.shard && !options.inCore && !options.writeMesh &&
-                              !options.writeVtp;
+                              !options.writeVtp && columns.x <= 0;
     if (partRun) checkSameRunAs(partRun->checkpoint, inputName, detail::inputIdentity(options.input), geom,
                                 parametersJson(params, params.minGradient), options);
 
@@ -569,7 +572,17 @@ JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* p
                 writeSeconds += since(w0);
             };
         try {
-            streamed = runStreaming(*reader, params, streamOptions, sinks);
+            if (columns.x > 0) {
+                const auto open = [&] {
+                    std::unique_ptr<io::VolumeReader> in = source.open();
+                    if (statsPass) in->skipSampleCheck();
+                    return isPart ? io::planeWindow(std::move(in), window.first, window.second) : std::move(in);
+                };
+                streamed = runStreamingColumns(open, params, streamOptions, sinks, columns, outputs.dir().string());
+                bytesRead += streamed.bytesRead;
+            } else {
+                streamed = runStreaming(*reader, params, streamOptions, sinks);
+            }
         } catch (StreamStopped& stop) {  // a checkpoint: what is done is kept (below)
             stoppedAt = stop.donePlane;
             stopMessage = stop.what();
@@ -681,6 +694,8 @@ JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* p
                                            ? options.stream.memoryLimitBytes
                                            : defaultMemoryLimit();
         engine["estimated_resident_bytes"] = streamed.estimatedBytes;
+        if (columns.x > 0) engine["columns"] = {{"size", {columns.x, columns.y}}, {"count", streamed.columns},
+                                                {"halo_voxels", streamHaloColumns(params)}};
     }
     engine["band_limited"] = params.bandLimited;
     j["engine"] = engine;

@@ -5,6 +5,9 @@
 #include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
 #include "sharpct/error.hpp"
+#include "sharpct/io/plane_window.hpp"
+#include "sharpct/sparsify.hpp"
+#include "io/record_file.hpp"
 #include "sharpct/smooth.hpp"
 #include "sharpct/stats.hpp"
 
@@ -18,6 +21,7 @@
 #include <cstdio>
 #include <memory>
 #include <mutex>
+#include <tuple>
 #include <type_traits>
 
 namespace sharpct {
@@ -402,6 +406,12 @@ private:
             chunk.lo.z = std::max(chunk.lo.z, own->first);
             chunk.hi.z = std::max(chunk.lo.z, std::min(chunk.hi.z, own->second));
         }
+        if (const auto& cols = mOptions.ownedColumns) {
+            for (int d = 0; d < 2; ++d) {
+                chunk.lo[d] = std::max(chunk.lo[d], cols->lo[d]);
+                chunk.hi[d] = std::max(chunk.lo[d], std::min(chunk.hi[d], cols->hi[d]));
+            }
+        }
         return chunk;
     }
     /// Per-row flags of the band (RowFlag), when it is computed.
@@ -475,9 +485,9 @@ private:
                                      ReliabilityTest::FindReliable, mMarks[0], band(),
                                      radii.findReliable);
                 });
-                for (Index z = owned(chunk).lo.z; z < owned(chunk).hi.z; ++z)  // per plane: a checkpoint's share
-                    mNearByPlane[static_cast<std::size_t>(z)].findReliable += countReliableNear(
-                        mGradients.flags, mMarks[0], {{0, 0, z}, {chunk.hi.x, chunk.hi.y, z + 1}}, rowFlags());
+                for (Box mine = owned(chunk); mine.lo.z < mine.hi.z; ++mine.lo.z)  // per plane: a checkpoint's share
+                    mNearByPlane[static_cast<std::size_t>(mine.lo.z)].findReliable += countReliableNear(
+                        mGradients.flags, mMarks[0], {mine.lo, {mine.hi.x, mine.hi.y, mine.lo.z + 1}}, rowFlags());
                 break;
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
@@ -556,8 +566,8 @@ private:
                 NearIsosurfaceCounts& c = mNearByPlane[static_cast<std::size_t>(z)];
                 if (rowFlags() && !(mRowNear({0, y, z}) & kRowHasNear)) continue;
                 const detail::RowNearCounts row =
-                    detail::countNear(mGradients.flags.data() + mGradients.flags.offset({0, y, z}),
-                                      marks.data() + marks.offset({0, y, z}), chunk.hi.x);
+                    detail::countNear(mGradients.flags.data() + mGradients.flags.offset({mine.lo.x, y, z}),
+                                      marks.data() + marks.offset({mine.lo.x, y, z}), mine.hi.x - mine.lo.x);
                 c.vertices += row.near;
                 c.gradientsDefined += row.defined;
                 c.reliable += row.marked;
@@ -692,6 +702,165 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
 
 Index streamHaloPlanes(const Parameters& params) {
     return StageLayout(params, false).featureOffset + 2;
+}
+
+Index streamHaloColumns(const Parameters& params) {
+    const StageLayout layout(params, false);
+    const Index xy = layout.smoothing.active()
+                         ? std::max(layout.smoothing.radius(0), layout.smoothing.radius(1))
+                         : 0;
+    return layout.featureOffset - layout.smoothOffset + xy + 2;
+}
+
+Index3 chooseColumns(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options) {
+    const GridGeometry& geom = info.geometry;
+    const auto fits = [&](Index cx, Index cy) {
+        io::VolumeInfo window = info;
+        window.geometry.dims.x = cx;
+        window.geometry.dims.y = cy;
+        StreamOptions o = options;
+        o.brick = {0, 0, 0};
+        try {
+            chooseBrick(window, params, o);
+            return true;
+        } catch (const ValueError&) {
+            return false;
+        }
+    };
+    if (fits(geom.dims.x, geom.dims.y)) return {0, 0, 0};
+    const Index h = streamHaloColumns(params);
+    for (Index c = (std::max(geom.dims.x, geom.dims.y) / 16) * 16; c >= 16; c -= 16)
+        if (fits(std::min(geom.dims.x, c + 2 * h), std::min(geom.dims.y, c + 2 * h))) return {c, c, 0};
+    try {
+        chooseBrick(info, params, options);  // throws, naming what the whole cross-section needs
+    } catch (const ValueError& e) {
+        throw ValueError(std::string(e.what()) + "; columns of 16 x 16 vertices do not fit either");
+    }
+    return {0, 0, 0};
+}
+
+namespace {
+
+/// A column's vertices in a scratch file, read back in order a row of cubes at a time.
+class ColumnVertices {
+public:
+    ColumnVertices(const std::string& dir, const Box& own)
+        : mOwn(own), mFile(detail::openScratch(dir, dir + "/vertices", "column scratch file")) {}
+    ~ColumnVertices() {
+        if (mFile) std::fclose(mFile);
+    }
+    ColumnVertices(const ColumnVertices&) = delete;
+    ColumnVertices& operator=(const ColumnVertices&) = delete;
+
+    const Box& own() const { return mOwn; }
+    void write(const std::vector<IsoVertex>& v) {
+        if (!v.empty() && std::fwrite(v.data(), sizeof(IsoVertex), v.size(), mFile) != v.size())
+            throw IoError("column scratch file: cannot write (disk full?)");
+    }
+    void rewind() {
+        if (std::fflush(mFile) != 0 || std::fseek(mFile, 0, SEEK_SET) != 0)
+            throw IoError("column scratch file: cannot read back");
+    }
+    /// Appends this column's vertices of cube row (y, z) to out.
+    void takeRow(Index y, Index z, std::vector<IsoVertex>& out) {
+        for (;;) {
+            if (mNext == mFilled) {
+                if (mEnd) return;
+                mFilled = std::fread(mBuffer.data(), sizeof(IsoVertex), mBuffer.size(), mFile);
+                mNext = 0;
+                mEnd = mFilled < mBuffer.size();
+                if (mFilled == 0) return;
+            }
+            const IsoVertex& v = mBuffer[mNext];
+            if (v.cube.z != z || v.cube.y != y) return;
+            out.push_back(v);
+            ++mNext;
+        }
+    }
+
+private:
+    Box mOwn;
+    std::FILE* mFile;
+    std::vector<IsoVertex> mBuffer = std::vector<IsoVertex>(4096);
+    std::size_t mNext = 0, mFilled = 0;
+    bool mEnd = false;
+};
+
+}  // namespace
+
+StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                                 const Parameters& params, const StreamOptions& options,
+                                 const StreamSinks& sinks, const Index3& column,
+                                 const std::string& scratchDir) {
+    const io::VolumeInfo info = open()->info();
+    const GridGeometry& geom = info.geometry;  // the reader's grid (a shard's window, say)
+    const Index3 n = geom.dims;
+    if (column.x < 1 || column.y < 1) throw ValueError(info.sourcePath + ": columns must be at least 1 x 1");
+    const Index h = streamHaloColumns(params);
+    std::vector<std::unique_ptr<ColumnVertices>> cols;
+    StreamResult total;
+    std::vector<IsoVertex> candidates;
+    for (Index y0 = 0; y0 < n.y; y0 += column.y)
+        for (Index x0 = 0; x0 < n.x; x0 += column.x) {
+            const Box own{{x0, y0, 0}, {std::min(n.x, x0 + column.x), std::min(n.y, y0 + column.y), n.z}};
+            const Box window{{std::max<Index>(0, x0 - h), std::max<Index>(0, y0 - h), 0},
+                             {std::min(n.x, own.hi.x + h), std::min(n.y, own.hi.y + h), n.z}};
+            std::unique_ptr<io::VolumeReader> reader = io::boxWindow(open(), window);
+            StreamOptions o = options;
+            o.ownedColumns = Box{own.lo - window.lo, own.hi - window.lo};
+            o.candidatesOnly = true;
+            o.resumable = false;
+            o.brick = {options.brick.x, options.brick.y, options.brick.z};
+            auto col = std::make_unique<ColumnVertices>(scratchDir, own);
+            StreamSinks s;
+            s.gradients = sinks.gradients;  // boxes in the reported grid's indices already
+            if (sinks.vertices) s.vertices = [&c = *col](const std::vector<IsoVertex>& v) { c.write(v); };
+            StreamResult r = runStreaming(*reader, params, o, s);
+            candidates.insert(candidates.end(), r.features.begin(), r.features.end());
+            total.counts += r.counts;
+            total.nearIsosurface.vertices += r.nearIsosurface.vertices;
+            total.nearIsosurface.gradientsDefined += r.nearIsosurface.gradientsDefined;
+            total.nearIsosurface.findReliable += r.nearIsosurface.findReliable;
+            total.nearIsosurface.reliable += r.nearIsosurface.reliable;
+            for (const auto& [stage, sec] : r.stageSeconds) total.stageSeconds[stage] += sec;
+            if (r.valueRange)
+                total.valueRange = total.valueRange ? std::pair(std::min(total.valueRange->first, r.valueRange->first),
+                                                                std::max(total.valueRange->second, r.valueRange->second))
+                                                    : *r.valueRange;
+            total.brick = r.brick;
+            total.chunks += r.chunks;
+            total.bricks += r.bricks;
+            total.ringPlanes = std::max(total.ringPlanes, r.ringPlanes);
+            total.estimatedBytes = std::max(total.estimatedBytes, r.estimatedBytes);
+            total.bytesRead += reader->bytesRead();
+            ++total.columns;
+            cols.push_back(std::move(col));
+        }
+    // Global cube order (z, y, x): a row of cubes is the same row of each column of its band
+    // of columns, taken in x order (each column's file is in its own cube order).
+    if (sinks.vertices) {
+        for (auto& c : cols) c->rewind();
+        std::vector<IsoVertex> row;
+        const Index3 base = geom.indexBase;
+        for (Index z = 0; z + 1 < n.z; ++z) {
+            for (std::size_t band = 0; band < cols.size();) {
+                std::size_t end = band;
+                while (end < cols.size() && cols[end]->own().lo.y == cols[band]->own().lo.y) ++end;
+                row.clear();
+                for (Index y = cols[band]->own().lo.y; y < cols[band]->own().hi.y; ++y)
+                    for (std::size_t i = band; i < end; ++i) cols[i]->takeRow(y + base.y, z + base.z, row);
+                if (!row.empty()) sinks.vertices(row);
+                band = end;
+            }
+        }
+    }
+    if (options.interrupter) options.interrupter->start("sparsification");
+    std::sort(candidates.begin(), candidates.end(), [](const IsoVertex& a, const IsoVertex& b) {
+        return std::tie(a.cube.z, a.cube.y, a.cube.x) < std::tie(b.cube.z, b.cube.y, b.cube.x);
+    });
+    total.features = options.candidatesOnly ? std::move(candidates)
+                                            : sparsify(candidates, params.sparsify, geom.spacingMm);
+    return total;
 }
 
 std::uint64_t defaultMemoryLimit() {

@@ -302,3 +302,39 @@ TEST_F(Shards, SigtermMidRunThenResumeGivesTheSameBytes) {
     ASSERT_EQ(resumed.exitCode, 0) << resumed.err;
     expectSame(mDir / "single", out, {"features.ply", "vertices.ply", "gradients.h5"});
 }
+
+// --- Columns (stream.hpp's runStreamingColumns): the grid cut across x, y.
+
+TEST_F(Shards, ColumnsGiveTheWholeSlicesBytesForEveryOutput) {
+    const fs::path in = phantom();
+    const std::string outs = " -q --write vertices,gradients,mesh --vtp";
+    ASSERT_EQ(run("run " + in.string() + " -o " + (mDir / "single").string() + outs).exitCode, 0);
+    for (const char* columns : {"16,16", "24,40", "48,16"}) {
+        SCOPED_TRACE(columns);
+        const fs::path out = mDir / (std::string("c") + columns);
+        const Result r = run("run " + in.string() + " -o " + out.string() + outs + " --columns " + columns +
+                             " --brick 16,8,3");
+        ASSERT_EQ(r.exitCode, 0) << r.err;
+        expectSame(mDir / "single", out,
+                   {"features.ply", "vertices.ply", "gradients.h5", "mesh.ply", "features.vtp", "vertices.vtp"});
+        std::ifstream s(out / "summary.json");
+        EXPECT_GT(nlohmann::json::parse(s)["engine"]["columns"]["count"].get<int>(), 1);
+    }
+    // Shards of columns, merged.
+    runBoth(in, "--write vertices,gradients", 2, " --columns 32,24", mDir / "single-s", mDir / "merged");
+    expectSame(mDir / "single-s", mDir / "merged", {"features.ply", "vertices.ply", "gradients.h5"});
+}
+
+TEST_F(Shards, ASliceTooLargeForTheMemoryLimitIsCutIntoColumns) {
+    const fs::path in = mDir / "wide.nrrd";  // 640 x 600 slices need ~100 MiB even in 1-plane chunks
+    ASSERT_EQ(run("phantom box -o " + in.string() + " --dims 640,600,40 --axis 1,1,2 --angle 20").exitCode, 0);
+    ASSERT_EQ(run("run " + in.string() + " -q -o " + (mDir / "single").string()).exitCode, 0);
+    const Result r = run("run " + in.string() + " -q --memory-limit 48M -o " + (mDir / "small").string());
+    ASSERT_EQ(r.exitCode, 0) << r.err;
+    expectSame(mDir / "single", mDir / "small", {"features.ply"});
+    std::ifstream s(mDir / "small" / "summary.json");
+    const nlohmann::json j = nlohmann::json::parse(s);
+    EXPECT_GT(j["engine"]["columns"]["count"].get<int>(), 1);
+    EXPECT_LE(j["engine"]["estimated_resident_bytes"].get<std::uint64_t>(), std::uint64_t{48} << 20);
+    EXPECT_LE(j["peak_rss_bytes"].get<std::uint64_t>(), std::uint64_t{48} << 20);
+}

@@ -138,9 +138,10 @@ TEST_F(StreamCli, TooSmallMemoryLimitFailsBeforeWritingAnything) {
     const fs::path src = mDir / "wide.nrrd";
     ASSERT_EQ(run("synth cube -o " + src.string() + " --dims 400,400,24 --no-exact").exitCode, 0);
     const fs::path out = mDir / "out";
-    const Result r = run("run " + src.string() + " --memory-limit 32M -o " + out.string());
+    // (32M is enough now: the slices are cut into columns. 24M leaves nothing past the reserve.)
+    const Result r = run("run " + src.string() + " --memory-limit 24M -o " + out.string());
     EXPECT_EQ(r.exitCode, 2);
-    EXPECT_NE(r.err.find("--memory-limit 32 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("--memory-limit 24 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
     EXPECT_TRUE(!fs::exists(out) || fs::is_empty(out));
 }
 

@@ -62,6 +62,10 @@ struct JobOptions {
     /// instead of discarding it; the run still ends with Cancelled and no new outputs. Not for
     /// shards, meshes or VTP files.
     bool resumable = false;
+    /// Cut the grid across x, y into columns of this many vertices (stream.hpp's
+    /// runStreamingColumns): memory then follows the column's cross-section. {0, 0, 0}: the
+    /// whole cross-section, unless it does not fit --memory-limit (chooseColumns).
+    Index3 columns{0, 0, 0};
     /// Continue from outputDir's checkpoint: compute the planes it lacks, then merge into the
     /// outputs of one whole run, byte for byte. Refused for a checkpoint of another input,
     /// version or parameters; without a checkpoint, a plain run.

@@ -38,6 +38,7 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -71,6 +72,9 @@ struct StreamOptions {
     /// Vertices (of cubes first .. second - 1), counts and gradients cover these planes only.
     /// Empty: every plane.
     std::optional<std::pair<Index, Index>> ownedPlanes;
+    /// A column of the grid (runStreamingColumns): vertices x in [lo.x, hi.x), y in [lo.y,
+    /// hi.y) of the reader's grid are this run's (z of the box unused), as ownedPlanes.
+    std::optional<Box> ownedColumns;
     /// StreamResult::features holds the sharp candidates in cube order, not sparsified (a
     /// shard's: the merge sparsifies every shard's together).
     bool candidatesOnly = false;
@@ -99,6 +103,8 @@ struct StreamResult {
     std::uint64_t estimatedBytes = 0;            ///< resident estimate the limit was checked on
     /// Smallest and largest sample, with StreamOptions::findValueRange.
     std::optional<std::pair<double, double>> valueRange;
+    Index columns = 0;            ///< runStreamingColumns: the columns the grid was cut into
+    std::uint64_t bytesRead = 0;  ///< runStreamingColumns: bytes its readers read
 };
 
 /// A resumable run stopped by its interrupter after a chunk: everything before cube plane
@@ -130,6 +136,29 @@ std::uint64_t defaultMemoryLimit();
 /// footprint plus kReservedBytes fits the memory limit. Throws ValueError, naming the need,
 /// if even the thinnest does not fit. Cheap: callers check it before creating any output.
 Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options);
+
+/// Vertices on either side of a column (runStreamingColumns) along x and y whose samples its
+/// results depend on: streamHaloPlanes with the smoothing's x, y reach instead of its z reach.
+Index streamHaloColumns(const Parameters& params);
+
+/// Column size (x, y vertices; z 0) for a grid whose whole cross-section does not fit the
+/// memory limit even in the thinnest chunks: the largest square columns whose windows (the
+/// column and streamHaloColumns on each side) do, aligned to 16. {0, 0, 0} when the whole
+/// cross-section fits. Throws ValueError when not even 16 x 16 columns fit.
+Index3 chooseColumns(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options);
+
+/// The engine over columns: the grid is cut across x and y into columns of `column` vertices,
+/// each streamed on its own through a box window (io/plane_window.hpp) with the halo its
+/// results depend on, so memory follows the column's cross-section, not the grid's. Their
+/// results are one run's, bit for bit: gradients go to the sink as each column makes them,
+/// vertices (kept in unnamed scratch files in `scratchDir` meanwhile, about 200 bytes each)
+/// to the sink in global cube order once all are done, and the candidates of all columns are
+/// sparsified together. `open` gives a fresh reader of the whole grid for each column.
+/// StreamResult::bytesRead sums the columns' reads (halos are read by both neighbours).
+StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                                 const Parameters& params, const StreamOptions& options,
+                                 const StreamSinks& sinks, const Index3& column,
+                                 const std::string& scratchDir);
 
 /// Run the method on the volume behind `reader` (read once, in z order).
 StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,

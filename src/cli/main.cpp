@@ -165,6 +165,10 @@ int runCommand(const std::vector<std::string>& args) {
          "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default whole rows, 16 rows "
          "deep, and the thickest "
          "chunk whose largest ring stays within 16 planes and the memory limit)")
+        ("columns", po::value<std::string>(),
+         "X,Y: cut the grid across x, y into columns of X x Y vertices, streamed one after "
+         "another, so memory follows the column, not the slice (default: only where a whole "
+         "slice does not fit the memory limit)")
         ("memory-limit", po::value<std::string>(),
          "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
         ("quiet,q", "print nothing but errors");
@@ -211,6 +215,12 @@ int runCommand(const std::vector<std::string>& args) {
         // Tiles narrower than 4 would only add tasks; chunks may be as thin as one plane.
         if (job.stream.brick.x < 4 || job.stream.brick.y < 4 || job.stream.brick.z < 1)
             throw ValueError("--brick: X and Y must be at least 4 and Z at least 1");
+    }
+    if (vm.count("columns")) {
+        const std::string c = vm["columns"].as<std::string>();
+        const Index3 t = parseIndexTriple(c + ",1", "--columns");
+        if (t.x < 16 || t.y < 16) throw ValueError("--columns: X and Y must be at least 16");
+        job.columns = {t.x, t.y, 0};
     }
     if (vm.count("memory-limit"))
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");

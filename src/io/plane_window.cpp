@@ -10,13 +10,13 @@ namespace {
 
 class PlaneWindowReader final : public VolumeReader {
 public:
-    PlaneWindowReader(std::unique_ptr<VolumeReader> source, Index z0)
-        : mSource(std::move(source)), mZ0(z0) {}
+    PlaneWindowReader(std::unique_ptr<VolumeReader> source, const Index3& lo)
+        : mSource(std::move(source)), mLo(lo) {}
 
     void readBox(const Box& box, void* out) override {
         if (!mInfo.geometry.vertexBox().contains(box) || box.empty())
             throw ValueError(mInfo.sourcePath + ": box outside the plane window");
-        mSource->readBox({{box.lo.x, box.lo.y, box.lo.z + mZ0}, {box.hi.x, box.hi.y, box.hi.z + mZ0}}, out);
+        mSource->readBox({box.lo + mLo, box.hi + mLo}, out);
         mBytesRead = mSource->bytesRead();
     }
 
@@ -24,22 +24,29 @@ public:
 
 private:
     std::unique_ptr<VolumeReader> mSource;
-    Index mZ0;
+    Index3 mLo;
 };
 
 }  // namespace
 
-std::unique_ptr<VolumeReader> planeWindow(std::unique_ptr<VolumeReader> source, Index z0, Index z1) {
+std::unique_ptr<VolumeReader> boxWindow(std::unique_ptr<VolumeReader> source, const Box& box) {
     VolumeInfo info = source->info();
-    const Index nz = info.geometry.dims.z;
-    if (z0 < 0 || z1 > nz || z1 - z0 < 2)
-        throw ValueError(info.sourcePath + ": plane window [" + std::to_string(z0) + ", " +
-                         std::to_string(z1) + ") is not 2 or more of its " + std::to_string(nz) + " planes");
-    info.geometry.dims.z = z1 - z0;
-    info.geometry.indexBase.z += z0;
-    auto r = std::make_unique<PlaneWindowReader>(std::move(source), z0);
+    const Index3 n = info.geometry.dims, size = box.size();
+    if (!info.geometry.vertexBox().contains(box) || size.x < 2 || size.y < 2 || size.z < 2)
+        throw ValueError(info.sourcePath + ": window x[" + std::to_string(box.lo.x) + "," + std::to_string(box.hi.x) +
+                         ") y[" + std::to_string(box.lo.y) + "," + std::to_string(box.hi.y) + ") z[" +
+                         std::to_string(box.lo.z) + "," + std::to_string(box.hi.z) + ") is not 2 or more of its " +
+                         std::to_string(n.x) + "x" + std::to_string(n.y) + "x" + std::to_string(n.z) + " vertices a side");
+    info.geometry.dims = size;
+    info.geometry.indexBase = info.geometry.indexBase + box.lo;
+    auto r = std::make_unique<PlaneWindowReader>(std::move(source), box.lo);
     r->setInfo(info);
     return r;
+}
+
+std::unique_ptr<VolumeReader> planeWindow(std::unique_ptr<VolumeReader> source, Index z0, Index z1) {
+    const Index3 n = source->info().geometry.dims;
+    return boxWindow(std::move(source), {{0, 0, z0}, {n.x, n.y, z1}});
 }
 
 }  // namespace sharpct::io

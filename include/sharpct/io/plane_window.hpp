@@ -1,5 +1,6 @@
 /// @file io/plane_window.hpp
-/// @brief A VolumeReader over planes [z0, z1) of another: the volume a shard works on.
+/// @brief A VolumeReader over planes [z0, z1) (or any box) of another: the volume a shard
+///        (or a column) works on.
 #pragma once
 
 #include "sharpct/io/reader.hpp"
@@ -14,5 +15,9 @@ namespace sharpct::io {
 /// feature stage reports the source's cube indices and positions with the same bits as a
 /// run over the whole source (grid.hpp).
 std::unique_ptr<VolumeReader> planeWindow(std::unique_ptr<VolumeReader> source, Index z0, Index z1);
+
+/// The same for any box of the source's vertices (at least 2 along each axis): a column of
+/// the grid (stream.hpp's runStreamingColumns) as a volume of its own.
+std::unique_ptr<VolumeReader> boxWindow(std::unique_ptr<VolumeReader> source, const Box& box);
 
 }  // namespace sharpct::io
