@@ -83,3 +83,10 @@ if(TARGET sharpct)
                    ${CMAKE_CURRENT_BINARY_DIR}/vtp_check)
   set_tests_properties(python.VtpFilesReadWithVtk PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 endif()
+
+# gradients_h5_test reads the files' layout with the HDF5 C API, apart from the library's
+# reader (which keeps HDF5 private).
+if(TARGET gradients_h5_test)
+  target_include_directories(gradients_h5_test SYSTEM PRIVATE ${HDF5_INCLUDE_DIRS})
+  target_link_libraries(gradients_h5_test PRIVATE ${HDF5_C_LIBRARIES})
+endif()

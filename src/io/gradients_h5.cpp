@@ -21,6 +21,10 @@ namespace {
 
 constexpr const char* kGradient = "/gradient";
 constexpr const char* kReliable = "/reliable";
+constexpr const char* kVtkGroup = "/VTKHDF";
+constexpr const char* kVtkPointData = "/VTKHDF/PointData";
+constexpr const char* kVtkGradient = "/VTKHDF/PointData/gradient";
+constexpr const char* kVtkReliable = "/VTKHDF/PointData/reliable";
 constexpr hsize_t kChunkEdge = 32;
 // Chunk cache per dataset: holds a few hundred gradient chunks (384 KiB each), so bricks that
 // straddle chunk boundaries usually complete a chunk before it is evicted. w0 = 1 evicts fully
@@ -44,11 +48,12 @@ Handle check(hid_t id, Handle::Closer closer, const fs::path& file, const std::s
     return Handle(id, closer);
 }
 
-void writeAttribute(hid_t file, const fs::path& path, const char* name, hid_t fileType,
+// A one-dimensional attribute of n numbers on loc (the file's root group or another group).
+void writeAttribute(hid_t loc, const fs::path& path, const char* name, hid_t fileType,
                     hid_t memType, const void* data, hsize_t n = 3) {
     Handle space = check(H5Screate_simple(1, &n, nullptr), H5Sclose, path,
                          std::string("cannot create attribute '") + name + "'");
-    Handle attr = check(H5Acreate2(file, name, fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
+    Handle attr = check(H5Acreate2(loc, name, fileType, space.get(), H5P_DEFAULT, H5P_DEFAULT),
                         H5Aclose, path, std::string("cannot create attribute '") + name + "'");
     if (H5Awrite(attr.get(), memType, data) < 0)
         ioFail(path, std::string("cannot write attribute '") + name + "'");
@@ -78,6 +83,64 @@ Handle createDataset(hid_t file, const fs::path& path, const char* name, hid_t f
     return check(H5Dcreate2(file, name, fileType, space.get(), H5P_DEFAULT, dcpl.get(),
                             dapl.get()),
                  H5Dclose, path, std::string("cannot create dataset '") + name + "'");
+}
+
+// A scalar ASCII string attribute of fixed length, with no terminating NUL: VTK readers that
+// read `Type` take its stored size as the length of the text (VTK 9.1 does not read it).
+void writeStringAttribute(hid_t loc, const fs::path& path, const char* name,
+                          const std::string& text) {
+    const std::string what = std::string("cannot create attribute '") + name + "'";
+    Handle type = check(H5Tcopy(H5T_C_S1), H5Tclose, path, what);
+    if (H5Tset_size(type.get(), text.size()) < 0 ||
+        H5Tset_strpad(type.get(), H5T_STR_NULLPAD) < 0 ||
+        H5Tset_cset(type.get(), H5T_CSET_ASCII) < 0)
+        ioFail(path, what);
+    Handle space = check(H5Screate(H5S_SCALAR), H5Sclose, path, what);
+    Handle attr = check(H5Acreate2(loc, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT),
+                        H5Aclose, path, what);
+    if (H5Awrite(attr.get(), type.get(), text.data()) < 0)
+        ioFail(path, std::string("cannot write attribute '") + name + "'");
+}
+
+Handle createGroup(hid_t file, const fs::path& path, const char* name) {
+    const std::string what = std::string("cannot create group '") + name + "'";
+    Handle gcpl = check(H5Pcreate(H5P_GROUP_CREATE), H5Pclose, path, what);
+    if (H5Pset_obj_track_times(gcpl.get(), false) < 0) ioFail(path, what);
+    return check(H5Gcreate2(file, name, H5P_DEFAULT, gcpl.get(), H5P_DEFAULT), H5Gclose, path,
+                 what);
+}
+
+// Makes the file a VTKHDF ImageData file as well (the layout vtkHDFReader reads): a group
+// /VTKHDF with the image's geometry, and /VTKHDF/PointData holding hard links to /gradient
+// and /reliable, so the data is stored once and both names reach the same datasets. The
+// datasets' C-order shapes, (nz, ny, nx[, 3]), are what VTKHDF asks for: x fastest, the
+// components last. Written at creation, like everything but the data, so the bytes do not
+// depend on the boxes written later.
+void writeVtkHdf(hid_t file, const fs::path& path, const GridGeometry& geometry) {
+    Handle group = createGroup(file, path, kVtkGroup);
+    const hid_t g = group.get();
+    const std::array<std::int64_t, 2> version = {1, 0};
+    writeAttribute(g, path, "Version", H5T_STD_I64LE, H5T_NATIVE_INT64, version.data(), 2);
+    writeStringAttribute(g, path, "Type", "ImageData");
+    const Index3 d = geometry.dims;
+    const std::array<std::int64_t, 6> extent = {0, d.x - 1, 0, d.y - 1, 0, d.z - 1};
+    writeAttribute(g, path, "WholeExtent", H5T_STD_I64LE, H5T_NATIVE_INT64, extent.data(), 6);
+    writeAttribute(g, path, "Origin", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                   geometry.originMm.data());
+    writeAttribute(g, path, "Spacing", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE,
+                   geometry.spacingMm.data());
+    // VTK's direction matrix, row by row: world = origin + D (index * spacing), whose column c
+    // is directions[c]. Written for every grid: VTK 9.1's reader fails without it.
+    std::array<double, 9> direction{};
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) direction[3 * r + c] = geometry.directions[c][r];
+    writeAttribute(g, path, "Direction", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, direction.data(), 9);
+
+    Handle pointData = createGroup(file, path, kVtkPointData);
+    for (const auto& [target, link] : {std::pair{kGradient, kVtkGradient},
+                                       std::pair{kReliable, kVtkReliable}})
+        if (H5Lcreate_hard(file, target, file, link, H5P_DEFAULT, H5P_DEFAULT) < 0)
+            ioFail(path, std::string("cannot link '") + link + "' to '" + target + "'");
 }
 
 // Writes box of a dataset whose leading axes are (nz, ny, nx) and whose optional last axis
@@ -163,6 +226,7 @@ GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geo
                nx = static_cast<hsize_t>(d.x);
     mImpl->gradient = createDataset(file, path, kGradient, H5T_IEEE_F32LE, {nz, ny, nx, 3});
     mImpl->reliable = createDataset(file, path, kReliable, H5T_STD_U8LE, {nz, ny, nx});
+    writeVtkHdf(file, path, geometry);
 }
 
 GradientH5Writer::~GradientH5Writer() {

@@ -3,9 +3,11 @@
 #include "sharpct/error.hpp"
 
 #include <gtest/gtest.h>
+#include <hdf5.h>
 
 #include "support/temp_dir.hpp"
 
+#include <array>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
@@ -112,6 +114,51 @@ bool havePythonH5py() {
     return std::system("/usr/bin/python3 -c 'import h5py, numpy' >/dev/null 2>&1") == 0;
 }
 
+
+// Owns an HDF5 identifier in these tests, which read the layout with the C API itself.
+struct H5Id {
+    hid_t id;
+    herr_t (*closer)(hid_t);
+    H5Id(hid_t i, herr_t (*c)(hid_t)) : id(i), closer(c) {}
+    H5Id(const H5Id&) = delete;
+    H5Id& operator=(const H5Id&) = delete;
+    ~H5Id() {
+        if (id >= 0) closer(id);
+    }
+};
+
+template <class T>
+std::vector<T> readNumberAttribute(hid_t loc, const char* name, hid_t memType) {
+    H5Id attr(H5Aopen(loc, name, H5P_DEFAULT), H5Aclose);
+    if (attr.id < 0) {
+        ADD_FAILURE() << "no attribute '" << name << "'";
+        return {};
+    }
+    H5Id space(H5Aget_space(attr.id), H5Sclose);
+    EXPECT_EQ(H5Sget_simple_extent_ndims(space.id), 1) << name;
+    std::vector<T> v(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.id)));
+    EXPECT_GE(H5Aread(attr.id, memType, v.data()), 0) << name;
+    return v;
+}
+
+// True when both paths name the same object (hard links to one dataset).
+bool sameObject(hid_t file, const char* a, const char* b) {
+#if H5_VERSION_GE(1, 12, 0)
+    H5O_info2_t ia, ib;
+    if (H5Oget_info_by_name3(file, a, &ia, H5O_INFO_BASIC, H5P_DEFAULT) < 0 ||
+        H5Oget_info_by_name3(file, b, &ib, H5O_INFO_BASIC, H5P_DEFAULT) < 0)
+        return false;
+    int cmp = 1;
+    return H5Otoken_cmp(file, &ia.token, &ib.token, &cmp) >= 0 && cmp == 0;
+#else
+    H5O_info_t ia, ib;
+    if (H5Oget_info_by_name2(file, a, &ia, H5O_INFO_BASIC, H5P_DEFAULT) < 0 ||
+        H5Oget_info_by_name2(file, b, &ib, H5O_INFO_BASIC, H5P_DEFAULT) < 0)
+        return false;
+    return ia.fileno == ib.fileno && ia.addr == ib.addr;
+#endif
+}
+
 }  // namespace
 
 TEST_F(GradientH5Test, RoundTripOneBox) {
@@ -152,6 +199,86 @@ TEST_F(GradientH5Test, BytesDoNotDependOnTheBoxDecomposition) {
     EXPECT_FALSE(a.empty());
     EXPECT_TRUE(a == readBytes(eight)) << "one box vs 8 boxes: files differ";
     EXPECT_TRUE(a == readBytes(slabs)) << "one box vs z slabs: files differ";
+}
+
+TEST_F(GradientH5Test, FileIsAlsoAVtkHdfImageDataWhosePointDataAreLinksToTheDatasets) {
+    GridGeometry rotated = testGeometry();
+    // Grid x along world y, grid y along world -x: D = [[0,-1,0],[1,0,0],[0,0,1]].
+    rotated.directions = {{{0.0, 1.0, 0.0}, {-1.0, 0.0, 0.0}, {0.0, 0.0, 1.0}}};
+    const std::vector<double> identity = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    const std::vector<double> rotatedRows = {0, -1, 0, 1, 0, 0, 0, 0, 1};
+    for (const auto& [g, direction] :
+         {std::pair{testGeometry(), identity}, std::pair{rotated, rotatedRows}}) {
+        SCOPED_TRACE(g.axisAligned() ? "axis-aligned grid" : "rotated grid");
+        const fs::path p = mDir / "vtkhdf.h5";
+        {
+            GradientH5Writer w(p, g);
+            writeBoxOfField(w, g.vertexBox());
+            w.close();
+        }
+        H5Id file(H5Fopen(p.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+        ASSERT_GE(file.id, 0);
+        H5Id group(H5Gopen2(file.id, "/VTKHDF", H5P_DEFAULT), H5Gclose);
+        ASSERT_GE(group.id, 0) << "no group /VTKHDF";
+
+        EXPECT_EQ(readNumberAttribute<std::int64_t>(group.id, "Version", H5T_NATIVE_INT64),
+                  (std::vector<std::int64_t>{1, 0}));
+        EXPECT_EQ(readNumberAttribute<std::int64_t>(group.id, "WholeExtent", H5T_NATIVE_INT64),
+                  (std::vector<std::int64_t>{0, 36, 0, 33, 0, 40}));
+        EXPECT_EQ(readNumberAttribute<double>(group.id, "Origin", H5T_NATIVE_DOUBLE),
+                  (std::vector<double>{-10.0, 3.5, 100.25}));
+        EXPECT_EQ(readNumberAttribute<double>(group.id, "Spacing", H5T_NATIVE_DOUBLE),
+                  (std::vector<double>{0.5, 0.25, 1.5}));
+        EXPECT_EQ(readNumberAttribute<double>(group.id, "Direction", H5T_NATIVE_DOUBLE),
+                  direction);
+
+        // Type: a scalar fixed-length ASCII string of exactly its 9 characters.
+        {
+            H5Id attr(H5Aopen(group.id, "Type", H5P_DEFAULT), H5Aclose);
+            ASSERT_GE(attr.id, 0) << "no attribute 'Type'";
+            H5Id type(H5Aget_type(attr.id), H5Tclose);
+            H5Id space(H5Aget_space(attr.id), H5Sclose);
+            EXPECT_EQ(H5Tget_class(type.id), H5T_STRING);
+            EXPECT_EQ(H5Tis_variable_str(type.id), 0);
+            EXPECT_EQ(H5Tget_cset(type.id), H5T_CSET_ASCII);
+            EXPECT_EQ(H5Sget_simple_extent_type(space.id), H5S_SCALAR);
+            EXPECT_EQ(H5Aget_storage_size(attr.id), 9u);
+            std::array<char, 9> text{};
+            ASSERT_EQ(H5Tget_size(type.id), text.size());
+            ASSERT_GE(H5Aread(attr.id, type.id, text.data()), 0);
+            EXPECT_EQ(std::string(text.data(), text.size()), "ImageData");
+        }
+
+        // PointData holds exactly two hard links, to the root datasets.
+        H5Id pointData(H5Gopen2(file.id, "/VTKHDF/PointData", H5P_DEFAULT), H5Gclose);
+        ASSERT_GE(pointData.id, 0) << "no group /VTKHDF/PointData";
+        H5G_info_t info;
+        ASSERT_GE(H5Gget_info(pointData.id, &info), 0);
+        EXPECT_EQ(info.nlinks, 2u);
+        for (const char* name : {"gradient", "reliable"}) {
+            const std::string link = std::string("/VTKHDF/PointData/") + name;
+            const std::string target = std::string("/") + name;
+            H5L_info_t linkInfo;
+            ASSERT_GE(H5Lget_info(file.id, link.c_str(), &linkInfo, H5P_DEFAULT), 0) << link;
+            EXPECT_EQ(linkInfo.type, H5L_TYPE_HARD) << link;
+            EXPECT_TRUE(sameObject(file.id, link.c_str(), target.c_str())) << link;
+        }
+        // Through the link, the data is the field written (x fastest, components last).
+        H5Id ds(H5Dopen2(file.id, "/VTKHDF/PointData/gradient", H5P_DEFAULT), H5Dclose);
+        ASSERT_GE(ds.id, 0);
+        std::vector<float> values(static_cast<std::size_t>(g.vertexCount()) * 3);
+        ASSERT_GE(H5Dread(ds.id, H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()),
+                  0);
+        const Index3 q{36, 1, 40};
+        const auto i = static_cast<std::size_t>(g.linearVertex(q));
+        if (g.axisAligned()) {
+            for (int c = 0; c < 3; ++c) EXPECT_EQ(values[3 * i + c], gradientValue(q, c));
+        } else {  // world = D g
+            EXPECT_EQ(values[3 * i + 0], -gradientValue(q, 1));
+            EXPECT_EQ(values[3 * i + 1], gradientValue(q, 0));
+            EXPECT_EQ(values[3 * i + 2], gradientValue(q, 2));
+        }
+    }
 }
 
 TEST_F(GradientH5Test, UntouchedVerticesReadAsZero) {
@@ -224,8 +351,7 @@ TEST_F(GradientH5Test, ReaderErrorsNameTheFileAndDataset) {
 }
 
 TEST_F(GradientH5Test, ReaderRejectsMissingDatasetsAndWrongShapes) {
-    // sharpct's own writer cannot make broken files; h5py can. The tests link HDF5 only
-    // through the library, so they cannot call the C API themselves.
+    // sharpct's own writer cannot make broken files; h5py makes them in a few lines.
     if (!havePythonH5py()) GTEST_SKIP() << "/usr/bin/python3 with h5py and numpy not found";
     const fs::path noReliable = mDir / "noreliable.h5", shape = mDir / "shape.h5",
                    noDims = mDir / "nodims.h5", intGrad = mDir / "intgrad.h5";

@@ -10,7 +10,22 @@
 /// - `/reliable`  uint8, shape (nz, ny, nx): 1 where the gradient is reliable, else 0.
 /// - root attributes `dims` int64[3], `spacing` float64[3] (mm), `origin` float64[3] (mm),
 ///   all in x, y, z order; `directions` float64[9] (the world vectors of grid x, y, z) only
-///   for a grid that is not axis-aligned, so a plain grid's file is unchanged.
+///   for a grid that is not axis-aligned.
+/// - the same file is a VTKHDF ImageData file (VTK's vtkHDFReader, ParaView's "VTKHDF"
+///   reader): group `/VTKHDF` with attributes `Version` int64[2] (1, 0), `Type` (the
+///   9-character ASCII string "ImageData", scalar, fixed length), `WholeExtent` int64[6]
+///   (0, nx-1, 0, ny-1, 0, nz-1), `Origin` and `Spacing` float64[3] (mm, as above) and
+///   `Direction` float64[9] (VTK's direction matrix D row by row; D's column c is the world
+///   vector of grid axis c, so this is `directions` transposed; the identity for a plain
+///   grid); `/VTKHDF/PointData/gradient` and
+///   `/VTKHDF/PointData/reliable` are hard links to `/gradient` and `/reliable` (the same
+///   datasets, stored once). VTK 9.1's reader copies Direction into the image's direction
+///   matrix but does not recompute the image's index-to-world transform (newer readers fill
+///   the matrix the same way), so the points and bounds of the reader's own output, and of
+///   filters fed by it, come out axis-aligned at Origin; a copy of the image
+///   (vtkImageData::ShallowCopy) places a rotated grid where it is. The gradients are in
+///   world axes either way. VTK 9.1's reader fails on a grid one vertex thick along y or z
+///   (runs need at least 2 vertices per axis, so their files are read).
 ///
 /// Both datasets are chunked (up to 32 x 32 x 32 vertices per chunk, bounded by dims), not
 /// compressed, and have all their chunks allocated when the file is created, in chunk order.
