@@ -2,7 +2,8 @@
 """Independent checker of sharpct output files (PLY point sets and gradients.h5).
 
 It shares no code with sharpct: PLY files are read twice, by VTK's vtkPLYReader and by
-parsing the header text and the binary body here with numpy; gradients.h5 is read with h5py.
+parsing the header text and the binary body here with numpy; gradients.h5 is read with h5py
+and, as the VTKHDF ImageData file it also is, with VTK's vtkHDFReader, and the two compared.
 Run it with the system python (/usr/bin/python3), which has python3-vtk9, python3-h5py and
 python3-numpy.
 
@@ -13,7 +14,7 @@ Modes (can be combined):
         {"tolerance": 1e-6,
          "ply": {"comments": [str], "vertices": [{"position": [x,y,z], "type": t,
                  "direction": [dx,dy,dz], "cube": [i,j,k], "gradients": n}]},
-         "h5": {"dims": [nx,ny,nz], "spacing": [3], "origin": [3],
+         "h5": {"dims": [nx,ny,nz], "spacing": [3], "origin": [3], "directions": [9],
                 "gradient": [flat, x fastest, component fastest], "reliable": [flat]}}
   --dir DIR                   check a run's output folder: features.ply, vertices.ply and
                               gradients.h5 where present (at least one must be), no stray
@@ -50,6 +51,11 @@ PLY_NUMPY = {
 }
 OUTPUT_NAMES = ["features.ply", "vertices.ply", "gradients.h5"]
 SLAB_VERTICES = 1 << 22  # rows per pass over large files, bounds memory
+# The VTKHDF view of gradients.h5: point arrays and their components.
+VTKHDF_POINT_ARRAYS = {"gradient": 3, "reliable": 1}
+# vtkHDFReader reads what it is asked for into memory; above this many vertices the VTK pass
+# reads three planes (first, middle, last) instead of the whole grid.
+VTK_WHOLE_READ_VERTICES = 1 << 24
 
 
 class Checker:
@@ -253,7 +259,7 @@ def check_ply(path, chk, use_vtk=True, grid_dims=None, expect=None, tol=1e-6):
 # ------------------------------------------------------------------------------------------
 # gradients.h5
 
-def check_h5(path, chk, expect=None, tol=1e-6):
+def check_h5(path, chk, expect=None, tol=1e-6, use_vtk=True):
     import h5py
 
     where = os.path.basename(path)
@@ -274,6 +280,15 @@ def check_h5(path, chk, expect=None, tol=1e-6):
                 chk.fail(where, f"attribute '{name}' is {a.dtype}{list(a.shape)}, expected "
                                 f"{'int64' if kind == 'i' else 'float64'}[3]")
             attrs[name] = a.tolist()
+        directions = None
+        if "directions" in f.attrs:
+            d = np.asarray(f.attrs["directions"])
+            if d.shape != (9,) or d.dtype.kind != "f":
+                chk.fail(where, f"attribute 'directions' is {d.dtype}{list(d.shape)}, "
+                                "expected float64[9]")
+            else:
+                directions = d.tolist()
+                summary["directions"] = directions
         summary.update(attrs)
         if "dims" not in attrs:
             return summary
@@ -305,17 +320,165 @@ def check_h5(path, chk, expect=None, tol=1e-6):
                         "nonfinite_gradients": nonfinite})
         if bad_flag:
             chk.fail(where, f"{bad_flag} reliable flags other than 0 or 1")
+        if "spacing" in attrs and "origin" in attrs:
+            geometry = ((nx, ny, nz), attrs["spacing"], attrs["origin"], directions)
+            if check_vtkhdf_layout(f, where, chk, *geometry) and use_vtk:
+                summary["vtk"] = check_h5_vtk(path, chk, f, *geometry)
         if expect is not None:
             for name in ("dims", "spacing", "origin"):
                 if name in expect:
                     chk.close(where, f"attribute '{name}'", attrs.get(name, []), expect[name],
                               0.0 if name == "dims" else tol)
+            if "directions" in expect:
+                chk.close(where, "attribute 'directions'",
+                          directions if directions is not None else [], expect["directions"], tol)
             if "gradient" in expect:
                 chk.close(where, "dataset '/gradient'", f["gradient"][...], expect["gradient"],
                           tol)
             if "reliable" in expect:
                 chk.close(where, "dataset '/reliable'", f["reliable"][...], expect["reliable"],
                           0.0)
+    return summary
+
+
+def direction_rows(directions):
+    """VTK's direction matrix D (3x3) from the `directions` attribute: the world vectors of
+    grid x, y, z, which are D's columns."""
+    if directions is None:
+        return np.eye(3)
+    return np.asarray(directions, dtype=np.float64).reshape(3, 3).T
+
+
+def check_vtkhdf_layout(f, where, chk, dims, spacing, origin, directions):
+    """The /VTKHDF group as h5py sees it: attributes and hard links to the root datasets."""
+    import h5py
+
+    if "VTKHDF" not in f or not isinstance(f["VTKHDF"], h5py.Group):
+        chk.fail(where, "no group '/VTKHDF'")
+        return False
+    g = f["VTKHDF"]
+    nx, ny, nz = dims
+    expected = {"Version": [1, 0], "WholeExtent": [0, nx - 1, 0, ny - 1, 0, nz - 1],
+                "Origin": origin, "Spacing": spacing,
+                "Direction": direction_rows(directions).ravel().tolist()}
+    for name, want in expected.items():
+        if name not in g.attrs:
+            chk.fail(where, f"/VTKHDF has no attribute '{name}'")
+            continue
+        a = np.asarray(g.attrs[name])
+        if a.ndim != 1:
+            chk.fail(where, f"/VTKHDF attribute '{name}' has shape {a.shape}, expected 1-D")
+        chk.close(where, f"/VTKHDF attribute '{name}'", a, want, 0.0)
+    if "Type" not in g.attrs:
+        chk.fail(where, "/VTKHDF has no attribute 'Type'")
+    else:
+        attr = g.attrs.get_id("Type")
+        t = attr.get_type()
+        # What VTK's readers accept: an ASCII string whose stored size is its length.
+        if (not isinstance(t, h5py.h5t.TypeStringID) or t.is_variable_str()
+                or t.get_cset() != h5py.h5t.CSET_ASCII or attr.shape != ()
+                or attr.get_storage_size() != len(b"ImageData")
+                or bytes(g.attrs["Type"]) != b"ImageData"):
+            chk.fail(where, f"/VTKHDF attribute 'Type' is {g.attrs['Type']!r} "
+                            f"({t.__class__.__name__}, shape {attr.shape}, "
+                            f"{attr.get_storage_size()} bytes), expected the scalar fixed-length "
+                            "ASCII string 'ImageData' of 9 bytes")
+    if "PointData" not in g:
+        chk.fail(where, "no group '/VTKHDF/PointData'")
+        return False
+    pd = g["PointData"]
+    if sorted(pd.keys()) != sorted(VTKHDF_POINT_ARRAYS):
+        chk.fail(where, f"/VTKHDF/PointData holds {sorted(pd.keys())}, "
+                        f"expected {sorted(VTKHDF_POINT_ARRAYS)}")
+    for name in VTKHDF_POINT_ARRAYS:
+        if name not in pd:
+            continue
+        if not isinstance(pd.get(name, getlink=True), h5py.HardLink) or pd[name] != f[name]:
+            chk.fail(where, f"/VTKHDF/PointData/{name} is not a hard link to /{name}")
+    return True
+
+
+def read_vtkhdf(path, chk, extent=None):
+    """The vtkImageData vtkHDFReader makes of path (of extent, or the whole grid), or None."""
+    import vtk
+
+    where = os.path.basename(path) + " (vtkHDFReader)"
+    reader = vtk.vtkHDFReader()
+    reader.SetFileName(path)
+    errors = []
+    reader.AddObserver("ErrorEvent", lambda obj, ev: errors.append(ev))
+    if extent is None:
+        reader.Update()
+    else:
+        reader.UpdateInformation()
+        reader.UpdateExtent(extent)
+    image = reader.GetOutput()
+    if errors or image is None or not image.IsA("vtkImageData"):
+        chk.fail(where, "read failed" + (f" ({len(errors)} errors)" if errors else ""))
+        return None
+    return image
+
+
+def check_h5_vtk(path, chk, f, dims, spacing, origin, directions):
+    """Reads gradients.h5 with vtkHDFReader and compares it to what h5py read."""
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    where = os.path.basename(path) + " (vtkHDFReader)"
+    nx, ny, nz = dims
+    version = (vtk.vtkVersion.GetVTKMajorVersion(), vtk.vtkVersion.GetVTKMinorVersion())
+    if version <= (9, 1) and (ny == 1 or nz == 1):
+        # VTK 9.1 drops such an axis from the arrays' shape and then misreads them (it crashes).
+        return {"skipped": f"VTK {version[0]}.{version[1]} cannot read a grid one vertex thick "
+                           "along y or z"}
+    if nx * ny * nz <= VTK_WHOLE_READ_VERTICES:
+        planes = [None]
+    else:
+        planes = sorted({0, nz // 2, nz - 1})
+    summary = {"read": "whole grid" if planes == [None] else f"planes {planes}"}
+    rows = direction_rows(directions)
+    for z in planes:
+        extent = None if z is None else (0, nx - 1, 0, ny - 1, z, z)
+        image = read_vtkhdf(path, chk, extent)
+        if image is None:
+            return summary
+        if image.GetDimensions() != (nx, ny, nz if z is None else 1):
+            chk.fail(where, f"dimensions {image.GetDimensions()}, expected {(nx, ny, nz)}"
+                            + ("" if z is None else f" of plane {z}"))
+            return summary
+        chk.close(where, "spacing", image.GetSpacing(), spacing, 0.0)
+        chk.close(where, "origin", image.GetOrigin(), origin, 0.0)
+        m = image.GetDirectionMatrix()
+        chk.close(where, "direction matrix",
+                  [[m.GetElement(r, c) for c in range(3)] for r in range(3)], rows, 0.0)
+        point_data = image.GetPointData()
+        names = sorted(point_data.GetArrayName(i) for i in range(point_data.GetNumberOfArrays()))
+        summary["point_arrays"] = names
+        if names != sorted(VTKHDF_POINT_ARRAYS):
+            chk.fail(where, f"point arrays {names}, expected {sorted(VTKHDF_POINT_ARRAYS)}")
+            return summary
+        count = nx * ny * (nz if z is None else 1)
+        for name, components in VTKHDF_POINT_ARRAYS.items():
+            a = point_data.GetArray(name)
+            if a.GetNumberOfTuples() != count or a.GetNumberOfComponents() != components:
+                chk.fail(where, f"point array '{name}' has {a.GetNumberOfTuples()} tuples of "
+                                f"{a.GetNumberOfComponents()}, expected {count} of {components}")
+                continue
+            # VTK's point order is x fastest, as the datasets' C order; the same bits.
+            stored = f[name][...] if z is None else f[name][z:z + 1]
+            chk.close(where, f"point array '{name}'" + ("" if z is None else f" in plane {z}"),
+                      vtk_to_numpy(a), stored.reshape(count, components).squeeze(), 0.0)
+        # World positions: the reader's own output ignores the direction matrix (VTK fills the
+        # matrix without recomputing the image's transform); a copy applies it. Corners of the
+        # grid against origin + D (index * spacing).
+        placed = vtk.vtkImageData()
+        placed.ShallowCopy(image)
+        for ijk in ((0, 0, 0), (nx - 1, 0, 0), (0, ny - 1, 0), (0, 0, nz - 1),
+                    (nx - 1, ny - 1, nz - 1)):
+            found = [0.0, 0.0, 0.0]
+            placed.TransformIndexToPhysicalPoint(*ijk, found)
+            want = np.asarray(origin) + rows @ (np.asarray(ijk) * np.asarray(spacing))
+            chk.close(where, f"world position of vertex {ijk}", found, want, 1e-12)
     return summary
 
 
@@ -334,7 +497,8 @@ def check_dir(directory, chk, use_vtk):
         chk.fail(directory, f"none of {OUTPUT_NAMES} present")
     dims = None
     if "gradients.h5" in present:
-        summary["gradients.h5"] = check_h5(os.path.join(directory, "gradients.h5"), chk)
+        summary["gradients.h5"] = check_h5(os.path.join(directory, "gradients.h5"), chk,
+                                           use_vtk=use_vtk)
         dims = summary["gradients.h5"].get("dims")
     for name in ("features.ply", "vertices.ply"):
         if name in present:
@@ -348,7 +512,8 @@ def main(argv):
     parser.add_argument("--h5", help="gradients.h5 file to check")
     parser.add_argument("--expect-json", help="expected contents of --ply (first) and --h5")
     parser.add_argument("--dir", help="output folder of a run to check")
-    parser.add_argument("--no-vtk", action="store_true", help="skip the vtkPLYReader pass")
+    parser.add_argument("--no-vtk", action="store_true",
+                        help="skip the VTK passes (vtkPLYReader, vtkHDFReader)")
     args = parser.parse_args(argv)
     if not (args.ply or args.h5 or args.dir):
         parser.error("give --ply, --h5 or --dir")
@@ -367,7 +532,7 @@ def main(argv):
             check_ply(path, chk, not args.no_vtk, None,
                       expect.get("ply") if i == 0 and "ply" in expect else None, tol))
     if args.h5:
-        report["h5"] = check_h5(args.h5, chk, expect.get("h5"), tol)
+        report["h5"] = check_h5(args.h5, chk, expect.get("h5"), tol, not args.no_vtk)
     if args.dir:
         report["dir"] = check_dir(args.dir, chk, not args.no_vtk)
     report["problems"] = chk.problems

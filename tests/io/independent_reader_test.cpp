@@ -120,14 +120,31 @@ nlohmann::json writeGradients(const fs::path& path, const GridGeometry& g) {
     std::vector<double> grad;
     std::vector<int> rel;
     sharpct::forEach(g.vertexBox(), [&](const Index3& p) {
-        for (int c = 0; c < 3; ++c) grad.push_back(gradientValue(p, c));
+        // The file holds world axes (D g).
+        const sharpct::Vec3d world =
+            g.worldVector({gradientValue(p, 0), gradientValue(p, 1), gradientValue(p, 2)});
+        for (int c = 0; c < 3; ++c) grad.push_back(world[c]);
         rel.push_back(reliableValue(p));
     });
-    return {{"dims", {g.dims.x, g.dims.y, g.dims.z}},
-            {"spacing", g.spacingMm},
-            {"origin", g.originMm},
-            {"gradient", grad},
-            {"reliable", rel}};
+    nlohmann::json e = {{"dims", {g.dims.x, g.dims.y, g.dims.z}},
+                        {"spacing", g.spacingMm},
+                        {"origin", g.originMm},
+                        {"gradient", grad},
+                        {"reliable", rel}};
+    if (!g.axisAligned()) {
+        std::vector<double> d;
+        for (const auto& axis : g.directions) d.insert(d.end(), axis.begin(), axis.end());
+        e["directions"] = d;
+    }
+    return e;
+}
+
+// smallGeometry turned about z and flipped along z: grid x along world y, grid y along world
+// -x, grid z along world -z.
+GridGeometry rotatedGeometry() {
+    GridGeometry g = smallGeometry();
+    g.directions = {{{0.0, 1.0, 0.0}, {-1.0, 0.0, 0.0}, {0.0, 0.0, -1.0}}};
+    return g;
 }
 
 void writePly(const fs::path& path, const std::vector<IsoVertex>& vertices,
@@ -163,6 +180,45 @@ TEST_F(IndependentReaderTest, VtkNumpyAndH5pyReadWhatWeWrote) {
     EXPECT_EQ(report["ply"][0]["vertices"], 19);
     EXPECT_EQ(report["ply"][0]["edge"], 6);
     EXPECT_EQ(report["h5"]["vertices"], 60);
+    EXPECT_EQ(report["h5"]["vtk"]["read"], "whole grid") << report.dump(1);
+    EXPECT_EQ(report["h5"]["vtk"]["point_arrays"],
+              (std::vector<std::string>{"gradient", "reliable"}));
+}
+
+// The file read as VTKHDF by vtkHDFReader: dims, spacing, origin, direction matrix, both point
+// arrays against h5py, and world positions of the corners against origin + D (index * spacing),
+// for a grid that is rotated and flipped.
+TEST_F(IndependentReaderTest, VtkHdfReaderReadsARotatedGridAsH5pyDoes) {
+    const fs::path h5 = mDir / "gradients.h5", expect = mDir / "expect.json";
+    nlohmann::json e;
+    e["h5"] = writeGradients(h5, rotatedGeometry());
+    writeJson(expect, e);
+    nlohmann::json report;
+    ASSERT_EQ(runChecker("--h5 " + h5.string() + " --expect-json " + expect.string(), &report),
+              0);
+    EXPECT_EQ(report["h5"]["directions"].size(), 9u) << report.dump(1);
+    EXPECT_EQ(report["h5"]["vtk"]["point_arrays"],
+              (std::vector<std::string>{"gradient", "reliable"}));
+}
+
+TEST_F(IndependentReaderTest, CheckerCatchesAWrongVtkHdfDirection) {
+    // The identity as /VTKHDF's Direction of a rotated grid: VTK would place it wrongly.
+    const fs::path h5 = mDir / "gradients.h5", script = mDir / "break.py";
+    writeGradients(h5, rotatedGeometry());
+    std::ofstream(script) << "import h5py, numpy as np\n"
+                             "with h5py.File('" << h5.string() << "', 'r+') as f:\n"
+                             "    f['VTKHDF'].attrs['Direction'] = np.eye(3).ravel()\n";
+    ASSERT_EQ(std::system((kPython + " " + script.string()).c_str()), 0);
+    nlohmann::json report;
+    EXPECT_EQ(runChecker("--h5 " + h5.string() + " 2>/dev/null", &report), 1);
+    ASSERT_FALSE(report["problems"].empty()) << report.dump(1);
+    bool named = false, placed = false;
+    for (const auto& p : report["problems"]) {
+        named = named || p.get<std::string>().find("attribute 'Direction'") != std::string::npos;
+        placed = placed || p.get<std::string>().find("world position") != std::string::npos;
+    }
+    EXPECT_TRUE(named) << report.dump(1);
+    EXPECT_TRUE(placed) << report.dump(1);
 }
 
 TEST_F(IndependentReaderTest, CheckerCatchesAWrongExpectation) {
