@@ -27,7 +27,10 @@ for t in "${targets[@]}"; do
   mkdir -p "build-fuzz/corpus/$t"
   echo "sharpct fuzz: $t for ${seconds} s" >&2
   # halt_on_error: UBSan findings count as crashes. Each input gets 10 s and 2 GiB.
-  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 ASAN_OPTIONS=detect_leaks=0 \
+  # allocator_may_return_null: a size field of a corrupt file makes libhdf5 ask malloc for
+  # exabytes; it handles the null that glibc returns (the run then fails with "memory
+  # allocation failed"), so ASan must return null too rather than abort.
+  UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 ASAN_OPTIONS=detect_leaks=0:allocator_may_return_null=1 \
     TMPDIR="$(pwd)/build-fuzz" "build-fuzz/fuzz/fuzz_$t" -max_total_time="$seconds" -timeout=10 \
     -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="build-fuzz/findings/$t-" \
     "build-fuzz/corpus/$t" "fuzz/corpus/$t" 2>"build-fuzz/fuzz-$t.log" || status=1
