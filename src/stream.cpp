@@ -397,7 +397,10 @@ private:
         partial.features = mCandidates;
         partial.nearIsosurface = nearCounts(lo, done);
         partial.counts = featureCounts(collected);
-        partial.valueRange = mRange;
+        {
+            const std::lock_guard<std::mutex> lock(mRangeGuard);  // classify may be adding to it
+            partial.valueRange = mRange;
+        }
         throw StreamStopped(what, done + mGeom.indexBase.z, std::move(partial));
     }
     /// The part of a chunk (of vertices or cubes) whose results are this run's.
