@@ -360,403 +360,480 @@ JobReport runJob(const JobOptions& options) {
 
 namespace {
 
-JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun) {
+/// One run (runJob's work in its arena), in the order it happens: the choices (statistics,
+/// isovalue, sample planes, parameters), the plan (columns, a shard's window), the pass and
+/// its files (in-core or streaming), features.ply, the summary, then the commit (or the
+/// part folder, or the checkpoint of a stop). Everything that can fail on bad input happens
+/// before the first output file exists: the header is validated on open, the samples
+/// (NaN/Inf, truncation) by the statistics pass; without that pass they fail in the main
+/// pass, whose outputs stay temporary.
+class Job {
+public:
     using Clock = std::chrono::steady_clock;
-    const auto jobStart = Clock::now();
-    auto log = [&](const std::string& s) {
-        if (options.log) options.log(s);
-    };
-    auto since = [](Clock::time_point t) {
-        return std::chrono::duration<double>(Clock::now() - t).count();
-    };
 
-    // Everything that can fail on bad input happens before the first output file exists:
-    // the header is validated on open, the samples (NaN/Inf, truncation) by the statistics pass.
-    // Without that pass (see below) they fail in the main pass, whose outputs stay temporary.
-    const char* partOf = options.shard ? "--shard" : partRun ? "--resume" : nullptr;
-    if (partOf && options.inCore) throw ValueError(std::string(partOf) + " streams: drop --in-core");
-    if (partOf && (options.writeMesh || options.writeVtp))
-        throw ValueError(std::string(partOf) +
-                         ": mesh and VTP files are made by a single run only (not by a merge yet)");
-    Source source(options);
-    const std::string inputName = source.name();
-    std::unique_ptr<io::VolumeReader> reader = source.open();
-    const io::VolumeInfo input = reader->info();  // the file's own grid
-    io::VolumeInfo info = input;                  // the grid the run works on (resampled below)
-    const GridGeometry& geom = info.geometry;
-    if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
-        throw FormatError(inputName + ": needs at least 2 samples per axis");
+    Job(const JobOptions& options, int threads, const PartRun* partRun)
+        : mOptions(options), mThreads(threads), mPartRun(partRun), mSource(options),
+          mInputName(mSource.name()), mOutputs(options.outputDir) {}
 
-    auto t0 = Clock::now();
-    Volume volume;
-    VolumeStats stats;
-    // The statistics pass finds ISO-50 for the default isovalue. With the isovalue known
-    // (option or header) it is skipped, saving a whole read of the volume; the isovalue is
-    // then checked against the range the main pass finds as it goes. The default minimum
-    // gradient takes the value range of a fixed sample of planes (rangeSamplePlanes), read
-    // on its own: a fixed share of the volume, not a pass.
-    const bool isovalueKnown = options.isovalue.has_value() || info.isovalueHint.has_value();
-    const bool statsPass = options.inCore || !isovalueKnown;
-    std::uint64_t sideBytes = 0;  // read by the statistics pass and the range sample
-    double readSeconds = 0.0;
-    // Formats read by offset take the passes on every thread, each with its own reader.
-    const bool byOffset = info.format == "nrrd" || info.format == "raw" || info.format == "vgi";
-    if (options.inCore || statsPass) startPhase(options, options.inCore ? "reading" : "statistics pass");
-    if (options.inCore) {
-        volume = io::readWholeVolume(*reader);
-        readSeconds = since(t0);
-        t0 = Clock::now();
-        stats = computeStats(volume);
-    } else if (statsPass) {
-        // Slabs of about 2 MiB: the reduction then reads what the read just wrote from cache
-        // (16-plane slabs made this pass twice as slow).
-        const std::uint64_t planeBytes = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y) *
-                                         scalarSize(info.type);
-        const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
-        if (byOffset && threads > 1) {  // (this runs in the job's arena of `threads`)
-            std::uint64_t bytes = 0;
-            stats = computeStatsParallel([&] { return source.open(); }, slabPlanes, 256, true, bytes);
-            sideBytes += bytes;
-        } else {
-            stats = computeStats(*reader, slabPlanes);
-        }
+    JobReport run() {
+        checkOptions();
+        readStatistics();
+        chooseParameters();
+        plan();
+        claimOutputs(mOutputs, isPart());
+        if (mOptions.writeMesh)
+            mMesh = std::make_unique<io::MeshWriter>(mOutputs.add(io::meshFileName(mOptions.meshFormat)),
+                                                     mOptions.meshFormat, geom(), "sharpct surface mesh");
+        if (mOptions.inCore) passInCore();
+        else passStreaming();
+        writeFeatures();
+        return finish(summary());
     }
-    sideBytes += reader->bytesRead();
-    stopIfInterrupted(options, "the statistics pass");
-    constexpr double kInf = std::numeric_limits<double>::infinity();
-    const IsovalueChoice iso = statsPass
-        ? chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
-                         stats.maxValue, stats.iso50)
-        : chooseIsovalue(inputName, info.isovalueHint, options.isovalue, -kInf, kInf, 0.0);
-    // The sample planes give the default minimum gradient (their value range) and the default
-    // smoothing (the field's profile across the isovalue).
-    std::optional<SampledPlanes> sample;
-    const bool mayResample = options.params.resampleZ && io::isotropicZFactor(geom) > 1.0;
-    if (!options.minGradient || !options.smoothSigmaVoxels || mayResample) {
-        if (options.inCore) {
-            sample = samplePlanes(volume, iso.value);
-        } else {
-            std::uint64_t bytes = 0;
-            sample = samplePlanes([&] { return source.open(); }, byOffset && threads > 1, iso.value, bytes);
-            sideBytes += bytes;
-        }
+
+private:
+    const GridGeometry& geom() const { return mInfo.geometry; }
+    bool isPart() const { return mOptions.shard || mPartRun; }  // writes a part folder, not outputs
+    static double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+    void log(const std::string& s) const {
+        if (mOptions.log) mOptions.log(s);
     }
-    stopIfInterrupted(options, "the sample planes");
-    if (const double factor = mayResample ? chooseResampleZ(geom, *sample) : 1.0; factor > 1.0) {
-        source.resampleAlongZ(factor);  // the main pass reads the resampled planes
-        if (options.inCore) {
-            Volume resampled = io::readWholeVolume(*io::resampleZ(std::make_unique<io::MemoryReader>(volume), factor));
-            volume = std::move(resampled);
-        }
-        info = io::resampledZInfo(info, factor);
+
+    void checkOptions() const {
+        const char* partOf = mOptions.shard ? "--shard" : mPartRun ? "--resume" : nullptr;
+        if (partOf && mOptions.inCore) throw ValueError(std::string(partOf) + " streams: drop --in-core");
+        if (partOf && (mOptions.writeMesh || mOptions.writeVtp))
+            throw ValueError(std::string(partOf) +
+                             ": mesh and VTP files are made by a single run only (not by a merge yet)");
     }
-    Parameters params = options.params;
-    params.bandLimited = !options.writeGradients;  // gradients.h5 holds every vertex's marks
-    // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
-    params.features.smoothVertices = options.writeVertices || options.writeMesh;
-    params.features.solveSmoothVertices = options.writeVertices;  // the mesh needs no smooth solve
-    params.isovalue = iso.value;
-    params.minGradient = options.minGradient
-                             ? *options.minGradient
-                             : defaultMinGradient(sample->minValue, sample->maxValue, geom);
-    params.smoothSigmaVoxels = options.smoothSigmaVoxels ? *options.smoothSigmaVoxels : chooseSmoothing(*sample);
-    params.threads = threads;
-    validateParameters(params);
-    const double statsSeconds = since(t0);
-    {
+
+    /// The input's header, and the statistics pass where ISO-50 is wanted: it finds ISO-50
+    /// for the default isovalue. With the isovalue known (option or header) it is skipped,
+    /// saving a whole read of the volume; the isovalue is then checked against the range the
+    /// main pass finds as it goes.
+    void readStatistics() {
+        mReader = mSource.open();
+        mInput = mReader->info();  // the file's own grid
+        mInfo = mInput;            // the grid the run works on (resampled below)
+        if (geom().dims.x < 2 || geom().dims.y < 2 || geom().dims.z < 2)
+            throw FormatError(mInputName + ": needs at least 2 samples per axis");
+        mT0 = Clock::now();
+        const bool isovalueKnown = mOptions.isovalue.has_value() || mInfo.isovalueHint.has_value();
+        mStatsPass = mOptions.inCore || !isovalueKnown;
+        // Formats read by offset take the passes on every thread, each with its own reader.
+        mByOffset = mInfo.format == "nrrd" || mInfo.format == "raw" || mInfo.format == "vgi";
+        if (mOptions.inCore || mStatsPass) startPhase(mOptions, mOptions.inCore ? "reading" : "statistics pass");
+        if (mOptions.inCore) {
+            mVolume = io::readWholeVolume(*mReader);
+            mReadSeconds = since(mT0);
+            mT0 = Clock::now();
+            mStats = computeStats(mVolume);
+        } else if (mStatsPass) {
+            // Slabs of about 2 MiB: the reduction then reads what the read just wrote from
+            // cache (16-plane slabs made this pass twice as slow).
+            const std::uint64_t planeBytes =
+                static_cast<std::uint64_t>(geom().dims.x * geom().dims.y) * scalarSize(mInfo.type);
+            const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
+            if (mByOffset && mThreads > 1) {  // (this runs in the job's arena of `threads`)
+                std::uint64_t bytes = 0;
+                mStats = computeStatsParallel([&] { return mSource.open(); }, slabPlanes, 256, true, bytes);
+                mBytesRead += bytes;
+            } else {
+                mStats = computeStats(*mReader, slabPlanes);
+            }
+        }
+        mBytesRead += mReader->bytesRead();
+        stopIfInterrupted(mOptions, "the statistics pass");
+        constexpr double kInf = std::numeric_limits<double>::infinity();
+        mIso = mStatsPass ? chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, mStats.minValue,
+                                           mStats.maxValue, mStats.iso50)
+                          : chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, -kInf, kInf, 0.0);
+    }
+
+    /// The sample planes give the default minimum gradient (the value range of a fixed sample
+    /// of planes, rangeSamplePlanes: a fixed share of the volume, not a pass), the smoothing
+    /// and the z resampling (the field's profile across the isovalue); then the parameters.
+    void chooseParameters() {
+        const bool mayResample = mOptions.params.resampleZ && io::isotropicZFactor(geom()) > 1.0;
+        if (!mOptions.minGradient || !mOptions.smoothSigmaVoxels || mayResample) {
+            if (mOptions.inCore) {
+                mSample = samplePlanes(mVolume, mIso.value);
+            } else {
+                std::uint64_t bytes = 0;
+                mSample = samplePlanes([&] { return mSource.open(); }, mByOffset && mThreads > 1, mIso.value, bytes);
+                mBytesRead += bytes;
+            }
+        }
+        stopIfInterrupted(mOptions, "the sample planes");
+        if (const double factor = mayResample ? chooseResampleZ(geom(), *mSample) : 1.0; factor > 1.0) {
+            mSource.resampleAlongZ(factor);  // the main pass reads the resampled planes
+            if (mOptions.inCore)
+                mVolume = io::readWholeVolume(*io::resampleZ(std::make_unique<io::MemoryReader>(mVolume), factor));
+            mInfo = io::resampledZInfo(mInfo, factor);
+        }
+        Parameters& p = mParams;
+        p = mOptions.params;
+        p.bandLimited = !mOptions.writeGradients;  // gradients.h5 holds every vertex's marks
+        // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
+        p.features.smoothVertices = mOptions.writeVertices || mOptions.writeMesh;
+        p.features.solveSmoothVertices = mOptions.writeVertices;  // the mesh needs no smooth solve
+        p.isovalue = mIso.value;
+        p.minGradient = mOptions.minGradient ? *mOptions.minGradient
+                                             : defaultMinGradient(mSample->minValue, mSample->maxValue, geom());
+        p.smoothSigmaVoxels = mOptions.smoothSigmaVoxels ? *mOptions.smoothSigmaVoxels : chooseSmoothing(*mSample);
+        p.threads = mThreads;
+        validateParameters(p);
+        mStatsSeconds = since(mT0);
         std::ostringstream s;
         s.precision(10);
-        s << "sharpct: " << inputName << ": " << input.geometry.dims.x << "x" << input.geometry.dims.y << "x"
-          << input.geometry.dims.z << " " << scalarTypeName(input.type);
-        if (geom.dims.z != input.geometry.dims.z) s << ", resampled along z to " << geom.dims.z << " planes";
-        s << ", isovalue " << iso.value << " ("
-          << iso.source << "), " << (options.inCore ? "in-core" : "streaming") << ", " << threads
-          << (threads == 1 ? " thread" : " threads");
+        const Index3& in = mInput.geometry.dims;
+        s << "sharpct: " << mInputName << ": " << in.x << "x" << in.y << "x" << in.z << " "
+          << scalarTypeName(mInput.type);
+        if (geom().dims.z != in.z) s << ", resampled along z to " << geom().dims.z << " planes";
+        s << ", isovalue " << mIso.value << " (" << mIso.source << "), "
+          << (mOptions.inCore ? "in-core" : "streaming") << ", " << mThreads << (mThreads == 1 ? " thread" : " threads");
         log(s.str());
     }
 
-    StreamOptions streamOptions = options.stream;
-    streamOptions.writesGradients = options.writeGradients;
-    streamOptions.findValueRange = !statsPass;
-    // Columns where the whole cross-section does not fit the memory limit (or as asked).
-    Index3 columns = options.columns;
-    if (!options.inCore && columns.x <= 0) columns = chooseColumns(info, params, streamOptions);
-    if (!options.inCore && columns.x <= 0) chooseBrick(info, params, streamOptions);  // fails before any output
-    // A shard: its planes of the worked grid, read with the halo their results depend on.
-    std::pair<Index, Index> own{0, geom.dims.z}, window = own;
-    const bool isPart = options.shard || partRun;  // writes a part folder, not outputs
-    if (isPart) {
-        own = options.shard ? shardPlanes(geom.dims.z, *options.shard) : std::pair(partRun->from, geom.dims.z);
-        const Index halo = streamHaloPlanes(params);
-        window = {std::max<Index>(0, own.first - halo), std::min<Index>(geom.dims.z, own.second + halo)};
-        streamOptions.ownedPlanes = std::pair(own.first - window.first, own.second - window.first);
-        streamOptions.candidatesOnly = true;
+    /// The engine's options: columns where the whole cross-section does not fit the memory
+    /// limit (or as asked), a part's planes read with the halo their results depend on.
+    void plan() {
+        mStream = mOptions.stream;
+        mStream.writesGradients = mOptions.writeGradients;
+        mStream.findValueRange = !mStatsPass;
+        mColumns = mOptions.columns;
+        if (!mOptions.inCore && mColumns.x <= 0) mColumns = chooseColumns(mInfo, mParams, mStream);
+        if (!mOptions.inCore && mColumns.x <= 0) chooseBrick(mInfo, mParams, mStream);  // fails before any output
+        mOwn = mWindow = {0, geom().dims.z};
+        if (isPart()) {
+            mOwn = mOptions.shard ? shardPlanes(geom().dims.z, *mOptions.shard)
+                                  : std::pair(mPartRun->from, geom().dims.z);
+            const Index halo = streamHaloPlanes(mParams);
+            mWindow = {std::max<Index>(0, mOwn.first - halo), std::min<Index>(geom().dims.z, mOwn.second + halo)};
+            mStream.ownedPlanes = std::pair(mOwn.first - mWindow.first, mOwn.second - mWindow.first);
+            mStream.candidatesOnly = true;
+        }
+        mStream.resumable = mOptions.resumable && !mOptions.shard && !mOptions.inCore && !mOptions.writeMesh &&
+                            !mOptions.writeVtp && mColumns.x <= 0;
+        if (mPartRun)
+            checkSameRunAs(mPartRun->checkpoint, mInputName, detail::inputIdentity(mOptions.input), geom(),
+                           parametersJson(mParams, mParams.minGradient), mOptions);
     }
-    streamOptions.resumable = options.resumable && !options.shard && !options.inCore && !options.writeMesh &&
-                              !options.writeVtp && columns.x <= 0;
-    if (partRun) checkSameRunAs(partRun->checkpoint, inputName, detail::inputIdentity(options.input), geom,
-                                parametersJson(params, params.minGradient), options);
 
-    io::OutputSet outputs(options.outputDir);
-    claimOutputs(outputs, isPart);
-    RunResult r;                // in-core results
-    StreamResult streamed;      // streaming results
-    std::optional<Index> stoppedAt;  // a resumable run's stop: cube planes below it are done
-    std::string stopMessage;
-    std::uint64_t bytesRead = sideBytes;
-    double writeSeconds = 0.0;
-    std::map<std::string, double> stageSeconds;
-    std::unique_ptr<io::MeshWriter> mesh;
-    if (options.writeMesh)
-        mesh = std::make_unique<io::MeshWriter>(outputs.add(io::meshFileName(options.meshFormat)),
-                                                options.meshFormat, geom, "sharpct surface mesh");
-    if (options.inCore) {
-        startPhase(options, "in-core pipeline");
-        r = runInCore(volume, params);
-        stopIfInterrupted(options, "the in-core pipeline");
-        stageSeconds = r.stageSeconds;
-        t0 = Clock::now();
-        if (options.writeVertices) {
-            io::PlyPointWriter ply(outputs.add("vertices.ply"), "sharpct isosurface vertices");
-            ply.write(r.vertices.data(), r.vertices.size());
+    void passInCore() {
+        startPhase(mOptions, "in-core pipeline");
+        mResult = runInCore(mVolume, mParams);
+        stopIfInterrupted(mOptions, "the in-core pipeline");
+        mStageSeconds = mResult.stageSeconds;
+        const auto t0 = Clock::now();
+        const std::vector<IsoVertex>& v = mResult.vertices;
+        if (mOptions.writeVertices) {
+            io::PlyPointWriter ply(mOutputs.add("vertices.ply"), "sharpct isosurface vertices");
+            ply.write(v.data(), v.size());
             ply.close();
         }
-        if (options.writeVertices && options.writeVtp) {
-            io::VtpWriter vtp(outputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
-            vtp.writePoints(r.vertices.data(), r.vertices.size());
+        if (mOptions.writeVertices && mOptions.writeVtp) {
+            io::VtpWriter vtp(mOutputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
+            vtp.writePoints(v.data(), v.size());
             vtp.close();
         }
-        if (mesh) mesh->write(r.vertices.data(), r.vertices.size());
-        if (options.writeGradients) {
-            io::GradientH5Writer h5(outputs.add("gradients.h5"), geom);
-            h5.writeBox(geom.vertexBox(), r.gradients.gradient.data()->data(), r.reliable.data());
+        if (mMesh) mMesh->write(v.data(), v.size());
+        if (mOptions.writeGradients) {
+            io::GradientH5Writer h5(mOutputs.add("gradients.h5"), geom());
+            h5.writeBox(geom().vertexBox(), mResult.gradients.gradient.data()->data(), mResult.reliable.data());
             h5.close();
         }
-        writeSeconds = since(t0);
-    } else {
-        // A fresh reader for the main pass (forward-only formats restart from the top). After
-        // the statistics pass every sample has been checked for NaN/Inf already.
-        reader = source.open();
-        if (statsPass) reader->skipSampleCheck();
-        if (isPart) reader = io::planeWindow(std::move(reader), window.first, window.second);
+        mWriteSeconds = since(t0);
+    }
+
+    /// A reader of the grid worked on for the main pass: fresh (forward-only formats restart
+    /// from the top), unchecked after the statistics pass checked every sample, a part's window.
+    std::unique_ptr<io::VolumeReader> mainReader() const {
+        std::unique_ptr<io::VolumeReader> in = mSource.open();
+        if (mStatsPass) in->skipSampleCheck();
+        return isPart() ? io::planeWindow(std::move(in), mWindow.first, mWindow.second) : std::move(in);
+    }
+
+    void passStreaming() {
         std::unique_ptr<io::PlyPointWriter> vertices;
         std::unique_ptr<io::VtpWriter> verticesVtp;
         std::unique_ptr<io::GradientH5Writer> gradients;
-        if (options.writeVertices)
-            vertices = std::make_unique<io::PlyPointWriter>(outputs.add("vertices.ply"),
-                                                            "sharpct isosurface vertices");
-        if (options.writeVertices && options.writeVtp)
-            verticesVtp = std::make_unique<io::VtpWriter>(outputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
-        // A shard's gradients.h5 holds its planes, in the grid frame (merge turns them into
+        if (mOptions.writeVertices)
+            vertices = std::make_unique<io::PlyPointWriter>(mOutputs.add("vertices.ply"), "sharpct isosurface vertices");
+        if (mOptions.writeVertices && mOptions.writeVtp)
+            verticesVtp = std::make_unique<io::VtpWriter>(mOutputs.add("vertices.vtp"), io::VtpWriter::Kind::Points);
+        // A part's gradients.h5 holds its planes, in the grid frame (the merge turns them into
         // the world's as one run does).
-        GridGeometry partGeom = geom;
-        partGeom.dims.z = own.second - own.first;
+        GridGeometry partGeom = geom();
+        partGeom.dims.z = mOwn.second - mOwn.first;
         partGeom.directions = GridGeometry().directions;
-        if (options.writeGradients)
-            gradients = std::make_unique<io::GradientH5Writer>(outputs.add("gradients.h5"),
-                                                               isPart ? partGeom : geom);
+        if (mOptions.writeGradients)
+            gradients = std::make_unique<io::GradientH5Writer>(mOutputs.add("gradients.h5"), isPart() ? partGeom : geom());
         StreamSinks sinks;
-        if (vertices || mesh)
+        if (vertices || mMesh)
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
                 const auto w0 = Clock::now();
                 if (vertices) vertices->write(v.data(), v.size());
                 if (verticesVtp) verticesVtp->writePoints(v.data(), v.size());
-                if (mesh) mesh->write(v.data(), v.size());
-                writeSeconds += since(w0);
+                if (mMesh) mMesh->write(v.data(), v.size());
+                mWriteSeconds += since(w0);
             };
         if (gradients)
             sinks.gradients = [&](const Box& b, const float* g, const std::uint8_t* m) {
                 const auto w0 = Clock::now();
-                const Index3 shift{0, 0, own.first};  // 0 for a whole run
+                const Index3 shift{0, 0, mOwn.first};  // 0 for a whole run
                 gradients->writeBox({b.lo - shift, b.hi - shift}, g, m);
-                writeSeconds += since(w0);
+                mWriteSeconds += since(w0);
             };
+        std::unique_ptr<io::VolumeReader> reader;
         try {
-            if (columns.x > 0) {
-                const auto open = [&] {
-                    std::unique_ptr<io::VolumeReader> in = source.open();
-                    if (statsPass) in->skipSampleCheck();
-                    return isPart ? io::planeWindow(std::move(in), window.first, window.second) : std::move(in);
-                };
-                streamed = runStreamingColumns(open, params, streamOptions, sinks, columns, outputs.dir().string());
-                bytesRead += streamed.bytesRead;
+            if (mColumns.x > 0) {
+                mStreamed = runStreamingColumns([this] { return mainReader(); }, mParams, mStream, sinks, mColumns,
+                                                mOutputs.dir().string());
             } else {
-                streamed = runStreaming(*reader, params, streamOptions, sinks);
+                reader = mainReader();
+                mStreamed = runStreaming(*reader, mParams, mStream, sinks);
             }
-        } catch (StreamStopped& stop) {  // a checkpoint: what is done is kept (below)
-            stoppedAt = stop.donePlane;
-            stopMessage = stop.what();
-            streamed = std::move(stop.partial);
+        } catch (StreamStopped& stop) {  // a checkpoint: what is done is kept (finish)
+            mStoppedAt = stop.donePlane;
+            mStopMessage = stop.what();
+            mStreamed = std::move(stop.partial);
         }
-        t0 = Clock::now();
+        mBytesRead += reader ? reader->bytesRead() : mStreamed.bytesRead;
+        const auto t0 = Clock::now();
         if (vertices) vertices->close();
         if (verticesVtp) verticesVtp->close();
         if (gradients) gradients->close();
-        writeSeconds += since(t0);
-        bytesRead += reader->bytesRead();
-        stageSeconds = streamed.stageSeconds;
-        r.features = std::move(streamed.features);
-        r.counts = streamed.counts;
-        r.nearIsosurface = streamed.nearIsosurface;
-        if (!statsPass && !isPart && !stoppedAt) {  // the check the statistics pass would have made, before any commit
-            std::tie(stats.minValue, stats.maxValue) = streamed.valueRange.value();
-            chooseIsovalue(inputName, info.isovalueHint, options.isovalue, stats.minValue,
-                           stats.maxValue, stats.iso50);
+        mWriteSeconds += since(t0);
+        mStageSeconds = mStreamed.stageSeconds;
+        mResult.features = std::move(mStreamed.features);
+        mResult.counts = mStreamed.counts;
+        mResult.nearIsosurface = mStreamed.nearIsosurface;
+        if (!mStatsPass && !isPart() && !mStoppedAt) {  // the check the statistics pass would have made
+            std::tie(mStats.minValue, mStats.maxValue) = mStreamed.valueRange.value();
+            chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, mStats.minValue, mStats.maxValue,
+                           mStats.iso50);
         }
     }
-    startPhase(options, "writing outputs");
-    t0 = Clock::now();
-    if (mesh) mesh->close();
-    if (isPart || stoppedAt) {  // its sharp candidates, sparsified by the merge
-        detail::writeCandidates(outputs.add("candidates.bin"), r.features);
-    } else {
-        io::PlyPointWriter ply(outputs.add("features.ply"), "sharpct sparse sharp features");
-        ply.write(r.features.data(), r.features.size());
-        ply.close();
-    }
-    if (options.writeVtp) {
-        io::VtpWriter vtp(outputs.add("features.vtp"), io::VtpWriter::Kind::Points);
-        vtp.writePoints(r.features.data(), r.features.size());
-        vtp.close();
-    }
-    writeSeconds += since(t0);
 
-    Index featureEdges = 0, featureCorners = 0;
-    for (const IsoVertex& v : r.features)
-        (v.type == VertexType::Corner ? featureCorners : featureEdges) += 1;
+    /// features.ply (features.vtp), or a part's sharp candidates for its merge to sparsify.
+    void writeFeatures() {
+        startPhase(mOptions, "writing outputs");
+        const auto t0 = Clock::now();
+        if (mMesh) mMesh->close();
+        const std::vector<IsoVertex>& f = mResult.features;
+        if (isPart() || mStoppedAt) {
+            detail::writeCandidates(mOutputs.add("candidates.bin"), f);
+        } else {
+            io::PlyPointWriter ply(mOutputs.add("features.ply"), "sharpct sparse sharp features");
+            ply.write(f.data(), f.size());
+            ply.close();
+        }
+        if (mOptions.writeVtp) {
+            io::VtpWriter vtp(mOutputs.add("features.vtp"), io::VtpWriter::Kind::Points);
+            vtp.writePoints(f.data(), f.size());
+            vtp.close();
+        }
+        mWriteSeconds += since(t0);
+    }
 
-    JobReport report;
-    nlohmann::json& j = report.summary;
-    recordProvenance(j, options);
-    j["input"] = inputName;
-    j["input_format"] = info.format;
-    const GridGeometry& inputGeom = input.geometry;
-    j["dims"] = toJson(inputGeom.dims);
-    j["spacing"] = toJson(inputGeom.spacingMm);
-    j["origin"] = toJson(inputGeom.originMm);
-    // World positions (features.ply, vertices.ply, gradients.h5) are origin + D (index * spacing).
-    j["units"] = "mm";
-    j["directions"] = directionsJson(inputGeom);
-    j["dtype"] = scalarTypeName(input.type);
-    // The grid the run worked on, which cube indices (and gradients.h5) refer to.
-    j["grid"] = {{"dims", toJson(geom.dims)},
-                 {"spacing", toJson(geom.spacingMm)},
-                 {"resample_z_factor", source.resampleFactor()},
-                 {"dtype", scalarTypeName(info.type)}};
-    j["value_range"] = {stats.minValue, stats.maxValue};
-    j["isovalue"] = iso.value;
-    j["isovalue_source"] = iso.source;
-    j["parameters"] = parametersJson(params, params.minGradient);
-    j["smoothing"] = {{"sigma_voxels", toJson(params.smoothSigmaVoxels)},
-                      {"source", options.smoothSigmaVoxels ? "option" : "auto"}};
-    if (sample && sample->profilePoints > 0) {
-        j["smoothing"]["profile_curvature"] = sample->profileCurvature;
-        j["smoothing"]["profile_points"] = sample->profilePoints;
+    /// The input and the grid worked on, the choices made and the parameters.
+    void describeInput(nlohmann::json& j) const {
+        j["input"] = mInputName;
+        j["input_format"] = mInfo.format;
+        const GridGeometry& in = mInput.geometry;
+        j["dims"] = toJson(in.dims);
+        j["spacing"] = toJson(in.spacingMm);
+        j["origin"] = toJson(in.originMm);
+        // World positions (features.ply, vertices.ply, gradients.h5) are origin + D (index * spacing).
+        j["units"] = "mm";
+        j["directions"] = directionsJson(in);
+        j["dtype"] = scalarTypeName(mInput.type);
+        // The grid the run worked on, which cube indices (and gradients.h5) refer to.
+        j["grid"] = {{"dims", toJson(geom().dims)},
+                     {"spacing", toJson(geom().spacingMm)},
+                     {"resample_z_factor", mSource.resampleFactor()},
+                     {"dtype", scalarTypeName(mInfo.type)}};
+        j["value_range"] = {mStats.minValue, mStats.maxValue};
+        j["isovalue"] = mIso.value;
+        j["isovalue_source"] = mIso.source;
+        j["parameters"] = parametersJson(mParams, mParams.minGradient);
+        j["smoothing"] = {{"sigma_voxels", toJson(mParams.smoothSigmaVoxels)},
+                          {"source", mOptions.smoothSigmaVoxels ? "option" : "auto"}};
+        if (mSample && mSample->profilePoints > 0) {
+            j["smoothing"]["profile_curvature"] = mSample->profileCurvature;
+            j["smoothing"]["profile_points"] = mSample->profilePoints;
+        }
+        if (mSample && !mOptions.minGradient)  // where the default minimum gradient came from
+            j["min_gradient_sample"] = {{"planes", rangeSamplePlanes(geom().dims.z).size()},
+                                        {"range", {mSample->minValue, mSample->maxValue}}};
     }
-    if (sample && !options.minGradient)  // where the default minimum gradient came from
-        j["min_gradient_sample"] = {
-            {"planes", rangeSamplePlanes(geom.dims.z).size()},
-            {"range", {sample->minValue, sample->maxValue}}};
-    const Diagnosis diagnosis = diagnose(r.nearIsosurface, params, sample);
-    j["diagnosis"] = {{"reliable_share", diagnosis.reliableShare}, {"few_reliable", diagnosis.fewReliable}};
-    if (sample && sample->profilePoints > 0) {
-        j["diagnosis"]["noise_sigma"] = diagnosis.noiseSigma;
-        j["diagnosis"]["noise_voxels"] = diagnosis.noiseVoxels;
+
+    /// The diagnosis (said on stderr too when few gradients are reliable) and the counts.
+    void describeResults(nlohmann::json& j) const {
+        const Diagnosis d = diagnose(mResult.nearIsosurface, mParams, mSample);
+        j["diagnosis"] = {{"reliable_share", d.reliableShare}, {"few_reliable", d.fewReliable}};
+        if (mSample && mSample->profilePoints > 0) {
+            j["diagnosis"]["noise_sigma"] = d.noiseSigma;
+            j["diagnosis"]["noise_voxels"] = d.noiseVoxels;
+        }
+        if (d.fewReliable) {
+            j["diagnosis"]["suggestion"] = d.suggestion;
+            j["diagnosis"]["message"] = d.message;
+            log("sharpct: warning: " + mInputName + ": " + d.message);
+        }
+        Index edges = 0, corners = 0;
+        for (const IsoVertex& v : mResult.features) (v.type == VertexType::Corner ? corners : edges) += 1;
+        const NearIsosurfaceCounts& near = mResult.nearIsosurface;
+        const FeatureCounts& c = mResult.counts;
+        j["counts"] = {{"voxels", geom().vertexCount()},
+                       {"near_isosurface_vertices", near.vertices},
+                       {"near_isosurface_gradients_defined", near.gradientsDefined},
+                       {"near_isosurface_findreliable", near.findReliable},
+                       {"near_isosurface_reliable", near.reliable},
+                       {"active_cubes", c.activeCubes},
+                       {"vertices_smooth", c.smooth},
+                       {"vertices_edge", c.edge},
+                       {"vertices_corner", c.corner},
+                       {"fallback_no_gradient", c.fallbackNoGradient},
+                       {"fallback_far", c.fallbackFar},
+                       {"features", static_cast<Index>(mResult.features.size())},
+                       {"features_edge", edges},
+                       {"features_corner", corners}};
     }
-    if (diagnosis.fewReliable) {
-        j["diagnosis"]["suggestion"] = diagnosis.suggestion;
-        j["diagnosis"]["message"] = diagnosis.message;
-        log("sharpct: warning: " + inputName + ": " + diagnosis.message);
+
+    /// The engine, the time and bytes it took, the outputs.
+    void describeRun(nlohmann::json& j) const {
+        nlohmann::json engine = {{"mode", mOptions.inCore ? "in-core" : "streaming"}, {"threads", mThreads}};
+        if (!mOptions.inCore) {
+            engine["brick"] = toJson(mStreamed.brick);
+            engine["bricks"] = mStreamed.bricks;
+            engine["chunks"] = mStreamed.chunks;
+            engine["halo_voxels"] = 4;
+            engine["ring_planes"] = mStreamed.ringPlanes;
+            engine["memory_limit_bytes"] =
+                mOptions.stream.memoryLimitBytes ? mOptions.stream.memoryLimitBytes : defaultMemoryLimit();
+            engine["estimated_resident_bytes"] = mStreamed.estimatedBytes;
+            if (mColumns.x > 0)
+                engine["columns"] = {{"size", {mColumns.x, mColumns.y}}, {"count", mStreamed.columns},
+                                     {"halo_voxels", streamHaloColumns(mParams)}};
+        }
+        engine["band_limited"] = mParams.bandLimited;
+        j["engine"] = engine;
+        nlohmann::json seconds = {{"read", mReadSeconds}, {"stats", mStatsSeconds}, {"write", mWriteSeconds}};
+        for (const auto& [stage, sec] : mStageSeconds) seconds[stage] = sec;
+        seconds["total"] = since(mStart);
+        j["seconds"] = seconds;
+        j["bytes_read"] = mBytesRead;
+        j["outputs"] = nlohmann::json::array({"features.ply"});
+        if (mOptions.writeVertices) j["outputs"].push_back("vertices.ply");
+        if (mOptions.writeVtp) j["outputs"].push_back("features.vtp");
+        if (mOptions.writeVtp && mOptions.writeVertices) j["outputs"].push_back("vertices.vtp");
+        if (mMesh) {
+            j["outputs"].push_back(io::meshFileName(mOptions.meshFormat));
+            j["mesh"] = {{"vertices", mMesh->vertexCount()}, {"triangles", mMesh->triangleCount()}};
+        }
+        if (mOptions.writeGradients) j["outputs"].push_back("gradients.h5");
+        j["peak_rss_bytes"] = peakRssBytes();
     }
-    j["counts"] = {{"voxels", geom.vertexCount()},
-                   {"near_isosurface_vertices", r.nearIsosurface.vertices},
-                   {"near_isosurface_gradients_defined", r.nearIsosurface.gradientsDefined},
-                   {"near_isosurface_findreliable", r.nearIsosurface.findReliable},
-                   {"near_isosurface_reliable", r.nearIsosurface.reliable},
-                   {"active_cubes", r.counts.activeCubes},
-                   {"vertices_smooth", r.counts.smooth},
-                   {"vertices_edge", r.counts.edge},
-                   {"vertices_corner", r.counts.corner},
-                   {"fallback_no_gradient", r.counts.fallbackNoGradient},
-                   {"fallback_far", r.counts.fallbackFar},
-                   {"features", static_cast<Index>(r.features.size())},
-                   {"features_edge", featureEdges},
-                   {"features_corner", featureCorners}};
-    nlohmann::json engine = {{"mode", options.inCore ? "in-core" : "streaming"},
-                             {"threads", threads}};
-    if (!options.inCore) {
-        engine["brick"] = toJson(streamed.brick);
-        engine["bricks"] = streamed.bricks;
-        engine["chunks"] = streamed.chunks;
-        engine["halo_voxels"] = 4;
-        engine["ring_planes"] = streamed.ringPlanes;
-        engine["memory_limit_bytes"] = options.stream.memoryLimitBytes
-                                           ? options.stream.memoryLimitBytes
-                                           : defaultMemoryLimit();
-        engine["estimated_resident_bytes"] = streamed.estimatedBytes;
-        if (columns.x > 0) engine["columns"] = {{"size", {columns.x, columns.y}}, {"count", streamed.columns},
-                                                {"halo_voxels", streamHaloColumns(params)}};
+
+    nlohmann::json summary() const {
+        nlohmann::json j;
+        recordProvenance(j, mOptions);
+        describeInput(j);
+        describeResults(j);
+        describeRun(j);
+        return j;
     }
-    engine["band_limited"] = params.bandLimited;
-    j["engine"] = engine;
-    nlohmann::json seconds = {{"read", readSeconds}, {"stats", statsSeconds}, {"write", writeSeconds}};
-    for (const auto& [stage, sec] : stageSeconds) seconds[stage] = sec;
-    seconds["total"] = since(jobStart);
-    j["seconds"] = seconds;
-    j["bytes_read"] = bytesRead;
-    j["outputs"] = nlohmann::json::array({"features.ply"});
-    if (options.writeVertices) j["outputs"].push_back("vertices.ply");
-    if (options.writeVtp) j["outputs"].push_back("features.vtp");
-    if (options.writeVtp && options.writeVertices) j["outputs"].push_back("vertices.vtp");
-    if (mesh) {
-        j["outputs"].push_back(io::meshFileName(options.meshFormat));
-        j["mesh"] = {{"vertices", mesh->vertexCount()}, {"triangles", mesh->triangleCount()}};
-    }
-    if (options.writeGradients) j["outputs"].push_back("gradients.h5");
-    j["peak_rss_bytes"] = peakRssBytes();
-    if (isPart || stoppedAt) {  // what the merge checks, sums and needs (shard.hpp)
-        const ShardSpec shard = options.shard ? *options.shard : ShardSpec{0, 0};  // 0/0: a checkpoint's
+
+    /// What a merge checks, sums and needs of a part (shard.hpp).
+    void describePart(nlohmann::json& j) const {
+        const ShardSpec shard = mOptions.shard ? *mOptions.shard : ShardSpec{0, 0};  // 0/0: a checkpoint's
+        const std::optional<SampledPlanes>& sample = mSample;
+        const auto optional = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(); };
         j["part"] = {{"format", detail::kPartFormat},
                      {"shard", {shard.index, shard.count}},
-                     {"planes", {own.first, stoppedAt ? *stoppedAt : own.second}},
+                     {"planes", {mOwn.first, mStoppedAt ? *mStoppedAt : mOwn.second}},
                      // gradients.h5 of a part: in the grid frame from its first plane, or (a
                      // whole run's, stopped) as the run writes it
-                     {"gradients_frame", isPart ? "grid" : "world"},
-                     {"window", {window.first, window.second}},
-                     {"input_identity", detail::inputIdentity(options.input)},
-                     {"value_range_found", streamed.valueRange.has_value()},
-                     {"isovalue_hint", info.isovalueHint ? nlohmann::json(*info.isovalueHint) : nlohmann::json()},
-                     {"isovalue_option", options.isovalue ? nlohmann::json(*options.isovalue) : nlohmann::json()},
-                     {"candidates", r.features.size()},
+                     {"gradients_frame", isPart() ? "grid" : "world"},
+                     {"window", {mWindow.first, mWindow.second}},
+                     {"input_identity", detail::inputIdentity(mOptions.input)},
+                     {"value_range_found", mStreamed.valueRange.has_value()},
+                     {"isovalue_hint", optional(mInfo.isovalueHint)},
+                     {"isovalue_option", optional(mOptions.isovalue)},
+                     {"candidates", mResult.features.size()},
                      {"diagnosis_inputs",
-                      {{"paper_reliability", params.reliable.model == ReliabilityModel::Paper},
-                       {"smooth_sigma_voxels", toJson(params.smoothSigmaVoxels)},
-                       {"alpha0_deg", params.reliable.alpha0Deg},
+                      {{"paper_reliability", mParams.reliable.model == ReliabilityModel::Paper},
+                       {"smooth_sigma_voxels", toJson(mParams.smoothSigmaVoxels)},
+                       {"alpha0_deg", mParams.reliable.alpha0Deg},
                        {"sampled", sample.has_value()},
                        {"noise_sigma", sample ? sample->noiseSigma : 0.0},
                        {"isosurface_step", sample ? sample->isosurfaceStep : 0.0}}}};
-        if (streamed.valueRange) j["value_range"] = {streamed.valueRange->first, streamed.valueRange->second};
+        if (mStreamed.valueRange) j["value_range"] = {mStreamed.valueRange->first, mStreamed.valueRange->second};
         j["outputs"].erase(0);  // features.ply is the merge's
-        if (stoppedAt && !isPart) {  // the files so far become the checkpoint's first part
-            keepAsCheckpoint(outputs, options.outputDir, j);
-        } else {
-            writeSummary(outputs, j, "part.json");
-            if (!stoppedAt) stopIfInterrupted(options, "writing its outputs, before putting them in place");
-            outputs.commit();
+    }
+
+    /// summary.json last and the set committed; or a part folder's part.json; or, after a
+    /// stop, the checkpoint (and Cancelled).
+    JobReport finish(nlohmann::json j) {
+        JobReport report;
+        if (!isPart() && !mStoppedAt) {
+            writeSummary(mOutputs, j);
+            stopIfInterrupted(mOptions, "writing its outputs, before putting them in place");
+            mOutputs.commit();
+            std::error_code ec;  // a checkpoint of an earlier run of this folder is stale now
+            std::filesystem::remove_all(checkpointDir(mOptions.outputDir), ec);
+            report.summary = std::move(j);
+            return report;
         }
-        if (stoppedAt)
-            throw Cancelled(stopMessage + " (" + std::to_string(*stoppedAt) + " of " + std::to_string(geom.dims.z) +
-                            " planes done): a checkpoint is in " +
-                            (partRun ? options.outputDir.parent_path() : checkpointDir(options.outputDir)).string() +
+        describePart(j);
+        if (mStoppedAt && !isPart()) {  // the files so far become the checkpoint's first part
+            keepAsCheckpoint(mOutputs, mOptions.outputDir, j);
+        } else {
+            writeSummary(mOutputs, j, "part.json");
+            if (!mStoppedAt) stopIfInterrupted(mOptions, "writing its outputs, before putting them in place");
+            mOutputs.commit();
+        }
+        if (mStoppedAt)
+            throw Cancelled(mStopMessage + " (" + std::to_string(*mStoppedAt) + " of " +
+                            std::to_string(geom().dims.z) + " planes done): a checkpoint is in " +
+                            (mPartRun ? mOptions.outputDir.parent_path() : checkpointDir(mOptions.outputDir)).string() +
                             "; run again with --resume to finish");
+        report.summary = std::move(j);
         return report;
     }
-    writeSummary(outputs, j);
-    stopIfInterrupted(options, "writing its outputs, before putting them in place");
-    outputs.commit();
-    std::error_code ec;  // a checkpoint of an earlier run of this folder is stale now
-    std::filesystem::remove_all(checkpointDir(options.outputDir), ec);
-    return report;
+
+    const JobOptions& mOptions;
+    const int mThreads;
+    const PartRun* mPartRun;
+    const Clock::time_point mStart = Clock::now();
+    Clock::time_point mT0;
+    Source mSource;
+    const std::string mInputName;
+    std::unique_ptr<io::VolumeReader> mReader;  // the header's, and the statistics pass's
+    io::VolumeInfo mInput, mInfo;               // the file's grid, the grid worked on
+    Volume mVolume;                             // in-core
+    VolumeStats mStats;
+    bool mStatsPass = false, mByOffset = false;
+    IsovalueChoice mIso;
+    std::optional<SampledPlanes> mSample;
+    Parameters mParams;
+    StreamOptions mStream;
+    Index3 mColumns{0, 0, 0};
+    std::pair<Index, Index> mOwn{0, 0}, mWindow{0, 0};  // a part's planes, and those it reads
+    io::OutputSet mOutputs;
+    std::unique_ptr<io::MeshWriter> mMesh;
+    RunResult mResult;      // in-core results; streaming: features and counts
+    StreamResult mStreamed;  // streaming results
+    std::optional<Index> mStoppedAt;  // a resumable run's stop: cube planes below it are done
+    std::string mStopMessage;
+    std::uint64_t mBytesRead = 0;
+    double mReadSeconds = 0.0, mStatsSeconds = 0.0, mWriteSeconds = 0.0;
+    std::map<std::string, double> mStageSeconds;
+};
+
+JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun) {
+    return Job(options, threads, partRun).run();
 }
 
 /// --resume: the planes the checkpoint lacks as one more part of its chain, then the merge of
