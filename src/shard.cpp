@@ -243,6 +243,53 @@ GridGeometry workedGrid(const nlohmann::json& j) {
     return g;
 }
 
+/// The diagnosis of the summed counts, as one run makes it from its own (job.hpp's diagnose).
+void rediagnose(nlohmann::json& j, const nlohmann::json& d, const MergeOptions& options, const std::string& input) {
+    Parameters params;
+    params.reliable.model = d["paper_reliability"].get<bool>() ? ReliabilityModel::Paper : ReliabilityModel::Curvature;
+    params.smoothSigmaVoxels = vec3(d["smooth_sigma_voxels"]);
+    params.reliable.alpha0Deg = d["alpha0_deg"].get<double>();
+    std::optional<SampledPlanes> sample;
+    if (d["sampled"].get<bool>()) {
+        sample = SampledPlanes{};
+        sample->noiseSigma = d["noise_sigma"].get<double>();
+        sample->isosurfaceStep = d["isosurface_step"].get<double>();
+    }
+    NearIsosurfaceCounts near;
+    near.vertices = j["counts"]["near_isosurface_vertices"].get<Index>();
+    near.reliable = j["counts"]["near_isosurface_reliable"].get<Index>();
+    const Diagnosis diagnosis = diagnose(near, params, sample);
+    j["diagnosis"]["reliable_share"] = diagnosis.reliableShare;
+    j["diagnosis"]["few_reliable"] = diagnosis.fewReliable;
+    j["diagnosis"].erase("suggestion");
+    j["diagnosis"].erase("message");
+    if (diagnosis.fewReliable) {
+        j["diagnosis"]["suggestion"] = diagnosis.suggestion;
+        j["diagnosis"]["message"] = diagnosis.message;
+        if (options.log) options.log("sharpct: warning: " + input + ": " + diagnosis.message);
+    }
+}
+
+/// Each part's engine, times, bytes and memory; the bytes all read and the largest peak.
+void recordShards(nlohmann::json& j, const std::vector<Part>& parts) {
+    nlohmann::json shards = nlohmann::json::array();
+    std::uint64_t bytes = 0, rss = peakRssBytes();
+    for (const Part& p : parts) {
+        shards.push_back({{"shard", p.j["part"]["shard"]},
+                          {"planes", p.j["part"]["planes"]},
+                          {"window", p.j["part"]["window"]},
+                          {"engine", p.j["engine"]},
+                          {"seconds", p.j["seconds"]},
+                          {"bytes_read", p.j["bytes_read"]},
+                          {"peak_rss_bytes", p.j["peak_rss_bytes"]}});
+        bytes += p.j["bytes_read"].get<std::uint64_t>();
+        rss = std::max(rss, p.j["peak_rss_bytes"].get<std::uint64_t>());
+    }
+    j["shards"] = shards;
+    j["bytes_read"] = bytes;
+    j["peak_rss_bytes"] = rss;
+}
+
 /// The outputs of one run from its parts, in plane order (checked by the caller).
 JobReport mergeRun(const std::vector<Part>& parts, const MergeOptions& options) {
     using Clock = std::chrono::steady_clock;
@@ -311,50 +358,10 @@ JobReport mergeRun(const std::vector<Part>& parts, const MergeOptions& options) 
     j["counts"]["features"] = static_cast<Index>(features.size());
     j["counts"]["features_edge"] = edges;
     j["counts"]["features_corner"] = corners;
-    {
-        const nlohmann::json& d = part["diagnosis_inputs"];
-        Parameters params;
-        params.reliable.model = d["paper_reliability"].get<bool>() ? ReliabilityModel::Paper : ReliabilityModel::Curvature;
-        params.smoothSigmaVoxels = vec3(d["smooth_sigma_voxels"]);
-        params.reliable.alpha0Deg = d["alpha0_deg"].get<double>();
-        std::optional<SampledPlanes> sample;
-        if (d["sampled"].get<bool>()) {
-            sample = SampledPlanes{};
-            sample->noiseSigma = d["noise_sigma"].get<double>();
-            sample->isosurfaceStep = d["isosurface_step"].get<double>();
-        }
-        NearIsosurfaceCounts near;
-        near.vertices = j["counts"]["near_isosurface_vertices"].get<Index>();
-        near.reliable = j["counts"]["near_isosurface_reliable"].get<Index>();
-        const Diagnosis diagnosis = diagnose(near, params, sample);
-        j["diagnosis"]["reliable_share"] = diagnosis.reliableShare;
-        j["diagnosis"]["few_reliable"] = diagnosis.fewReliable;
-        j["diagnosis"].erase("suggestion");
-        j["diagnosis"].erase("message");
-        if (diagnosis.fewReliable) {
-            j["diagnosis"]["suggestion"] = diagnosis.suggestion;
-            j["diagnosis"]["message"] = diagnosis.message;
-            if (options.log) options.log("sharpct: warning: " + input + ": " + diagnosis.message);
-        }
-    }
-    nlohmann::json shards = nlohmann::json::array();
-    std::uint64_t bytes = 0, rss = peakRssBytes();
-    for (const Part& p : parts) {
-        shards.push_back({{"shard", p.j["part"]["shard"]},
-                          {"planes", p.j["part"]["planes"]},
-                          {"window", p.j["part"]["window"]},
-                          {"engine", p.j["engine"]},
-                          {"seconds", p.j["seconds"]},
-                          {"bytes_read", p.j["bytes_read"]},
-                          {"peak_rss_bytes", p.j["peak_rss_bytes"]}});
-        bytes += p.j["bytes_read"].get<std::uint64_t>();
-        rss = std::max(rss, p.j["peak_rss_bytes"].get<std::uint64_t>());
-    }
+    rediagnose(j, part["diagnosis_inputs"], options, input);
+    recordShards(j, parts);
     j["engine"] = {{"mode", options.engine}, {"shards", parts.size()}};
-    j["shards"] = shards;
     j["seconds"] = {{"merge", std::chrono::duration<double>(Clock::now() - start).count()}};
-    j["bytes_read"] = bytes;
-    j["peak_rss_bytes"] = rss;
     nlohmann::json list = nlohmann::json::array({"features.ply"});
     for (const auto& o : outs) list.push_back(o);
     j["outputs"] = list;
