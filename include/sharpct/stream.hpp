@@ -151,7 +151,7 @@ Index3 chooseColumns(const io::VolumeInfo& info, const Parameters& params, const
 /// each streamed on its own through a box window (io/plane_window.hpp) with the halo its
 /// results depend on, so memory follows the column's cross-section, not the grid's. Their
 /// results are one run's, bit for bit: gradients go to the sink as each column makes them,
-/// vertices (kept in unnamed scratch files in `scratchDir` meanwhile, about 200 bytes each)
+/// vertices (kept in unnamed scratch files in `scratchDir` meanwhile, an IsoVertex record each)
 /// to the sink in global cube order once all are done, and the candidates of all columns are
 /// sparsified together. `open` gives a fresh reader of the whole grid for each column.
 /// StreamResult::bytesRead sums the columns' reads (halos are read by both neighbours).
