@@ -29,10 +29,12 @@ for t in "${targets[@]}"; do
   # halt_on_error: UBSan findings count as crashes. Each input gets 10 s and 2 GiB.
   # allocator_may_return_null: a size field of a corrupt file makes libhdf5 ask malloc for
   # exabytes; it handles the null that glibc returns (the run then fails with "memory
-  # allocation failed"), so ASan must return null too rather than abort.
+  # allocation failed"), so ASan must return null too rather than abort. libhdf5 also
+  # reserves a few GB for such a size before it finds the size past the file's end, without
+  # touching it: the malloc limit sits above that, the RSS limit catches real growth.
   UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 ASAN_OPTIONS=detect_leaks=0:allocator_may_return_null=1 \
     TMPDIR="$(pwd)/build-fuzz" "build-fuzz/fuzz/fuzz_$t" -max_total_time="$seconds" -timeout=10 \
-    -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="build-fuzz/findings/$t-" \
+    -rss_limit_mb=2048 -malloc_limit_mb=8192 -print_final_stats=1 -artifact_prefix="build-fuzz/findings/$t-" \
     "build-fuzz/corpus/$t" "fuzz/corpus/$t" 2>"build-fuzz/fuzz-$t.log" || status=1
   grep -a -E "^stat::number_of_executed_units|^stat::peak_rss_mb|ERROR|SUMMARY" "build-fuzz/fuzz-$t.log" >&2 || true
 done
