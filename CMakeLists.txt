@@ -87,16 +87,21 @@ if(SHARPCT_BUILD_CLI)
   list(REMOVE_ITEM SHARPCT_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/options.cpp)
   add_executable(sharpct ${SHARPCT_CLI_SOURCES})
   target_link_libraries(sharpct PRIVATE sharpct_cli_options)
-  # MPI ranks (`mpirun -np N sharpct run`, src/cli/mpi.hpp) where OpenMPI is installed; the
-  # library never needs it.
+  # MPI ranks (`mpirun -np N sharpct run`, src/cli/mpi.hpp) where OpenMPI is installed: the
+  # same tool linked with MPI as sharpct-mpi, which sharpct becomes (exec) when a launcher
+  # starts it as one of several ranks, so that a plain run loads no MPI library. The library
+  # never needs MPI.
   find_package(MPI COMPONENTS CXX QUIET)
-  option(SHARPCT_MPI "Build the tool with MPI ranks (needs an MPI, e.g. libopenmpi-dev)" ${MPI_CXX_FOUND})
+  option(SHARPCT_MPI "Build sharpct-mpi, the tool with MPI ranks (needs an MPI, e.g. libopenmpi-dev)" ${MPI_CXX_FOUND})
   if(SHARPCT_MPI)
     if(NOT MPI_CXX_FOUND)
       message(FATAL_ERROR "SHARPCT_MPI is on but no MPI was found (apt install libopenmpi-dev)")
     endif()
-    target_link_libraries(sharpct PRIVATE MPI::MPI_CXX)
-    target_compile_definitions(sharpct PRIVATE SHARPCT_HAVE_MPI=1)
+    add_executable(sharpct-mpi ${SHARPCT_CLI_SOURCES})
+    target_link_libraries(sharpct-mpi PRIVATE sharpct_cli_options MPI::MPI_CXX)
+    target_compile_options(sharpct-mpi PRIVATE ${SHARPCT_WARNINGS})
+    target_compile_definitions(sharpct-mpi PRIVATE SHARPCT_HAVE_MPI=1)
+    add_dependencies(sharpct sharpct-mpi)
   endif()
   target_compile_options(sharpct PRIVATE ${SHARPCT_WARNINGS})
 endif()

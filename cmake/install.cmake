@@ -32,4 +32,7 @@ install(FILES ${CMAKE_CURRENT_BINARY_DIR}/sharpctConfig.cmake
 
 if(TARGET sharpct)
   install(TARGETS sharpct RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  if(TARGET sharpct-mpi)
+    install(TARGETS sharpct-mpi RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  endif()
 endif()

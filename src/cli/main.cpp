@@ -689,6 +689,7 @@ int infoCommand(const std::vector<std::string>& args) {
 
 int main(int argc, char** argv) {
     using namespace sharpct::cli;
+    execMpiTool(argv);  // one of several ranks: the tool with MPI, if built
     const MpiSession mpi(argc, argv);
     gMpi = &mpi;
     if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {

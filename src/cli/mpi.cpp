@@ -35,6 +35,15 @@ int launchedRanks() {
 
 #ifndef SHARPCT_HAVE_MPI
 
+void execMpiTool(char** argv) {
+    if (launchedRanks() <= 1) return;
+    std::error_code ec;
+    const fs::path self = fs::read_symlink("/proc/self/exe", ec);
+    if (ec) return;
+    const fs::path tool = self.parent_path() / "sharpct-mpi";
+    if (::access(tool.c_str(), X_OK) == 0) ::execv(tool.c_str(), argv);
+}
+
 MpiSession::MpiSession(int&, char**&) {}
 MpiSession::~MpiSession() = default;
 
@@ -87,6 +96,8 @@ std::string agree(const std::string& myError, bool failed, int rank) {
 }
 
 }  // namespace
+
+void execMpiTool(char**) {}
 
 MpiSession::MpiSession(int& argc, char**& argv) {
     if (launchedRanks() <= 1 && !std::getenv("OMPI_COMM_WORLD_RANK")) return;

@@ -10,14 +10,20 @@
 /// one message, from rank 0), with no outputs in DIR and the part folders removed. When all
 /// succeed, rank 0 merges: the outputs are byte-identical to one process's for any N.
 ///
-/// OpenMPI is optional: without it (SHARPCT_HAVE_MPI undefined) a process that a launcher
-/// started as one of several ranks refuses to run rather than compute the whole volume N times.
+/// OpenMPI is optional. The tool built without it (sharpct) becomes sharpct-mpi, the same
+/// tool linked with MPI, from its own folder, when a launcher started it as one of several
+/// ranks (execMpiTool), so a plain run loads no MPI library; where there is no sharpct-mpi a
+/// rank refuses to run rather than compute the whole volume N times.
 #pragma once
 
 #include "sharpct/interrupt.hpp"
 #include "sharpct/job.hpp"
 
 namespace sharpct::cli {
+
+/// In the tool built without MPI, started as one of several ranks: replaces the process by
+/// sharpct-mpi from the same folder with the same arguments, if it is there (else returns).
+void execMpiTool(char** argv);
 
 /// MPI for the life of the tool: initialised only when a launcher (mpirun, srun) started the
 /// process, finalised at the end.
