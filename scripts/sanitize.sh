@@ -24,5 +24,5 @@ if [ "$which" = tsan ] || [ "$which" = all ]; then
   cmake --build build-tsan -j "$jobs"
   TSAN_OPTIONS="halt_on_error=1:suppressions=$(pwd)/scripts/tsan.supp" \
     ctest --test-dir build-tsan --output-on-failure -j "$jobs" --timeout 1800 \
-      -R '^(Stream|StreamCli|Pipeline|Smooth|Stats|Cli)\.'
+      -R '^(Stream|StreamCli|Pipeline|Smooth|Stats|Cli|Shards|SharpctApi)\.'
 fi

@@ -188,6 +188,15 @@ void validateParameters(const Parameters& p) {
                          " (found " + std::to_string(p.threads) + ")");
 }
 
+std::string utcTimestamp() {
+    const std::time_t now = std::time(nullptr);
+    std::tm utc{};
+    gmtime_r(&now, &utc);
+    char stamp[32];
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
+    return stamp;
+}
+
 std::uint64_t peakRssBytes() {
     struct rusage u {};
     getrusage(RUSAGE_SELF, &u);
@@ -234,12 +243,7 @@ private:
 void recordProvenance(nlohmann::json& j, const JobOptions& options) {
     j["sharpct_version"] = version();
     if (!options.commandLine.empty()) j["command_line"] = options.commandLine;
-    const std::time_t now = std::time(nullptr);
-    std::tm utc{};
-    gmtime_r(&now, &utc);
-    char stamp[32];
-    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
-    j["created"] = stamp;
+    j["created"] = utcTimestamp();
 }
 
 /// Tells the job's interrupter that `phase` begins.

@@ -343,14 +343,7 @@ JobReport mergeRun(const std::vector<Part>& parts, const MergeOptions& options) 
     j["sharpct_version"] = version();
     if (!options.commandLine.empty()) j["command_line"] = options.commandLine;
     else j.erase("command_line");
-    {
-        const std::time_t now = std::time(nullptr);
-        std::tm utc{};
-        gmtime_r(&now, &utc);
-        char stamp[32];
-        std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
-        j["created"] = stamp;
-    }
+    j["created"] = utcTimestamp();
     j["value_range"] = {lo, hi};
     j["counts"] = sumCounts(parts);
     Index edges = 0, corners = 0;

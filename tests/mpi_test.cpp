@@ -3,6 +3,7 @@
 #include "sharpct/io/nrrd.hpp"
 #include "sharpct/synth.hpp"
 
+#include "support/run_tool.hpp"
 #include "support/slurp.hpp"
 #include "support/temp_dir.hpp"
 
@@ -22,10 +23,7 @@ using sharpct_test::slurp;
 
 namespace {
 
-struct Result {
-    int exitCode;
-    std::string err;
-};
+using Result = sharpct_test::ToolResult;
 
 class Mpi : public sharpct_test::TempDirTest {
 protected:
@@ -43,15 +41,10 @@ protected:
     /// `sharpct ARGS`, or under `mpirun -np ranks` (as root too, oversubscribed: CI runs as
     /// root on two cores).
     Result run(const std::string& args, int ranks = 0) {
-        const fs::path err = mDir / "stderr.txt";
         const std::string launch = ranks > 0 ? "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "
                                                "mpirun --oversubscribe -np " + std::to_string(ranks) + " "
                                              : std::string();
-        const std::string cmd = launch + SHARPCT_CLI + " " + args + " >/dev/null 2>" + err.string();
-        const int status = std::system(cmd.c_str());
-        Result r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(err)};
-        fs::remove(err);
-        return r;
+        return sharpct_test::runTool(launch + SHARPCT_CLI + " " + args, mDir);
     }
 
     fs::path phantom() {

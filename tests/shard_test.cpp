@@ -4,6 +4,7 @@
 #include "sharpct/shard.hpp"
 #include "sharpct/synth.hpp"
 
+#include "support/run_tool.hpp"
 #include "support/slurp.hpp"
 #include "support/temp_dir.hpp"
 
@@ -47,22 +48,14 @@ TEST(ShardPlanes, ParsesIOfNAndRefusesAnythingElse) {
 
 namespace {
 
-struct Result {
-    int exitCode;
-    std::string err;
-};
+using Result = sharpct_test::ToolResult;
 
 class Shards : public sharpct_test::TempDirTest {
 protected:
     Shards() : TempDirTest("sharpct-shard") {}
 
-    Result run(const std::string& args, const std::string& env = "") {
-        const fs::path err = mDir / "stderr.txt";
-        const std::string cmd = env + " " + std::string(SHARPCT_CLI) + " " + args + " >/dev/null 2>" + err.string();
-        const int status = std::system(cmd.c_str());
-        Result r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(err)};
-        fs::remove(err);
-        return r;
+    Result run(const std::string& args) {
+        return sharpct_test::runTool(std::string(SHARPCT_CLI) + " " + args, mDir);
     }
 
     /// A CT-like scan (blur, noise, z twice as coarse: smoothed and resampled by default).

@@ -133,6 +133,9 @@ void validateParameters(const Parameters& params);
 /// Run the whole job. On any error no output file is left behind.
 JobReport runJob(const JobOptions& options);
 
+/// Now in UTC, ISO 8601 to the second (summary.json's `created`).
+std::string utcTimestamp();
+
 /// Peak resident set size of this process in bytes (getrusage).
 std::uint64_t peakRssBytes();
 
