@@ -169,8 +169,9 @@ std::string describe(const Box& b) {
 /// Run f, re-throwing any sharpct error with the stage and brick in front of its message (one
 /// clear message naming where it failed; the file name is already in the original).
 template <class F>
-void located(const std::string& stage, const Box& box, F&& f) {
-    const std::string where = stage + " stage, " + describe(box) + ": ";
+void located(const std::string& stage, const Box& box, const Index3& base, F&& f) {
+    // In the reported grid's indices (a window's box plus its indexBase).
+    const std::string where = stage + " stage, " + describe({box.lo + base, box.hi + base}) + ": ";
     try {
         f();
     } catch (const IoError& e) {
@@ -184,9 +185,9 @@ void located(const std::string& stage, const Box& box, F&& f) {
 
 /// Parallel over the tiles of a chunk (each task owns its brick of the output).
 template <class F>
-void forTiles(const std::vector<Box>& t, const std::string& stage, F&& f) {
+void forTiles(const std::vector<Box>& t, const std::string& stage, const Index3& base, F&& f) {
     oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
-        located(stage, t[i], [&] { f(t[i]); });
+        located(stage, t[i], base, [&] { f(t[i]); });
     });
 }
 
@@ -429,12 +430,12 @@ private:
         }
         const Box chunk = chunkBox(k, mBrick.z, st.offset, n.z, n);
         if (st.kind == StageKind::Smooth) {  // its x, y passes run even when its z pass has no plane
-            located(st.name, chunk, [&] { smooth(k, chunk); });
+            located(st.name, chunk, mGeom.indexBase, [&] { smooth(k, chunk); });
             return;
         }
         if (chunk.empty()) return;
         if (st.kind == StageKind::Read) {
-            located(st.name, chunk, [&] { read(chunk); });
+            located(st.name, chunk, mGeom.indexBase, [&] { read(chunk); });
             return;
         }
         const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
@@ -442,12 +443,12 @@ private:
         const BandRadii& radii = mLayout.radii;
         switch (st.kind) {
             case StageKind::CentralDifference:  // the single-pass baseline
-                forTiles(t, st.name, [&](const Box& b) {
+                forTiles(t, st.name, mGeom.indexBase, [&](const Box& b) {
                     centralDifferencesInto(scalars, mGeom, b, mBaselineGradients);
                 });
                 break;
             case StageKind::Classify:
-                forTiles(t, st.name, [&](const Box& b) {
+                forTiles(t, st.name, mGeom.indexBase, [&](const Box& b) {
                     classifyInto(scalars, mGeom, b, mParams.isovalue, mGradients.flags);
                     if (mOptions.findValueRange && !mLayout.smoothing.active()) {  // while in cache
                         const auto [lo, hi] = boxRange(scalars, b);
@@ -477,13 +478,13 @@ private:
                         });
                     }
                 }
-                forTiles(t, st.name, [&](const Box& b) {
+                forTiles(t, st.name, mGeom.indexBase, [&](const Box& b) {
                     computeNormalsInto(scalars, mGeom, b, mParams.minGradient, band(),
                                        radii.normals, mGradients);
                 });
                 break;
             case StageKind::Reliability:
-                forTiles(t, st.name, [&](const Box& b) {
+                forTiles(t, st.name, mGeom.indexBase, [&](const Box& b) {
                     findReliableInto(mGradients, mGeom, b, mParams.reliable,
                                      ReliabilityTest::FindReliable, mMarks[0], band(),
                                      radii.findReliable);
@@ -495,7 +496,7 @@ private:
             case StageKind::Extend: {
                 // Extend iteration i reads marks i-1, writes marks i.
                 const int i = static_cast<int>(s - mLayout.firstExtend()) + 1;
-                forTiles(t, st.name, [&](const Box& b) {
+                forTiles(t, st.name, mGeom.indexBase, [&](const Box& b) {
                     extendReliableOnceInto(mGradients, mMarks[i - 1], mGeom, b, mParams.reliable,
                                            mMarks[i], band(), radii.extend(i));
                 });
@@ -599,7 +600,7 @@ private:
         std::vector<FeatureCounts> counts(t.size());
         const BoxView<W> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
-            located("feature", t[i], [&] {
+            located("feature", t[i], mGeom.indexBase, [&] {
                 if (k == mOptions.injectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
                 mTileVertices[i].clear();
