@@ -7,7 +7,9 @@
 /// measured too: no faster on FINDRELIABLE or the normals (bench/README.md).
 #pragma once
 
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+/// Not under ThreadSanitizer: the clones' resolver runs while the program is being loaded,
+/// before TSan's runtime is, and TSan instruments it (the program crashes at start).
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && !defined(__SANITIZE_THREAD__)
 #define SHARPCT_VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
 #else
 #define SHARPCT_VECTOR_CLONES
