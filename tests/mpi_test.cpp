@@ -60,25 +60,30 @@ protected:
 }  // namespace
 
 TEST_F(Mpi, OneTwoAndThreeRanksWriteTheSingleProcessesBytes) {
-    const fs::path in = phantom();
-    ASSERT_EQ(run("run " + in.string() + " -q --write vertices,gradients -o " + (mDir / "single").string()).exitCode, 0);
-    const char* bricks[] = {"", " --brick 16,8,2", " --brick 1000,4,3"};
-    for (int n = 1; n <= 3; ++n) {
-        const fs::path out = mDir / ("ranks" + std::to_string(n));
-        const Result r = run("run " + in.string() + " -q --threads 1 --write vertices,gradients -o " + out.string() +
-                             bricks[n - 1], n);
-        ASSERT_EQ(r.exitCode, 0) << r.err;
-        for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"})
-            EXPECT_TRUE(slurp(mDir / "single" / f) == slurp(out / f)) << n << " ranks: " << f;
-        std::ifstream a(mDir / "single" / "summary.json"), b(out / "summary.json");
-        const nlohmann::json ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
-        EXPECT_EQ(ja["counts"], jb["counts"]);
-        if (n > 1) {
-            EXPECT_EQ(jb["engine"]["mode"], "mpi");
-            EXPECT_EQ(jb["shards"].size(), static_cast<std::size_t>(n));
+    // A CT scan (smoothed, resampled along z) and a distance field (neither).
+    const fs::path cube = mDir / "cube.nrrd";
+    ASSERT_EQ(run("synth cube -o " + cube.string() + " --dims 40,38,36 --no-exact").exitCode, 0);
+    for (const fs::path& in : {phantom(), cube}) {
+        SCOPED_TRACE(in.filename().string());
+        ASSERT_EQ(run("run " + in.string() + " -q --write vertices,gradients -o " + (mDir / "single").string()).exitCode, 0);
+        const char* bricks[] = {"", " --brick 16,8,2", " --brick 1000,4,3"};
+        for (int n = 1; n <= 3; ++n) {
+            const fs::path out = mDir / ("ranks" + std::to_string(n));
+            const Result r = run("run " + in.string() + " -q --threads 1 --write vertices,gradients -o " + out.string() +
+                                 bricks[n - 1], n);
+            ASSERT_EQ(r.exitCode, 0) << r.err;
+            for (const char* f : {"features.ply", "vertices.ply", "gradients.h5"})
+                EXPECT_TRUE(slurp(mDir / "single" / f) == slurp(out / f)) << n << " ranks: " << f;
+            std::ifstream a(mDir / "single" / "summary.json"), b(out / "summary.json");
+            const nlohmann::json ja = nlohmann::json::parse(a), jb = nlohmann::json::parse(b);
+            EXPECT_EQ(ja["counts"], jb["counts"]);
+            if (n > 1) {
+                EXPECT_EQ(jb["engine"]["mode"], "mpi");
+                EXPECT_EQ(jb["shards"].size(), static_cast<std::size_t>(n));
+            }
+            for (const auto& e : fs::directory_iterator(out))  // the ranks' part folders are gone
+                EXPECT_EQ(e.path().filename().string().rfind(".sharpct-ranks", 0), std::string::npos) << e.path();
         }
-        for (const auto& e : fs::directory_iterator(out))  // the ranks' part folders are gone
-            EXPECT_EQ(e.path().filename().string().rfind(".sharpct-ranks", 0), std::string::npos) << e.path();
     }
 }
 
