@@ -2,7 +2,11 @@
 # Builds and tests sharpct under the sanitizers (gcc): AddressSanitizer + UndefinedBehavior-
 # Sanitizer over the whole test suite (build-asan/), ThreadSanitizer over the tests that run
 # the engine on several threads (build-tsan/). Suppressions (scripts/ubsan.supp,
-# scripts/lsan.supp, scripts/tsan.supp) cover third-party frames only.
+# scripts/lsan.supp, scripts/tsan.supp) cover third-party frames only. ThreadSanitizer needs
+# an instrumented oneTBB to mean anything: with Debian's, it sees neither TBB's task stealing
+# nor the join at the end of a parallel_for, and reports both as races (2026-12-22: 76 of 91
+# tests, every report inside TBB's scheduling or across one of its joins, e.g. a reader's
+# byte count read after the parallel_for that filled it).
 #     scripts/sanitize.sh [asan|tsan|all]      (default all)
 set -euo pipefail
 cd "$(dirname "$0")/.."
