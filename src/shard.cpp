@@ -372,6 +372,12 @@ JobReport mergeRun(const std::vector<Part>& parts, const MergeOptions& options) 
 }  // namespace
 
 JobReport mergeParts(const std::vector<fs::path>& dirs, const MergeOptions& options) {
+    std::error_code ec;
+    const fs::path out = fs::weakly_canonical(options.outputDir, ec);
+    for (const fs::path& d : dirs)
+        if (fs::weakly_canonical(d, ec) == out)
+            throw ValueError("merge: the output folder " + options.outputDir.string() +
+                             " is one of the parts; merge into another folder");
     return mergeRun(readParts(dirs), options);
 }
 

@@ -191,6 +191,10 @@ TEST_F(Shards, MergeRefusesPartsThatAreNotOneWholeRun) {
     refused(merge("a1 b2 a3"), "parameters differ");
     fs::create_directories(mDir / "empty");
     refused(merge("a1 empty a3"), "no part.json");
+    const Result into = run("merge -q " + (mDir / "a1").string() + " " + (mDir / "a2").string() + " " +
+                            (mDir / "a3").string() + " -o " + (mDir / "a2").string());
+    EXPECT_EQ(into.exitCode, 2);
+    EXPECT_NE(into.err.find("is one of the parts"), std::string::npos) << into.err;
     // A part of another input (same name, other contents).
     fs::copy_file(in, mDir / "keep.nrrd");
     SynthSpec spec = defaultSynthSpec("annulus");

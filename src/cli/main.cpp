@@ -220,6 +220,7 @@ int runCommand(const std::vector<std::string>& args) {
         const std::string c = vm["columns"].as<std::string>();
         const Index3 t = parseIndexTriple(c + ",1", "--columns");
         if (t.x < 16 || t.y < 16) throw ValueError("--columns: X and Y must be at least 16");
+        if (vm.count("in-core")) throw ValueError("--columns streams: drop --in-core");
         job.columns = {t.x, t.y, 0};
     }
     if (vm.count("memory-limit"))
