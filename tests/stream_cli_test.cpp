@@ -138,7 +138,7 @@ TEST_F(StreamCli, TooSmallMemoryLimitFailsBeforeWritingAnything) {
     const fs::path src = mDir / "wide.nrrd";
     ASSERT_EQ(run("synth cube -o " + src.string() + " --dims 400,400,24 --no-exact").exitCode, 0);
     const fs::path out = mDir / "out";
-    // (32M is enough now: the slices are cut into columns. 24M leaves nothing past the reserve.)
+    // 24M leaves nothing past the reserve (with more, the slices would be cut into columns).
     const Result r = run("run " + src.string() + " --memory-limit 24M -o " + out.string());
     EXPECT_EQ(r.exitCode, 2);
     EXPECT_NE(r.err.find("--memory-limit 24 MiB is too small for 400x400 slices"), std::string::npos) << r.err;
