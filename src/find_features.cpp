@@ -143,7 +143,8 @@ Features run(const Opener& openInput, const Options& options, int threads, Inter
     double resampleFactor = 1.0;
     auto open = [&]() -> std::unique_ptr<io::VolumeReader> {
         std::unique_ptr<io::VolumeReader> r = openInput();
-        return resampleFactor > 1.0 ? io::resampleZ(std::move(r), resampleFactor) : std::move(r);
+        const io::ZSharpen sharpen{options.method.sharpenZSigma, options.method.sharpenZAmount};
+        return resampleFactor > 1.0 ? io::resampleZ(std::move(r), resampleFactor, sharpen) : std::move(r);
     };
     const io::VolumeInfo input = openInput()->info();
     if (input.geometry.dims.x < 2 || input.geometry.dims.y < 2 || input.geometry.dims.z < 2)

@@ -48,6 +48,7 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
             {"sparsify_order", p.sparsify.cornersFirst ? "corners-first" : "distance"},
             {"smooth_sigma_voxels", toJson(p.smoothSigmaVoxels)},
             {"resample_z", p.resampleZ ? "auto" : "off"},
+            {"sharpen_z", {p.sharpenZSigma, p.sharpenZAmount}},
             {"reliability", p.reliable.model == ReliabilityModel::Curvature ? "curvature" : "paper"},
             {"curvature_radius_voxels", p.reliable.curvatureRadiusVoxels},
             {"alpha0_deg", p.reliable.alpha0Deg},
@@ -180,6 +181,8 @@ void validateParameters(const Parameters& p) {
         throw ValueError("--edge-gap-spread must be in [0, 100]");
     if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
         throw ValueError("--corner-threshold must be in [0, 1)");
+    if (!(p.sharpenZSigma >= 0.0 && p.sharpenZSigma <= 5.0) || !(p.sharpenZAmount >= 0.0 && p.sharpenZAmount <= 3.0))
+        throw ValueError("--sharpen-z: SIGMA must be in [0, 5] slices and AMOUNT in [0, 3]");
     if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
         throw ValueError("--sparsify-distance must be >= 0");
     if (!(p.minGradient >= 0.0)) throw ValueError("--min-gradient must be >= 0");
@@ -223,11 +226,13 @@ public:
                                mOptions.originMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
         if (mOptions.originMm) r->overrideOrigin(*mOptions.originMm);
-        return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ) : std::move(r);
+        return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ, sharpen()) : std::move(r);
     }
     std::string name() const {
         return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
     }
+    /// The sharpening along z of the resampled planes (Parameters::sharpenZ...).
+    io::ZSharpen sharpen() const { return {mOptions.params.sharpenZSigma, mOptions.params.sharpenZAmount}; }
     /// Later open()s read the input resampled along z by `factor` (1: as it is).
     void resampleAlongZ(double factor) { mResampleZ = factor; }
     double resampleFactor() const { return mResampleZ; }
@@ -471,7 +476,8 @@ private:
         if (const double factor = mayResample ? chooseResampleZ(geom(), *mSample) : 1.0; factor > 1.0) {
             mSource.resampleAlongZ(factor);  // the main pass reads the resampled planes
             if (mOptions.inCore)
-                mVolume = io::readWholeVolume(*io::resampleZ(std::make_unique<io::MemoryReader>(mVolume), factor));
+                mVolume = io::readWholeVolume(
+                    *io::resampleZ(std::make_unique<io::MemoryReader>(mVolume), factor, mSource.sharpen()));
             mInfo = io::resampledZInfo(mInfo, factor);
         }
         Parameters& p = mParams;

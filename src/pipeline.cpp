@@ -45,6 +45,8 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 Parameters::Parameters() {
     smoothSigmaVoxels = {0.8, 0.8, 0.8};
     resampleZ = true;
+    sharpenZSigma = 0.8;
+    sharpenZAmount = 0.6;
     reliable.model = ReliabilityModel::Curvature;
     reliable.curvatureRadiusVoxels = 10.0;
     reliable.alpha0Deg = 2.0;
@@ -54,13 +56,14 @@ Parameters::Parameters() {
     features.farLimitCubes = 2.0;
     features.planeWeightRadiusVoxels = 1.5;
     features.edgeGapDeg = 15.0;
-    features.edgeGapSpreadFactor = 2.0;
+    features.edgeGapSpreadFactor = 2.5;
     sparsify.minDistanceVoxels = 1.25;
 }
 
 Parameters Parameters::paper() {
     Parameters p;
     p.smoothSigmaVoxels = {0.0, 0.0, 0.0};
+    p.sharpenZSigma = p.sharpenZAmount = 0.0;
     p.reliable = ReliableParams{};
     p.features = FeatureParams{};
     p.sparsify = SparsifyParams{};

@@ -24,12 +24,14 @@ namespace sharpct {
 /// the phantoms of phantom.hpp, see ARCHITECTURE.md and docs/ct-accuracy.md); paper(): the
 /// paper's exact algorithm with its Section 7 values.
 struct Parameters {
-    /// The CT method: Gaussian pre-smoothing of 0.8 voxel; reliability by a curvature bound
+    /// The CT method: slices coarser than the pixels resampled along z, sharpened along z
+    /// first (unsharp mask of 0.8 slices, amount 0.6); Gaussian pre-smoothing of 0.8 voxel;
+    /// reliability by a curvature bound
     /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; planes
     /// weighted by distance (1.5 voxels beyond the nearest); edges with a 15-degree gap in
-    /// their normals; cube scale 3, far limit 2; sharp points kept 1.25 voxels apart. The
-    /// rest is the paper's (region radius 4, eigen threshold 0.1, first-order planes, G'
-    /// through every unreliable vertex).
+    /// their normals, 2.5 times either side's spread; cube scale 3, far limit 2; sharp
+    /// points kept 1.25 voxels apart. The rest is the paper's (region radius 4, eigen
+    /// threshold 0.1, first-order planes, G' through every unreliable vertex).
     Parameters();
     /// The paper's algorithm, exactly: central differences, FINDRELIABLE and two EXTEND
     /// passes with alpha1 5, alpha2 20, tangent angle 20, region radius 4, cube scale 1.5,
@@ -44,6 +46,9 @@ struct Parameters {
     /// (io/resample_z.hpp) and work on that grid. Applied where the volume is opened (runJob);
     /// runInCore and runStreaming work on the grid they are given.
     bool resampleZ = false;
+    /// With the z resampling, sharpen the slices along z first: an unsharp mask of this
+    /// sigma (slices) and amount (io/resample_z.hpp's ZSharpen; amount 0: off).
+    double sharpenZSigma = 0.0, sharpenZAmount = 0.0;
     ReliableParams reliable;
     FeatureParams features;
     SparsifyParams sparsify;

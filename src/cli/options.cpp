@@ -12,6 +12,16 @@
 
 namespace sharpct::cli {
 
+/// --sharpen-z's text for the parameters' values.
+std::string sharpenText(const Parameters& p) {
+    if (!(p.sharpenZAmount > 0.0)) return "off";
+    char text[64];
+    char* end = std::to_chars(text, text + 30, p.sharpenZSigma).ptr;
+    *end++ = ',';
+    end = std::to_chars(end, text + sizeof text, p.sharpenZAmount).ptr;
+    return std::string(text, end);
+}
+
 po::typed_value<double>* realValue(double v) {
     char text[32];
     const auto end = std::to_chars(text, text + sizeof text, v).ptr;
@@ -45,6 +55,9 @@ po::options_description algorithmOptions(const Parameters& p) {
         ("resample-z", po::value<std::string>()->default_value(p.resampleZ ? "auto" : "off"),
          "auto: where z is coarser than x and y and the field is not linear across its isovalue "
          "(a scan), work on planes resampled to their spacing; off")
+        ("sharpen-z", po::value<std::string>()->default_value(sharpenText(p)),
+         "SIGMA,AMOUNT: with --resample-z, sharpen the slices along z first (unsharp mask of "
+         "SIGMA slices, AMOUNT times); off")
         ("edge-gap-spread", realValue(p.features.edgeGapSpreadFactor),
          "an edge's normal gap must also be this many times the spread on either side")
         ("smooth", po::value<std::string>()->default_value("auto"),
@@ -87,6 +100,16 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     if (resample == "auto") p.resampleZ = true;
     else if (resample == "off") p.resampleZ = false;
     else throw ValueError("--resample-z must be auto or off, got '" + resample + "'");
+    const std::string sharpen = vm["sharpen-z"].as<std::string>();
+    if (sharpen == "off") {
+        p.sharpenZSigma = p.sharpenZAmount = 0.0;
+    } else {
+        const std::size_t comma = sharpen.find(',');
+        if (comma == std::string::npos) throw ValueError("--sharpen-z must be SIGMA,AMOUNT or off, got '" + sharpen + "'");
+        const Vec3d v = parseTriple(sharpen + ",0", "--sharpen-z");
+        p.sharpenZSigma = v[0];
+        p.sharpenZAmount = v[1];
+    }
     const std::string smooth = vm["smooth"].as<std::string>();
     if (smooth != "auto")
         p.smoothSigmaVoxels = smooth.find(',') == std::string::npos

@@ -10,6 +10,14 @@
 
 namespace sharpct::io {
 
+/// An unsharp mask along z applied to the source planes before they are interpolated:
+/// s + amount (s - G_sigma * s), sigma in source planes (edge planes repeated). It undoes
+/// part of the wider blur that coarse slices carry along z. Off while amount is 0.
+struct ZSharpen {
+    double sigma = 0.0, amount = 0.0;
+    bool active() const { return amount > 0.0 && sigma > 0.0; }
+};
+
 /// The factor that makes z as fine as the finer of x and y: h_z / min(h_x, h_y) where that
 /// exceeds 1.05, else 1 (nothing to resample).
 double isotropicZFactor(const GridGeometry& geometry);
@@ -24,6 +32,9 @@ VolumeInfo resampledZInfo(const VolumeInfo& source, double factor);
 /// Each sample depends on its position only, so every box decomposition reads the same
 /// values. Reads the source's planes in z order (a forward-only reader steps back at most
 /// two planes between calls).
-std::unique_ptr<VolumeReader> resampleZ(std::unique_ptr<VolumeReader> source, double factor);
+/// With `sharpen` active the source planes are sharpened along z first (their radius more
+/// planes are read around each box).
+std::unique_ptr<VolumeReader> resampleZ(std::unique_ptr<VolumeReader> source, double factor,
+                                        const ZSharpen& sharpen = {});
 
 }  // namespace sharpct::io
