@@ -31,7 +31,7 @@ VolumeInfo resampledZInfo(const VolumeInfo& source, double factor);
 /// four nearest source planes (edge planes repeated); a plane on a source plane is a copy.
 /// Each sample depends on its position only, so every box decomposition reads the same
 /// values. Reads the source's planes in z order (a forward-only reader steps back at most
-/// two planes between calls).
+/// two planes between calls, two more than the sharpening's radius with it).
 /// With `sharpen` active the source planes are sharpened along z first (their radius more
 /// planes are read around each box).
 std::unique_ptr<VolumeReader> resampleZ(std::unique_ptr<VolumeReader> source, double factor,
