@@ -119,6 +119,56 @@ TEST(ResampleZ, EveryBoxDecompositionReadsTheSameBits) {
     EXPECT_GT(parts->bytesRead(), 0u);
 }
 
+TEST(ResampleZSharpen, LinearFieldsStayAndStepsSteepen) {
+    // s + a (s - G s): G reproduces a linear field away from the edges, so the mask leaves it
+    // as it is; a blurred step gets steeper at its middle (and overshoots beside it).
+    const io::ZSharpen sharpen{0.8, 0.6};
+    const Volume ramp = makeVolume(16, 0.3, [](Index x, Index, Index z) { return 1000.0 + 40.0 * z + x; });
+    const auto plain = io::resampleZ(std::make_unique<io::MemoryReader>(ramp), 3.0);
+    const auto sharp = io::resampleZ(std::make_unique<io::MemoryReader>(ramp), 3.0, sharpen);
+    const std::vector<float> a = readAll(*plain), b = readAll(*sharp);
+    const Index nz = plain->info().geometry.dims.z;
+    for (Index z = 4 * 3; z < nz - 4 * 3; ++z)  // 3 slices (the mask's radius) and a tap from the edges
+        for (std::size_t i = 0; i < 30; ++i)
+            EXPECT_NEAR(b[static_cast<std::size_t>(z) * 30 + i], a[static_cast<std::size_t>(z) * 30 + i], 2e-3) << z;
+
+    const Volume step = makeVolume(16, 0.3, [](Index, Index, Index z) {
+        return 10000.0 + 30000.0 / (1.0 + std::exp(-(static_cast<double>(z) - 7.5) / 0.8));
+    });
+    const auto soft = io::resampleZ(std::make_unique<io::MemoryReader>(step), 3.0);
+    const auto steep = io::resampleZ(std::make_unique<io::MemoryReader>(step), 3.0, sharpen);
+    const std::vector<float> c = readAll(*soft), d = readAll(*steep);
+    const auto slope = [](const std::vector<float>& v, Index z) { return v[static_cast<std::size_t>(z + 1) * 30] - v[static_cast<std::size_t>(z - 1) * 30]; };
+    const Index middle = static_cast<Index>(7.5 * 3.0);
+    EXPECT_GT(slope(d, middle), 1.05 * slope(c, middle));  // (1 + a) - a * 1.45 / 1.66: 1.075 expected
+    EXPECT_LT(d[0], c[0] + 1.0f);  // the edge slices repeated: no ringing from outside
+}
+
+TEST(ResampleZSharpen, EveryBoxDecompositionReadsTheSameBits) {
+    const Volume v = makeVolume(13, 0.25, [](Index x, Index y, Index z) {
+        return 1000.0 + 300.0 * std::sin(0.7 * x + 0.3 * y + 1.1 * z) + 17.0 * z;
+    });
+    const io::ZSharpen sharpen{0.8, 0.6};
+    const auto whole = io::resampleZ(std::make_unique<io::MemoryReader>(v), 2.5, sharpen);
+    const std::vector<float> all = readAll(*whole);
+    const GridGeometry& g = whole->info().geometry;
+    const auto parts = io::resampleZ(std::make_unique<io::MemoryReader>(v), 2.5, sharpen);
+    for (Index z0 = 0; z0 < g.dims.z; z0 += 3) {  // slabs of 3 planes, in halves of the rows
+        for (Index x0 : {Index{0}, Index{3}}) {
+            const Box b{{x0, 0, z0}, {x0 + 3, g.dims.y, std::min<Index>(z0 + 3, g.dims.z)}};
+            std::vector<float> part(static_cast<std::size_t>(b.count()));
+            parts->readBox(b, part.data());
+            std::size_t k = 0;
+            forEach(b, [&](const Index3& p) {
+                ASSERT_EQ(std::memcmp(&part[k++], &all[static_cast<std::size_t>(g.linearVertex(p))], 4), 0)
+                    << p.x << " " << p.y << " " << p.z;
+            });
+        }
+    }
+    const auto unsharp = io::resampleZ(std::make_unique<io::MemoryReader>(v), 2.5);
+    EXPECT_NE(readAll(*unsharp), all);  // it does change the samples
+}
+
 class ResampleZJob : public sharpct_test::TempDirTest {
 protected:
     ResampleZJob() : TempDirTest("sharpct-resample") {}
