@@ -137,6 +137,14 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
 
 }  // namespace
 
+// The feature stage's kernel, long on purpose: it is the hottest loop after FINDRELIABLE,
+// and its per-cube work (vertexOf: q and the edge crossings, the selection, the planes and
+// their weights, the smooth shortcuts, the solve, the type and the mesh position) reuses
+// state that lives across the cubes of a tile — the slot table of scalar rows and their
+// cached samples, the selector's scratch, the plane vectors — which a split into functions
+// would have to pass around or rebuild per cube. The steps are marked in order below; the
+// pieces that stand alone (hasNormalGap, placeForMesh, solveVertex, smoothCone) are
+// functions of their own.
 template <class T>
 void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
                        const Box& cubeBox, double isovalue, const FeatureParams& params,
