@@ -36,6 +36,11 @@ protected:
 #endif
         if (std::system("command -v mpirun >/dev/null 2>&1") != 0)
             GTEST_SKIP() << "no mpirun on this machine (apt install openmpi-bin)";
+        // A machine where OpenMPI cannot start two processes at all (no shared memory, no
+        // loopback) is not a test of sharpct: say so.
+        const sharpct_test::ToolResult probe = sharpct_test::runTool(
+            "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 mpirun --oversubscribe -np 2 true", mDir);
+        if (probe.exitCode != 0) GTEST_SKIP() << "mpirun cannot start 2 processes here: " << probe.err;
     }
 
     /// `sharpct ARGS`, or under `mpirun -np ranks` (as root too, oversubscribed: CI runs as
