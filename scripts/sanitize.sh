@@ -20,7 +20,13 @@ if [ "$which" = asan ] || [ "$which" = all ]; then
   # halt_on_error: an undefined-behaviour report fails its test. Leak checks stay on.
   UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$(pwd)/scripts/ubsan.supp" \
   LSAN_OPTIONS="suppressions=$(pwd)/scripts/lsan.supp:print_suppressions=0" \
-    ctest --test-dir build-asan --output-on-failure -j "$jobs" --timeout 1800 -LE memory
+    ctest --test-dir build-asan --output-on-failure -j "$jobs" --timeout 1800 -LE 'memory|mpi'
+  # OpenMPI leaves its plugins' and op tables' allocations at MPI_Finalize (libmpi and
+  # dlopened MCA components, whose frames LSan cannot name): the MPI tests run without
+  # leak checks; every other ASan and UBSan check stays on.
+  UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$(pwd)/scripts/ubsan.supp" \
+  ASAN_OPTIONS=detect_leaks=0 \
+    ctest --test-dir build-asan --output-on-failure -j "$jobs" --timeout 1800 -L mpi
 fi
 if [ "$which" = tsan ] || [ "$which" = all ]; then
   cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSHARPCT_WERROR=ON \

@@ -333,5 +333,7 @@ TEST_F(Shards, ASliceTooLargeForTheMemoryLimitIsCutIntoColumns) {
     const nlohmann::json j = nlohmann::json::parse(s);
     EXPECT_GT(j["engine"]["columns"]["count"].get<int>(), 1);
     EXPECT_LE(j["engine"]["estimated_resident_bytes"].get<std::uint64_t>(), std::uint64_t{48} << 20);
+#ifndef SHARPCT_SANITIZED  // a sanitizer's shadow memory and quarantine are not the run's
     EXPECT_LE(j["peak_rss_bytes"].get<std::uint64_t>(), std::uint64_t{48} << 20);
+#endif
 }
