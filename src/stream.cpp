@@ -814,7 +814,6 @@ StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeR
             o.ownedColumns = Box{own.lo - window.lo, own.hi - window.lo};
             o.candidatesOnly = true;
             o.resumable = false;
-            o.brick = {options.brick.x, options.brick.y, options.brick.z};
             auto col = std::make_unique<ColumnVertices>(scratchDir, own);
             StreamSinks s;
             s.gradients = sinks.gradients;  // boxes in the reported grid's indices already
