@@ -146,6 +146,19 @@ void checkSameRun(const Part& a, const Part& b) {
     same(a.j["outputs"], b.j["outputs"], "outputs");
 }
 
+/// Parts in plane order cover the grid: each follows the one before, from plane 0 to the end.
+void checkCoverage(const std::vector<Part>& parts) {
+    Index next = 0;
+    for (const Part& p : parts) {
+        if (p.j["part"]["planes"][0].get<Index>() != next)
+            throw FormatError(p.dir.string() + ": its planes do not follow the part before it");
+        next = p.j["part"]["planes"][1].get<Index>();
+    }
+    if (next != parts.front().j["grid"]["dims"][2].get<Index>())
+        throw FormatError(parts.back().dir.string() + ": the parts end at plane " + std::to_string(next) +
+                          ", not at the grid's end");
+}
+
 /// The parts in shard order, each once, all of one run.
 std::vector<Part> readParts(const std::vector<fs::path>& dirs) {
     if (dirs.empty()) throw ValueError("merge: no part folders given");
@@ -166,10 +179,7 @@ std::vector<Part> readParts(const std::vector<fs::path>& dirs) {
         throw ValueError("merge: shard" + std::string(missing.find(',') != std::string::npos ? "s " : " ") +
                          missing + " of " + std::to_string(n) + " missing");
     std::sort(parts.begin(), parts.end(), [](const Part& a, const Part& b) { return a.index < b.index; });
-    for (std::size_t i = 1; i < parts.size(); ++i)
-        if (parts[i].j["part"]["planes"][0] != parts[i - 1].j["part"]["planes"][1])
-            throw FormatError(parts[i].dir.string() + ": its planes do not follow shard " +
-                              std::to_string(parts[i - 1].index) + "'s");
+    checkCoverage(parts);
     return parts;
 }
 
@@ -389,16 +399,8 @@ JobReport mergeChain(const std::vector<fs::path>& dirs, const MergeOptions& opti
     if (dirs.empty()) throw ValueError("merge: no parts");
     std::vector<Part> parts;
     for (const fs::path& d : dirs) parts.push_back(readPart(d));
-    Index next = 0;
-    for (const Part& p : parts) {
-        checkSameRun(parts.front(), p);
-        if (p.j["part"]["planes"][0].get<Index>() != next)
-            throw FormatError(p.dir.string() + ": its planes do not follow the part before it");
-        next = p.j["part"]["planes"][1].get<Index>();
-    }
-    if (next != parts.front().j["grid"]["dims"][2].get<Index>())
-        throw FormatError(parts.back().dir.string() + ": the parts end at plane " + std::to_string(next) +
-                          ", not at the grid's end");
+    for (const Part& p : parts) checkSameRun(parts.front(), p);
+    checkCoverage(parts);
     return mergeRun(parts, options);
 }
 
