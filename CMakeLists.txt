@@ -51,6 +51,8 @@ set(SHARPCT_SOURCE_FILTER "" CACHE STRING "Regex: build only matching library so
 if(SHARPCT_SOURCE_FILTER)
   list(FILTER SHARPCT_LIB_SOURCES INCLUDE REGEX "${SHARPCT_SOURCE_FILTER}")
 endif()
+# Build only the test files whose path matches this regex (the sanitizer runs' subsets).
+set(SHARPCT_TEST_FILTER "" CACHE STRING "Regex: build only matching test files (the library whole)")
 add_library(sharpct_lib ${SHARPCT_LIB_SOURCES})
 add_library(sharpct::sharpct ALIAS sharpct_lib)
 set_target_properties(sharpct_lib PROPERTIES OUTPUT_NAME sharpct)

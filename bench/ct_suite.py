@@ -8,10 +8,14 @@ and a summary against the targets (edge precision and recall >= 0.95, corner rec
 no feature on a fillet).
 
     bench/ct_suite.py [--sharpct build/sharpct] [--work /tmp/sharpct-ct] [--set tuning|heldout|all]
-                      [--variant NAME=ARGS ...] [--json out.json]
+                      [--variant NAME=ARGS ...] [--cases REGEX] [--seed N] [--json out.json]
+
+`--seed N` makes every phantom with noise seed N instead of its own (each seed its own work
+folder is best: the cache is keyed by case name): how much of a margin is the noise draw.
 """
 import argparse
 import hashlib
+import re
 import json
 import os
 import shlex
@@ -106,6 +110,8 @@ def main():
     ap.add_argument("--set", default="all", choices=["tuning", "heldout", "all"])
     ap.add_argument("--variant", action="append", default=[],
                     help="NAME=ARGS for `sharpct run` (default: defaults and the paper's algorithm)")
+    ap.add_argument("--cases", help="only the cases whose name matches this regex")
+    ap.add_argument("--seed", type=int, help="every phantom's noise seed (default: the case's own)")
     ap.add_argument("--json", help="write every score here")
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
@@ -114,6 +120,10 @@ def main():
         cases.update(TUNING)
     if a.set in ("heldout", "all"):
         cases.update(HELDOUT)
+    if a.cases:
+        cases = {n: args for n, args in cases.items() if re.search(a.cases, n)}
+    if a.seed is not None:
+        cases = {n: re.sub(r" --seed \d+", "", args) + f" --seed {a.seed}" for n, args in cases.items()}
     paper = os.path.join(here, "..", "configs", "paper.ini")
     variants = [v.split("=", 1) for v in a.variant] or [["default", ""], ["paper", f"--config {paper}"]]
     everything = {}

@@ -130,7 +130,7 @@ Policy choosePolicy(const io::VolumeInfo& input, const Options& options, int thr
     p.params.isovalue = p.isovalue.value;
     p.params.minGradient = options.minGradient ? *options.minGradient
                                                : defaultMinGradient(sample->minValue, sample->maxValue, info.geometry);
-    p.params.smoothSigmaVoxels = options.smoothSigmaVoxels ? *options.smoothSigmaVoxels : chooseSmoothing(*sample);
+    p.params.smoothSigmaVoxels = options.smoothSigmaVoxels ? *options.smoothSigmaVoxels : chooseSmoothing(*sample, p.resampleZFactor);
     p.params.threads = threads;
     validateParameters(p.params);
     return p;

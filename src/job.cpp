@@ -110,8 +110,9 @@ double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample
     return linearProfile(sample) ? 1.0 : io::isotropicZFactor(geometry);
 }
 
-Vec3d chooseSmoothing(const SampledPlanes& sample) {
+Vec3d chooseSmoothing(const SampledPlanes& sample, double resampleZFactor) {
     if (linearProfile(sample)) return {0.0, 0.0, 0.0};
+    if (resampleZFactor > 1.0) return {kSmoothingResampledVoxels, kSmoothingResampledVoxels, kSmoothingResampledVoxels};
     return Parameters().smoothSigmaVoxels;
 }
 
@@ -489,7 +490,7 @@ private:
         p.isovalue = mIso.value;
         p.minGradient = mOptions.minGradient ? *mOptions.minGradient
                                              : defaultMinGradient(mSample->minValue, mSample->maxValue, geom());
-        p.smoothSigmaVoxels = mOptions.smoothSigmaVoxels ? *mOptions.smoothSigmaVoxels : chooseSmoothing(*mSample);
+        p.smoothSigmaVoxels = mOptions.smoothSigmaVoxels ? *mOptions.smoothSigmaVoxels : chooseSmoothing(*mSample, mSource.resampleFactor());
         p.threads = mThreads;
         validateParameters(p);
         mStatsSeconds = since(mT0);

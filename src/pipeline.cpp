@@ -43,7 +43,7 @@ BoxArray<T> perSlab(const std::vector<Box>& slabs, const Box& all, Kernel&& kern
 }  // namespace
 
 Parameters::Parameters() {
-    smoothSigmaVoxels = {0.8, 0.8, 0.8};
+    smoothSigmaVoxels = {0.6, 0.6, 0.6};
     resampleZ = true;
     sharpenZSigma = 0.8;
     sharpenZAmount = 0.6;

@@ -9,9 +9,11 @@ list(APPEND SHARPCT_TEST_WARNINGS -Wno-dangling-else)  # gtest macros in unbrace
 
 # One gtest executable per test file; tests/ mirrors include/sharpct/.
 file(GLOB_RECURSE SHARPCT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-if(SHARPCT_SOURCE_FILTER)
-  list(FILTER SHARPCT_TEST_SOURCES INCLUDE REGEX "${SHARPCT_SOURCE_FILTER}")
-endif()
+foreach(filter IN ITEMS "${SHARPCT_SOURCE_FILTER}" "${SHARPCT_TEST_FILTER}")
+  if(filter)
+    list(FILTER SHARPCT_TEST_SOURCES INCLUDE REGEX "${filter}")
+  endif()
+endforeach()
 foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})

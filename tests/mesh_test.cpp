@@ -493,7 +493,7 @@ TEST(MeshPhantom, ARotatedBoxScanIsClosedAndConsistentlyOriented) {
     EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
     EXPECT_EQ(t.boundaryEdges, 0);
     EXPECT_EQ(t.misorientedEdges, 0);
-    EXPECT_EQ(t.nonManifoldEdges, 1);  // measured: one ambiguous grid face
+    EXPECT_EQ(t.nonManifoldEdges, 0);  // measured (with the default smoothing of 0.6 voxel)
     EXPECT_EQ(t.euler(), 2);
 }
 

@@ -98,9 +98,14 @@ IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> h
 /// field, linear between its creases) central differences are exact and smoothing would only
 /// round its creases off.
 constexpr double kSmoothingProfileCurvature = 0.1;
-/// The default smoothing of a run: Parameters' 0.8 voxel where the sample planes' profile
-/// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
-Vec3d chooseSmoothing(const SampledPlanes& sample);
+/// The default smoothing where z is resampled (Parameters::resampleZ), in voxels of the
+/// resampled grid: its interpolated and z-sharpened samples want more than a grid as read
+/// (docs/ct-accuracy.md, step 14).
+constexpr double kSmoothingResampledVoxels = 0.8;
+/// The default smoothing of a run where the sample planes' profile curvature reaches
+/// kSmoothingProfileCurvature (or they cross no isosurface): Parameters' 0.6 voxel on the grid
+/// as read, kSmoothingResampledVoxels where z is resampled by `resampleZFactor` > 1; else none.
+Vec3d chooseSmoothing(const SampledPlanes& sample, double resampleZFactor = 1.0);
 
 /// The default z resampling of a run (Parameters::resampleZ): io::isotropicZFactor where the
 /// sample planes' profile curvature reaches kSmoothingProfileCurvature (a blurred scan:

@@ -25,7 +25,8 @@ namespace sharpct {
 /// paper's exact algorithm with its Section 7 values.
 struct Parameters {
     /// The CT method: slices coarser than the pixels resampled along z, sharpened along z
-    /// first (unsharp mask of 0.8 slices, amount 0.6); Gaussian pre-smoothing of 0.8 voxel;
+    /// first (unsharp mask of 0.8 slices, amount 0.6); Gaussian pre-smoothing of 0.6 voxel
+    /// (0.8 on a resampled grid, chooseSmoothing);
     /// reliability by a curvature bound
     /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; planes
     /// weighted by distance (1.5 voxels beyond the nearest); edges with a 15-degree gap in

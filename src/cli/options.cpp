@@ -61,8 +61,8 @@ po::options_description algorithmOptions(const Parameters& p) {
         ("edge-gap-spread", realValue(p.features.edgeGapSpreadFactor),
          "an edge's normal gap must also be this many times the spread on either side")
         ("smooth", po::value<std::string>()->default_value("auto"),
-         "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.8 unless the "
-         "field is linear across its isosurface (a distance field)")
+         "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.6 (0.8 where z is "
+         "resampled) unless the field is linear across its isosurface (a distance field)")
         ("component-near-surface", po::value<bool>()->default_value(p.features.select.componentNearSurface),
          "G' grows only through unreliable vertices next to the isosurface")
         ("crossing-anchors", po::value<bool>()->default_value(p.features.crossingAnchors),
