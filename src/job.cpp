@@ -1,13 +1,12 @@
 #include "sharpct/job.hpp"
 
-#include "sharpct/smooth.hpp"
-
+#include "sharpct/detail/engine_hooks.hpp"
+#include "sharpct/detail/run_plan.hpp"
 #include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/io/output_set.hpp"
 #include "sharpct/io/plane_window.hpp"
 #include "sharpct/io/ply.hpp"
-#include "sharpct/io/resample_z.hpp"
 #include "sharpct/io/vtp_writer.hpp"
 #include "sharpct/shard.hpp"
 #include "sharpct/stats.hpp"
@@ -21,11 +20,8 @@
 #include <algorithm>
 #include <chrono>
 #include <ctime>
-#include <cmath>
 #include <fstream>
-#include <limits>
 #include <sstream>
-#include <tuple>
 
 namespace sharpct {
 
@@ -75,46 +71,6 @@ nlohmann::json directionsJson(const GridGeometry& geometry) {
     return j;
 }
 
-IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
-                              std::optional<double> option, double minValue, double maxValue,
-                              double iso50) {
-    IsovalueChoice c;
-    if (option) {
-        c = {*option, "option"};
-    } else if (hint) {
-        c = {*hint, "header"};
-    } else {
-        c = {iso50, "iso50"};
-    }
-    if (!std::isfinite(c.value) || c.value <= minValue || c.value > maxValue) {
-        std::ostringstream msg;
-        msg.precision(17);
-        msg << source << ": isovalue " << c.value << " (from " << c.source
-            << ") is outside the data range (" << minValue << ", " << maxValue
-            << "]: no grid edge can cross it";
-        throw ValueError(msg.str());
-    }
-    return c;
-}
-
-namespace {
-
-/// Whether the sample planes show a field linear across its isovalue (a distance field).
-bool linearProfile(const SampledPlanes& sample) {
-    return sample.profilePoints > 0 && sample.profileCurvature < kSmoothingProfileCurvature;
-}
-
-}  // namespace
-
-double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample) {
-    return linearProfile(sample) ? 1.0 : io::isotropicZFactor(geometry);
-}
-
-Vec3d chooseSmoothing(const SampledPlanes& sample) {
-    if (linearProfile(sample)) return {0.0, 0.0, 0.0};
-    return Parameters().smoothSigmaVoxels;
-}
-
 Diagnosis diagnose(const NearIsosurfaceCounts& counts, const Parameters& params,
                    const std::optional<SampledPlanes>& sample) {
     Diagnosis d;
@@ -146,49 +102,6 @@ Diagnosis diagnose(const NearIsosurfaceCounts& counts, const Parameters& params,
     m << ": sharp features will be sparse or missing; try " << d.suggestion;
     d.message = m.str();
     return d;
-}
-
-void validateParameters(const Parameters& p) {
-    auto angle = [](const char* name, double v) {
-        if (!(v > 0.0 && v < 90.0))
-            throw ValueError(std::string("--") + name + " must be in (0, 90) degrees, got " +
-                             std::to_string(v));
-    };
-    angle("alpha1", p.reliable.alpha1Deg);
-    angle("alpha2", p.reliable.alpha2Deg);
-    angle("tangent-angle", p.reliable.tangentAngleDeg);
-    if (p.reliable.extendIterations < 0 || p.reliable.extendIterations > 100)
-        throw ValueError("--extend-iterations must be in [0, 100]");
-    if (!(p.features.eigenThreshold > 0.0 && p.features.eigenThreshold < 1.0))
-        throw ValueError("--eigen-threshold must be in (0, 1)");
-    if (p.features.select.regionRadius < 1 || p.features.select.regionRadius > 16)
-        throw ValueError("--region-radius must be in [1, 16]");
-    if (!(p.features.select.cubeScale >= 1.0 && p.features.select.cubeScale <= 10.0))
-        throw ValueError("--cube-scale must be in [1, 10]");
-    if (!(p.features.farLimitCubes >= 0.0)) throw ValueError("--far-limit must be >= 0");
-    static_cast<void>(SmoothKernel(p.smoothSigmaVoxels));  // throws for a sigma out of range
-    if (!(p.reliable.curvatureRadiusVoxels > 0.0) || !std::isfinite(p.reliable.curvatureRadiusVoxels))
-        throw ValueError("--curvature-radius must be positive");
-    if (!(p.reliable.alpha0Deg >= 0.0 && p.reliable.alpha0Deg < 90.0))
-        throw ValueError("--alpha0 must be in [0, 90) degrees");
-    if (p.reliable.curvatureSteps < 1 || p.reliable.curvatureSteps > 3)
-        throw ValueError("--curvature-steps must be 1, 2 or 3");
-    if (!(p.features.planeWeightRadiusVoxels >= 0.0) || !std::isfinite(p.features.planeWeightRadiusVoxels))
-        throw ValueError("--plane-weight-radius must be >= 0");
-    if (!(p.features.edgeGapDeg >= 0.0 && p.features.edgeGapDeg < 180.0))
-        throw ValueError("--edge-gap must be in [0, 180) degrees");
-    if (!(p.features.edgeGapSpreadFactor >= 0.0 && p.features.edgeGapSpreadFactor <= 100.0))
-        throw ValueError("--edge-gap-spread must be in [0, 100]");
-    if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
-        throw ValueError("--corner-threshold must be in [0, 1)");
-    if (!(p.sharpenZSigma >= 0.0 && p.sharpenZSigma <= 5.0) || !(p.sharpenZAmount >= 0.0 && p.sharpenZAmount <= 3.0))
-        throw ValueError("--sharpen-z: SIGMA must be in [0, 5] slices and AMOUNT in [0, 3]");
-    if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
-        throw ValueError("--sparsify-distance must be >= 0");
-    if (!(p.minGradient >= 0.0)) throw ValueError("--min-gradient must be >= 0");
-    if (p.threads < 0 || p.threads > kMaxThreads)
-        throw ValueError("--threads must be 0 (all cores) or 1 to " + std::to_string(kMaxThreads) +
-                         " (found " + std::to_string(p.threads) + ")");
 }
 
 std::string utcTimestamp() {
@@ -226,21 +139,15 @@ public:
                                mOptions.originMm);
         if (mOptions.spacingMm) r->overrideSpacing(*mOptions.spacingMm);  // the demo's too
         if (mOptions.originMm) r->overrideOrigin(*mOptions.originMm);
-        return mResampleZ > 1.0 ? io::resampleZ(std::move(r), mResampleZ, sharpen()) : std::move(r);
+        return r;
     }
     std::string name() const {
         return mOptions.input.empty() ? mDemo.sourcePath : mOptions.input;
     }
-    /// The sharpening along z of the resampled planes (Parameters::sharpenZ...).
-    io::ZSharpen sharpen() const { return {mOptions.params.sharpenZSigma, mOptions.params.sharpenZAmount}; }
-    /// Later open()s read the input resampled along z by `factor` (1: as it is).
-    void resampleAlongZ(double factor) { mResampleZ = factor; }
-    double resampleFactor() const { return mResampleZ; }
 
 private:
     const JobOptions& mOptions;
     Volume mDemo;
-    double mResampleZ = 1.0;
 };
 
 /// Where a summary comes from: the version, the command line (if the caller gave one) and
@@ -341,16 +248,19 @@ struct PartRun {
     nlohmann::json checkpoint;
 };
 
-JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun = nullptr);
+JobReport runJobInArena(const JobOptions& options, int threads, const detail::EngineHooks& hooks,
+                        const PartRun* partRun = nullptr);
 JobReport runSinglePassInArena(const JobOptions& options, int threads);
-JobReport runResume(const JobOptions& options, int threads);
-}
+JobReport runResume(const JobOptions& options, int threads, const detail::EngineHooks& hooks);
+}  // namespace
 
 std::filesystem::path checkpointDir(const std::filesystem::path& outputDir) {
     return outputDir / ".sharpct-checkpoint";
 }
 
-JobReport runJob(const JobOptions& options) {
+JobReport runJob(const JobOptions& options) { return detail::runJob(options, {}); }
+
+JobReport detail::runJob(const JobOptions& options, const EngineHooks& hooks) {
     validateParameters(options.params);
     const int threads = workerThreads(options.params.threads);
     if (options.params.threads > threads && options.log)
@@ -360,9 +270,9 @@ JobReport runJob(const JobOptions& options) {
     oneapi::tbb::task_arena arena(threads);
     JobReport report;
     arena.execute([&] {
-        report = options.stream.singlePass ? runSinglePassInArena(options, threads)
-                 : options.resume         ? runResume(options, threads)
-                                          : runJobInArena(options, threads);
+        report = hooks.singlePass ? runSinglePassInArena(options, threads)
+                 : options.resume ? runResume(options, threads, hooks)
+                                  : runJobInArena(options, threads, hooks);
     });
     return report;
 }
@@ -370,7 +280,8 @@ JobReport runJob(const JobOptions& options) {
 namespace {
 
 /// One run (runJob's work in its arena), in the order it happens: the choices (statistics,
-/// isovalue, sample planes, parameters), the plan (columns, a shard's window), the pass and
+/// isovalue, sample planes, parameters: detail::prepareRun), the engine's plan (columns, a
+/// shard's window), the pass and
 /// its files (in-core or streaming), features.ply, the summary, then the commit (or the
 /// part folder, or the checkpoint of a stop). Everything that can fail on bad input happens
 /// before the first output file exists: the header is validated on open, the samples
@@ -380,14 +291,13 @@ class Job {
 public:
     using Clock = std::chrono::steady_clock;
 
-    Job(const JobOptions& options, int threads, const PartRun* partRun)
-        : mOptions(options), mThreads(threads), mPartRun(partRun), mSource(options),
+    Job(const JobOptions& options, int threads, const detail::EngineHooks& hooks, const PartRun* partRun)
+        : mOptions(options), mThreads(threads), mHooks(hooks), mPartRun(partRun), mSource(options),
           mInputName(mSource.name()), mOutputs(options.outputDir) {}
 
     JobReport run() {
         checkOptions();
-        readStatistics();
-        chooseParameters();
+        prepare();
         plan();
         claimOutputs(mOutputs, isPart());
         if (mOptions.writeMesh)
@@ -400,7 +310,8 @@ public:
     }
 
 private:
-    const GridGeometry& geom() const { return mInfo.geometry; }
+    const GridGeometry& geom() const { return mPlan.info.geometry; }
+    const Parameters& params() const { return mPlan.params; }
     bool isPart() const { return mOptions.shard || mPartRun; }  // writes a part folder, not outputs
     static double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
     void log(const std::string& s) const {
@@ -415,91 +326,32 @@ private:
                              ": mesh and VTP files are made by a single run only (not by a merge yet)");
     }
 
-    /// The input's header, and the statistics pass where ISO-50 is wanted: it finds ISO-50
-    /// for the default isovalue. With the isovalue known (option or header) it is skipped,
-    /// saving a whole read of the volume; the isovalue is then checked against the range the
-    /// main pass finds as it goes.
-    void readStatistics() {
-        mReader = mSource.open();
-        mInput = mReader->info();  // the file's own grid
-        mInfo = mInput;            // the grid the run works on (resampled below)
-        if (geom().dims.x < 2 || geom().dims.y < 2 || geom().dims.z < 2)
-            throw FormatError(mInputName + ": needs at least 2 samples per axis");
-        mT0 = Clock::now();
-        const bool isovalueKnown = mOptions.isovalue.has_value() || mInfo.isovalueHint.has_value();
-        mStatsPass = mOptions.inCore || !isovalueKnown;
-        // Formats read by offset take the passes on every thread, each with its own reader.
-        mByOffset = mInfo.format == "nrrd" || mInfo.format == "raw" || mInfo.format == "vgi";
-        if (mOptions.inCore || mStatsPass) startPhase(mOptions, mOptions.inCore ? "reading" : "statistics pass");
-        if (mOptions.inCore) {
-            mVolume = io::readWholeVolume(*mReader);
-            mReadSeconds = since(mT0);
-            mT0 = Clock::now();
-            mStats = computeStats(mVolume);
-        } else if (mStatsPass) {
-            // Slabs of about 2 MiB: the reduction then reads what the read just wrote from
-            // cache (16-plane slabs made this pass twice as slow).
-            const std::uint64_t planeBytes =
-                static_cast<std::uint64_t>(geom().dims.x * geom().dims.y) * scalarSize(mInfo.type);
-            const Index slabPlanes = static_cast<Index>(std::max<std::uint64_t>(1, (2u << 20) / planeBytes));
-            if (mByOffset && mThreads > 1) {  // (this runs in the job's arena of `threads`)
-                std::uint64_t bytes = 0;
-                mStats = computeStatsParallel([&] { return mSource.open(); }, slabPlanes, 256, true, bytes);
-                mBytesRead += bytes;
-            } else {
-                mStats = computeStats(*mReader, slabPlanes);
-            }
-        }
-        mBytesRead += mReader->bytesRead();
-        stopIfInterrupted(mOptions, "the statistics pass");
-        constexpr double kInf = std::numeric_limits<double>::infinity();
-        mIso = mStatsPass ? chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, mStats.minValue,
-                                           mStats.maxValue, mStats.iso50)
-                          : chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, -kInf, kInf, 0.0);
-    }
-
-    /// The sample planes give the default minimum gradient (the value range of a fixed sample
-    /// of planes, rangeSamplePlanes: a fixed share of the volume, not a pass), the smoothing
-    /// and the z resampling (the field's profile across the isovalue); then the parameters.
-    void chooseParameters() {
-        const bool mayResample = mOptions.params.resampleZ && io::isotropicZFactor(geom()) > 1.0;
-        if (!mOptions.minGradient || !mOptions.smoothSigmaVoxels || mayResample) {
-            if (mOptions.inCore) {
-                mSample = samplePlanes(mVolume, mIso.value);
-            } else {
-                std::uint64_t bytes = 0;
-                mSample = samplePlanes([&] { return mSource.open(); }, mByOffset && mThreads > 1, mIso.value, bytes);
-                mBytesRead += bytes;
-            }
-        }
-        stopIfInterrupted(mOptions, "the sample planes");
-        if (const double factor = mayResample ? chooseResampleZ(geom(), *mSample) : 1.0; factor > 1.0) {
-            mSource.resampleAlongZ(factor);  // the main pass reads the resampled planes
-            if (mOptions.inCore)
-                mVolume = io::readWholeVolume(
-                    *io::resampleZ(std::make_unique<io::MemoryReader>(mVolume), factor, mSource.sharpen()));
-            mInfo = io::resampledZInfo(mInfo, factor);
-        }
-        Parameters& p = mParams;
-        p = mOptions.params;
-        p.bandLimited = !mOptions.writeGradients;  // gradients.h5 holds every vertex's marks
+    /// The run's plan (detail/run_plan.hpp) for this run's outputs, and the line that says
+    /// what the run does.
+    void prepare() {
+        detail::RunRequest rq;
+        rq.name = mInputName;
+        rq.isovalue = mOptions.isovalue;
+        rq.minGradient = mOptions.minGradient;
+        rq.smoothSigmaVoxels = mOptions.smoothSigmaVoxels;
+        rq.params = mOptions.params;
+        rq.params.bandLimited = !mOptions.writeGradients;  // gradients.h5 holds every vertex's marks
         // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
-        p.features.smoothVertices = mOptions.writeVertices || mOptions.writeMesh;
-        p.features.solveSmoothVertices = mOptions.writeVertices;  // the mesh needs no smooth solve
-        p.isovalue = mIso.value;
-        p.minGradient = mOptions.minGradient ? *mOptions.minGradient
-                                             : defaultMinGradient(mSample->minValue, mSample->maxValue, geom());
-        p.smoothSigmaVoxels = mOptions.smoothSigmaVoxels ? *mOptions.smoothSigmaVoxels : chooseSmoothing(*mSample);
-        p.threads = mThreads;
-        validateParameters(p);
-        mStatsSeconds = since(mT0);
+        rq.params.features.smoothVertices = mOptions.writeVertices || mOptions.writeMesh;
+        rq.params.features.solveSmoothVertices = mOptions.writeVertices;  // the mesh needs no smooth solve
+        rq.threads = mThreads;
+        rq.inCore = mOptions.inCore;
+        rq.interrupter = mOptions.stream.interrupter;
+        mPlan = detail::prepareRun([this] { return mSource.open(); }, rq);
+        mValueRange = {mPlan.stats.minValue, mPlan.stats.maxValue};
+        mBytesRead = mPlan.bytesRead;
         std::ostringstream s;
         s.precision(10);
-        const Index3& in = mInput.geometry.dims;
+        const Index3& in = mPlan.input.geometry.dims;
         s << "sharpct: " << mInputName << ": " << in.x << "x" << in.y << "x" << in.z << " "
-          << scalarTypeName(mInput.type);
+          << scalarTypeName(mPlan.input.type);
         if (geom().dims.z != in.z) s << ", resampled along z to " << geom().dims.z << " planes";
-        s << ", isovalue " << mIso.value << " (" << mIso.source << "), "
+        s << ", isovalue " << mPlan.isovalue.value << " (" << mPlan.isovalue.source << "), "
           << (mOptions.inCore ? "in-core" : "streaming") << ", " << mThreads << (mThreads == 1 ? " thread" : " threads");
         log(s.str());
     }
@@ -509,15 +361,15 @@ private:
     void plan() {
         mStream = mOptions.stream;
         mStream.writesGradients = mOptions.writeGradients;
-        mStream.findValueRange = !mStatsPass;
+        mStream.findValueRange = !mPlan.statsPass;
         mColumns = mOptions.columns;
-        if (!mOptions.inCore && mColumns.x <= 0) mColumns = chooseColumns(mInfo, mParams, mStream);
-        if (!mOptions.inCore && mColumns.x <= 0) chooseBrick(mInfo, mParams, mStream);  // fails before any output
+        if (!mOptions.inCore && mColumns.x <= 0) mColumns = chooseColumns(mPlan.info, params(), mStream);
+        if (!mOptions.inCore && mColumns.x <= 0) chooseBrick(mPlan.info, params(), mStream);  // fails before any output
         mOwn = mWindow = {0, geom().dims.z};
         if (isPart()) {
             mOwn = mOptions.shard ? shardPlanes(geom().dims.z, *mOptions.shard)
                                   : std::pair(mPartRun->from, geom().dims.z);
-            const Index halo = streamHaloPlanes(mParams);
+            const Index halo = streamHaloPlanes(params());
             mWindow = {std::max<Index>(0, mOwn.first - halo), std::min<Index>(geom().dims.z, mOwn.second + halo)};
             mStream.ownedPlanes = std::pair(mOwn.first - mWindow.first, mOwn.second - mWindow.first);
             mStream.candidatesOnly = true;
@@ -526,12 +378,12 @@ private:
                             !mOptions.writeVtp && mColumns.x <= 0;
         if (mPartRun)
             checkSameRunAs(mPartRun->checkpoint, mInputName, detail::inputIdentity(mOptions.input), geom(),
-                           parametersJson(mParams, mParams.minGradient), mOptions);
+                           parametersJson(params(), params().minGradient), mOptions);
     }
 
     void passInCore() {
         startPhase(mOptions, "in-core pipeline");
-        mResult = runInCore(mVolume, mParams);
+        mResult = runInCore(mPlan.volume, params());
         stopIfInterrupted(mOptions, "the in-core pipeline");
         mStageSeconds = mResult.stageSeconds;
         const auto t0 = Clock::now();
@@ -558,8 +410,7 @@ private:
     /// A reader of the grid worked on for the main pass: fresh (forward-only formats restart
     /// from the top), unchecked after the statistics pass checked every sample, a part's window.
     std::unique_ptr<io::VolumeReader> mainReader() const {
-        std::unique_ptr<io::VolumeReader> in = mSource.open();
-        if (mStatsPass) in->skipSampleCheck();
+        std::unique_ptr<io::VolumeReader> in = mPlan.openMainPass();
         return isPart() ? io::planeWindow(std::move(in), mWindow.first, mWindow.second) : std::move(in);
     }
 
@@ -597,11 +448,11 @@ private:
         std::unique_ptr<io::VolumeReader> reader;
         try {
             if (mColumns.x > 0) {
-                mStreamed = runStreamingColumns([this] { return mainReader(); }, mParams, mStream, sinks, mColumns,
-                                                mOutputs.dir().string());
+                mStreamed = detail::runStreamingColumns([this] { return mainReader(); }, params(), mStream, sinks,
+                                                        mColumns, mOutputs.dir().string(), mHooks);
             } else {
                 reader = mainReader();
-                mStreamed = runStreaming(*reader, mParams, mStream, sinks);
+                mStreamed = detail::runStreaming(*reader, params(), mStream, sinks, mHooks);
             }
         } catch (StreamStopped& stop) {  // a checkpoint: what is done is kept (finish)
             mStoppedAt = stop.donePlane;
@@ -618,10 +469,9 @@ private:
         mResult.features = std::move(mStreamed.features);
         mResult.counts = mStreamed.counts;
         mResult.nearIsosurface = mStreamed.nearIsosurface;
-        if (!mStatsPass && !isPart() && !mStoppedAt) {  // the check the statistics pass would have made
-            std::tie(mStats.minValue, mStats.maxValue) = mStreamed.valueRange.value();
-            chooseIsovalue(mInputName, mInfo.isovalueHint, mOptions.isovalue, mStats.minValue, mStats.maxValue,
-                           mStats.iso50);
+        if (!mPlan.statsPass && !isPart() && !mStoppedAt) {  // the check the statistics pass would have made
+            mValueRange = mStreamed.valueRange.value();
+            mPlan.checkIsovalueInRange(mValueRange);
         }
     }
 
@@ -649,40 +499,41 @@ private:
     /// The input and the grid worked on, the choices made and the parameters.
     void describeInput(nlohmann::json& j) const {
         j["input"] = mInputName;
-        j["input_format"] = mInfo.format;
-        const GridGeometry& in = mInput.geometry;
+        j["input_format"] = mPlan.info.format;
+        const GridGeometry& in = mPlan.input.geometry;
         j["dims"] = toJson(in.dims);
         j["spacing"] = toJson(in.spacingMm);
         j["origin"] = toJson(in.originMm);
         // World positions (features.ply, vertices.ply, gradients.h5) are origin + D (index * spacing).
         j["units"] = "mm";
         j["directions"] = directionsJson(in);
-        j["dtype"] = scalarTypeName(mInput.type);
+        j["dtype"] = scalarTypeName(mPlan.input.type);
         // The grid the run worked on, which cube indices (and gradients.h5) refer to.
         j["grid"] = {{"dims", toJson(geom().dims)},
                      {"spacing", toJson(geom().spacingMm)},
-                     {"resample_z_factor", mSource.resampleFactor()},
-                     {"dtype", scalarTypeName(mInfo.type)}};
-        j["value_range"] = {mStats.minValue, mStats.maxValue};
-        j["isovalue"] = mIso.value;
-        j["isovalue_source"] = mIso.source;
-        j["parameters"] = parametersJson(mParams, mParams.minGradient);
-        j["smoothing"] = {{"sigma_voxels", toJson(mParams.smoothSigmaVoxels)},
+                     {"resample_z_factor", mPlan.resampleZFactor},
+                     {"dtype", scalarTypeName(mPlan.info.type)}};
+        j["value_range"] = {mValueRange.first, mValueRange.second};
+        j["isovalue"] = mPlan.isovalue.value;
+        j["isovalue_source"] = mPlan.isovalue.source;
+        j["parameters"] = parametersJson(params(), params().minGradient);
+        j["smoothing"] = {{"sigma_voxels", toJson(params().smoothSigmaVoxels)},
                           {"source", mOptions.smoothSigmaVoxels ? "option" : "auto"}};
-        if (mSample && mSample->profilePoints > 0) {
-            j["smoothing"]["profile_curvature"] = mSample->profileCurvature;
-            j["smoothing"]["profile_points"] = mSample->profilePoints;
+        const std::optional<SampledPlanes>& sample = mPlan.sample;
+        if (sample && sample->profilePoints > 0) {
+            j["smoothing"]["profile_curvature"] = sample->profileCurvature;
+            j["smoothing"]["profile_points"] = sample->profilePoints;
         }
-        if (mSample && !mOptions.minGradient)  // where the default minimum gradient came from
+        if (sample && !mOptions.minGradient)  // where the default minimum gradient came from
             j["min_gradient_sample"] = {{"planes", rangeSamplePlanes(geom().dims.z).size()},
-                                        {"range", {mSample->minValue, mSample->maxValue}}};
+                                        {"range", {sample->minValue, sample->maxValue}}};
     }
 
     /// The diagnosis (said on stderr too when few gradients are reliable) and the counts.
     void describeResults(nlohmann::json& j) const {
-        const Diagnosis d = diagnose(mResult.nearIsosurface, mParams, mSample);
+        const Diagnosis d = diagnose(mResult.nearIsosurface, params(), mPlan.sample);
         j["diagnosis"] = {{"reliable_share", d.reliableShare}, {"few_reliable", d.fewReliable}};
-        if (mSample && mSample->profilePoints > 0) {
+        if (mPlan.sample && mPlan.sample->profilePoints > 0) {
             j["diagnosis"]["noise_sigma"] = d.noiseSigma;
             j["diagnosis"]["noise_voxels"] = d.noiseVoxels;
         }
@@ -725,11 +576,12 @@ private:
             engine["estimated_resident_bytes"] = mStreamed.estimatedBytes;
             if (mColumns.x > 0)
                 engine["columns"] = {{"size", {mColumns.x, mColumns.y}}, {"count", mStreamed.columns},
-                                     {"halo_voxels", streamHaloColumns(mParams)}};
+                                     {"halo_voxels", streamHaloColumns(params())}};
         }
-        engine["band_limited"] = mParams.bandLimited;
+        engine["band_limited"] = params().bandLimited;
         j["engine"] = engine;
-        nlohmann::json seconds = {{"read", mReadSeconds}, {"stats", mStatsSeconds}, {"write", mWriteSeconds}};
+        nlohmann::json seconds = {
+            {"read", mPlan.readSeconds}, {"stats", mPlan.statsSeconds}, {"write", mWriteSeconds}};
         for (const auto& [stage, sec] : mStageSeconds) seconds[stage] = sec;
         seconds["total"] = since(mStart);
         j["seconds"] = seconds;
@@ -758,7 +610,7 @@ private:
     /// What a merge checks, sums and needs of a part (shard.hpp).
     void describePart(nlohmann::json& j) const {
         const ShardSpec shard = mOptions.shard ? *mOptions.shard : ShardSpec{0, 0};  // 0/0: a checkpoint's
-        const std::optional<SampledPlanes>& sample = mSample;
+        const std::optional<SampledPlanes>& sample = mPlan.sample;
         const auto optional = [](const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(); };
         j["part"] = {{"format", detail::kPartFormat},
                      {"shard", {shard.index, shard.count}},
@@ -769,13 +621,13 @@ private:
                      {"window", {mWindow.first, mWindow.second}},
                      {"input_identity", detail::inputIdentity(mOptions.input)},
                      {"value_range_found", mStreamed.valueRange.has_value()},
-                     {"isovalue_hint", optional(mInfo.isovalueHint)},
+                     {"isovalue_hint", optional(mPlan.info.isovalueHint)},
                      {"isovalue_option", optional(mOptions.isovalue)},
                      {"candidates", mResult.features.size()},
                      {"diagnosis_inputs",
-                      {{"paper_reliability", mParams.reliable.model == ReliabilityModel::Paper},
-                       {"smooth_sigma_voxels", toJson(mParams.smoothSigmaVoxels)},
-                       {"alpha0_deg", mParams.reliable.alpha0Deg},
+                      {{"paper_reliability", params().reliable.model == ReliabilityModel::Paper},
+                       {"smooth_sigma_voxels", toJson(params().smoothSigmaVoxels)},
+                       {"alpha0_deg", params().reliable.alpha0Deg},
                        {"sampled", sample.has_value()},
                        {"noise_sigma", sample ? sample->noiseSigma : 0.0},
                        {"isosurface_step", sample ? sample->isosurfaceStep : 0.0}}}};
@@ -815,19 +667,13 @@ private:
 
     const JobOptions& mOptions;
     const int mThreads;
+    const detail::EngineHooks& mHooks;
     const PartRun* mPartRun;
     const Clock::time_point mStart = Clock::now();
-    Clock::time_point mT0;
     Source mSource;
     const std::string mInputName;
-    std::unique_ptr<io::VolumeReader> mReader;  // the header's, and the statistics pass's
-    io::VolumeInfo mInput, mInfo;               // the file's grid, the grid worked on
-    Volume mVolume;                             // in-core
-    VolumeStats mStats;
-    bool mStatsPass = false, mByOffset = false;
-    IsovalueChoice mIso;
-    std::optional<SampledPlanes> mSample;
-    Parameters mParams;
+    detail::RunPlan mPlan;
+    std::pair<double, double> mValueRange;  // the statistics pass's, else the main pass's
     StreamOptions mStream;
     Index3 mColumns{0, 0, 0};
     std::pair<Index, Index> mOwn{0, 0}, mWindow{0, 0};  // a part's planes, and those it reads
@@ -838,17 +684,18 @@ private:
     std::optional<Index> mStoppedAt;  // a resumable run's stop: cube planes below it are done
     std::string mStopMessage;
     std::uint64_t mBytesRead = 0;
-    double mReadSeconds = 0.0, mStatsSeconds = 0.0, mWriteSeconds = 0.0;
+    double mWriteSeconds = 0.0;
     std::map<std::string, double> mStageSeconds;
 };
 
-JobReport runJobInArena(const JobOptions& options, int threads, const PartRun* partRun) {
-    return Job(options, threads, partRun).run();
+JobReport runJobInArena(const JobOptions& options, int threads, const detail::EngineHooks& hooks,
+                        const PartRun* partRun) {
+    return Job(options, threads, hooks, partRun).run();
 }
 
 /// --resume: the planes the checkpoint lacks as one more part of its chain, then the merge of
 /// the chain into the outputs, and the checkpoint removed. A stop keeps the new part too.
-JobReport runResume(const JobOptions& options, int threads) {
+JobReport runResume(const JobOptions& options, int threads, const detail::EngineHooks& hooks) {
     namespace fs = std::filesystem;
     const fs::path dir = checkpointDir(options.outputDir);
     std::vector<std::pair<int, fs::path>> found;
@@ -868,7 +715,7 @@ JobReport runResume(const JobOptions& options, int threads) {
     rest.resume = false;
     if (found.empty()) {
         if (options.log) options.log("sharpct: no checkpoint in " + options.outputDir.string() + ": running from the start");
-        return runJobInArena(rest, threads);
+        return runJobInArena(rest, threads, hooks);
     }
     std::vector<fs::path> parts;
     for (const auto& f : found) parts.push_back(f.second);
@@ -880,7 +727,7 @@ JobReport runResume(const JobOptions& options, int threads) {
     rest.outputDir = dir / ("part-" + std::to_string(found.back().first + 1));
     rest.resumable = true;
     const PartRun partRun{from, first};
-    runJobInArena(rest, threads, &partRun);
+    runJobInArena(rest, threads, hooks, &partRun);
     parts.push_back(rest.outputDir);
     MergeOptions merge;
     merge.outputDir = options.outputDir;
@@ -906,10 +753,11 @@ JobReport runSinglePassInArena(const JobOptions& options, int threads) {
     StreamOptions streamOptions = options.stream;
     Parameters params = options.params;
     params.threads = threads;
-    chooseBrick(info, params, streamOptions);  // fails before any output
+    const detail::EngineHooks baseline{-1, true};
+    detail::chooseBrick(info, params, streamOptions, baseline);  // fails before any output
     io::OutputSet outputs(options.outputDir);
     claimOutputs(outputs);
-    const StreamResult streamed = runStreaming(*reader, params, streamOptions, {});
+    const StreamResult streamed = detail::runStreaming(*reader, params, streamOptions, {}, baseline);
 
     JobReport report;
     nlohmann::json& j = report.summary;

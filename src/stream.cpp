@@ -3,6 +3,7 @@
 #include "sharpct/stream.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/detail/engine_hooks.hpp"
 #include "sharpct/detail/row_scan.hpp"
 #include "sharpct/error.hpp"
 #include "sharpct/io/plane_window.hpp"
@@ -242,9 +243,11 @@ template <class T, class W>
 class Engine {
 public:
     Engine(io::VolumeReader& reader, const Parameters& params, const StreamOptions& options,
-           const StreamSinks& sinks, const StageLayout& layout, Index3 brick, StreamResult& result)
+           const StreamSinks& sinks, const StageLayout& layout, Index3 brick, Index injectFailureAtChunk,
+           StreamResult& result)
         : mReader(reader), mParams(params), mOptions(options), mSinks(sinks), mLayout(layout),
-          mGeom(reader.info().geometry), mBrick(brick), mResult(result) {}
+          mGeom(reader.info().geometry), mBrick(brick), mInjectFailureAtChunk(injectFailureAtChunk),
+          mResult(result) {}
 
     void run() {
         const Index3 n = mGeom.dims;
@@ -601,7 +604,7 @@ private:
         const BoxView<W> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
             located("feature", t[i], mGeom.indexBase, [&] {
-                if (k == mOptions.injectFailureAtChunk && i == 0)
+                if (k == mInjectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
                 mTileVertices[i].clear();
                 appendIsoVertices(scalars, mMarkBits, mGeom, t[i], mParams.isovalue,
@@ -657,6 +660,7 @@ private:
     const StageLayout& mLayout;
     GridGeometry mGeom;
     Index3 mBrick;
+    Index mInjectFailureAtChunk;  // detail::EngineHooks
     StreamResult& mResult;
 
     BoxArray<W> mScalars;                        // what the stages after read / smooth read
@@ -681,7 +685,12 @@ private:
 }  // namespace
 
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients, bool singlePass) {
+                                 const Parameters& params, bool writesGradients) {
+    return detail::streamingFootprint(geom, type, chunkPlanes, params, writesGradients, false);
+}
+
+std::uint64_t detail::streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
+                                         const Parameters& params, bool writesGradients, bool singlePass) {
     const StageLayout layout(params, singlePass);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
     // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
@@ -796,6 +805,13 @@ StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeR
                                  const Parameters& params, const StreamOptions& options,
                                  const StreamSinks& sinks, const Index3& column,
                                  const std::string& scratchDir) {
+    return detail::runStreamingColumns(open, params, options, sinks, column, scratchDir, {});
+}
+
+StreamResult detail::runStreamingColumns(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
+                                         const Parameters& params, const StreamOptions& options,
+                                         const StreamSinks& sinks, const Index3& column,
+                                         const std::string& scratchDir, const EngineHooks& hooks) {
     const io::VolumeInfo info = open()->info();
     const GridGeometry& geom = info.geometry;  // the reader's grid (a shard's window, say)
     const Index3 n = geom.dims;
@@ -818,7 +834,7 @@ StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeR
             StreamSinks s;
             s.gradients = sinks.gradients;  // boxes in the reported grid's indices already
             if (sinks.vertices) s.vertices = [&c = *col](const std::vector<IsoVertex>& v) { c.write(v); };
-            StreamResult r = runStreaming(*reader, params, o, s);
+            StreamResult r = runStreaming(*reader, params, o, s, hooks);
             candidates.insert(candidates.end(), r.features.begin(), r.features.end());
             total.counts += r.counts;
             total.nearIsosurface.vertices += r.nearIsosurface.vertices;
@@ -874,8 +890,13 @@ std::uint64_t defaultMemoryLimit() {
 
 Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
                    const StreamOptions& options) {
+    return detail::chooseBrick(info, params, options, {});
+}
+
+Index3 detail::chooseBrick(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options,
+                           const EngineHooks& hooks) {
     const GridGeometry& geom = info.geometry;
-    const StageLayout layout(params, options.singlePass);
+    const StageLayout layout(params, hooks.singlePass);
     Index3 brick = options.brick;
     // Default tiles are whole x rows, 16 rows deep: the row kernels (band scans, FINDRELIABLE's
     // vector runs) then see the longest runs, and a chunk still splits into many tasks.
@@ -891,12 +912,12 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
         for (Index bz = 128; bz >= 1 && brick.z <= 0; --bz)
             if (layout.largestRingPlanes(bz) <= kMaxAutoRingPlanes &&
                 streamingFootprint(geom, info.type, bz, params, options.writesGradients,
-                                   options.singlePass) <= limit)
+                                   hooks.singlePass) <= limit)
                 brick.z = bz;
         if (brick.z <= 0) brick.z = 1;  // too small: reported below
     }
     const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params,
-                                                  options.writesGradients, options.singlePass);
+                                                  options.writesGradients, hooks.singlePass);
     if (need > limit) {
         const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
         throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
@@ -909,6 +930,11 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
 
 StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
                           const StreamOptions& options, const StreamSinks& sinks) {
+    return detail::runStreaming(reader, params, options, sinks, {});
+}
+
+StreamResult detail::runStreaming(io::VolumeReader& reader, const Parameters& params, const StreamOptions& options,
+                                  const StreamSinks& sinks, const EngineHooks& hooks) {
     const io::VolumeInfo& info = reader.info();
     const GridGeometry& geom = info.geometry;
     if (geom.dims.x < 2 || geom.dims.y < 2 || geom.dims.z < 2)
@@ -917,16 +943,19 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
                                                       own->second <= geom.dims.z))
         throw ValueError(info.sourcePath + ": owned planes [" + std::to_string(own->first) + ", " +
                          std::to_string(own->second) + ") are not planes of the grid");
-    const StageLayout layout(params, options.singlePass);
+    const StageLayout layout(params, hooks.singlePass);
     StreamResult result;
-    const Index3 brick = chooseBrick(info, params, options);
+    const Index3 brick = chooseBrick(info, params, options, hooks);
     result.brick = brick;
     result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params,
-                                               options.writesGradients, options.singlePass);
+                                               options.writesGradients, hooks.singlePass);
+    const Index fail = hooks.injectFailureAtChunk;
     visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
-        if (layout.smoothing.active()) Engine<T, float>(reader, params, options, sinks, layout, brick, result).run();
-        else Engine<T, T>(reader, params, options, sinks, layout, brick, result).run();
+        if (layout.smoothing.active())
+            Engine<T, float>(reader, params, options, sinks, layout, brick, fail, result).run();
+        else
+            Engine<T, T>(reader, params, options, sinks, layout, brick, fail, result).run();
         return 0;
     });
     return result;

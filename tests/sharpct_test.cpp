@@ -223,6 +223,25 @@ TEST_F(SharpctApi, AnInterrupterStopsTheRun) {
     EXPECT_EQ(stop.asked, 1);
 }
 
+/// Every phase the interrupter is told, in order.
+struct PhaseLog final : Interrupter {
+    std::vector<std::string> phases;
+    void start(const char* phase) override { phases.emplace_back(phase); }
+    bool wasInterrupted(double) override { return false; }
+};
+
+TEST_F(SharpctApi, TheInterrupterIsToldEveryPhaseOfTheToolsRun) {
+    const Volume scan = boxScan();
+    PhaseLog log;
+    findFeatures(viewOfVolume(scan), {}, &log);
+    EXPECT_EQ(log.phases, (std::vector<std::string>{"statistics pass", "main pass", "sparsification"}));
+    Options o;
+    o.isovalue = 25000.0;  // no statistics pass
+    log.phases.clear();
+    findFeatures(viewOfVolume(scan), o, &log);
+    EXPECT_EQ(log.phases, (std::vector<std::string>{"main pass", "sparsification"}));
+}
+
 }  // namespace
 
 TEST_F(SharpctApi, AFileIsStreamedWithTheToolsChoicesInEveryFormat) {

@@ -2,6 +2,8 @@
 // brick size (dividing the dims or not, thin last bricks) and thread count.
 #include "sharpct/stream.hpp"
 
+#include "sharpct/detail/engine_hooks.hpp"
+
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/synth.hpp"
 
@@ -179,12 +181,13 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
     io::MemoryReader reader(f.scalar);
     StreamOptions o;
     o.brick = {16, 16, 16};
-    o.injectFailureAtChunk = 2;
+    detail::EngineHooks hooks;
+    hooks.injectFailureAtChunk = 2;
     int delivered = 0;
     StreamSinks sinks;
     sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
     try {
-        runStreaming(reader, parametersFor(f), o, sinks);
+        detail::runStreaming(reader, parametersFor(f), o, sinks, hooks);
         FAIL() << "expected IoError";
     } catch (const IoError& e) {
         EXPECT_NE(std::string(e.what()).find("feature stage, brick x[0,16) y[0,16) z["),

@@ -6,6 +6,7 @@
 #include "sharpct/io/mesh_writer.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
+#include "sharpct/policy.hpp"
 #include "sharpct/stats.hpp"
 #include "sharpct/stream.hpp"
 #include "sharpct/volume.hpp"
@@ -86,29 +87,6 @@ Volume loadVolume(const std::string& spec, const io::RawOptions& raw = {});
 /// grid x, y, z, one array each (the columns of D).
 nlohmann::json directionsJson(const GridGeometry& geometry);
 
-/// Isovalue for a volume: the option if given, else the header's hint, else ISO-50 (the
-/// midpoint of the two main histogram peaks). Throws ValueError if it is outside the data
-/// range (min, max], where no grid edge could be bipolar.
-IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
-                              std::optional<double> option, double minValue, double maxValue,
-                              double iso50);
-
-/// Profile curvature (stats.hpp, SampledPlanes) at or above which a run smooths by default: the
-/// field is not linear across its isosurface (a blurred step, noise). Below it (a distance
-/// field, linear between its creases) central differences are exact and smoothing would only
-/// round its creases off.
-constexpr double kSmoothingProfileCurvature = 0.1;
-/// The default smoothing of a run: Parameters' 0.8 voxel where the sample planes' profile
-/// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
-Vec3d chooseSmoothing(const SampledPlanes& sample);
-
-/// The default z resampling of a run (Parameters::resampleZ): io::isotropicZFactor where the
-/// sample planes' profile curvature reaches kSmoothingProfileCurvature (a blurred scan:
-/// interpolated planes put its coarse slices on the pixels' spacing), else 1 (a distance
-/// field's central differences are exact on its own grid; interpolation would only round its
-/// creases).
-double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample);
-
 /// Below this share of the isosurface's vertices marked reliable a run explains itself
 /// (diagnose): its features are sparse or missing, and the cause is nearly always noise.
 constexpr double kFewReliableShare = 0.05;
@@ -126,9 +104,6 @@ struct Diagnosis {
 /// measured (noise unknown without it).
 Diagnosis diagnose(const NearIsosurfaceCounts& counts, const Parameters& params,
                    const std::optional<SampledPlanes>& sample);
-
-/// Check parameter ranges before any work; throws ValueError naming the parameter.
-void validateParameters(const Parameters& params);
 
 /// Run the whole job. On any error no output file is left behind.
 JobReport runJob(const JobOptions& options);

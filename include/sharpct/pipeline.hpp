@@ -43,7 +43,7 @@ struct Parameters {
     Vec3d smoothSigmaVoxels{0.0, 0.0, 0.0};  ///< Gaussian pre-smoothing (smooth.hpp); 0: off
     /// Where z is coarser than x and y and the field is not linear across its isovalue (a
     /// scan, chooseResampleZ), read the volume resampled along z to their spacing
-    /// (io/resample_z.hpp) and work on that grid. Applied where the volume is opened (runJob);
+    /// (io/resample_z.hpp) and work on that grid. Applied where the volume is opened (runJob, findFeatures);
     /// runInCore and runStreaming work on the grid they are given.
     bool resampleZ = false;
     /// With the z resampling, sharpen the slices along z first: an unsharp mask of this

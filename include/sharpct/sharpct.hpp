@@ -9,8 +9,8 @@
 ///     for (const sharpct::IsoVertex& v : f.features) use(v.positionMm, v.type, v.direction);
 /// @endcode
 ///
-/// findFeatures decides what `sharpct run` decides for a file, with the same functions
-/// (job.hpp): the isovalue (the option, else ISO-50; one statistics pass over the samples),
+/// findFeatures decides what `sharpct run` decides for a file, in the same one place (the
+/// rules of policy.hpp, in one sequence both call): the isovalue (the option, else ISO-50; one statistics pass over the samples),
 /// the minimum gradient (from the value range of fixed sample planes), the smoothing and the z
 /// resampling (off where the field is linear across its isosurface), and it validates every
 /// parameter before any work. It then runs the streaming engine (stream.hpp) over the view,

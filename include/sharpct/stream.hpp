@@ -23,9 +23,6 @@
 /// of the band for their radius; rows with an empty span are skipped whole. Off
 /// when Parameters::bandLimited is false (gradients.h5 wants every vertex's marks).
 ///
-/// `StreamOptions::singlePass` runs only read and central differences through the same graph:
-/// the throughput baseline of bench/.
-///
 /// Results: vertices are delivered chunk by chunk in global cube order (z, y, x), gradient
 /// chunks in z order; the sharp candidates are kept and sparsified globally at the end with the
 /// same greedy pass as the in-memory path, so the feature set is exactly the same.
@@ -59,11 +56,7 @@ struct StreamOptions {
     /// Told the phases (main pass, sparsification) and asked after every chunk with the share
     /// of planes done; true stops the run with Cancelled. May be null.
     Interrupter* interrupter = nullptr;
-    Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
     bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
-    /// The throughput baseline: read and central differences only (no other stage, no
-    /// results), through the same graph, chunks and threads.
-    bool singlePass = false;
     /// Also find the samples' range (StreamResult::valueRange): for runs that skip the
     /// statistics pass.
     bool findValueRange = false;
@@ -121,8 +114,7 @@ public:
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients = false,
-                                 bool singlePass = false);
+                                 const Parameters& params, bool writesGradients = false);
 
 /// Planes on either side of a shard's own planes (StreamOptions::ownedPlanes) whose samples
 /// its results depend on: every stage's reach added up (the feature stage's offset) and two

@@ -71,13 +71,13 @@ struct Outcome {
 
 /// One volume of the batch; exceptions become its outcome, except a signal's, which stops the
 /// batch (the caller marks the rest skipped).
-Outcome runItem(const BatchItem& item, JobOptions job) {
+Outcome runItem(const BatchItem& item, JobOptions job, const detail::EngineHooks& hooks) {
     job.input = item.input;
     job.outputDir = item.outputDir;
     Outcome o;
     const auto t0 = std::chrono::steady_clock::now();
     try {
-        const JobReport report = runJob(job);
+        const JobReport report = detail::runJob(job, hooks);
         o.status = "ok";
         o.counts = report.summary["counts"];
     } catch (const Cancelled& e) {
@@ -165,7 +165,7 @@ int runBatch(const std::vector<BatchItem>& items, const fs::path& dir, JobOption
     record.claimExistingFolder();  // a second batch on this folder stops here
     for (std::size_t i = 0; i < items.size(); ++i) {
         if (outcomes[i].status == "failed") continue;  // its header failed
-        outcomes[i] = runItem(items[i], job);
+        outcomes[i] = runItem(items[i], job, options.hooks);
         if (outcomes[i].status == "cancelled") break;
         if (outcomes[i].status == "failed" && !options.keepGoing) break;
     }

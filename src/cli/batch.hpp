@@ -10,6 +10,7 @@
 /// name, whatever the outcome (it is the record of the outcome).
 #pragma once
 
+#include "sharpct/detail/engine_hooks.hpp"
 #include "sharpct/interrupt.hpp"
 #include "sharpct/job.hpp"
 
@@ -39,6 +40,7 @@ std::vector<BatchItem> planBatch(const std::vector<std::string>& inputs, const s
 
 struct BatchOptions {
     bool keepGoing = false;  ///< go on after a volume fails (else the rest are skipped)
+    detail::EngineHooks hooks;  ///< the tool's testing aids, for every volume
 };
 
 /// Runs every item with `job` (input and outputDir replaced per item), writes DIR/batch.json

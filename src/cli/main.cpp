@@ -203,7 +203,8 @@ int runCommand(const std::vector<std::string>& args) {
     readGeometryOptions(vm, job.spacingMm, job.originMm);
     if (job.raw.given() && inputs.empty()) throw ValueError("--raw-dims needs an INPUT file");
     job.inCore = vm.count("in-core") > 0;
-    job.stream.singlePass = vm.count("single-pass") > 0;
+    detail::EngineHooks hooks;  // the hidden testing aid and the bench baseline
+    hooks.singlePass = vm.count("single-pass") > 0;
     if (vm.count("brick")) {
         const std::string b = vm["brick"].as<std::string>();
         if (b.find(',') == std::string::npos) {
@@ -225,7 +226,7 @@ int runCommand(const std::vector<std::string>& args) {
     }
     if (vm.count("memory-limit"))
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
-    if (vm.count("inject-failure")) job.stream.injectFailureAtChunk = vm["inject-failure"].as<Index>();
+    if (vm.count("inject-failure")) hooks.injectFailureAtChunk = vm["inject-failure"].as<Index>();
     job.outputDir = vm["output"].as<std::string>();
     job.resume = vm.count("resume") > 0;
     job.resumable = !batch;  // a stop keeps a checkpoint in DIR
@@ -266,11 +267,11 @@ int runCommand(const std::vector<std::string>& args) {
     if (vm.count("stop-after-chunk")) stopSignals.stopAfterChunk(vm["stop-after-chunk"].as<Index>());
     if (batch)
         return runBatch(planBatch(inputs, job.outputDir), job.outputDir, job,
-                        {vm.count("keep-going") > 0});
+                        {vm.count("keep-going") > 0, hooks});
     JobReport report;
     try {
         const int failRank = vm.count("inject-failure-rank") ? vm["inject-failure-rank"].as<int>() : -1;
-        report = runRanks(*gMpi, job, stopSignals, failRank);
+        report = runRanks(*gMpi, job, hooks, stopSignals, failRank);
     } catch (const Cancelled& c) {
         const std::string what = c.what();
         const std::size_t kept = what.find("planes done): a checkpoint");
@@ -280,7 +281,7 @@ int runCommand(const std::vector<std::string>& args) {
                         " the earlier outputs of " + job.outputDir.string() + ", if any, are as they were");
     }
     stopSignals.endLine();
-    if (!quiet && job.stream.singlePass) {  // the baseline finds nothing: say what it did
+    if (!quiet && hooks.singlePass) {  // the baseline finds nothing: say what it did
         std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
                   << " voxels read and differentiated in " << report.summary["seconds"]["total"]
                   << " s -> " << job.outputDir.string() << "\n";

@@ -47,11 +47,11 @@ void execMpiTool(char** argv) {
 MpiSession::MpiSession(int&, char**&) {}
 MpiSession::~MpiSession() = default;
 
-JobReport runRanks(const MpiSession&, JobOptions job, Interrupter&, int) {
+JobReport runRanks(const MpiSession&, JobOptions job, detail::EngineHooks hooks, Interrupter&, int) {
     if (launchedRanks() > 1)
         throw ValueError("this sharpct was built without MPI (install libopenmpi-dev and rebuild): each of the " +
                          std::to_string(launchedRanks()) + " processes would compute the whole volume");
-    return runJob(job);
+    return detail::runJob(job, hooks);
 }
 
 #else
@@ -112,8 +112,9 @@ MpiSession::~MpiSession() {
     if (mInitialised) MPI_Finalize();
 }
 
-JobReport runRanks(const MpiSession& mpi, JobOptions job, Interrupter& stop, int failRank) {
-    if (!mpi.ranks()) return runJob(job);
+JobReport runRanks(const MpiSession& mpi, JobOptions job, detail::EngineHooks hooks, Interrupter& stop,
+                   int failRank) {
+    if (!mpi.ranks()) return detail::runJob(job, hooks);
     const int rank = mpi.rank(), size = mpi.size();
     int threading = 0;
     MPI_Query_thread(&threading);
@@ -129,7 +130,7 @@ JobReport runRanks(const MpiSession& mpi, JobOptions job, Interrupter& stop, int
     job.shard = ShardSpec{rank + 1, size};
     job.outputDir = myPart;
     if (rank != 0) job.log = nullptr;
-    if (failRank >= 0 && rank != failRank) job.stream.injectFailureAtChunk = -1;
+    if (failRank >= 0 && rank != failRank) hooks.injectFailureAtChunk = -1;
     RankInterrupter interrupter(stop, stopComm, threading >= MPI_THREAD_SERIALIZED);
     job.stream.interrupter = &interrupter;
 
@@ -137,7 +138,7 @@ JobReport runRanks(const MpiSession& mpi, JobOptions job, Interrupter& stop, int
     std::string error;
     bool failed = false;
     try {
-        runJob(job);
+        detail::runJob(job, hooks);
     } catch (const std::exception& e) {
         failed = !interrupter.stoppedByPeer();
         error = e.what();

@@ -16,6 +16,7 @@
 /// rank refuses to run rather than compute the whole volume N times.
 #pragma once
 
+#include "sharpct/detail/engine_hooks.hpp"
 #include "sharpct/interrupt.hpp"
 #include "sharpct/job.hpp"
 
@@ -45,8 +46,10 @@ private:
 };
 
 /// Runs `job` as this rank's shard and merges on rank 0 (see the file comment). `stop` is the
-/// tool's interrupter (signals, progress), asked as well. `failRank` >= 0: only that rank keeps
-/// job.stream.injectFailureAtChunk (a testing aid). Returns rank 0's report on every rank.
-JobReport runRanks(const MpiSession& mpi, JobOptions job, Interrupter& stop, int failRank);
+/// tool's interrupter (signals, progress), asked as well. `hooks`: the tool's testing aids;
+/// `failRank` >= 0: only that rank keeps hooks.injectFailureAtChunk. Returns rank 0's report
+/// on every rank.
+JobReport runRanks(const MpiSession& mpi, JobOptions job, detail::EngineHooks hooks, Interrupter& stop,
+                   int failRank);
 
 }  // namespace sharpct::cli

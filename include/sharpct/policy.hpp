@@ -1,0 +1,44 @@
+/// @file policy.hpp
+/// @brief The choices a run makes from its volume when the caller leaves them open (the
+///        isovalue, the smoothing, the z resampling) and the check of every parameter: the
+///        rules that `sharpct run` and findFeatures (sharpct.hpp) apply, in the order of
+///        detail/run_plan.hpp.
+#pragma once
+
+#include "sharpct/grid.hpp"
+#include "sharpct/pipeline.hpp"
+#include "sharpct/stats.hpp"
+
+#include <optional>
+#include <string>
+
+namespace sharpct {
+
+/// Isovalue for a volume: the option if given, else the header's hint, else ISO-50 (the
+/// midpoint of the two main histogram peaks). Throws ValueError if it is outside the data
+/// range (min, max], where no grid edge could be bipolar.
+IsovalueChoice chooseIsovalue(const std::string& source, std::optional<double> hint,
+                              std::optional<double> option, double minValue, double maxValue,
+                              double iso50);
+
+/// Profile curvature (stats.hpp, SampledPlanes) at or above which a run smooths by default: the
+/// field is not linear across its isosurface (a blurred step, noise). Below it (a distance
+/// field, linear between its creases) central differences are exact and smoothing would only
+/// round its creases off.
+constexpr double kSmoothingProfileCurvature = 0.1;
+/// The default smoothing of a run: Parameters' 0.8 voxel where the sample planes' profile
+/// curvature reaches kSmoothingProfileCurvature (or they cross no isosurface), else none.
+Vec3d chooseSmoothing(const SampledPlanes& sample);
+
+/// The default z resampling of a run (Parameters::resampleZ): io::isotropicZFactor where the
+/// sample planes' profile curvature reaches kSmoothingProfileCurvature (a blurred scan:
+/// interpolated planes put its coarse slices on the pixels' spacing), else 1 (a distance
+/// field's central differences are exact on its own grid; interpolation would only round its
+/// creases).
+double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample);
+
+/// Check parameter ranges before any work; throws ValueError naming the parameter (by its
+/// command-line option).
+void validateParameters(const Parameters& params);
+
+}  // namespace sharpct
