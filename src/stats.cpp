@@ -267,45 +267,52 @@ private:
     tbb::enumerable_thread_specific<Histogram> mLocal;
 };
 
+/// 8/16-bit samples: one pass counting every value gives the range, the (exact) mean and any
+/// binning of whole values, so the volume is read once instead of twice.
+template <class T, class ForEachSlab>
+VolumeStats smallIntegerStats(ForEachSlab&& forEachSlab, std::size_t bins) {
+    std::uint64_t n = 0;
+    ValueCounts<T> counts;
+    forEachSlab([&](const T* p, std::size_t count) { counts.add(p, count); });
+    const Histogram perValue = counts.total();
+    std::int64_t lo = -1, hi = -1, sum = 0;
+    for (std::size_t i = 0; i < perValue.size(); ++i) {
+        if (!perValue[i]) continue;
+        const std::int64_t v = static_cast<std::int64_t>(i) + ValueCounts<T>::kMin;
+        if (n == 0) lo = v;
+        hi = v;
+        n += perValue[i];
+        sum += v * static_cast<std::int64_t>(perValue[i]);
+    }
+    VolumeStats st;
+    st.minValue = static_cast<double>(lo);
+    st.maxValue = static_cast<double>(hi);
+    st.sampleCount = n;
+    st.meanValue = static_cast<double>(sum) / static_cast<double>(n);
+    const auto range = static_cast<std::uint64_t>(hi - lo + 1);
+    const std::uint64_t width = (range + bins - 1) / bins;
+    const std::size_t nBins = static_cast<std::size_t>((range + width - 1) / width);
+    st.binWidth = static_cast<double>(width);
+    st.binLow = st.minValue - 0.5;
+    st.histogram.assign(nBins, 0);
+    for (std::int64_t v = lo; v <= hi; ++v)
+        st.histogram[static_cast<std::size_t>(static_cast<std::uint64_t>(v - lo) / width)] +=
+            perValue[static_cast<std::size_t>(v - ValueCounts<T>::kMin)];
+    findPeaks(st);
+    return st;
+}
+
 /// Statistics of samples delivered slab by slab: forEachSlab(f) calls f(const T*, n) for each
-/// slab, possibly from several threads at once. Two passes (range, then histogram); every result is a
-/// min, max or integer count, so the slab sizes never change it.
+/// slab, possibly from several threads at once. Two passes (range, then histogram; 8/16-bit
+/// samples one, smallIntegerStats); every result is a min, max or integer count, so the slab
+/// sizes never change it.
 template <class T, class ForEachSlab>
 VolumeStats statsKernel(ForEachSlab&& forEachSlab, std::size_t bins, const std::string& source,
                         bool withHistogram = true) {
     SampleRange r;
     std::uint64_t n = 0;
     if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
-        // 8/16-bit samples: one pass counting every value gives the range, the (exact) mean
-        // and any binning of whole values, so the volume is read once instead of twice.
-        ValueCounts<T> counts;
-        forEachSlab([&](const T* p, std::size_t count) { counts.add(p, count); });
-        const Histogram perValue = counts.total();
-        std::int64_t lo = -1, hi = -1, sum = 0;
-        for (std::size_t i = 0; i < perValue.size(); ++i) {
-            if (!perValue[i]) continue;
-            const std::int64_t v = static_cast<std::int64_t>(i) + ValueCounts<T>::kMin;
-            if (n == 0) lo = v;
-            hi = v;
-            n += perValue[i];
-            sum += v * static_cast<std::int64_t>(perValue[i]);
-        }
-        VolumeStats st;
-        st.minValue = static_cast<double>(lo);
-        st.maxValue = static_cast<double>(hi);
-        st.sampleCount = n;
-        st.meanValue = static_cast<double>(sum) / static_cast<double>(n);
-        const auto range = static_cast<std::uint64_t>(hi - lo + 1);
-        const std::uint64_t width = (range + bins - 1) / bins;
-        const std::size_t nBins = static_cast<std::size_t>((range + width - 1) / width);
-        st.binWidth = static_cast<double>(width);
-        st.binLow = st.minValue - 0.5;
-        st.histogram.assign(nBins, 0);
-        for (std::int64_t v = lo; v <= hi; ++v)
-            st.histogram[static_cast<std::size_t>(static_cast<std::uint64_t>(v - lo) / width)] +=
-                perValue[static_cast<std::size_t>(v - ValueCounts<T>::kMin)];
-        findPeaks(st);
-        return st;
+        return smallIntegerStats<T>(forEachSlab, bins);
     }
     std::mutex merge;  // forEachSlab may hand slabs over from several threads at once
     // Range only: no sum, so no mean. Only reader passes ask for that, and readers hand out

@@ -250,7 +250,24 @@ public:
           mResult(result) {}
 
     void run() {
-        const Index3 n = mGeom.dims;
+        allocateRings();
+        const Index bz = mBrick.z;
+        const Index lastOffset = mLayout.singlePass ? 1 : mLayout.featureOffset;
+        const Index chunks = (mGeom.dims.z - 1 + lastOffset + bz - 1) / bz;
+        mResult.chunks = chunks;
+        mResult.ringPlanes = mLayout.largestRingPlanes(bz);
+        mNearByPlane.assign(static_cast<std::size_t>(mGeom.dims.z), {});
+        mChunkCounts.assign(static_cast<std::size_t>(chunks), {});
+        mSeconds.assign(mLayout.stages.size() + 1, 0.0);
+        mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
+        runGraph(chunks, lastOffset);
+        finishResults(chunks);
+    }
+
+private:
+    /// Every stage's ring (StageLayout): the scalars, and for the method its flags, normals,
+    /// band spans and marks; for the baseline its gradients.
+    void allocateRings() {
         const Index bz = mBrick.z;
         const Box all = mGeom.vertexBox();
         auto ring = [&](int a) { return mLayout.ringPlanes(a, bz); };
@@ -279,15 +296,13 @@ public:
                 mMarks.emplace_back(all, ring(StageLayout::Marks0 + static_cast<int>(i)),
                                     std::uint8_t{0});
         }
-        const Index lastOffset = mLayout.singlePass ? 1 : mLayout.featureOffset;
-        const Index chunks = (n.z - 1 + lastOffset + bz - 1) / bz;
-        mResult.chunks = chunks;
-        mResult.ringPlanes = mLayout.largestRingPlanes(bz);
-        mNearByPlane.assign(static_cast<std::size_t>(n.z), {});
-        mChunkCounts.assign(static_cast<std::size_t>(chunks), {});
-        mSeconds.assign(mLayout.stages.size() + 1, 0.0);
-        mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
+    }
 
+    /// The flow graph (see the file comment): the chunks through every stage and the collect
+    /// node, at most kChunksInFlight at a time, the interrupter asked after each.
+    void runGraph(Index chunks, Index lastOffset) {
+        const Index3 n = mGeom.dims;
+        const Index bz = mBrick.z;
         flow::graph g;
         Index next = 0;
         flow::input_node<Index> source(g, [&](oneapi::tbb::flow_control& fc) -> Index {
@@ -345,7 +360,11 @@ public:
         source.activate();
         // An exception in any node cancels the graph and is rethrown here.
         g.wait_for_all();
+    }
 
+    /// The counts, the stages' seconds, and the sparse features of the candidates collected.
+    void finishResults(Index chunks) {
+        const Index3 n = mGeom.dims;
         mResult.nearIsosurface = nearCounts(0, n.z);
         mResult.counts = featureCounts(chunks);
         for (std::size_t s = 0; s < mLayout.stages.size(); ++s)
@@ -361,7 +380,6 @@ public:
         mResult.bricks = chunks * Index(tiles({{0, 0, 0}, {n.x, n.y, 1}}, mBrick.x, mBrick.y).size());
     }
 
-private:
     template <class F>
     void timed(std::size_t s, F&& f) {
         const auto t0 = Clock::now();

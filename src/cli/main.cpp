@@ -132,79 +132,60 @@ void printHelp(const std::string& usage, const po::options_description& d) {
     std::cout << usage << "\n" << d << "\n";
 }
 
-int runCommand(const std::vector<std::string>& args) {
-    po::options_description general("sharpct run options");
-    general.add_options()
-        ("help,h", "show this help")
-        ("input", po::value<std::vector<std::string>>(),
-         "input volume(s): .nrrd/.nhdr, .mha/.mhd, .h5[:/dataset], .vgi, a TIFF folder or glob, or "
-         "raw with --raw-dims; none: built-in demo. Several: a batch, each into DIR/<name>")
-        ("inputs-from", po::value<std::string>(), "a batch of the volumes listed in this file, one a line")
-        ("keep-going", "in a batch, go on after a volume fails")
-        ("output,o", po::value<std::string>()->default_value("sharpct-out"),
-         "output folder (a batch's: one folder per volume in it, and batch.json)")
-        ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
-        ("config", po::value<std::string>(), "INI file of options (command line wins)")
-        ("write", po::value<std::string>()->default_value("features"),
-         "comma list of outputs: features (always), vertices, mesh, gradients")
-        ("mesh-format", po::value<std::string>()->default_value("ply"),
-         "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
-        ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
-                "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
-                "gradient_count)")
-        ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
-        ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
-        ("resume", "continue the run stopped (SIGINT, SIGTERM) in -o DIR from its checkpoint "
-                   "(DIR/.sharpct-checkpoint); without one, run from the start")
-        ("shard", po::value<std::string>(),
-         "I/N: compute shard I of N (contiguous ranges of z planes, e.g. a Slurm array task) into "
-         "-o as a part folder; 'sharpct merge' joins the N parts into the run's outputs")
-        ("single-pass", "throughput baseline: only read the volume and compute central "
-                        "differences (same chunks and threads); writes summary.json only")
-        ("brick", po::value<std::string>(),
-         "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default whole rows, 16 rows "
-         "deep, and the thickest "
-         "chunk whose largest ring stays within 16 planes and the memory limit)")
-        ("columns", po::value<std::string>(),
-         "X,Y: cut the grid across x, y into columns of X x Y vertices, streamed one after "
-         "another, so memory follows the column, not the slice (default: only where a whole "
-         "slice does not fit the memory limit)")
-        ("memory-limit", po::value<std::string>(),
-         "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
-        ("quiet,q", "print nothing but errors");
-    po::options_description hidden;
-    hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk")
-        ("inject-failure-rank", po::value<int>(), "testing aid: under MPI, only this rank fails")
-        ("stop-after-chunk", po::value<Index>(), "testing aid: stop as if by SIGTERM after this chunk");
-    po::options_description visible;
-    visible.add(general).add(geometryOptions()).add(rawInputOptions()).add(algorithmOptions());
-    po::options_description all;
-    all.add(visible).add(hidden);
-    po::positional_options_description pos;
-    pos.add("input", -1);
-    const po::variables_map vm = parse(args, all, pos);
-    if (vm.count("help")) {
-        printHelp("usage: sharpct run [INPUT...] [-o DIR] [options]", visible);
-        return 0;
+/// `sharpct run`'s options: those its --help shows, and all (with the hidden testing aids).
+struct RunOptions {
+    po::options_description visible, all;
+    RunOptions() {
+        po::options_description general("sharpct run options");
+        general.add_options()
+            ("help,h", "show this help")
+            ("input", po::value<std::vector<std::string>>(),
+             "input volume(s): .nrrd/.nhdr, .mha/.mhd, .h5[:/dataset], .vgi, a TIFF folder or glob, or "
+             "raw with --raw-dims; none: built-in demo. Several: a batch, each into DIR/<name>")
+            ("inputs-from", po::value<std::string>(), "a batch of the volumes listed in this file, one a line")
+            ("keep-going", "in a batch, go on after a volume fails")
+            ("output,o", po::value<std::string>()->default_value("sharpct-out"),
+             "output folder (a batch's: one folder per volume in it, and batch.json)")
+            ("isovalue", po::value<double>(), "isovalue; default: header hint, else ISO-50")
+            ("config", po::value<std::string>(), "INI file of options (command line wins)")
+            ("write", po::value<std::string>()->default_value("features"),
+             "comma list of outputs: features (always), vertices, mesh, gradients")
+            ("mesh-format", po::value<std::string>()->default_value("ply"),
+             "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
+            ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
+                    "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
+                    "gradient_count)")
+            ("threads", po::value<int>()->default_value(0), "worker threads (0: all cores)")
+            ("in-core", "hold the whole volume in memory (the reference path) instead of streaming")
+            ("resume", "continue the run stopped (SIGINT, SIGTERM) in -o DIR from its checkpoint "
+                       "(DIR/.sharpct-checkpoint); without one, run from the start")
+            ("shard", po::value<std::string>(),
+             "I/N: compute shard I of N (contiguous ranges of z planes, e.g. a Slurm array task) into "
+             "-o as a part folder; 'sharpct merge' joins the N parts into the run's outputs")
+            ("single-pass", "throughput baseline: only read the volume and compute central "
+                            "differences (same chunks and threads); writes summary.json only")
+            ("brick", po::value<std::string>(),
+             "N or X,Y,Z: brick tiles X x Y and chunks of Z planes (default whole rows, 16 rows "
+             "deep, and the thickest "
+             "chunk whose largest ring stays within 16 planes and the memory limit)")
+            ("columns", po::value<std::string>(),
+             "X,Y: cut the grid across x, y into columns of X x Y vertices, streamed one after "
+             "another, so memory follows the column, not the slice (default: only where a whole "
+             "slice does not fit the memory limit)")
+            ("memory-limit", po::value<std::string>(),
+             "cap on resident memory, e.g. 256M, 2G (default: half the physical memory)")
+            ("quiet,q", "print nothing but errors");
+        po::options_description hidden;
+        hidden.add_options()("inject-failure", po::value<Index>(), "testing aid: fail at this chunk")
+            ("inject-failure-rank", po::value<int>(), "testing aid: under MPI, only this rank fails")
+            ("stop-after-chunk", po::value<Index>(), "testing aid: stop as if by SIGTERM after this chunk");
+        visible.add(general).add(geometryOptions()).add(rawInputOptions()).add(algorithmOptions());
+        all.add(visible).add(hidden);
     }
-    JobOptions job;
-    job.commandLine = {"sharpct", "run"};
-    job.commandLine.insert(job.commandLine.end(), args.begin(), args.end());
-    std::vector<std::string> inputs;
-    if (vm.count("input")) inputs = vm["input"].as<std::vector<std::string>>();
-    if (vm.count("inputs-from")) {
-        const std::vector<std::string> listed = readInputList(vm["inputs-from"].as<std::string>());
-        inputs.insert(inputs.end(), listed.begin(), listed.end());
-    }
-    const bool batch = inputs.size() > 1 || vm.count("inputs-from") > 0;
-    if (!batch && !inputs.empty()) job.input = inputs.front();
-    if (vm.count("keep-going") && !batch) throw ValueError("--keep-going: only for a batch (several inputs)");
-    job.raw = readRawOptions(vm);
-    readGeometryOptions(vm, job.spacingMm, job.originMm);
-    if (job.raw.given() && inputs.empty()) throw ValueError("--raw-dims needs an INPUT file");
-    job.inCore = vm.count("in-core") > 0;
-    detail::EngineHooks hooks;  // the hidden testing aid and the bench baseline
-    hooks.singlePass = vm.count("single-pass") > 0;
+};
+
+/// The engine's options of a run: --brick, --columns, --memory-limit.
+void readEngineOptions(const po::variables_map& vm, JobOptions& job) {
     if (vm.count("brick")) {
         const std::string b = vm["brick"].as<std::string>();
         if (b.find(',') == std::string::npos) {
@@ -226,6 +207,72 @@ int runCommand(const std::vector<std::string>& args) {
     }
     if (vm.count("memory-limit"))
         job.stream.memoryLimitBytes = parseByteSize(vm["memory-limit"].as<std::string>(), "--memory-limit");
+}
+
+/// Which outputs a run writes: --write, --mesh-format, --vtp.
+void readOutputOptions(const po::variables_map& vm, JobOptions& job) {
+    std::istringstream list(vm["write"].as<std::string>());
+    for (std::string item; std::getline(list, item, ',');) {
+        if (item == "features") continue;
+        if (item == "vertices") job.writeVertices = true;
+        else if (item == "mesh") job.writeMesh = true;
+        else if (item == "gradients") job.writeGradients = true;
+        else throw ValueError("--write: unknown output '" + item + "' (features, vertices, mesh, gradients)");
+    }
+    if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
+    else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
+    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
+    job.writeVtp = vm.count("vtp") > 0;
+}
+
+/// What a finished run says on stderr: the baseline's reading, a shard's planes, or the counts.
+void reportRun(const JobReport& report, const JobOptions& job, const detail::EngineHooks& hooks) {
+    if (hooks.singlePass) {  // the baseline finds nothing: say what it did
+        std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
+                  << " voxels read and differentiated in " << report.summary["seconds"]["total"]
+                  << " s -> " << job.outputDir.string() << "\n";
+    } else if (job.shard) {
+        const auto& part = report.summary["part"];
+        std::cerr << "sharpct: shard " << job.shard->index << "/" << job.shard->count << ": planes ["
+                  << part["planes"][0] << ", " << part["planes"][1] << "), " << part["candidates"]
+                  << " sharp candidates -> " << job.outputDir.string() << " (join with sharpct merge)\n";
+    } else {
+        const auto& c = report.summary["counts"];
+        std::cerr << "sharpct: " << c["active_cubes"] << " active cubes, " << c["vertices_edge"]
+                  << " edge and " << c["vertices_corner"] << " corner vertices, "
+                  << c["features"] << " features kept (" << c["features_edge"] << " edge, "
+                  << c["features_corner"] << " corner) -> " << job.outputDir.string() << "\n";
+    }
+}
+
+int runCommand(const std::vector<std::string>& args) {
+    const RunOptions options;
+    po::positional_options_description pos;
+    pos.add("input", -1);
+    const po::variables_map vm = parse(args, options.all, pos);
+    if (vm.count("help")) {
+        printHelp("usage: sharpct run [INPUT...] [-o DIR] [options]", options.visible);
+        return 0;
+    }
+    JobOptions job;
+    job.commandLine = {"sharpct", "run"};
+    job.commandLine.insert(job.commandLine.end(), args.begin(), args.end());
+    std::vector<std::string> inputs;
+    if (vm.count("input")) inputs = vm["input"].as<std::vector<std::string>>();
+    if (vm.count("inputs-from")) {
+        const std::vector<std::string> listed = readInputList(vm["inputs-from"].as<std::string>());
+        inputs.insert(inputs.end(), listed.begin(), listed.end());
+    }
+    const bool batch = inputs.size() > 1 || vm.count("inputs-from") > 0;
+    if (!batch && !inputs.empty()) job.input = inputs.front();
+    if (vm.count("keep-going") && !batch) throw ValueError("--keep-going: only for a batch (several inputs)");
+    job.raw = readRawOptions(vm);
+    readGeometryOptions(vm, job.spacingMm, job.originMm);
+    if (job.raw.given() && inputs.empty()) throw ValueError("--raw-dims needs an INPUT file");
+    job.inCore = vm.count("in-core") > 0;
+    detail::EngineHooks hooks;  // the hidden testing aid and the bench baseline
+    hooks.singlePass = vm.count("single-pass") > 0;
+    readEngineOptions(vm, job);
     if (vm.count("inject-failure")) hooks.injectFailureAtChunk = vm["inject-failure"].as<Index>();
     job.outputDir = vm["output"].as<std::string>();
     job.resume = vm.count("resume") > 0;
@@ -241,18 +288,7 @@ int runCommand(const std::vector<std::string>& args) {
     readAlgorithmOptions(vm, job.params);
     if (vm["smooth"].as<std::string>() != "auto") job.smoothSigmaVoxels = job.params.smoothSigmaVoxels;
     job.params.threads = vm["threads"].as<int>();
-    std::istringstream list(vm["write"].as<std::string>());
-    for (std::string item; std::getline(list, item, ',');) {
-        if (item == "features") continue;
-        if (item == "vertices") job.writeVertices = true;
-        else if (item == "mesh") job.writeMesh = true;
-        else if (item == "gradients") job.writeGradients = true;
-        else throw ValueError("--write: unknown output '" + item + "' (features, vertices, mesh, gradients)");
-    }
-    if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
-    else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
-    else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
-    job.writeVtp = vm.count("vtp") > 0;
+    readOutputOptions(vm, job);
     const bool ranks = gMpi && gMpi->ranks();
     if (ranks && (batch || job.shard))
         throw ValueError("under mpirun: one input, and no --shard (each rank takes its shard)");
@@ -281,22 +317,7 @@ int runCommand(const std::vector<std::string>& args) {
                         " the earlier outputs of " + job.outputDir.string() + ", if any, are as they were");
     }
     stopSignals.endLine();
-    if (!quiet && hooks.singlePass) {  // the baseline finds nothing: say what it did
-        std::cerr << "sharpct: single pass: " << report.summary["counts"]["voxels"]
-                  << " voxels read and differentiated in " << report.summary["seconds"]["total"]
-                  << " s -> " << job.outputDir.string() << "\n";
-    } else if (!quiet && job.shard) {
-        const auto& part = report.summary["part"];
-        std::cerr << "sharpct: shard " << job.shard->index << "/" << job.shard->count << ": planes ["
-                  << part["planes"][0] << ", " << part["planes"][1] << "), " << part["candidates"]
-                  << " sharp candidates -> " << job.outputDir.string() << " (join with sharpct merge)\n";
-    } else if (!quiet) {
-        const auto& c = report.summary["counts"];
-        std::cerr << "sharpct: " << c["active_cubes"] << " active cubes, " << c["vertices_edge"]
-                  << " edge and " << c["vertices_corner"] << " corner vertices, "
-                  << c["features"] << " features kept (" << c["features_edge"] << " edge, "
-                  << c["features_corner"] << " corner) -> " << job.outputDir.string() << "\n";
-    }
+    if (!quiet) reportRun(report, job, hooks);
     return 0;
 }
 

@@ -289,11 +289,9 @@ void readDirections(const MetaHeader& h, const std::string& path, GridGeometry& 
                      e->key + " (" + orientationCode(g) + " in ITK's convention); using " + e->key);
 }
 
-}  // namespace
-
-std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
-    const MetaHeader h(path);
-
+/// The image's header fields: 3-D, scalar, binary; its grid (sizes, spacing, origin,
+/// directions) and sample type.
+VolumeInfo readImageInfo(const MetaHeader& h, const std::string& path) {
     if (const MetaEntry* e = h.find("objecttype"))
         if (toLower(e->value) != "image")
             h.entryError(*e, "expected ObjectType Image, found " + excerpt(e->value));
@@ -343,25 +341,40 @@ std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
         g.originMm = {o[0], o[1], o[2]};
     }
     readDirections(h, path, g);
-    bool bigEndian = false;
+    VolumeInfo info;
+    info.geometry = g;
+    info.type = type;
+    info.sourcePath = path;
+    info.format = "mha";
+    return info;
+}
+
+/// Where and how the samples are stored.
+struct DataLayout {
+    fs::path file;                               ///< the header's own file for LOCAL data
+    std::uint64_t base = 0;                      ///< byte offset of the samples (or of the stream)
+    bool bigEndian = false, compressed = false;
+    std::optional<std::uint64_t> compressedSize;
+    std::int64_t headerSize = 0;                 ///< -1: the data end the file
+};
+
+DataLayout locateData(const MetaHeader& h, const std::string& path) {
+    DataLayout d;
     if (const MetaEntry* e = h.findAny(
             {"binarydatabyteordermsb", "byteordermsb", "elementbyteordermsb"}, sameText))
-        bigEndian = parseBool(h, *e);
-    bool compressed = false;
-    if (const MetaEntry* e = h.find("compresseddata")) compressed = parseBool(h, *e);
-    std::optional<std::uint64_t> compressedSize;
+        d.bigEndian = parseBool(h, *e);
+    if (const MetaEntry* e = h.find("compresseddata")) d.compressed = parseBool(h, *e);
     if (const MetaEntry* e = h.find("compresseddatasize")) {
         std::int64_t v = 0;
         if (!parseInt64(e->value, v) || v <= 0)
             h.entryError(*e, "expected a positive byte count, found " + excerpt(e->value));
-        compressedSize = static_cast<std::uint64_t>(v);
+        d.compressedSize = static_cast<std::uint64_t>(v);
     }
-    std::int64_t headerSize = 0;
     const MetaEntry* fHeaderSize = h.find("headersize");
-    if (fHeaderSize && (!parseInt64(fHeaderSize->value, headerSize) || headerSize < -1))
+    if (fHeaderSize && (!parseInt64(fHeaderSize->value, d.headerSize) || d.headerSize < -1))
         h.entryError(*fHeaderSize, "expected a byte count or -1, found " +
                                        excerpt(fHeaderSize->value));
-    if (headerSize == -1 && compressed && !compressedSize)
+    if (d.headerSize == -1 && d.compressed && !d.compressedSize)
         h.entryError(*fHeaderSize, "HeaderSize = -1 (data at the end of the file) needs "
                                    "CompressedDataSize for compressed data");
 
@@ -378,24 +391,23 @@ std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
                                 " (one file per slice) is not supported (expected LOCAL or a "
                                 "single data file)");
     const bool local = first == "local";
-    fs::path dataFile = path;
-    std::uint64_t base = h.headerBytes();
+    d.file = path;
+    d.base = h.headerBytes();
     if (!local) {
-        dataFile = fs::path(fData.value);
-        if (dataFile.is_relative()) dataFile = fs::path(path).parent_path() / dataFile;
-        dataFile = dataFile.lexically_normal();
-        detail::requireFile(dataFile, "data file named by " + path + " ElementDataFile");
-        base = 0;
+        d.file = fs::path(fData.value);
+        if (d.file.is_relative()) d.file = fs::path(path).parent_path() / d.file;
+        d.file = d.file.lexically_normal();
+        detail::requireFile(d.file, "data file named by " + path + " ElementDataFile");
+        d.base = 0;
     }
     // HeaderSize skips bytes at the start of a separate data file; for LOCAL data the header
     // itself is what precedes them.
-    if (!local && headerSize > 0) base = static_cast<std::uint64_t>(headerSize);
+    if (!local && d.headerSize > 0) d.base = static_cast<std::uint64_t>(d.headerSize);
+    return d;
+}
 
-    VolumeInfo info;
-    info.geometry = g;
-    info.type = type;
-    info.sourcePath = path;
-    info.format = "mha";
+/// The isovalue hint and the non-standard keys of the header.
+void readKeyValues(const MetaHeader& h, VolumeInfo& info) {
     for (const auto& [key, e] : h.entries()) {
         if (key == "isovalue") {
             double iso = 0;
@@ -405,38 +417,52 @@ std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
         }
         if (!isStandardKey(key)) info.keyValues[e.key] = e.value;
     }
+}
 
-    const std::uint64_t dataBytes = detail::volumeBytes(path, dims, type);
-    const std::uint64_t fileSize = detail::fileSizeOf(dataFile);
-    if (compressed) {
-        std::uint64_t start = base;
-        if (compressedSize) {
-            if (headerSize == -1) {
-                if (fileSize < *compressedSize)
-                    throw FormatError(dataFile.string() + ": truncated: CompressedDataSize says " +
-                                      std::to_string(*compressedSize) + " bytes, file has " +
+/// The reader of the samples, their size checked against the file.
+std::unique_ptr<VolumeReader> openData(VolumeInfo info, const DataLayout& d) {
+    const std::string path = info.sourcePath;
+    const std::uint64_t dataBytes = detail::volumeBytes(path, info.geometry.dims, info.type);
+    const std::uint64_t fileSize = detail::fileSizeOf(d.file);
+    if (d.compressed) {
+        std::uint64_t start = d.base;
+        if (d.compressedSize) {
+            if (d.headerSize == -1) {
+                if (fileSize < *d.compressedSize)
+                    throw FormatError(d.file.string() + ": truncated: CompressedDataSize says " +
+                                      std::to_string(*d.compressedSize) + " bytes, file has " +
                                       std::to_string(fileSize));
-                start = fileSize - *compressedSize;
-            } else if (fileSize < start + *compressedSize) {
-                throw FormatError(dataFile.string() + ": truncated: CompressedDataSize says " +
-                                  std::to_string(*compressedSize) + " bytes, file has " +
+                start = fileSize - *d.compressedSize;
+            } else if (fileSize < start + *d.compressedSize) {
+                throw FormatError(d.file.string() + ": truncated: CompressedDataSize says " +
+                                  std::to_string(*d.compressedSize) + " bytes, file has " +
                                   std::to_string(fileSize > start ? fileSize - start : 0) +
                                   " after byte " + std::to_string(start));
             }
         }
-        return detail::makeInflatingReader(std::move(info), dataFile, start, 0,
-                                           detail::ZFormat::Zlib, bigEndian);
+        return detail::makeInflatingReader(std::move(info), d.file, start, 0,
+                                           detail::ZFormat::Zlib, d.bigEndian);
     }
-    if (headerSize == -1) {
-        if (fileSize < base + dataBytes)
-            throw FormatError(dataFile.string() + ": truncated: needs " +
-                              std::to_string(base + dataBytes) + " bytes, file has " +
+    if (d.headerSize == -1) {
+        if (fileSize < d.base + dataBytes)
+            throw FormatError(d.file.string() + ": truncated: needs " +
+                              std::to_string(d.base + dataBytes) + " bytes, file has " +
                               std::to_string(fileSize));
-        return detail::makeRawFileReader(std::move(info), dataFile, fileSize - dataBytes,
-                                         bigEndian);
+        return detail::makeRawFileReader(std::move(info), d.file, fileSize - dataBytes,
+                                         d.bigEndian);
     }
-    detail::checkExactDataSize(dataFile, base, dataBytes, "header " + path + " describes");
-    return detail::makeRawFileReader(std::move(info), dataFile, base, bigEndian);
+    detail::checkExactDataSize(d.file, d.base, dataBytes, "header " + path + " describes");
+    return detail::makeRawFileReader(std::move(info), d.file, d.base, d.bigEndian);
+}
+
+}  // namespace
+
+std::unique_ptr<VolumeReader> openMetaImage(const std::string& path) {
+    const MetaHeader h(path);
+    VolumeInfo info = readImageInfo(h, path);
+    const DataLayout data = locateData(h, path);
+    readKeyValues(h, info);
+    return openData(std::move(info), data);
 }
 
 std::unique_ptr<VolumeWriter> createMetaImageWriter(const std::string& path,
