@@ -13,6 +13,7 @@
 
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 using namespace sharpct;
@@ -173,6 +174,19 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
     EXPECT_GT(wide.brick.z, r.brick.z);
     EXPECT_EQ(wide.ringPlanes, 16);
 }
+
+// The testing aid and the bench baseline are the engine's internals (detail::EngineHooks), not
+// options a library user sees.
+template <class T, class = void>
+struct HasFailureHook : std::false_type {};
+template <class T>
+struct HasFailureHook<T, std::void_t<decltype(T::injectFailureAtChunk)>> : std::true_type {};
+template <class T, class = void>
+struct HasBaselineSwitch : std::false_type {};
+template <class T>
+struct HasBaselineSwitch<T, std::void_t<decltype(T::singlePass)>> : std::true_type {};
+static_assert(!HasFailureHook<StreamOptions>::value && !HasBaselineSwitch<StreamOptions>::value);
+static_assert(HasFailureHook<detail::EngineHooks>::value && HasBaselineSwitch<detail::EngineHooks>::value);
 
 TEST(Stream, InjectedFailureNamesTheBrick) {
     SynthSpec spec = defaultSynthSpec("cube");

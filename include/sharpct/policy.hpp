@@ -1,8 +1,8 @@
 /// @file policy.hpp
 /// @brief The choices a run makes from its volume when the caller leaves them open (the
 ///        isovalue, the smoothing, the z resampling) and the check of every parameter: the
-///        rules that `sharpct run` and findFeatures (sharpct.hpp) apply, in the order of
-///        detail/run_plan.hpp.
+///        rules that `sharpct run` and findFeatures (sharpct.hpp) apply, in one sequence that
+///        both call (src/policy.cpp).
 #pragma once
 
 #include "sharpct/grid.hpp"
