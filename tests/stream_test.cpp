@@ -2,6 +2,8 @@
 // brick size (dividing the dims or not, thin last bricks) and thread count.
 #include "sharpct/stream.hpp"
 
+#include "sharpct/detail/engine_hooks.hpp"
+
 #include "sharpct/io/memory_reader.hpp"
 #include "sharpct/synth.hpp"
 
@@ -11,6 +13,7 @@
 
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 using namespace sharpct;
@@ -172,6 +175,19 @@ TEST(Stream, MemoryLimitTooSmallIsAClearError) {
     EXPECT_EQ(wide.ringPlanes, 16);
 }
 
+// The testing aid and the bench baseline are the engine's internals (detail::EngineHooks), not
+// options a library user sees.
+template <class T, class = void>
+struct HasFailureHook : std::false_type {};
+template <class T>
+struct HasFailureHook<T, std::void_t<decltype(T::injectFailureAtChunk)>> : std::true_type {};
+template <class T, class = void>
+struct HasBaselineSwitch : std::false_type {};
+template <class T>
+struct HasBaselineSwitch<T, std::void_t<decltype(T::singlePass)>> : std::true_type {};
+static_assert(!HasFailureHook<StreamOptions>::value && !HasBaselineSwitch<StreamOptions>::value);
+static_assert(HasFailureHook<detail::EngineHooks>::value && HasBaselineSwitch<detail::EngineHooks>::value);
+
 TEST(Stream, InjectedFailureNamesTheBrick) {
     SynthSpec spec = defaultSynthSpec("cube");
     spec.dims = {40, 40, 60};
@@ -179,12 +195,13 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
     io::MemoryReader reader(f.scalar);
     StreamOptions o;
     o.brick = {16, 16, 16};
-    o.injectFailureAtChunk = 2;
+    detail::EngineHooks hooks;
+    hooks.injectFailureAtChunk = 2;
     int delivered = 0;
     StreamSinks sinks;
     sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
     try {
-        runStreaming(reader, parametersFor(f), o, sinks);
+        detail::runStreaming(reader, parametersFor(f), o, sinks, hooks);
         FAIL() << "expected IoError";
     } catch (const IoError& e) {
         EXPECT_NE(std::string(e.what()).find("feature stage, brick x[0,16) y[0,16) z["),
