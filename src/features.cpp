@@ -1,6 +1,7 @@
 #include "sharpct/features.hpp"
 
 #include "sharpct/band.hpp"
+#include "sharpct/mesh.hpp"
 
 #include "sharpct/volume.hpp"
 
@@ -13,10 +14,6 @@
 namespace sharpct {
 
 namespace {
-
-// The 12 edges of a cube as pairs of corner offsets (bit 0 = x, bit 1 = y, bit 2 = z).
-constexpr int kCubeEdges[12][2] = {{0, 1}, {2, 3}, {4, 5}, {6, 7}, {0, 2}, {1, 3},
-                                   {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}};
 
 // placeForMesh's tolerance for a cube's own planes, in smallest spacings: a quarter voxel
 // takes a face's planes whose crossings linear interpolation puts a little off it.
@@ -206,6 +203,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
     const Vec3d halfCubeMm{0.5 * sp[0], 0.5 * sp[1], 0.5 * sp[2]};
     const double ownToleranceMm = kMeshOwnPlaneVoxels * std::min({sp[0], sp[1], sp[2]});
     std::vector<PlaneSample> ownPlanes;
+    const bool meshComponents = params.smoothVertices && params.meshComponents;
     auto vertexOf = [&](const Index3& c) {
         ++counts.activeCubes;
         const Index3 cg = c + geom.indexBase;  // the cube as reported (a window's: its grid's)
@@ -213,6 +211,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         // cube centre (a local frame keeps the solve accurate far from the origin).
         Vec3d q{0.0, 0.0, 0.0};
         Vec3d crossing[12];
+        int crossingEdge[12];  // the cube edge of each crossing (detail::kCubeEdgeCorners)
         int crossings = 0;
         double value[8];
         unsigned belowCorners = 0;
@@ -220,7 +219,8 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             value[b] = scalarRow(c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)).value(c.x + (b & 1));
             belowCorners |= (value[b] < isovalue ? 1u : 0u) << b;
         }
-        for (const auto& e : kCubeEdges) {
+        for (int k = 0; k < 12; ++k) {
+            const int* e = detail::kCubeEdgeCorners[k];
             const double s0 = value[e[0]], s1 = value[e[1]];
             if ((s0 < isovalue) == (s1 < isovalue)) continue;
             const double t = (isovalue - s0) / (s1 - s0);
@@ -229,9 +229,13 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                 crossing[crossings][d] = ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
                 q[d] += crossing[crossings][d];
             }
-            ++crossings;
+            crossingEdge[crossings++] = k;
         }
         for (int d = 0; d < 3; ++d) q[d] /= crossings;
+        std::array<std::uint16_t, 4> componentEdges{};
+        const int components = meshComponents ? detail::surfaceComponents(belowCorners, detail::joinedFaces(value, isovalue),
+                                                                           componentEdges)
+                                              : 1;
 
         selected.clear();
         bool settled = false;  // certainly smooth and not far, unsolved (placed at its mesh position)
@@ -299,6 +303,88 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                                                    static_cast<double>(cg.y) + 0.5 + m.x[1] / sp[1],
                                                    static_cast<double>(cg.z) + 0.5 + m.x[2] / sp[2]});
         };
+        MeshPlacement placed;  // the cube's vertex's, of all its crossings
+        // The mesh's vertex of a surface component or segment from its crossings (the edges
+        // `edges`): their centroid moved onto the selection's plane nearest it (placeForMesh of
+        // a smooth vertex); a sharp vertex of the cube stays on the component whose crossings'
+        // centroid lies nearest it (`sharp`).
+        const auto meshRecord = [&](const IsoVertex& v, unsigned edges, int record, bool sharp) {
+            Vec3d own[12], centroid{0.0, 0.0, 0.0};
+            std::size_t n = 0;
+            for (int i = 0; i < crossings; ++i) {
+                if (!(edges >> crossingEdge[i] & 1u)) continue;
+                own[n++] = crossing[i];
+                for (int d = 0; d < 3; ++d) centroid[d] += crossing[i][d];
+            }
+            for (int d = 0; d < 3; ++d) centroid[d] /= static_cast<double>(n);
+            IsoVertex m;
+            if (record == 0) {
+                m = v;
+            } else {
+                m.cube = cg;
+                m.belowCorners = v.belowCorners;
+                m.selectedCount = v.selectedCount;
+                m.meshComponent = static_cast<std::uint8_t>(record);
+            }
+            m.meshEdges = static_cast<std::uint16_t>(edges);
+            const MeshPlacement p = sharp ? placed
+                                          : placeForMesh(planes.data(), planes.size(), isovalue, centroid, own, n,
+                                                         halfCubeMm, centroid, VertexType::Smooth, {},
+                                                         params.eigenThreshold, ownToleranceMm, ownPlanes);
+            setMeshPlacement(m, p);
+            if (record > 0) {
+                for (int d = 0; d < 3; ++d) m.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + p.x[d] / sp[d];
+                m.positionMm = m.meshPositionMm;
+            }
+            vertices.push_back(m);
+        };
+        // The cube's vertex v and, for the mesh (mesh.hpp), where its surface has several
+        // components one vertex each (v takes the first's mesh position, mesh-only records
+        // follow), then a vertex for each segment of a tube face on its upper faces.
+        const auto pushWithComponents = [&](IsoVertex& v) {
+            if (components <= 1) vertices.push_back(v);
+            int sharpComponent = -1;
+            if (components > 1 && placed.type != VertexType::Smooth) {
+                double nearest = 1e300;
+                for (int k = 0; k < components; ++k) {
+                    Vec3d centroid{0.0, 0.0, 0.0};
+                    int n = 0;
+                    for (int i = 0; i < crossings; ++i)
+                        if (componentEdges[static_cast<std::size_t>(k)] >> crossingEdge[i] & 1u) {
+                            for (int d = 0; d < 3; ++d) centroid[d] += crossing[i][d];
+                            ++n;
+                        }
+                    double d2 = 0.0;
+                    for (int d = 0; d < 3; ++d) d2 += (centroid[d] / n - placed.x[d]) * (centroid[d] / n - placed.x[d]);
+                    if (d2 < nearest) {
+                        nearest = d2;
+                        sharpComponent = k;
+                    }
+                }
+            }
+            for (int k = 0; k < components && components > 1; ++k)
+                meshRecord(v, componentEdges[static_cast<std::size_t>(k)], k, k == sharpComponent);
+            if (!meshComponents || !(detail::ambiguousFaces(belowCorners) & 0x2au)) return;
+            int record = detail::kFaceVertexRecord;
+            for (int axis = 0; axis < 3; ++axis) {
+                if (!(detail::ambiguousFaces(belowCorners) >> (2 * axis + 1) & 1u) || c[axis] + 2 >= geom.dims[axis])
+                    continue;
+                // The corners of the cube beyond: this one's upper face, and the samples past it.
+                double next[8];
+                for (int b = 0; b < 8; ++b) {
+                    if (!(b >> axis & 1)) {
+                        next[b] = value[b | 1 << axis];
+                        continue;
+                    }
+                    Index3 p{c.x + (b & 1), c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)};
+                    p[axis] += 1;
+                    next[b] = scalarRow(p.y, p.z).value(p.x);
+                }
+                std::array<std::uint16_t, 2> segments{};
+                if (!detail::tubeFace(value, next, isovalue, axis, segments)) continue;
+                for (const std::uint16_t edges : segments) meshRecord(v, edges, record++, false);
+            }
+        };
         VertexSolve solved;
         if (!settled) {
             solved = solveSmooth ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
@@ -315,7 +401,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             v.cube = cg;
             v.belowCorners = static_cast<std::uint8_t>(belowCorners);
             v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
-            const MeshPlacement m = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+            const MeshPlacement& m = placed = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
                                                  static_cast<std::size_t>(crossings), halfCubeMm, q,
                                                  VertexType::Smooth, {}, params.eigenThreshold,
                                                  ownToleranceMm, ownPlanes);
@@ -323,7 +409,7 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + m.x[d] / sp[d];
             v.positionMm = v.meshPositionMm;
             ++counts.smooth;
-            vertices.push_back(v);
+            pushWithComponents(v);
             return;
         }
 
@@ -368,17 +454,18 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         for (int d = 0; d < 3; ++d)
             v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);
-        if (params.smoothVertices)
-            setMeshPlacement(v, placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                                             static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
-                                             solve.edgeDirection, params.eigenThreshold,
-                                             ownToleranceMm, ownPlanes));
+        if (params.smoothVertices) {
+            placed = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                                  static_cast<std::size_t>(crossings), halfCubeMm, x, v.type, solve.edgeDirection,
+                                  params.eigenThreshold, ownToleranceMm, ownPlanes);
+            setMeshPlacement(v, placed);
+        }
         switch (v.type) {
             case VertexType::Smooth: ++counts.smooth; break;
             case VertexType::Edge: ++counts.edge; break;
             case VertexType::Corner: ++counts.corner; break;
         }
-        if (v.type != VertexType::Smooth || params.smoothVertices) vertices.push_back(v);
+        if (v.type != VertexType::Smooth || params.smoothVertices) pushWithComponents(v);
     };
 
     // Active cubes, found a row of cubes at a time from the below-isovalue bits of its four

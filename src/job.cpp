@@ -486,6 +486,7 @@ private:
         // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
         p.features.smoothVertices = mOptions.writeVertices || mOptions.writeMesh;
         p.features.solveSmoothVertices = mOptions.writeVertices;  // the mesh needs no smooth solve
+        p.features.meshComponents = mOptions.writeMesh;
         p.isovalue = mIso.value;
         p.minGradient = mOptions.minGradient ? *mOptions.minGradient
                                              : defaultMinGradient(mSample->minValue, mSample->maxValue, geom());

@@ -61,6 +61,7 @@ Mesh meshOf(const Volume& volume, double isovalue) {
     p.isovalue = isovalue;
     p.minGradient = 1e-3;
     p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(volume, isovalue));
+    p.features.meshComponents = true;
     Mesh m;
     m.vertices = runInCore(volume, p).vertices;
     m.geometry = volume.geometry();
@@ -198,6 +199,65 @@ TEST(MeshSplit, ATwistedQuadAtACreaseTakesTheSplitThatAgreesWithItsFaceNormals) 
 }
 
 // ------------------------------------------------------------------------------------------
+// Surface components of a cube (detail::surfaceComponents, joinedFaces)
+
+int popcount(unsigned x) { return __builtin_popcount(x); }
+
+TEST(MeshComponents, OneCornerBelowIsOneComponentOfItsThreeEdges) {
+    std::array<std::uint16_t, 4> e{};
+    ASSERT_EQ(detail::surfaceComponents(1u << 5, 0, e), 1);
+    EXPECT_EQ(e[0], (1u << detail::cubeEdge(0, 4)) | (1u << detail::cubeEdge(1, 5)) | (1u << detail::cubeEdge(2, 1)));
+    EXPECT_EQ(detail::surfaceComponents(0, 0, e), 0);
+    EXPECT_EQ(detail::surfaceComponents(0xff, 0, e), 0);
+}
+
+TEST(MeshComponents, ACheckerboardFaceIsOneComponentOrTwoAsItsRuleSays) {
+    // Corners 0 and 3 below: the face z = 0 (bit 4) is ambiguous.
+    const unsigned below = 1u << 0 | 1u << 3;
+    std::array<std::uint16_t, 4> e{};
+    ASSERT_EQ(detail::surfaceComponents(below, 0, e), 2);  // separated: a cap on each corner
+    EXPECT_EQ(e[0], (1u << 0) | (1u << 4) | (1u << 8));     // corner 0's edges (x, y, z)
+    EXPECT_EQ(e[1], (1u << 1) | (1u << 5) | (1u << 11));    // corner 3's: 2-3, 1-3, 3-7
+    ASSERT_EQ(detail::surfaceComponents(below, 1u << 4, e), 1);  // joined through the face
+    EXPECT_EQ(popcount(e[0]), 6);
+    // Bits of other faces do not matter: only ambiguous faces are read.
+    EXPECT_EQ(detail::surfaceComponents(below, 1u << 5 | 1u << 1, e), 2);
+}
+
+TEST(MeshComponents, TwoCornersOnABodyDiagonalAreTwoComponents) {
+    std::array<std::uint16_t, 4> e{};
+    ASSERT_EQ(detail::surfaceComponents(1u << 0 | 1u << 7, 0, e), 2);
+    EXPECT_EQ(popcount(e[0]), 3);
+    EXPECT_EQ(popcount(e[1]), 3);
+    EXPECT_EQ(e[0] & e[1], 0);
+}
+
+TEST(MeshComponents, FourCornersApartOnEveryFaceAreFourComponentsWhicheverWayTheFacesGo) {
+    // Corners 0, 3, 5, 6 (no two share an edge): every face is ambiguous.
+    const unsigned below = 1u << 0 | 1u << 3 | 1u << 5 | 1u << 6;
+    std::array<std::uint16_t, 4> e{};
+    EXPECT_EQ(detail::surfaceComponents(below, 0, e), 4);     // a cap on each below corner
+    EXPECT_EQ(detail::surfaceComponents(below, 0x3f, e), 4);  // a cap on each corner above
+    for (const std::uint16_t x : e) EXPECT_EQ(popcount(x), 3);
+    EXPECT_EQ(e[0] | e[1] | e[2] | e[3], 0xfff);
+}
+
+TEST(MeshComponents, TheDeciderReadsAFacesFourSamplesAlike) {
+    // Corners 0, 3 below on the face z = 0; the saddle of the bilinear interpolant
+    // (v0 v3 - v1 v2) / (v0 + v3 - v1 - v2) decides: -0.25 joined, +0.25 apart.
+    double value[8] = {-1.0, 0.5, 0.5, -1.0, 2.0, 2.0, 2.0, 2.0};
+    EXPECT_EQ(detail::joinedFaces(value, 0.0), 1u << 4);
+    value[1] = value[2] = 1.5;
+    EXPECT_EQ(detail::joinedFaces(value, 0.0), 0u);
+    // The same face as the top face (z = 1) of the cube below it: decided alike.
+    double under[8] = {2.0, 2.0, 2.0, 2.0, -1.0, 0.5, 0.5, -1.0};
+    EXPECT_EQ(detail::joinedFaces(under, 0.0), 1u << 5);
+    // A face that is not ambiguous has no bit, whatever its saddle.
+    double plain[8] = {-1.0, -1.0, 0.5, 0.5, 2.0, 2.0, 2.0, 2.0};
+    EXPECT_EQ(detail::joinedFaces(plain, 0.0), 0u);
+}
+
+// ------------------------------------------------------------------------------------------
 // Mesh placement (vertex.hpp placeForMesh)
 
 /// Planes of the wedge {z <= 0} and {x <= 0} meeting on the y axis (field: max(x, z), the
@@ -297,10 +357,135 @@ TEST(Mesh, ASphereIsClosedManifoldGenusZeroAndFacesOutward) {
     EXPECT_LE(meshMax, 0.027);
 }
 
+/// Two balls of radius r (a distance field, min over the two), on an n^3 grid of 1 mm.
+Volume twoBallsVolume(Index n, const Vec3d& c0, const Vec3d& c1, double r) {
+    GridGeometry g;
+    g.dims = {n, n, n};
+    Volume v(g, ScalarType::Float32);
+    float* s = v.data<float>();
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        const Vec3d x{static_cast<double>(p.x), static_cast<double>(p.y), static_cast<double>(p.z)};
+        s[g.linearVertex(p)] = static_cast<float>(std::min(norm(sub(x, c0)), norm(sub(x, c1))) - r);
+    });
+    return v;
+}
+
+/// The mesh of hand-made configurations, unsmoothed (smoothing would change their samples).
+Mesh rawMeshOf(const Volume& volume) {
+    Parameters p;
+    p.isovalue = 0.0;
+    p.minGradient = 1e-3;
+    p.smoothSigmaVoxels = {0.0, 0.0, 0.0};
+    p.features.meshComponents = true;
+    Mesh m;
+    m.vertices = runInCore(volume, p).vertices;
+    m.geometry = volume.geometry();
+    m.triangles = buildMesh(m.vertices, m.geometry);
+    return m;
+}
+
+Index meshOnlyRecords(const std::vector<IsoVertex>& vertices) {
+    return std::count_if(vertices.begin(), vertices.end(), [](const IsoVertex& v) { return v.meshOnly(); });
+}
+
+TEST(MeshAmbiguous, TwoGridPointsDiagonalOnAFaceMakeTwoClosedSurfaces) {
+    // One grid point inside each ball: (4, 4, 4) and (5, 5, 4), diagonal on the face z = 4 of
+    // the cubes (4, 4, 3) and (4, 4, 4). Its saddle, (1 - 2r) / 2, is above 0: the face keeps
+    // them apart, and each of the two cubes has a vertex for each ball.
+    const Mesh m = rawMeshOf(twoBallsVolume(10, {4, 4, 4}, {5, 5, 4}, 0.45));
+    const Topology t = topologyOf(m.triangles);
+    expectClosedManifold(t, 4, "two points diagonal on a face");
+    EXPECT_EQ(t.faces, 2 * 12);  // six quads around each point
+    EXPECT_EQ(t.vertices, 16);
+    EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
+    EXPECT_EQ(meshOnlyRecords(m.vertices), 2);
+}
+
+TEST(MeshAmbiguous, ATubeThroughOneFaceGetsAVertexPerSegmentAndStaysManifold) {
+    // The same points with r = 0.6: the saddle (1 - 2r) / 2 is below 0, the face joins them,
+    // and each of its two cubes has one component holding both of the face's segments (a tube
+    // through the face). A vertex on each segment keeps every edge in two triangles.
+    const Mesh m = rawMeshOf(twoBallsVolume(10, {4, 4, 4}, {5, 5, 4}, 0.6));
+    const Topology t = topologyOf(m.triangles);
+    expectClosedManifold(t, 2, "a tube through a face");
+    EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
+    Index faceVertices = 0;
+    for (const IsoVertex& x : m.vertices) faceVertices += x.meshComponent >= detail::kFaceVertexRecord;
+    EXPECT_EQ(faceVertices, 2);
+    EXPECT_EQ(meshOnlyRecords(m.vertices), 2);
+    const Orientation o = orientationOf(m.triangles, [](const Vec3d&) { return Vec3d{}; });
+    EXPECT_GT(o.minAreaMm2, 0.0);
+}
+
+TEST(MeshAmbiguous, TwoGridPointsOnABodyDiagonalMakeTwoClosedSurfaces) {
+    // (4, 4, 4) and (5, 5, 5): opposite corners of the cube (4, 4, 4), no ambiguous face.
+    const Mesh m = rawMeshOf(twoBallsVolume(10, {4, 4, 4}, {5, 5, 5}, 0.45));
+    const Topology t = topologyOf(m.triangles);
+    expectClosedManifold(t, 4, "two points on a body diagonal");
+    EXPECT_EQ(t.vertices, 16);
+    EXPECT_EQ(meshOnlyRecords(m.vertices), 1);
+}
+
+TEST(MeshAmbiguous, MeshOnlyRecordsChangeNoOtherOutput) {
+    // The same volume with and without the components: the cube's vertices (all but the
+    // mesh-only records) and the counts are the same, bit for bit.
+    const Volume v = twoBallsVolume(10, {4, 4, 4}, {5, 5, 4}, 0.45);
+    Parameters p;
+    p.isovalue = 0.0;
+    p.minGradient = 1e-3;
+    p.smoothSigmaVoxels = {0.0, 0.0, 0.0};
+    const RunResult without = runInCore(v, p);
+    p.features.meshComponents = true;
+    const RunResult with = runInCore(v, p);
+    std::vector<IsoVertex> kept;
+    for (const IsoVertex& x : with.vertices)
+        if (!x.meshOnly()) kept.push_back(x);
+    ASSERT_EQ(kept.size(), without.vertices.size());
+    for (std::size_t i = 0; i < kept.size(); ++i) {
+        EXPECT_EQ(kept[i].cube, without.vertices[i].cube);
+        EXPECT_EQ(std::memcmp(&kept[i].positionMm, &without.vertices[i].positionMm, sizeof(Vec3d)), 0);
+        EXPECT_EQ(kept[i].type, without.vertices[i].type);
+    }
+    EXPECT_EQ(with.counts.activeCubes, without.counts.activeCubes);
+    EXPECT_EQ(with.features.size(), without.features.size());
+}
+
+TEST(MeshAmbiguous, NoisyUnsmoothedFieldsAreClosedManifolds) {
+    // Strong noise, unsmoothed: dozens of cubes of several components, blobs and tubes through
+    // single faces (measured: 31, 19, 23 mesh-only records, 6, 4, 4 of them on tube faces),
+    // every surface closed and manifold.
+    for (const char* name : {"cube", "cone", "annulus"}) {
+        SynthSpec spec = defaultSynthSpec(name);
+        spec.dims = {40, 36, 32};
+        spec.type = ScalarType::UInt16;
+        spec.noise = 12000.0;
+        const SynthField f = synthesize(spec);
+        Parameters p;
+        p.isovalue = f.isovalue;
+        p.minGradient = 1e-3;
+        p.features.meshComponents = true;
+        Mesh m;
+        m.vertices = runInCore(f.scalar, p).vertices;
+        m.triangles = buildMesh(m.vertices, f.scalar.geometry());
+        const Topology t = topologyOf(m.triangles);
+        Index faceVertices = 0;
+        for (const IsoVertex& x : m.vertices) faceVertices += x.meshComponent >= detail::kFaceVertexRecord;
+        std::printf("noisy %s: V %lld (%lld mesh-only, %lld on tube faces) F %lld, Euler %lld\n", name,
+                    (long long)t.vertices, (long long)meshOnlyRecords(m.vertices), (long long)faceVertices,
+                    (long long)t.faces, (long long)t.euler());
+        EXPECT_GT(meshOnlyRecords(m.vertices), 10) << name;
+        EXPECT_GT(faceVertices, 0) << name;
+        EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size())) << name;
+        EXPECT_EQ(t.boundaryEdges, 0) << name;
+        EXPECT_EQ(t.nonManifoldEdges, 0) << name;
+        EXPECT_EQ(t.misorientedEdges, 0) << name;
+        EXPECT_EQ(t.euler() % 2, 0) << name;
+    }
+}
+
 struct FieldCase {
     const char* name;
     Index euler;            // 2 - 2 genus, where the mesh is manifold
-    Index nonManifoldEdges; // measured: edges of ambiguous grid faces (four triangles)
     double flippedShare;    // measured bound (defaults): triangles > 91 degrees off the true normal
     double meshMaxDistMm;   // measured bound: the mesh vertices' largest |f| (a distance field)
     double meshMeanDistMm;  // measured bound: their mean |f|
@@ -334,8 +519,8 @@ TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
     EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size())) << fc.name;  // every vertex used
     EXPECT_EQ(t.boundaryEdges, 0) << fc.name;
     EXPECT_EQ(t.misorientedEdges, 0) << fc.name;
-    EXPECT_EQ(t.nonManifoldEdges, fc.nonManifoldEdges) << fc.name;
-    if (fc.nonManifoldEdges == 0) EXPECT_EQ(t.euler(), fc.euler) << fc.name;
+    EXPECT_EQ(t.nonManifoldEdges, 0) << fc.name;
+    EXPECT_EQ(t.euler(), fc.euler) << fc.name;
     EXPECT_LE(static_cast<double>(o.over91), fc.flippedShare * static_cast<double>(o.checked)) << fc.name;
     EXPECT_LE(meshMax, fc.meshMaxDistMm) << fc.name;
     EXPECT_LE(meshSum / static_cast<double>(m.vertices.size()), fc.meshMeanDistMm) << fc.name;
@@ -343,12 +528,12 @@ TEST_P(MeshOnSynth, IsClosedAndFacesAgainstTheGradient) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Fields, MeshOnSynth,
-                         ::testing::Values(FieldCase{"cube", 2, 62, 0.0003, 0.001, 1e-4},
-                                           FieldCase{"twocube", 2, 0, 0.0, 0.007, 1e-4},
-                                           FieldCase{"annulus", 0, 0, 0.0, 0.09, 0.0035},
-                                           FieldCase{"flange", 0, 0, 0.0004, 0.09, 0.0011},
-                                           FieldCase{"cone", 2, 24, 0.0, 0.73, 0.0025},
-                                           FieldCase{"cannon", 2, 0, 0.0, 0.14, 0.004}),
+                         ::testing::Values(FieldCase{"cube", 2, 0.0003, 0.001, 1e-4},
+                                           FieldCase{"twocube", 2, 0.0, 0.007, 1e-4},
+                                           FieldCase{"annulus", 0, 0.0, 0.09, 0.0035},
+                                           FieldCase{"flange", 0, 0.0004, 0.09, 0.0011},
+                                           FieldCase{"cone", 2, 0.0, 0.73, 0.0025},
+                                           FieldCase{"cannon", 2, 0.0, 0.14, 0.004}),
                          [](const auto& p) { return std::string(p.param.name); });
 
 // ------------------------------------------------------------------------------------------
@@ -459,6 +644,12 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
     double minCovered = 1.0;
     for (std::size_t e = 0; e < edges.size(); ++e)
         minCovered = std::min(minCovered, edgeLength[e] / (norm(sub(edges[e].second, edges[e].first)) - 4.0));
+    Index components = 0, faceVertices = 0;
+    for (const IsoVertex& x : m.vertices) {
+        components += x.meshComponent > 0 && x.meshComponent < detail::kFaceVertexRecord;
+        faceVertices += x.meshComponent >= detail::kFaceVertexRecord;
+    }
+    std::printf("tilted cube: %lld component and %lld face vertices\n", (long long)components, (long long)faceVertices);
     std::printf("tilted cube: %zu triangles; corners within %.4f voxel; %lld mesh edges on true edges "
                 "(within %.4f), dihedral %.3f .. %.3f deg, %lld with a triangle along the edge, %lld "
                 "non-manifold, %lld off 90 +- 2 deg; least covered edge %.3f\n",
@@ -471,7 +662,9 @@ TEST(MeshTiltedCube, CornersAreOnTheTrueCornersAndEdgesStayRightAngles) {
     // where the crease crosses a cube with no bipolar edge (it clips the cube's corner), its
     // neighbours are joined through a face vertex, so some stretches have no such edge.
     EXPECT_EQ(offRightAngle, 0);
-    EXPECT_GE(alongEdges, 396);
+    // Measured 338 (396 with one vertex per cube, whose 62 ambiguous cubes joined both sheets
+    // there: a sharp vertex now stays on one of its cube's components).
+    EXPECT_GE(alongEdges, 338);
     EXPECT_EQ(nonManifold, 0);
     EXPECT_LE(slivers, 200);
     EXPECT_GE(minCovered, 0.33);
@@ -493,7 +686,7 @@ TEST(MeshPhantom, ARotatedBoxScanIsClosedAndConsistentlyOriented) {
     EXPECT_EQ(t.vertices, static_cast<Index>(m.vertices.size()));
     EXPECT_EQ(t.boundaryEdges, 0);
     EXPECT_EQ(t.misorientedEdges, 0);
-    EXPECT_EQ(t.nonManifoldEdges, 1);  // measured: one ambiguous grid face
+    EXPECT_EQ(t.nonManifoldEdges, 0);
     EXPECT_EQ(t.euler(), 2);
 }
 

@@ -162,6 +162,36 @@ TEST_F(StreamCli, MeshVtpIsTheSameBytesForEveryBrickThreadCountAndEngine) {
     }
 }
 
+TEST_F(StreamCli, AmbiguousCubesMeshTheSameBytesForEveryBrickThreadCountColumnAndEngine) {
+    // A noisy unsmoothed scan: cubes of several surface components and tube faces, whose
+    // mesh-only vertices come from the cube's own brick (and its neighbours' samples).
+    const fs::path src = mDir / "noisy.nrrd";
+    ASSERT_EQ(run("synth cube -o " + src.string() + " --dims 48,40,28 --dtype uint16 --noise 3000 --no-exact").exitCode, 0);
+    const std::string args = " --smooth 0 --write features,vertices,mesh -q -o ";
+    const fs::path ref = mDir / "ref";
+    ASSERT_EQ(run("run " + src.string() + " --in-core" + args + ref.string()).exitCode, 0);
+    const auto expected = outputs(ref);
+    const std::string summary = slurp(ref / "summary.json");
+    const auto number = [&](const std::string& key, std::size_t from) {
+        return std::stoull(summary.substr(summary.find(':', summary.find("\"" + key + "\"", from)) + 1));
+    };
+    // More mesh vertices than active cubes: the mesh-only records are there.
+    EXPECT_GT(number("vertices", summary.find("\"mesh\": {")), number("active_cubes", 0) + 100);
+    for (const char* options : {" --brick 8 --threads 1", " --brick 23 --threads 2", " --brick 5,7,9", " --columns 16,16"}) {
+        const fs::path out = mDir / "out";
+        const Result r = run("run " + src.string() + options + args + out.string());
+        ASSERT_EQ(r.exitCode, 0) << options << ": " << r.err;
+        const auto got = outputs(out);
+        for (std::size_t i = 0; i < got.size(); ++i) EXPECT_TRUE(got[i] == expected[i]) << options << " output " << i;
+        fs::remove_all(out);
+    }
+    // vertices.ply does not hold them: the same as a run without the mesh.
+    const fs::path plain = mDir / "plain";
+    ASSERT_EQ(run("run " + src.string() + " --in-core --smooth 0 --write features,vertices -q -o " + plain.string()).exitCode, 0);
+    EXPECT_TRUE(slurp(plain / "vertices.ply") == expected[1]);
+    EXPECT_TRUE(slurp(plain / "features.ply") == expected[0]);
+}
+
 TEST_F(StreamCli, TheMeshIsTheSameWithAndWithoutVerticesPly) {
     // Without vertices.ply the smooth vertices the bounds settle are not solved (their mesh
     // position needs no solve): mesh.ply, features.ply and the counts must not change.

@@ -30,6 +30,11 @@ struct FeatureParams {
     /// position (placeForMesh, which needs no solve for a smooth vertex). The mesh and every
     /// count are the same either way.
     bool solveSmoothVertices = true;
+    /// true (a run that writes the mesh), with smoothVertices: a cube whose surface has several
+    /// components (mesh.hpp detail::surfaceComponents) is followed by a mesh-only record per
+    /// component after its first (IsoVertex::meshComponent), and its records say which of its
+    /// edges each holds. Every other output, and every count, is the same either way.
+    bool meshComponents = false;
     /// Beyond the paper: each plane passes through the isosurface crossings of its vertex's
     /// bipolar edges (linear interpolation) instead of the vertex's first-order extrapolation
     /// g.(x - p) + s = sigma, which is off by a fraction of a voxel on a blurred step.

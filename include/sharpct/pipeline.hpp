@@ -72,7 +72,8 @@ struct RunResult {
     GradientField gradients;             ///< whole grid
     BoxArray<std::uint8_t> findReliable; ///< marks after FINDRELIABLE
     BoxArray<std::uint8_t> reliable;     ///< marks after RELIGRAD (EXTENDRELIABLE)
-    std::vector<IsoVertex> vertices;     ///< one per active cube, cube order
+    std::vector<IsoVertex> vertices;     ///< one per active cube, cube order (each followed by its
+                                         ///< mesh-only records, FeatureParams::meshComponents)
     std::vector<IsoVertex> features;     ///< sparse edge/corner set, cube order
     FeatureCounts counts;
     NearIsosurfaceCounts nearIsosurface;

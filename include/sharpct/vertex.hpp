@@ -32,9 +32,22 @@ struct IsoVertex {
     /// (FeatureParams::smoothVertices).
     Vec3d meshPositionMm{};
     VertexType meshType = VertexType::Smooth;  ///< the mesh's type of meshPositionMm
+    /// 0: the cube's vertex (vertices.ply's). k >= 1 (FeatureParams::meshComponents): a
+    /// record of the mesh alone that follows the cube's vertex, in increasing k: the vertex of
+    /// the cube's surface component k (1 to 3), or from detail::kFaceVertexRecord on, of a
+    /// segment of a tube face (mesh.hpp). Only cube, belowCorners, selectedCount and the mesh
+    /// fields are set (positionMm is meshPositionMm), type is smooth, and vertices.ply, the
+    /// counts and sparsification skip it.
+    std::uint8_t meshComponent = 0;
+    /// The cube edges (bit detail::cubeEdge, mesh.hpp) whose crossings the component (or
+    /// segment) of meshPositionMm holds; 0: every bipolar edge (the surface is one component).
+    std::uint16_t meshEdges = 0;
     /// The outward unit normal (towards lower values, world frame) of the face meshPositionMm
     /// lies on; zero at a sharp one (meshType edge or corner) or without gradients.
     std::array<float, 3> meshNormal{};
+
+    /// A record of the mesh alone (meshComponent >= 1), not an isosurface vertex of vertices.ply.
+    bool meshOnly() const { return meshComponent != 0; }
 };
 
 /// A tangent plane h_i = {x : g_i . (x - p_i) + s_i = sigma} (Section 5).

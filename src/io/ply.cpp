@@ -125,6 +125,7 @@ void PlyPointWriter::write(const IsoVertex* first, std::size_t n) {
     for (std::size_t i = 0; i < n; ++i) {
         if (mBuffer.size() - mFill < kPlyVertexBytes) flushBuffer();
         const IsoVertex& v = first[i];
+        if (v.meshOnly()) continue;
         // Convert the cube first: a ValueError must not leave half a record in the buffer.
         const std::int32_t ci = cubeIndex(mPath, v.cube.x);
         const std::int32_t cj = cubeIndex(mPath, v.cube.y);

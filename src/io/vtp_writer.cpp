@@ -53,6 +53,7 @@ void VtpWriter::writePoints(const IsoVertex* vertices, std::size_t n) {
     sharpct::detail::RecordFile& points = *mArrays[a++].data;
     for (std::size_t i = 0; i < n; ++i) {
         const IsoVertex& v = vertices[i];
+        if (!mesh && v.meshOnly()) continue;
         putU8(type.reserve(1), static_cast<std::uint8_t>(mesh ? v.meshType : v.type));
         type.commit(1);
         if (direction) {
@@ -71,8 +72,8 @@ void VtpWriter::writePoints(const IsoVertex* vertices, std::size_t n) {
         p = points.reserve(12);
         for (int d = 0; d < 3; ++d) p = putF32(p, static_cast<float>(x[d]));
         points.commit(12);
+        ++mPoints;
     }
-    mPoints += n;
 }
 
 void VtpWriter::writeTriangles(const MeshTriangle* triangles, std::size_t n) {

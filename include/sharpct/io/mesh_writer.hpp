@@ -18,9 +18,9 @@
 /// @endcode
 /// then 13 bytes per vertex (x, y, z world millimetres and type — 1 smooth, 2 edge, 3 corner —
 /// of the mesh position, IsoVertex::meshPositionMm / meshType: vertices.ply's point where it
-/// lies in its cube, else on the cube's own face), in cube order — one per vertex of
-/// vertices.ply, in its order — and
-/// 13 bytes per triangle (the count 3, three int vertex indices, counter-clockwise seen from
+/// lies in its cube, else on the cube's own face), in cube order — one per vertex record: each
+/// vertex of vertices.ply, in its order, followed by its cube's mesh-only records (mesh.hpp) —
+/// and 13 bytes per triangle (the count 3, three int vertex indices, counter-clockwise seen from
 /// outside, i.e. from the side below the isovalue). The counts are fixed-width zero-padded fields
 /// patched at close, as in ply.hpp. The triangles are kept in an unnamed scratch file in the
 /// output's folder until close() appends them after the vertices.
