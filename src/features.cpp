@@ -238,27 +238,39 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
                                               : 1;
 
         selected.clear();
+        // The selected plane nearest q (the first of the nearest): its gradient, g.(q - p) + s -
+        // sigma and |g|^2. A smooth vertex's mesh position is q moved onto it (placeForMesh's
+        // smooth rule, here without the planes: a settled cube does not build them).
+        Vec3d nearG{};
+        double nearH = 0.0, nearGg = 0.0;
         bool settled = false;  // certainly smooth and not far, unsolved (placed at its mesh position)
-        if (cone.usable) {
-            // No smooth solve wanted (features only, or a mesh alone): the selected planes' cone
+        if (cone.usable || params.smoothVertices) {
+            // Without a smooth solve (features only, or a mesh alone) the selected planes' cone
             // settles most smooth cubes.
             bool inCone = true;
             double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
             selector.select(
                 c, scalarRow, selected, [&](double g0, double g1, double g2, double atCentre) {
-                    if (mm < 0.0) {
-                        m0 = g0;
-                        m1 = g1;
-                        m2 = g2;
-                        mm = g0 * g0 + g1 * g1 + g2 * g2;
-                    }
-                    const double gm = g0 * m0 + g1 * m1 + g2 * m2, gg = g0 * g0 + g1 * g1 + g2 * g2;
-                    // atCentre + g.q: minus the plane's signed distance from q, times |g|.
+                    const double gg = g0 * g0 + g1 * g1 + g2 * g2;
+                    // atCentre + g.q: the plane's signed distance from q, times |g|.
                     const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
-                    inCone =
-                        inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
+                    if (cone.usable) {
+                        if (mm < 0.0) {
+                            m0 = g0;
+                            m1 = g1;
+                            m2 = g2;
+                            mm = gg;
+                        }
+                        const double gm = g0 * m0 + g1 * m1 + g2 * m2;
+                        inCone = inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
+                    }
+                    if (params.smoothVertices && (nearGg == 0.0 || h * h * nearGg < nearH * nearH * gg)) {
+                        nearG = {g0, g1, g2};
+                        nearH = h;
+                        nearGg = gg;
+                    }
                 });
-            if (inCone && !selected.empty()) {
+            if (cone.usable && inCone && !selected.empty()) {
                 if (!params.smoothVertices) {
                     ++counts.smooth;
                     return;
@@ -268,8 +280,18 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         } else {
             selector.select(c, scalarRow, selected);
         }
+        const auto ontoNearest = [&]() {
+            const double gl = std::sqrt(nearGg), t = nearH / nearGg;
+            return MeshPlacement{{q[0] - t * nearG[0], q[1] - t * nearG[1], q[2] - t * nearG[2]},
+                                 VertexType::Smooth,
+                                 {-nearG[0] / gl, -nearG[1] / gl, -nearG[2] / gl}};
+        };
         planes.clear();
+        // A settled cube needs its planes only for the mesh's further components and tube faces.
+        const bool planesNeeded =
+            !settled || components > 1 || (meshComponents && (detail::ambiguousFaces(belowCorners) & 0x2au));
         for (const GradientSelector::Selected& v : selected) {
+            if (!planesNeeded) break;
             const Index3& w = v.w;
             const Vec3f& g = v.gradient;
             PlaneSample& p = planes.emplace_back();
@@ -401,10 +423,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             v.cube = cg;
             v.belowCorners = static_cast<std::uint8_t>(belowCorners);
             v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
-            const MeshPlacement& m = placed = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                                                 static_cast<std::size_t>(crossings), halfCubeMm, q,
-                                                 VertexType::Smooth, {}, params.eigenThreshold,
-                                                 ownToleranceMm, ownPlanes);
+            const MeshPlacement& m = placed =
+                nearGg > 0.0 ? ontoNearest()
+                             : placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                                               static_cast<std::size_t>(crossings), halfCubeMm, q, VertexType::Smooth,
+                                               {}, params.eigenThreshold, ownToleranceMm, ownPlanes);
             setMeshPlacement(v, m);
             for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + m.x[d] / sp[d];
             v.positionMm = v.meshPositionMm;
@@ -455,9 +478,11 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
             v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + x[d] / sp[d];
         v.positionMm = geom.worldFromGrid(v.positionGrid);
         if (params.smoothVertices) {
-            placed = placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                                  static_cast<std::size_t>(crossings), halfCubeMm, x, v.type, solve.edgeDirection,
-                                  params.eigenThreshold, ownToleranceMm, ownPlanes);
+            placed = v.type == VertexType::Smooth && nearGg > 0.0
+                         ? ontoNearest()
+                         : placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
+                                        static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
+                                        solve.edgeDirection, params.eigenThreshold, ownToleranceMm, ownPlanes);
             setMeshPlacement(v, placed);
         }
         switch (v.type) {
