@@ -339,6 +339,7 @@ private:
         // Vertices and mesh need every active cube's vertex; else only sharp ones are written.
         rq.params.features.smoothVertices = mOptions.writeVertices || mOptions.writeMesh;
         rq.params.features.solveSmoothVertices = mOptions.writeVertices;  // the mesh needs no smooth solve
+        rq.params.features.meshComponents = mOptions.writeMesh;
         rq.threads = mThreads;
         rq.inCore = mOptions.inCore;
         rq.interrupter = mOptions.stream.interrupter;
