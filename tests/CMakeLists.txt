@@ -83,6 +83,11 @@ if(TARGET sharpct)
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/vtp_check.py $<TARGET_FILE:sharpct>
                    ${CMAKE_CURRENT_BINARY_DIR}/vtp_check)
   set_tests_properties(python.VtpFilesReadWithVtk PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+  # The preview PNG of scripts/plot_features.py; skipped, saying why, without matplotlib.
+  add_test(NAME python.PreviewPng
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python/preview_check.py $<TARGET_FILE:sharpct>
+                   ${CMAKE_CURRENT_BINARY_DIR}/preview_check)
+  set_tests_properties(python.PreviewPng PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 endif()
 
 # gradients_h5_test reads the files' layout with the HDF5 C API, apart from the library's
