@@ -5,6 +5,7 @@
 #include "sharpct/band.hpp"
 #include "sharpct/detail/row_scan.hpp"
 #include "sharpct/error.hpp"
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/plane_window.hpp"
 #include "sharpct/sparsify.hpp"
 #include "io/record_file.hpp"
@@ -684,9 +685,8 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
                                  const Parameters& params, bool writesGradients, bool singlePass) {
     const StageLayout layout(params, singlePass);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
-    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
-    // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
-    // 64 MiB each: see io/gradients_h5.cpp).
+    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus what
+    // the gradients.h5 writer holds (its compression batches).
     std::uint64_t bytes = layout.ringBytes(chunkPlanes, type, geom.dims.x, geom.dims.y);
     if (!singlePass) {  // the final marks as bits (MarkBits): 3 words per 64 vertices, a flag a row
         const int finalMarks = StageLayout::Marks0 + static_cast<int>(layout.marksArrays() - 1);
@@ -695,12 +695,9 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
         bytes += static_cast<std::uint64_t>(layout.ringPlanes(finalMarks, chunkPlanes)) *
                  static_cast<std::uint64_t>(geom.dims.y) * rowBytes;
     }
-    if (writesGradients && !singlePass) {
-        const std::uint64_t row = 32 * plane;
+    if (writesGradients && !singlePass)
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +
-                 std::min<std::uint64_t>(row * sizeof(Vec3f), 64ull << 20) +
-                 std::min<std::uint64_t>(row, 64ull << 20);
-    }
+                 io::GradientH5Writer::memoryBytes(geom.dims);
     return bytes;
 }
 

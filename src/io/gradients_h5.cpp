@@ -3,12 +3,19 @@
 
 #include "sharpct/error.hpp"
 
+#include "box_spill.hpp"
+#include "chunk_codec.hpp"
 #include "hdf5_util.hpp"
 
 #include <hdf5.h>
 
+#include <oneapi/tbb/enumerable_thread_specific.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/task_arena.h>
+
 #include <algorithm>
 #include <array>
+#include <cstring>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -25,12 +32,12 @@ constexpr const char* kVtkGroup = "/VTKHDF";
 constexpr const char* kVtkPointData = "/VTKHDF/PointData";
 constexpr const char* kVtkGradient = "/VTKHDF/PointData/gradient";
 constexpr const char* kVtkReliable = "/VTKHDF/PointData/reliable";
-constexpr hsize_t kChunkEdge = 32;
-// Chunk cache per dataset: holds a few hundred gradient chunks (384 KiB each), so bricks that
-// straddle chunk boundaries usually complete a chunk before it is evicted. w0 = 1 evicts fully
-// written chunks first.
-constexpr std::size_t kChunkCacheBytes = std::size_t{64} << 20;
-constexpr std::size_t kChunkCacheSlots = 12421;  // prime, well above the chunks that fit
+// A chunk: rows of one plane, about this many vertices (384 KiB of gradients, under the
+// 1 MiB chunk cache a reader has by default, and enough for zlib's 32 KiB window).
+constexpr Index kChunkVertices = Index{1} << 15;
+// Chunks are compressed in batches of whole chunk rows of about this many vertices (2 MiB
+// vertices: 26 MiB raw, enough chunks for every thread), then stored in order.
+constexpr Index kBatchVertices = Index{1} << 21;
 
 using detail::Handle;
 using detail::hdf5Detail;
@@ -59,26 +66,53 @@ void writeAttribute(hid_t loc, const fs::path& path, const char* name, hid_t fil
         ioFail(path, std::string("cannot write attribute '") + name + "'");
 }
 
+// The chunk layout of a grid: a chunk is rows [ty * rows, +rows) x columns [tx * cols, +cols)
+// of one plane, at most kChunkVertices, with the whole row when it fits. A chunk row (z, ty)
+// is the chunks of rows [ty * rows, +rows) of plane z; chunk rows in order are consecutive
+// vertices of the grid (x fastest).
+struct ChunkLayout {
+    Index3 dims;
+    Index cols, rows, tilesX, tilesY;
+
+    explicit ChunkLayout(const Index3& d)
+        : dims(d),
+          cols(std::min(d.x, kChunkVertices)),
+          rows(std::clamp(kChunkVertices / cols, Index{1}, d.y)),
+          tilesX((d.x + cols - 1) / cols),
+          tilesY((d.y + rows - 1) / rows) {}
+    Index chunkVertices() const { return cols * rows; }
+    Index chunkRows() const { return dims.z * tilesY; }
+    /// The linear index of the first vertex of chunk row q (q == chunkRows(): the end).
+    Index firstVertex(Index q) const {
+        return (q / tilesY) * dims.x * dims.y + (q % tilesY) * rows * dims.x;
+    }
+    /// Chunk rows of a batch: about kBatchVertices, at least one.
+    Index batchRows() const { return std::max<Index>(1, kBatchVertices / (rows * dims.x)); }
+};
+
 Handle createDataset(hid_t file, const fs::path& path, const char* name, hid_t fileType,
-                     const std::vector<hsize_t>& shape) {
+                     const std::vector<hsize_t>& shape, const ChunkLayout& layout,
+                     int deflateLevel) {
     const int rank = static_cast<int>(shape.size());
     Handle space = check(H5Screate_simple(rank, shape.data(), nullptr), H5Sclose, path,
                          std::string("cannot create the dataspace of '") + name + "'");
     Handle dcpl = check(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, path,
                         std::string("cannot create dataset properties for '") + name + "'");
-    std::vector<hsize_t> chunk(shape.size());
-    for (std::size_t d = 0; d < shape.size(); ++d) chunk[d] = std::min(shape[d], kChunkEdge);
-    // Early allocation fixes every chunk's file address at creation, in chunk order, so the
-    // file does not depend on the order boxes arrive in; with no fill written, creation costs
-    // no I/O and untouched chunks read back as the zeros of a fresh file.
+    std::vector<hsize_t> chunk = {1, static_cast<hsize_t>(layout.rows),
+                                  static_cast<hsize_t>(layout.cols)};
+    if (rank == 4) chunk.push_back(shape[3]);
+    // Every chunk is written once, in chunk order, by H5Dwrite_chunk: each is placed where
+    // the file ends then, so the file's bytes follow from the content alone.
+    const bool shuffled = rank == 4;  // float components; a byte needs no shuffling
     if (H5Pset_chunk(dcpl.get(), rank, chunk.data()) < 0 ||
-        H5Pset_alloc_time(dcpl.get(), H5D_ALLOC_TIME_EARLY) < 0 ||
-        H5Pset_fill_time(dcpl.get(), H5D_FILL_TIME_NEVER) < 0 ||
+        (deflateLevel > 0 && shuffled && H5Pset_shuffle(dcpl.get()) < 0) ||
+        (deflateLevel > 0 && H5Pset_deflate(dcpl.get(), static_cast<unsigned>(deflateLevel)) < 0) ||
         H5Pset_obj_track_times(dcpl.get(), false) < 0)
         ioFail(path, std::string("cannot set the layout of '") + name + "'");
     Handle dapl = check(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose, path,
                         std::string("cannot create dataset access properties for '") + name + "'");
-    if (H5Pset_chunk_cache(dapl.get(), kChunkCacheSlots, kChunkCacheBytes, 1.0) < 0)
+    // Direct chunk writes bypass the chunk cache: none is needed.
+    if (H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0) < 0)
         ioFail(path, std::string("cannot set the chunk cache of '") + name + "'");
     return check(H5Dcreate2(file, name, fileType, space.get(), H5P_DEFAULT, dcpl.get(),
                             dapl.get()),
@@ -143,31 +177,6 @@ void writeVtkHdf(hid_t file, const fs::path& path, const GridGeometry& geometry)
             ioFail(path, std::string("cannot link '") + link + "' to '" + target + "'");
 }
 
-// Writes box of a dataset whose leading axes are (nz, ny, nx) and whose optional last axis
-// has `components` entries; data is the box in C order (x fastest, component fastest).
-void writeHyperslab(hid_t dataset, const fs::path& path, const char* name, const Box& box,
-                    int components, hid_t memType, const void* data) {
-    const Index3 size = box.size();
-    std::vector<hsize_t> start = {static_cast<hsize_t>(box.lo.z), static_cast<hsize_t>(box.lo.y),
-                                  static_cast<hsize_t>(box.lo.x)};
-    std::vector<hsize_t> count = {static_cast<hsize_t>(size.z), static_cast<hsize_t>(size.y),
-                                  static_cast<hsize_t>(size.x)};
-    if (components > 1) {
-        start.push_back(0);
-        count.push_back(static_cast<hsize_t>(components));
-    }
-    const int rank = static_cast<int>(count.size());
-    Handle fileSpace = check(H5Dget_space(dataset), H5Sclose, path,
-                             std::string("cannot get the dataspace of '") + name + "'");
-    Handle memSpace = check(H5Screate_simple(rank, count.data(), nullptr), H5Sclose, path,
-                            std::string("cannot create a memory dataspace for '") + name + "'");
-    if (H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
-                            nullptr) < 0)
-        ioFail(path, std::string("cannot select a box of '") + name + "'");
-    if (H5Dwrite(dataset, memType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, data) < 0)
-        ioFail(path, std::string("cannot write to dataset '") + name + "'");
-}
-
 std::string boxText(const Box& b) {
     const auto v = [](const Index3& p) {
         return "(" + std::to_string(p.x) + "," + std::to_string(p.y) + "," + std::to_string(p.z) +
@@ -176,25 +185,137 @@ std::string boxText(const Box& b) {
     return "[" + v(b.lo) + ", " + v(b.hi) + ")";
 }
 
+/// One chunk of both datasets as stored: its bytes and whether deflate ran.
+struct EncodedChunk {
+    std::vector<std::uint8_t> gradient, reliable;
+    bool gradientDeflated = false, reliableDeflated = false;
+};
+
+/// A thread's compressor and the chunk it gathers.
+struct ChunkWorker {
+    explicit ChunkWorker(int level) : deflater(std::max(level, 1)) {}
+    detail::ChunkDeflater deflater;
+    std::vector<float> gradient;
+    std::vector<std::uint8_t> reliable;
+};
+
 }  // namespace
 
 struct GradientH5Writer::Impl {
+    Impl(const fs::path& p, const GridGeometry& g, int level)
+        : path(p), geometry(g), deflateLevel(level), layout(g.dims),
+          workers([level] { return std::make_unique<ChunkWorker>(level); }) {}
+
+    void storeRows(Index q0, Index q1, const float* gradientXYZ, const std::uint8_t* marks);
+    void encodeChunk(Index q, Index tx, const float* rowGradient, const std::uint8_t* rowReliable,
+                     EncodedChunk& out);
+    void storeChunk(Index q, Index tx, const EncodedChunk& chunk);
+    void storeRest();
+
     fs::path path;
     GridGeometry geometry;
+    int deflateLevel;  // 0: chunks stored as they are
+    ChunkLayout layout;
     Handle file, gradient, reliable;
     std::vector<float> rotated;  // a box's gradients in world axes, for a rotated grid
+    Index storedPlanes = 0;      // planes [0, storedPlanes) are in the file
+    std::unique_ptr<detail::BoxSpill> spill;  // boxes that came out of plane order
+    oneapi::tbb::enumerable_thread_specific<std::unique_ptr<ChunkWorker>> workers;
+    std::vector<EncodedChunk> batch;
 };
 
-GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geometry)
-    : mImpl(std::make_unique<Impl>()) {
+// Chunk rows [q0, q1), whose vertices gradientXYZ and marks hold from firstVertex(q0) on:
+// compressed a batch at a time on all threads, each batch stored in chunk order (gradient,
+// then reliable, chunk by chunk), so the file does not depend on how the rows were batched.
+void GradientH5Writer::Impl::storeRows(Index q0, Index q1, const float* gradientXYZ,
+                                       const std::uint8_t* marks) {
+    const Index base = layout.firstVertex(q0);
+    for (Index b0 = q0; b0 < q1; b0 += layout.batchRows()) {
+        const Index b1 = std::min(q1, b0 + layout.batchRows());
+        const Index chunks = (b1 - b0) * layout.tilesX;
+        batch.resize(static_cast<std::size_t>(chunks));
+        oneapi::tbb::parallel_for(Index(0), chunks, [&](Index c) {
+            const Index q = b0 + c / layout.tilesX;
+            const auto at = static_cast<std::size_t>(layout.firstVertex(q) - base);
+            encodeChunk(q, c % layout.tilesX, gradientXYZ + 3 * at, marks + at,
+                        batch[static_cast<std::size_t>(c)]);
+        });
+        for (Index c = 0; c < chunks; ++c)
+            storeChunk(b0 + c / layout.tilesX, c % layout.tilesX, batch[static_cast<std::size_t>(c)]);
+    }
+}
+
+// Chunk tx of chunk row q, whose first vertex rowGradient and rowReliable point at: gathered
+// (zeros beyond the grid's edge, as a chunk is always whole) and compressed.
+void GradientH5Writer::Impl::encodeChunk(Index q, Index tx, const float* rowGradient,
+                                         const std::uint8_t* rowReliable, EncodedChunk& out) {
+    const Index3 d = layout.dims;
+    const Index x0 = tx * layout.cols, y0 = (q % layout.tilesY) * layout.rows;
+    const Index width = std::min(layout.cols, d.x - x0), height = std::min(layout.rows, d.y - y0);
+    const auto n = static_cast<std::size_t>(layout.chunkVertices());
+    ChunkWorker& w = *workers.local();
+    w.gradient.assign(3 * n, 0.0f);
+    w.reliable.assign(n, 0);
+    for (Index j = 0; j < height; ++j) {
+        const auto from = static_cast<std::size_t>(j * d.x + x0);
+        const auto to = static_cast<std::size_t>(j * layout.cols);
+        std::memcpy(w.gradient.data() + 3 * to, rowGradient + 3 * from,
+                    static_cast<std::size_t>(3 * width) * sizeof(float));
+        std::memcpy(w.reliable.data() + to, rowReliable + from, static_cast<std::size_t>(width));
+    }
+    const auto* bytes = reinterpret_cast<const std::uint8_t*>(w.gradient.data());
+    if (deflateLevel == 0) {
+        out.gradient.assign(bytes, bytes + 3 * n * sizeof(float));
+        out.reliable = w.reliable;
+        return;
+    }
+    out.gradientDeflated = w.deflater.encode(bytes, 3 * n * sizeof(float), sizeof(float), 3, out.gradient);
+    out.reliableDeflated = w.deflater.encode(w.reliable.data(), n, 1, 1, out.reliable);
+}
+
+void GradientH5Writer::Impl::storeChunk(Index q, Index tx, const EncodedChunk& chunk) {
+    const hsize_t offset[4] = {static_cast<hsize_t>(q / layout.tilesY),
+                               static_cast<hsize_t>((q % layout.tilesY) * layout.rows),
+                               static_cast<hsize_t>(tx * layout.cols), 0};
+    // A filter's bit in the mask says it was skipped: deflate is the gradients' second
+    // filter (after shuffle) and the marks' only one.
+    const std::uint32_t gradientMask = deflateLevel > 0 && !chunk.gradientDeflated ? 2u : 0u;
+    const std::uint32_t reliableMask = deflateLevel > 0 && !chunk.reliableDeflated ? 1u : 0u;
+    if (H5Dwrite_chunk(gradient.get(), H5P_DEFAULT, gradientMask, offset, chunk.gradient.size(),
+                       chunk.gradient.data()) < 0)
+        ioFail(path, std::string("cannot write to dataset '") + kGradient + "'");
+    if (H5Dwrite_chunk(reliable.get(), H5P_DEFAULT, reliableMask, offset, chunk.reliable.size(),
+                       chunk.reliable.data()) < 0)
+        ioFail(path, std::string("cannot write to dataset '") + kReliable + "'");
+}
+
+// The planes not stored yet, a batch at a time: what the spilled boxes hold, zeros elsewhere.
+void GradientH5Writer::Impl::storeRest() {
+    std::vector<float> g;
+    std::vector<std::uint8_t> r;
+    for (Index q0 = storedPlanes * layout.tilesY; q0 < layout.chunkRows(); q0 += layout.batchRows()) {
+        const Index q1 = std::min(layout.chunkRows(), q0 + layout.batchRows());
+        const Index first = layout.firstVertex(q0), last = layout.firstVertex(q1);
+        g.assign(static_cast<std::size_t>(3 * (last - first)), 0.0f);
+        r.assign(static_cast<std::size_t>(last - first), 0);
+        if (spill) spill->fill(layout.dims, first, last, g.data(), r.data());
+        storeRows(q0, q1, g.data(), r.data());
+    }
+    storedPlanes = layout.dims.z;
+}
+
+GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geometry,
+                                   int deflateLevel) {
     silenceHdf5();
     const Index3 d = geometry.dims;
     if (d.x <= 0 || d.y <= 0 || d.z <= 0)
         throw ValueError("gradients file '" + path.string() + "': grid dimensions " +
                          std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
                          std::to_string(d.z) + " must be positive");
-    mImpl->path = path;
-    mImpl->geometry = geometry;
+    if (deflateLevel < 0 || deflateLevel > 9)
+        throw ValueError("gradients file '" + path.string() + "': deflate level " +
+                         std::to_string(deflateLevel) + " is not in 0 (none) ... 9");
+    mImpl = std::make_unique<Impl>(path, geometry, deflateLevel);
 
     Handle fcpl = check(H5Pcreate(H5P_FILE_CREATE), H5Pclose, path,
                         "cannot create file properties");
@@ -224,8 +345,10 @@ GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geo
 
     const auto nz = static_cast<hsize_t>(d.z), ny = static_cast<hsize_t>(d.y),
                nx = static_cast<hsize_t>(d.x);
-    mImpl->gradient = createDataset(file, path, kGradient, H5T_IEEE_F32LE, {nz, ny, nx, 3});
-    mImpl->reliable = createDataset(file, path, kReliable, H5T_STD_U8LE, {nz, ny, nx});
+    mImpl->gradient = createDataset(file, path, kGradient, H5T_IEEE_F32LE, {nz, ny, nx, 3},
+                                    mImpl->layout, deflateLevel);
+    mImpl->reliable = createDataset(file, path, kReliable, H5T_STD_U8LE, {nz, ny, nx},
+                                    mImpl->layout, deflateLevel);
     writeVtkHdf(file, path, geometry);
 }
 
@@ -254,6 +377,15 @@ GradientH5Writer& GradientH5Writer::operator=(GradientH5Writer&& other) noexcept
 
 const GridGeometry& GradientH5Writer::geometry() const { return mImpl->geometry; }
 
+std::uint64_t GradientH5Writer::memoryBytes(const Index3& dims) {
+    const ChunkLayout layout(dims);
+    const auto batch = static_cast<std::uint64_t>(
+        std::min(dims.x * dims.y * dims.z, layout.batchRows() * layout.rows * dims.x));
+    const auto threads = static_cast<std::uint64_t>(oneapi::tbb::this_task_arena::max_concurrency());
+    // A batch gathered (close) and compressed, and each thread's chunk gathered and shuffled.
+    return 2 * 13 * batch + threads * 2 * 13 * static_cast<std::uint64_t>(layout.chunkVertices());
+}
+
 void GradientH5Writer::writeBox(const Box& box, const float* gradientXYZ,
                                 const std::uint8_t* reliable) {
     write(box, gradientXYZ, reliable, true);
@@ -277,31 +409,54 @@ void GradientH5Writer::write(const Box& box, const float* gradientXYZ, const std
     if (!gradientXYZ || !reliable)
         throw ValueError("gradients file '" + mImpl->path.string() + "': null data for box " +
                          boxText(box));
-    const GridGeometry& g = mImpl->geometry;
+    Impl& m = *mImpl;
+    if (box.lo.z < m.storedPlanes)
+        throw ValueError("gradients file '" + m.path.string() + "': box " + boxText(box) +
+                         " reaches below plane " + std::to_string(m.storedPlanes) +
+                         ", which the planes before it completed and stored");
+    const GridGeometry& g = m.geometry;
     if (toWorld && !g.axisAligned()) {  // world gradient = D g (D orthonormal)
-        mImpl->rotated.resize(static_cast<std::size_t>(box.count()) * 3);
-        for (std::size_t i = 0; i < mImpl->rotated.size(); i += 3) {
+        m.rotated.resize(static_cast<std::size_t>(box.count()) * 3);
+        for (std::size_t i = 0; i < m.rotated.size(); i += 3) {
             const Vec3d w = g.worldVector({gradientXYZ[i], gradientXYZ[i + 1], gradientXYZ[i + 2]});
-            for (int c = 0; c < 3; ++c) mImpl->rotated[i + c] = static_cast<float>(w[c]);
+            for (int c = 0; c < 3; ++c) m.rotated[i + c] = static_cast<float>(w[c]);
         }
-        gradientXYZ = mImpl->rotated.data();
+        gradientXYZ = m.rotated.data();
     }
-    writeHyperslab(mImpl->gradient.get(), mImpl->path, kGradient, box, 3, H5T_NATIVE_FLOAT,
-                   gradientXYZ);
-    writeHyperslab(mImpl->reliable.get(), mImpl->path, kReliable, box, 1, H5T_NATIVE_UINT8,
-                   reliable);
+    // Whole planes that continue the stored ones are stored now; anything else waits in the
+    // scratch file until close().
+    const bool wholePlanes = box.lo.x == 0 && box.lo.y == 0 && box.hi.x == g.dims.x &&
+                             box.hi.y == g.dims.y;
+    if (!m.spill && wholePlanes && box.lo.z == m.storedPlanes) {
+        m.storeRows(box.lo.z * m.layout.tilesY, box.hi.z * m.layout.tilesY, gradientXYZ, reliable);
+        m.storedPlanes = box.hi.z;
+        return;
+    }
+    if (!m.spill) m.spill = std::make_unique<detail::BoxSpill>(m.path);
+    m.spill->add(box, gradientXYZ, reliable);
 }
 
 void GradientH5Writer::close() {
     if (!mImpl || !mImpl->file.valid()) return;
     silenceHdf5();
+    Impl& m = *mImpl;
+    try {
+        m.storeRest();
+    } catch (...) {
+        m.spill.reset();
+        m.gradient.close();
+        m.reliable.close();
+        m.file.close();
+        throw;
+    }
+    m.spill.reset();
     // Close everything even after a failure, then report the first one.
-    const bool gradientOk = mImpl->gradient.close();
-    const bool reliableOk = mImpl->reliable.close();
-    const bool fileOk = mImpl->file.close();
-    if (!gradientOk) ioFail(mImpl->path, std::string("cannot flush dataset '") + kGradient + "'");
-    if (!reliableOk) ioFail(mImpl->path, std::string("cannot flush dataset '") + kReliable + "'");
-    if (!fileOk) ioFail(mImpl->path, "cannot close the file");
+    const bool gradientOk = m.gradient.close();
+    const bool reliableOk = m.reliable.close();
+    const bool fileOk = m.file.close();
+    if (!gradientOk) ioFail(m.path, std::string("cannot flush dataset '") + kGradient + "'");
+    if (!reliableOk) ioFail(m.path, std::string("cannot flush dataset '") + kReliable + "'");
+    if (!fileOk) ioFail(m.path, "cannot close the file");
 }
 
 // ------------------------------------------------------------------------------------------

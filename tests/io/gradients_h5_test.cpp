@@ -7,7 +7,9 @@
 
 #include "support/temp_dir.hpp"
 
+#include <algorithm>
 #include <array>
+#include <cstring>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
@@ -34,8 +36,7 @@ protected:
     GradientH5Test() : TempDirTest("sharpct-gradients-h5") {}
 };
 
-// Dims not a multiple of the 32-vertex chunk edge, so there are partial edge chunks, and more
-// than one chunk along every axis.
+// Small dims: a chunk holds whole planes (rows of one plane up to 32 Ki vertices).
 GridGeometry testGeometry() {
     GridGeometry g;
     g.dims = {37, 34, 41};
@@ -183,8 +184,7 @@ TEST_F(GradientH5Test, BytesDoNotDependOnTheBoxDecomposition) {
     {
         GradientH5Writer w(eight, g);
         std::vector<Box> boxes = eightBoxes(g, {13, 17, 21});
-        // Sizes 13/24, 17/17, 21/20: odd and unequal, none aligned to the 32 chunks. Written
-        // in a scrambled order.
+        // Sizes 13/24, 17/17, 21/20: odd and unequal. Written in a scrambled order.
         for (int i : {5, 2, 7, 0, 3, 6, 1, 4}) writeBoxOfField(w, boxes[i]);
         w.close();
     }
@@ -382,4 +382,173 @@ TEST_F(GradientH5Test, ReaderRejectsMissingDatasetsAndWrongShapes) {
                   "dataset '/gradient' has shape (3, 5, 4, 3), expected (3, 4, 5, 3)");
     expectMessage([&] { readGradientH5(noDims); }, noDims.string(), "attribute 'dims'");
     expectMessage([&] { readGradientH5(intGrad); }, intGrad.string(), "expected float32");
+}
+
+namespace {
+
+// A grid of several chunk rows a plane (108 rows of 301 vertices, the last one 34 rows) and
+// more than one compression batch (2 Mi vertices), so boxes split chunks and batches.
+GridGeometry manyChunksGeometry() {
+    GridGeometry g;
+    g.dims = {301, 250, 30};
+    g.spacingMm = {0.1, 0.1, 0.2};
+    return g;
+}
+
+void writeFile(const fs::path& p, const GridGeometry& g, const std::vector<Box>& boxes) {
+    GradientH5Writer w(p, g);
+    for (const Box& b : boxes) writeBoxOfField(w, b);
+    w.close();
+}
+
+std::vector<Box> planes(const GridGeometry& g, Index z0, Index z1, Index step) {
+    std::vector<Box> boxes;
+    for (Index z = z0; z < z1; z += step)
+        boxes.push_back({{0, 0, z}, {g.dims.x, g.dims.y, std::min(z1, z + step)}});
+    return boxes;
+}
+
+// Columns of x | y cuts over planes [z0, z1) in slabs of `step` planes, column by column, as
+// the columns engine writes them.
+std::vector<Box> columns(const std::vector<Index>& xs, const std::vector<Index>& ys, Index z0,
+                         Index z1, Index step) {
+    std::vector<Box> boxes;
+    for (std::size_t j = 0; j + 1 < ys.size(); ++j)
+        for (std::size_t i = 0; i + 1 < xs.size(); ++i)
+            for (Index z = z0; z < z1; z += step)
+                boxes.push_back({{xs[i], ys[j], z}, {xs[i + 1], ys[j + 1], std::min(z1, z + step)}});
+    return boxes;
+}
+
+// The filters of a dataset's pipeline, in order.
+std::vector<H5Z_filter_t> filtersOf(hid_t file, const char* name, std::vector<hsize_t>* chunk) {
+    H5Id ds(H5Dopen2(file, name, H5P_DEFAULT), H5Dclose);
+    H5Id dcpl(H5Dget_create_plist(ds.id), H5Pclose);
+    EXPECT_EQ(H5Pget_layout(dcpl.id), H5D_CHUNKED) << name;
+    chunk->assign(4, 0);
+    chunk->resize(static_cast<std::size_t>(H5Pget_chunk(dcpl.id, 4, chunk->data())));
+    std::vector<H5Z_filter_t> filters;
+    for (int i = 0; i < H5Pget_nfilters(dcpl.id); ++i) {
+        unsigned flags = 0;
+        std::size_t n = 0;
+        filters.push_back(H5Pget_filter2(dcpl.id, static_cast<unsigned>(i), &flags, &n, nullptr, 0,
+                                         nullptr, nullptr));
+    }
+    return filters;
+}
+
+}  // namespace
+
+TEST_F(GradientH5Test, BytesDoNotDependOnPlanesColumnsOrBatches) {
+    const GridGeometry g = manyChunksGeometry();
+    const Index nx = g.dims.x, ny = g.dims.y, nz = g.dims.z;
+    const fs::path one = mDir / "one.h5";
+    writeFile(one, g, {g.vertexBox()});
+    expectField(one, g);
+    const std::string a = readBytes(one);
+    std::vector<Box> mixed = planes(g, 0, 11, 4);  // stored at once, then the rest at close
+    for (const Box& b : columns({0, 77, nx}, {0, 160, ny}, 11, nz, 5)) mixed.push_back(b);
+    const std::vector<std::pair<const char*, std::vector<Box>>> cases = {
+        {"single planes", planes(g, 0, nz, 1)},
+        {"slabs of 7 planes", planes(g, 0, nz, 7)},
+        {"columns 100 x 120 that split chunks", columns({0, 100, 200, nx}, {0, 120, ny}, 0, nz, 3)},
+        {"planes, then columns", mixed},
+    };
+    for (const auto& [name, boxes] : cases) {
+        SCOPED_TRACE(name);
+        const fs::path p = mDir / "case.h5";
+        writeFile(p, g, boxes);
+        EXPECT_TRUE(readBytes(p) == a) << "one box vs " << name << ": files differ";
+    }
+}
+
+TEST_F(GradientH5Test, RowsWiderThanAChunkAreSplitAcrossX) {
+    GridGeometry g;
+    g.dims = {33000, 3, 2};  // two chunks a row (32768 + 232 columns), one row a chunk
+    const fs::path one = mDir / "wide-one.h5", cols = mDir / "wide-columns.h5";
+    writeFile(one, g, {g.vertexBox()});
+    writeFile(cols, g, columns({0, 20000, 33000}, {0, 2, 3}, 0, 2, 1));
+    expectField(one, g);
+    EXPECT_TRUE(readBytes(one) == readBytes(cols));
+    H5Id file(H5Fopen(one.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    std::vector<hsize_t> chunk;
+    filtersOf(file.id, "/gradient", &chunk);
+    EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 1, 32768, 3}));
+}
+
+TEST_F(GradientH5Test, DatasetsAreShuffledAndDeflatedByStandardFiltersOrStoredPlain) {
+    const GridGeometry g = manyChunksGeometry();
+    const fs::path deflated = mDir / "deflated.h5", plain = mDir / "plain.h5";
+    writeFile(deflated, g, {g.vertexBox()});
+    {
+        GradientH5Writer w(plain, g, 0);
+        writeBoxOfField(w, g.vertexBox());
+        w.close();
+    }
+    expectField(plain, g);
+    EXPECT_LT(fs::file_size(deflated), fs::file_size(plain) / 2);
+    EXPECT_GE(fs::file_size(plain), static_cast<std::uintmax_t>(13 * g.vertexCount()));
+    for (const auto& [p, compressed] : {std::pair{deflated, true}, std::pair{plain, false}}) {
+        H5Id file(H5Fopen(p.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+        std::vector<hsize_t> chunk;
+        EXPECT_EQ(filtersOf(file.id, "/gradient", &chunk),
+                  compressed ? (std::vector<H5Z_filter_t>{H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE})
+                             : std::vector<H5Z_filter_t>{});
+        EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 108, 301, 3}));
+        EXPECT_EQ(filtersOf(file.id, "/reliable", &chunk),
+                  compressed ? std::vector<H5Z_filter_t>{H5Z_FILTER_DEFLATE} : std::vector<H5Z_filter_t>{});
+        EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 108, 301}));
+    }
+    EXPECT_THROW(GradientH5Writer(mDir / "level.h5", g, 10), ValueError);
+}
+
+TEST_F(GradientH5Test, ChunksThatDoNotShrinkAreStoredWithDeflateSkipped) {
+    // Uniformly random marks do not compress: each chunk of /reliable is stored as it is
+    // with deflate's bit set in its filter mask, and still reads back. (Random gradients,
+    // finite, read back too.)
+    GridGeometry g;
+    g.dims = {64, 64, 3};
+    const auto n = static_cast<std::size_t>(g.vertexCount());
+    std::vector<float> grad(3 * n);
+    std::vector<std::uint8_t> rel(n);
+    std::uint64_t state = 0x9E3779B97F4A7C15ull;
+    const auto next = [&state] {
+        state = state * 6364136223846793005ull + 1442695040888963407ull;
+        return static_cast<std::uint32_t>(state >> 32);
+    };
+    for (float& v : grad) {
+        const std::uint32_t bits = next() & ~0x40000000u;  // exponent below 128: finite
+        std::memcpy(&v, &bits, sizeof v);
+    }
+    for (std::uint8_t& m : rel) m = static_cast<std::uint8_t>(next() >> 24);
+    const fs::path p = mDir / "random.h5";
+    {
+        GradientH5Writer w(p, g);
+        w.writeBox(g.vertexBox(), grad.data(), rel.data());
+        w.close();
+    }
+    const auto got = readGradientH5(p);
+    EXPECT_TRUE(got.gradient == grad);
+    EXPECT_TRUE(got.reliable == rel);
+    H5Id file(H5Fopen(p.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    H5Id ds(H5Dopen2(file.id, "/reliable", H5P_DEFAULT), H5Dclose);
+    const hsize_t offset[3] = {1, 0, 0};
+    std::uint32_t mask = 0;
+    hsize_t bytes = 0;
+    ASSERT_GE(H5Dget_chunk_storage_size(ds.id, offset, &bytes), 0);
+    ASSERT_EQ(bytes, 64 * 64u);
+    std::vector<std::uint8_t> raw(bytes);
+    ASSERT_GE(H5Dread_chunk(ds.id, H5P_DEFAULT, offset, &mask, raw.data()), 0);
+    EXPECT_EQ(mask, 1u) << "deflate was not skipped";
+    EXPECT_TRUE(std::equal(raw.begin(), raw.end(), rel.begin() + 64 * 64));
+}
+
+TEST_F(GradientH5Test, BoxesBelowTheStoredPlanesAreRejected) {
+    const GridGeometry g = testGeometry();
+    GradientH5Writer w(mDir / "order.h5", g);
+    writeBoxOfField(w, {{0, 0, 0}, {g.dims.x, g.dims.y, 5}});  // stored at once
+    expectMessage([&] { writeBoxOfField(w, {{0, 0, 4}, {3, 3, 6}}); }, "order.h5",
+                  "below plane 5");
+    writeBoxOfField(w, {{0, 0, 5}, {3, 3, 6}});  // fine: waits for close()
+    w.close();
 }

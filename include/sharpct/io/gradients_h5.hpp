@@ -27,18 +27,23 @@
 ///   world axes either way. VTK 9.1's reader fails on a grid one vertex thick along y or z
 ///   (runs need at least 2 vertices per axis, so their files are read).
 ///
-/// Both datasets are chunked (up to 32 x 32 x 32 vertices per chunk, bounded by dims), not
-/// compressed, and have all their chunks allocated when the file is created, in chunk order.
-/// That early allocation is what makes the file bytes independent of how the grid was cut
-/// into boxes: with the default late allocation HDF5 places each chunk where the file ends
-/// when the chunk is first flushed, so the chunk addresses (and the chunk index) would record
-/// the write order. With object time stamps off as well, two files with the same content are
-/// byte for byte identical whatever boxes, in whatever order, wrote them (tested). A chunk
-/// that no box touches reads back as zeros. Compression is not offered: compressed chunks vary
-/// in size and would again be placed in write order.
+/// Both datasets are chunked, a chunk being rows of one plane (about 32 Ki vertices: whole
+/// rows where a row fits), and by default compressed with HDF5's standard filters: shuffle
+/// then deflate for `/gradient`, deflate for `/reliable`, which every HDF5 reader (h5py,
+/// vtkHDFReader, ParaView) decodes. The writer compresses the chunks itself, on all threads
+/// (HDF5's filter pipeline runs on one), each byte plane of a shuffled chunk with deflate
+/// settings chosen from its bytes (io/chunk_codec.hpp), and stores them with H5Dwrite_chunk,
+/// every chunk once and in chunk order: each is placed where the file ends then, so with
+/// object time stamps off two files with the same content are byte for byte identical
+/// whatever boxes, in whatever order, wrote them (tested). Whole planes that continue the
+/// planes stored so far are compressed and stored at once; other boxes (columns, boxes out of
+/// plane order) wait in an unnamed scratch file beside the output, 13 bytes a vertex, until
+/// close() stores the rest of the planes. Vertices no box wrote read back as zeros.
+/// Memory: memoryBytes(dims), at most about 52 MiB plus 1 MiB a thread, whatever the grid.
 ///
 /// Threads: call one writer from one thread at a time (a serial I/O node); which thread may
-/// change between calls. With a thread-safe HDF5 build (Debian's libhdf5 is one) HDF5 holds
+/// change between calls. The writer compresses in oneTBB tasks of the caller's arena (zlib
+/// alone: HDF5 is called from the calling thread only). With a thread-safe HDF5 build (Debian's libhdf5 is one) HDF5 holds
 /// a global lock, so HDF5 calls elsewhere in the process are safe but never run in parallel
 /// with these; with a build that is not thread-safe no other thread may use HDF5 meanwhile.
 /// These functions turn off HDF5's automatic error printing to stderr for the calling thread;
@@ -56,12 +61,14 @@ namespace sharpct::io {
 
 class GradientH5Writer {
 public:
+    static constexpr int kDefaultDeflateLevel = 1;
+
     /// Creates (truncates) the file at path for a grid of geometry.dims vertices and writes
-    /// the attributes. Cost: no data I/O, but the file gets its full size at once: 13 bytes
-    /// per vertex of dims rounded up to whole chunks (e.g. 257 -> 288 along an axis), sparse
-    /// until written on file systems that allow it. Throws ValueError for non-positive dims,
-    /// IoError if the file or a dataset cannot be created.
-    GradientH5Writer(const std::filesystem::path& path, const GridGeometry& geometry);
+    /// the attributes. deflateLevel: zlib's 1 (fastest, the default) ... 9, or 0 for chunks
+    /// stored as they are (no filters). Throws ValueError for non-positive dims or a level
+    /// outside 0 ... 9, IoError if the file or a dataset cannot be created.
+    GradientH5Writer(const std::filesystem::path& path, const GridGeometry& geometry,
+                     int deflateLevel = kDefaultDeflateLevel);
     /// Closes the file if close() was not called, swallowing errors.
     ~GradientH5Writer();
 
@@ -73,16 +80,23 @@ public:
     /// Writes the vertices of box (global vertex indices, half-open, inside dims):
     /// gradientXYZ holds box.count() * 3 floats, x fastest and the component fastest of all
     /// (gx, gy, gz of vertex lo, then of lo + (1,0,0), ...); reliable holds box.count() bytes
-    /// in the same order. An empty box writes nothing. Boxes may overlap (the last write
-    /// wins) and come in any order. Throws ValueError for a box outside the grid, IoError on
-    /// a write failure or after close().
+    /// in the same order. An empty box writes nothing. Boxes come in any order; whole planes
+    /// in plane order from plane 0 are stored at once (the fast path of a streaming run),
+    /// anything else at close(). Boxes that overlap keep the last write, but a box may not
+    /// reach below the planes stored already. Throws ValueError for a box outside the grid or
+    /// below the stored planes, IoError on a write failure or after close().
     void writeBox(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
     /// As writeBox, for gradients already in world axes (read back from such a file).
     void writeBoxAsStored(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
-    /// Flushes and closes the file. Throws IoError on failure. A second call does nothing.
+    /// Stores the planes not stored yet, flushes and closes the file. Throws IoError on
+    /// failure. A second call does nothing.
     void close();
 
     const GridGeometry& geometry() const;
+
+    /// The most memory a writer of a grid of dims holds (compression batches and each
+    /// thread's chunk buffers), beside the boxes its caller passes.
+    static std::uint64_t memoryBytes(const Index3& dims);
 
 private:
     void write(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable, bool toWorld);
