@@ -292,6 +292,12 @@ nlohmann::json partOutputs(const JobOptions& options) {
     return list;
 }
 
+/// How a run's gradients.h5 is stored, as summary.json and part.json record it; null without one.
+nlohmann::json gradientsRecord(const JobOptions& options) {
+    if (!options.writeGradients) return nullptr;
+    return {{"compression", io::toString(options.gradientsCompression)}};
+}
+
 /// A resumed run is the run of its checkpoint: same input file, version, grid, parameters and
 /// outputs. Throws ValueError naming the checkpoint and what differs, before any work.
 void checkSameRunAs(const nlohmann::json& checkpoint, const std::string& input, const nlohmann::json& identity,
@@ -308,6 +314,7 @@ void checkSameRunAs(const nlohmann::json& checkpoint, const std::string& input, 
     same(checkpoint["grid"]["dims"], toJson(grid.dims), "grid");
     same(checkpoint["parameters"], parameters, "parameter set");
     same(checkpoint["outputs"], partOutputs(options), "set of outputs");
+    same(checkpoint.value("gradients", nlohmann::json()), gradientsRecord(options), "gradients.h5 storage");
 }
 
 /// A stopped whole run's files so far (closed, under temporary names in `outputs`) become the
@@ -508,7 +515,7 @@ private:
     /// limit (or as asked), a part's planes read with the halo their results depend on.
     void plan() {
         mStream = mOptions.stream;
-        mStream.writesGradients = mOptions.writeGradients;
+        if (mOptions.writeGradients) mStream.gradients = mOptions.gradientsCompression;
         mStream.findValueRange = !mStatsPass;
         mColumns = mOptions.columns;
         if (!mOptions.inCore && mColumns.x <= 0) mColumns = chooseColumns(mInfo, mParams, mStream);
@@ -548,7 +555,7 @@ private:
         }
         if (mMesh) mMesh->write(v.data(), v.size());
         if (mOptions.writeGradients) {
-            io::GradientH5Writer h5(mOutputs.add("gradients.h5"), geom());
+            io::GradientH5Writer h5(mOutputs.add("gradients.h5"), geom(), mOptions.gradientsCompression);
             h5.writeBox(geom().vertexBox(), mResult.gradients.gradient.data()->data(), mResult.reliable.data());
             h5.close();
         }
@@ -577,7 +584,8 @@ private:
         partGeom.dims.z = mOwn.second - mOwn.first;
         partGeom.directions = GridGeometry().directions;
         if (mOptions.writeGradients)
-            gradients = std::make_unique<io::GradientH5Writer>(mOutputs.add("gradients.h5"), isPart() ? partGeom : geom());
+            gradients = std::make_unique<io::GradientH5Writer>(mOutputs.add("gradients.h5"), isPart() ? partGeom : geom(),
+                                                               mOptions.gradientsCompression);
         StreamSinks sinks;
         if (vertices || mMesh)
             sinks.vertices = [&](const std::vector<IsoVertex>& v) {
@@ -742,7 +750,10 @@ private:
             j["outputs"].push_back(io::meshFileName(mOptions.meshFormat));
             j["mesh"] = {{"vertices", mMesh->vertexCount()}, {"triangles", mMesh->triangleCount()}};
         }
-        if (mOptions.writeGradients) j["outputs"].push_back("gradients.h5");
+        if (mOptions.writeGradients) {
+            j["outputs"].push_back("gradients.h5");
+            j["gradients"] = gradientsRecord(mOptions);
+        }
         j["peak_rss_bytes"] = peakRssBytes();
     }
 

@@ -144,6 +144,8 @@ void checkSameRun(const Part& a, const Part& b) {
     same(a.j["parameters"], b.j["parameters"], "parameters");
     same(a.j["part"]["shard"][1], b.j["part"]["shard"][1], "shard counts");
     same(a.j["outputs"], b.j["outputs"], "outputs");
+    same(a.j.value("gradients", nlohmann::json()), b.j.value("gradients", nlohmann::json()),
+         "gradients.h5 storage (--gradients-compression)");
 }
 
 /// Parts in plane order cover the grid: each follows the one before, from plane 0 to the end.
@@ -211,9 +213,11 @@ std::vector<IsoVertex> mergedFeatures(const std::vector<Part>& parts) {
     return sparsify(candidates, sp, vec3(parts.front().j["grid"]["spacing"]));
 }
 
-/// gradients.h5: each part's planes, a slab at a time, through one writer of the whole grid.
+/// gradients.h5: each part's planes, a slab at a time, through one writer of the whole grid,
+/// stored as the parts' record says (all the same: checkSameRun).
 void mergeGradients(const std::vector<Part>& parts, const GridGeometry& geom, const fs::path& out) {
-    io::GradientH5Writer writer(out, geom);
+    const nlohmann::json record = parts.front().j.value("gradients", nlohmann::json::object());
+    io::GradientH5Writer writer(out, geom, io::parseGradientCompression(record.value("compression", "none")));
     for (const Part& p : parts) {
         io::GradientH5Reader reader(p.dir / "gradients.h5");
         const GridGeometry& g = reader.geometry();

@@ -682,11 +682,12 @@ private:
 }  // namespace
 
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients, bool singlePass) {
+                                 const Parameters& params,
+                                 const std::optional<io::GradientCompression>& gradients, bool singlePass) {
     const StageLayout layout(params, singlePass);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
-    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus what
-    // the gradients.h5 writer holds (its compression batches).
+    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus
+    // what the gradients.h5 writer holds (chunk caches or compression batches).
     std::uint64_t bytes = layout.ringBytes(chunkPlanes, type, geom.dims.x, geom.dims.y);
     if (!singlePass) {  // the final marks as bits (MarkBits): 3 words per 64 vertices, a flag a row
         const int finalMarks = StageLayout::Marks0 + static_cast<int>(layout.marksArrays() - 1);
@@ -695,9 +696,9 @@ std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Inde
         bytes += static_cast<std::uint64_t>(layout.ringPlanes(finalMarks, chunkPlanes)) *
                  static_cast<std::uint64_t>(geom.dims.y) * rowBytes;
     }
-    if (writesGradients && !singlePass)
+    if (gradients && !singlePass)
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +
-                 io::GradientH5Writer::memoryBytes(geom.dims);
+                 io::GradientH5Writer::memoryBytes(geom.dims, *gradients);
     return bytes;
 }
 
@@ -887,13 +888,13 @@ Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params,
         // few task spawns) and cost memory, so the default stays modest even with a large limit.
         for (Index bz = 128; bz >= 1 && brick.z <= 0; --bz)
             if (layout.largestRingPlanes(bz) <= kMaxAutoRingPlanes &&
-                streamingFootprint(geom, info.type, bz, params, options.writesGradients,
+                streamingFootprint(geom, info.type, bz, params, options.gradients,
                                    options.singlePass) <= limit)
                 brick.z = bz;
         if (brick.z <= 0) brick.z = 1;  // too small: reported below
     }
     const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params,
-                                                  options.writesGradients, options.singlePass);
+                                                  options.gradients, options.singlePass);
     if (need > limit) {
         const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
         throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
@@ -919,7 +920,7 @@ StreamResult runStreaming(io::VolumeReader& reader, const Parameters& params,
     const Index3 brick = chooseBrick(info, params, options);
     result.brick = brick;
     result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params,
-                                               options.writesGradients, options.singlePass);
+                                               options.gradients, options.singlePass);
     visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
         if (layout.smoothing.active()) Engine<T, float>(reader, params, options, sinks, layout, brick, result).run();

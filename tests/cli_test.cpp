@@ -127,6 +127,68 @@ TEST_F(Cli, OutputsAreByteIdenticalAcrossRunsAndThreadCounts) {
                     {"features.ply", "vertices.ply", "gradients.h5"});
 }
 
+TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues) {
+    const fs::path in = smallCube();
+    std::ofstream(mDir / "deflate3.ini") << "gradients-compression = deflate:3\n";
+    const std::string common = "run " + in.string() + " --write features,gradients -q --brick 16 -o ";
+    const std::vector<std::pair<std::string, std::string>> runs = {
+        {"none", ""},
+        {"deflate:1", " --gradients-compression deflate"},
+        {"deflate:6", " --gradients-compression deflate:6"},
+        {"deflate:3", " --config " + (mDir / "deflate3.ini").string()},
+        {"none", " --gradients-compression none --in-core"},
+        {"deflate:1", " --gradients-compression deflate:1 --in-core --threads 1"},
+    };
+    std::string dirs;
+    for (std::size_t i = 0; i < runs.size(); ++i) {
+        const auto& [storage, option] = runs[i];
+        const fs::path out = mDir / ("g" + std::to_string(i));
+        const Result r = run(common + out.string() + option);
+        ASSERT_EQ(r.exitCode, 0) << option << ": " << r.err;
+        const nlohmann::json summary = nlohmann::json::parse(slurp(out / "summary.json"));
+        EXPECT_EQ(summary["gradients"]["compression"], storage) << option;
+        dirs += " " + out.string();
+    }
+    // Streaming in bricks and in-core (one box) give the same bytes for each storage.
+    expectSameFiles(mDir / "g0", {mDir / "g4"}, {"gradients.h5"});
+    expectSameFiles(mDir / "g1", {mDir / "g5"}, {"gradients.h5"});
+    // Anything else is refused by name before any output exists.
+    for (const char* bad : {"deflate:0", "deflate:10", "gzip", "lz4"}) {
+        const fs::path out = mDir / "bad";
+        const Result r = run(common + out.string() + " --gradients-compression " + bad);
+        EXPECT_EQ(r.exitCode, 2) << bad;
+        EXPECT_NE(r.err.find("--gradients-compression '" + std::string(bad) + "'"), std::string::npos) << r.err;
+        EXPECT_TRUE(emptyOrMissing(out)) << bad;
+    }
+    // h5py sees each storage's filters and the same values in all of them.
+    const std::string script =
+        "import sys, h5py, numpy as np\n"
+        "expected = [(None, None, False), ('gzip', 1, True), ('gzip', 6, True), ('gzip', 3, True),\n"
+        "            (None, None, False), ('gzip', 1, True)]\n"
+        "ref = None\n"
+        "for d, (comp, level, shuffle) in zip(sys.argv[1:], expected):\n"
+        "    with h5py.File(d + '/gradients.h5', 'r') as f:\n"
+        "        g, r = f['gradient'], f['reliable']\n"
+        "        assert (g.compression, g.compression_opts, g.shuffle) == (comp, level, shuffle), (d, g.compression)\n"
+        "        assert r.compression == comp and not r.shuffle, d\n"
+        "        values = (g[...], r[...])\n"
+        "    assert np.count_nonzero(values[1]) > 0 and np.abs(values[0]).max() > 0, d\n"
+        "    if ref is None: ref = values\n"
+        "    assert np.array_equal(ref[0], values[0]) and np.array_equal(ref[1], values[1]), d\n"
+        "print('ok')\n";
+    if (std::system("/usr/bin/python3 -c 'import h5py, numpy' >/dev/null 2>&1") != 0)
+        GTEST_SKIP() << "/usr/bin/python3 with h5py and numpy not found";
+    std::ofstream(mDir / "read.py") << script;
+    const std::string cmd = "/usr/bin/python3 " + (mDir / "read.py").string() + dirs + " > " +
+                            (mDir / "read.txt").string() + " 2>&1";
+    EXPECT_EQ(std::system(cmd.c_str()), 0) << slurp(mDir / "read.txt");
+    // VTK's VTKHDF reader and the PLY checks on the compressed file (tests/io/check_outputs.py).
+    const std::string check = "/usr/bin/python3 " + std::string(SHARPCT_SOURCE_DIR) +
+                              "/tests/io/check_outputs.py --dir " + (mDir / "g2").string() + " > " +
+                              (mDir / "check.json").string();
+    EXPECT_EQ(std::system(check.c_str()), 0) << slurp(mDir / "check.json");
+}
+
 TEST_F(Cli, BandLimitedRunsWriteTheSameVerticesAndFeatures) {
     // Without gradients.h5 the work is band-limited; with it every vertex is computed. The
     // isosurface vertices and the features must not notice, whatever the threads.

@@ -300,6 +300,47 @@ TEST_F(Shards, SigtermMidRunThenResumeGivesTheSameBytes) {
     expectSame(mDir / "single", out, {"features.ply", "vertices.ply", "gradients.h5"});
 }
 
+TEST_F(Shards, CompressedGradientsMergeResumeAndColumnIntoTheSingleRunsBytesAndMixedStorageIsRefused) {
+    const fs::path in = phantom();
+    const std::string opts = "--write vertices,gradients --gradients-compression deflate:2";
+    const auto compression = [](const fs::path& d, const char* record) {
+        std::ifstream f(d / record);
+        return nlohmann::json::parse(f)["gradients"]["compression"];
+    };
+    runBoth(in, opts, 3, " --brick 16,8,3", mDir / "single", mDir / "merged");
+    expectSame(mDir / "single", mDir / "merged", {"features.ply", "vertices.ply", "gradients.h5"});
+    EXPECT_EQ(compression(mDir / "single", "summary.json"), "deflate:2");
+    EXPECT_EQ(compression(mDir / "part3-1", "part.json"), "deflate:2");
+    EXPECT_EQ(compression(mDir / "merged", "summary.json"), "deflate:2");
+    // Parts made with another storage are not of the run.
+    ASSERT_EQ(run("run " + in.string() + " -q --shard 2/3 -o " + (mDir / "plain2").string() +
+                  " --write vertices,gradients")
+                  .exitCode,
+              0);
+    const Result mixed = run("merge -q " + (mDir / "part3-1").string() + " " + (mDir / "plain2").string() + " " +
+                             (mDir / "part3-3").string() + " -o " + (mDir / "mixed").string());
+    EXPECT_EQ(mixed.exitCode, 2);
+    EXPECT_NE(mixed.err.find("gradients.h5 storage (--gradients-compression) differ"), std::string::npos)
+        << mixed.err;
+    EXPECT_FALSE(fs::exists(mDir / "mixed" / "features.ply"));
+    // A checkpoint resumes with its own storage only.
+    const fs::path out = mDir / "stopped";
+    const std::string stream = " -q " + opts + " --brick 1000,8,2";
+    ASSERT_EQ(run("run " + in.string() + " -o " + out.string() + stream + " --stop-after-chunk 27").exitCode, 2);
+    const Result other = run("run " + in.string() + " -o " + out.string() + " -q --write vertices,gradients" +
+                             " --brick 1000,8,2 --resume");
+    EXPECT_EQ(other.exitCode, 2);
+    EXPECT_NE(other.err.find("a checkpoint of another gradients.h5 storage"), std::string::npos) << other.err;
+    const Result resumed = run("run " + in.string() + " -o " + out.string() + stream + " --resume");
+    ASSERT_EQ(resumed.exitCode, 0) << resumed.err;
+    expectSame(mDir / "single", out, {"features.ply", "vertices.ply", "gradients.h5"});
+    // Columns: boxes that split the compressed chunks wait in a scratch file, same bytes.
+    const fs::path columns = mDir / "columns";
+    const Result c = run("run " + in.string() + " -q -o " + columns.string() + " " + opts + " --columns 24,40");
+    ASSERT_EQ(c.exitCode, 0) << c.err;
+    expectSame(mDir / "single", columns, {"features.ply", "vertices.ply", "gradients.h5"});
+}
+
 // --- Columns (stream.hpp's runStreamingColumns): the grid cut across x, y.
 
 TEST_F(Shards, ColumnsGiveTheWholeSlicesBytesForEveryOutput) {

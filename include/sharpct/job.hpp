@@ -3,6 +3,7 @@
 ///        and write the requested outputs all-or-nothing (temporary names, renamed at the end).
 #pragma once
 
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/mesh_writer.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
@@ -45,6 +46,9 @@ struct JobOptions {
     std::optional<Vec3d> smoothSigmaVoxels;
     Parameters params;                  ///< isovalue and minGradient are filled in by runJob
     bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
+    /// How gradients.h5 stores its datasets (io/gradients_h5.hpp); recorded in summary.json
+    /// (`gradients.compression`) and part.json, and the merge of a shard's parts writes it.
+    io::GradientCompression gradientsCompression;
     /// The surface mesh (mesh.hpp) as meshFormat's file (mesh.ply, mesh.stl or mesh.vtp); like
     /// writeVertices it places every active cube's vertex.
     bool writeMesh = false;

@@ -18,7 +18,8 @@
 /// A part folder is written like any output set (io/output_set.hpp): part.json, written
 /// last, records that the part is complete, with the version, input, parameters and shard.
 /// mergeParts refuses parts that are missing, given twice, unfinished, or of another input,
-/// version, parameter set, shard count or output set, naming the parts.
+/// version, parameter set, shard count, output set or gradients.h5 storage, naming the parts;
+/// its gradients.h5 is stored as the parts' (`--gradients-compression`).
 #pragma once
 
 #include "sharpct/job.hpp"

@@ -32,6 +32,7 @@
 #pragma once
 
 #include "sharpct/interrupt.hpp"
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 
@@ -60,7 +61,8 @@ struct StreamOptions {
     /// of planes done; true stops the run with Cancelled. May be null.
     Interrupter* interrupter = nullptr;
     Index injectFailureAtChunk = -1;     ///< testing aid: fail the feature stage at this chunk
-    bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
+    /// gradients.h5 is written, stored so: count what its writer holds. Empty: not written.
+    std::optional<io::GradientCompression> gradients;
     /// The throughput baseline: read and central differences only (no other stage, no
     /// results), through the same graph, chunks and threads.
     bool singlePass = false;
@@ -121,7 +123,8 @@ public:
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients = false,
+                                 const Parameters& params,
+                                 const std::optional<io::GradientCompression>& gradients = std::nullopt,
                                  bool singlePass = false);
 
 /// Planes on either side of a shard's own planes (StreamOptions::ownedPlanes) whose samples

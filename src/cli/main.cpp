@@ -149,6 +149,9 @@ int runCommand(const std::vector<std::string>& args) {
          "comma list of outputs: features (always), vertices, mesh, gradients")
         ("mesh-format", po::value<std::string>()->default_value("ply"),
          "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
+        ("gradients-compression", po::value<std::string>()->default_value("none"),
+         "gradients.h5's storage: none (the fastest) or deflate[:L] (shuffle + deflate at zlib's "
+         "level L, 1 fastest ... 9; default 1): smaller files for more CPU time")
         ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
                 "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
                 "gradient_count)")
@@ -251,6 +254,7 @@ int runCommand(const std::vector<std::string>& args) {
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
     else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
     else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
+    job.gradientsCompression = io::parseGradientCompression(vm["gradients-compression"].as<std::string>());
     job.writeVtp = vm.count("vtp") > 0;
     const bool ranks = gMpi && gMpi->ranks();
     if (ranks && (batch || job.shard))

@@ -32,7 +32,13 @@ constexpr const char* kVtkGroup = "/VTKHDF";
 constexpr const char* kVtkPointData = "/VTKHDF/PointData";
 constexpr const char* kVtkGradient = "/VTKHDF/PointData/gradient";
 constexpr const char* kVtkReliable = "/VTKHDF/PointData/reliable";
-// A chunk: rows of one plane, about this many vertices (384 KiB of gradients, under the
+// Uncompressed: cubic chunks of this edge, and a chunk cache per dataset that holds a few
+// hundred gradient chunks (384 KiB each), so bricks that straddle chunk boundaries usually
+// complete a chunk before it is evicted. w0 = 1 evicts fully written chunks first.
+constexpr hsize_t kChunkEdge = 32;
+constexpr std::size_t kChunkCacheBytes = std::size_t{64} << 20;
+constexpr std::size_t kChunkCacheSlots = 12421;  // prime, well above the chunks that fit
+// Compressed: a chunk is rows of one plane, about this many vertices (384 KiB of gradients, under the
 // 1 MiB chunk cache a reader has by default, and enough for zlib's 32 KiB window).
 constexpr Index kChunkVertices = Index{1} << 15;
 // Chunks are compressed in batches of whole chunk rows of about this many vertices (2 MiB
@@ -90,30 +96,50 @@ struct ChunkLayout {
     Index batchRows() const { return std::max<Index>(1, kBatchVertices / (rows * dims.x)); }
 };
 
+// Uncompressed: cubic chunks, all allocated at creation, written through the chunk cache.
+// Early allocation fixes every chunk's file address at creation, in chunk order, so the file
+// does not depend on the order boxes arrive in; with no fill written, creation costs no I/O
+// and untouched chunks read back as the zeros of a fresh file.
+bool setPlainLayout(hid_t dcpl, hid_t dapl, const std::vector<hsize_t>& shape) {
+    std::vector<hsize_t> chunk(shape.size());
+    for (std::size_t d = 0; d < shape.size(); ++d) chunk[d] = std::min(shape[d], kChunkEdge);
+    return H5Pset_chunk(dcpl, static_cast<int>(shape.size()), chunk.data()) >= 0 &&
+           H5Pset_alloc_time(dcpl, H5D_ALLOC_TIME_EARLY) >= 0 &&
+           H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER) >= 0 &&
+           H5Pset_chunk_cache(dapl, kChunkCacheSlots, kChunkCacheBytes, 1.0) >= 0;
+}
+
+// Compressed: chunks of rows of a plane, shuffled (the float components; a byte needs no
+// shuffling) and deflated. Every chunk is written once, in chunk order, by H5Dwrite_chunk:
+// each is placed where the file ends then, so the file's bytes follow from the content alone.
+// Direct chunk writes bypass the chunk cache: none is needed.
+bool setDeflatedLayout(hid_t dcpl, hid_t dapl, const std::vector<hsize_t>& shape,
+                       const ChunkLayout& layout, int level) {
+    std::vector<hsize_t> chunk = {1, static_cast<hsize_t>(layout.rows),
+                                  static_cast<hsize_t>(layout.cols)};
+    const bool shuffled = shape.size() == 4;
+    if (shuffled) chunk.push_back(shape[3]);
+    return H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()) >= 0 &&
+           (!shuffled || H5Pset_shuffle(dcpl) >= 0) &&
+           H5Pset_deflate(dcpl, static_cast<unsigned>(level)) >= 0 &&
+           H5Pset_chunk_cache(dapl, 0, 0, 1.0) >= 0;
+}
+
 Handle createDataset(hid_t file, const fs::path& path, const char* name, hid_t fileType,
                      const std::vector<hsize_t>& shape, const ChunkLayout& layout,
-                     int deflateLevel) {
+                     const GradientCompression& compression) {
     const int rank = static_cast<int>(shape.size());
     Handle space = check(H5Screate_simple(rank, shape.data(), nullptr), H5Sclose, path,
                          std::string("cannot create the dataspace of '") + name + "'");
     Handle dcpl = check(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, path,
                         std::string("cannot create dataset properties for '") + name + "'");
-    std::vector<hsize_t> chunk = {1, static_cast<hsize_t>(layout.rows),
-                                  static_cast<hsize_t>(layout.cols)};
-    if (rank == 4) chunk.push_back(shape[3]);
-    // Every chunk is written once, in chunk order, by H5Dwrite_chunk: each is placed where
-    // the file ends then, so the file's bytes follow from the content alone.
-    const bool shuffled = rank == 4;  // float components; a byte needs no shuffling
-    if (H5Pset_chunk(dcpl.get(), rank, chunk.data()) < 0 ||
-        (deflateLevel > 0 && shuffled && H5Pset_shuffle(dcpl.get()) < 0) ||
-        (deflateLevel > 0 && H5Pset_deflate(dcpl.get(), static_cast<unsigned>(deflateLevel)) < 0) ||
-        H5Pset_obj_track_times(dcpl.get(), false) < 0)
-        ioFail(path, std::string("cannot set the layout of '") + name + "'");
     Handle dapl = check(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose, path,
                         std::string("cannot create dataset access properties for '") + name + "'");
-    // Direct chunk writes bypass the chunk cache: none is needed.
-    if (H5Pset_chunk_cache(dapl.get(), 0, 0, 1.0) < 0)
-        ioFail(path, std::string("cannot set the chunk cache of '") + name + "'");
+    const int level = compression.deflateLevel;
+    if (!(level == 0 ? setPlainLayout(dcpl.get(), dapl.get(), shape)
+                     : setDeflatedLayout(dcpl.get(), dapl.get(), shape, layout, level)) ||
+        H5Pset_obj_track_times(dcpl.get(), false) < 0)
+        ioFail(path, std::string("cannot set the layout of '") + name + "'");
     return check(H5Dcreate2(file, name, fileType, space.get(), H5P_DEFAULT, dcpl.get(),
                             dapl.get()),
                  H5Dclose, path, std::string("cannot create dataset '") + name + "'");
@@ -177,6 +203,31 @@ void writeVtkHdf(hid_t file, const fs::path& path, const GridGeometry& geometry)
             ioFail(path, std::string("cannot link '") + link + "' to '" + target + "'");
 }
 
+// Writes box of a dataset whose leading axes are (nz, ny, nx) and whose optional last axis
+// has `components` entries; data is the box in C order (x fastest, component fastest).
+void writeHyperslab(hid_t dataset, const fs::path& path, const char* name, const Box& box,
+                    int components, hid_t memType, const void* data) {
+    const Index3 size = box.size();
+    std::vector<hsize_t> start = {static_cast<hsize_t>(box.lo.z), static_cast<hsize_t>(box.lo.y),
+                                  static_cast<hsize_t>(box.lo.x)};
+    std::vector<hsize_t> count = {static_cast<hsize_t>(size.z), static_cast<hsize_t>(size.y),
+                                  static_cast<hsize_t>(size.x)};
+    if (components > 1) {
+        start.push_back(0);
+        count.push_back(static_cast<hsize_t>(components));
+    }
+    const int rank = static_cast<int>(count.size());
+    Handle fileSpace = check(H5Dget_space(dataset), H5Sclose, path,
+                             std::string("cannot get the dataspace of '") + name + "'");
+    Handle memSpace = check(H5Screate_simple(rank, count.data(), nullptr), H5Sclose, path,
+                            std::string("cannot create a memory dataspace for '") + name + "'");
+    if (H5Sselect_hyperslab(fileSpace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                            nullptr) < 0)
+        ioFail(path, std::string("cannot select a box of '") + name + "'");
+    if (H5Dwrite(dataset, memType, memSpace.get(), fileSpace.get(), H5P_DEFAULT, data) < 0)
+        ioFail(path, std::string("cannot write to dataset '") + name + "'");
+}
+
 std::string boxText(const Box& b) {
     const auto v = [](const Index3& p) {
         return "(" + std::to_string(p.x) + "," + std::to_string(p.y) + "," + std::to_string(p.z) +
@@ -201,10 +252,23 @@ struct ChunkWorker {
 
 }  // namespace
 
+GradientCompression parseGradientCompression(const std::string& text) {
+    if (text == "none") return {};
+    if (text == "deflate") return {GradientCompression::kDefaultDeflateLevel};
+    if (text.size() == 9 && text.compare(0, 8, "deflate:") == 0 && text[8] >= '1' && text[8] <= '9')
+        return {text[8] - '0'};
+    throw ValueError("--gradients-compression '" + text +
+                     "': expected none, deflate or deflate:L with a level L of 1 (fastest) ... 9");
+}
+
+std::string toString(const GradientCompression& c) {
+    return c.deflateLevel == 0 ? "none" : "deflate:" + std::to_string(c.deflateLevel);
+}
+
 struct GradientH5Writer::Impl {
-    Impl(const fs::path& p, const GridGeometry& g, int level)
-        : path(p), geometry(g), deflateLevel(level), layout(g.dims),
-          workers([level] { return std::make_unique<ChunkWorker>(level); }) {}
+    Impl(const fs::path& p, const GridGeometry& g, const GradientCompression& c)
+        : path(p), geometry(g), deflateLevel(c.deflateLevel), layout(g.dims),
+          workers([level = c.deflateLevel] { return std::make_unique<ChunkWorker>(level); }) {}
 
     void storeRows(Index q0, Index q1, const float* gradientXYZ, const std::uint8_t* marks);
     void encodeChunk(Index q, Index tx, const float* rowGradient, const std::uint8_t* rowReliable,
@@ -214,7 +278,7 @@ struct GradientH5Writer::Impl {
 
     fs::path path;
     GridGeometry geometry;
-    int deflateLevel;  // 0: chunks stored as they are
+    int deflateLevel;  // 0: none (cubic chunks through the chunk cache); the rest is deflate's
     ChunkLayout layout;
     Handle file, gradient, reliable;
     std::vector<float> rotated;  // a box's gradients in world axes, for a rotated grid
@@ -264,11 +328,6 @@ void GradientH5Writer::Impl::encodeChunk(Index q, Index tx, const float* rowGrad
         std::memcpy(w.reliable.data() + to, rowReliable + from, static_cast<std::size_t>(width));
     }
     const auto* bytes = reinterpret_cast<const std::uint8_t*>(w.gradient.data());
-    if (deflateLevel == 0) {
-        out.gradient.assign(bytes, bytes + 3 * n * sizeof(float));
-        out.reliable = w.reliable;
-        return;
-    }
     out.gradientDeflated = w.deflater.encode(bytes, 3 * n * sizeof(float), sizeof(float), 3, out.gradient);
     out.reliableDeflated = w.deflater.encode(w.reliable.data(), n, 1, 1, out.reliable);
 }
@@ -279,8 +338,8 @@ void GradientH5Writer::Impl::storeChunk(Index q, Index tx, const EncodedChunk& c
                                static_cast<hsize_t>(tx * layout.cols), 0};
     // A filter's bit in the mask says it was skipped: deflate is the gradients' second
     // filter (after shuffle) and the marks' only one.
-    const std::uint32_t gradientMask = deflateLevel > 0 && !chunk.gradientDeflated ? 2u : 0u;
-    const std::uint32_t reliableMask = deflateLevel > 0 && !chunk.reliableDeflated ? 1u : 0u;
+    const std::uint32_t gradientMask = chunk.gradientDeflated ? 0u : 2u;
+    const std::uint32_t reliableMask = chunk.reliableDeflated ? 0u : 1u;
     if (H5Dwrite_chunk(gradient.get(), H5P_DEFAULT, gradientMask, offset, chunk.gradient.size(),
                        chunk.gradient.data()) < 0)
         ioFail(path, std::string("cannot write to dataset '") + kGradient + "'");
@@ -305,17 +364,17 @@ void GradientH5Writer::Impl::storeRest() {
 }
 
 GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geometry,
-                                   int deflateLevel) {
+                                   const GradientCompression& compression) {
     silenceHdf5();
     const Index3 d = geometry.dims;
     if (d.x <= 0 || d.y <= 0 || d.z <= 0)
         throw ValueError("gradients file '" + path.string() + "': grid dimensions " +
                          std::to_string(d.x) + "x" + std::to_string(d.y) + "x" +
                          std::to_string(d.z) + " must be positive");
-    if (deflateLevel < 0 || deflateLevel > 9)
+    if (compression.deflateLevel < 0 || compression.deflateLevel > 9)
         throw ValueError("gradients file '" + path.string() + "': deflate level " +
-                         std::to_string(deflateLevel) + " is not in 0 (none) ... 9");
-    mImpl = std::make_unique<Impl>(path, geometry, deflateLevel);
+                         std::to_string(compression.deflateLevel) + " is not in 0 (none) ... 9");
+    mImpl = std::make_unique<Impl>(path, geometry, compression);
 
     Handle fcpl = check(H5Pcreate(H5P_FILE_CREATE), H5Pclose, path,
                         "cannot create file properties");
@@ -346,9 +405,9 @@ GradientH5Writer::GradientH5Writer(const fs::path& path, const GridGeometry& geo
     const auto nz = static_cast<hsize_t>(d.z), ny = static_cast<hsize_t>(d.y),
                nx = static_cast<hsize_t>(d.x);
     mImpl->gradient = createDataset(file, path, kGradient, H5T_IEEE_F32LE, {nz, ny, nx, 3},
-                                    mImpl->layout, deflateLevel);
+                                    mImpl->layout, compression);
     mImpl->reliable = createDataset(file, path, kReliable, H5T_STD_U8LE, {nz, ny, nx},
-                                    mImpl->layout, deflateLevel);
+                                    mImpl->layout, compression);
     writeVtkHdf(file, path, geometry);
 }
 
@@ -377,7 +436,13 @@ GradientH5Writer& GradientH5Writer::operator=(GradientH5Writer&& other) noexcept
 
 const GridGeometry& GradientH5Writer::geometry() const { return mImpl->geometry; }
 
-std::uint64_t GradientH5Writer::memoryBytes(const Index3& dims) {
+std::uint64_t GradientH5Writer::memoryBytes(const Index3& dims,
+                                            const GradientCompression& compression) {
+    if (compression.deflateLevel == 0) {  // the chunk caches: one row of 32-plane chunks each
+        const std::uint64_t row = 32 * static_cast<std::uint64_t>(dims.x * dims.y);
+        return std::min<std::uint64_t>(row * 12, kChunkCacheBytes) +
+               std::min<std::uint64_t>(row, kChunkCacheBytes);
+    }
     const ChunkLayout layout(dims);
     const auto batch = static_cast<std::uint64_t>(
         std::min(dims.x * dims.y * dims.z, layout.batchRows() * layout.rows * dims.x));
@@ -423,6 +488,11 @@ void GradientH5Writer::write(const Box& box, const float* gradientXYZ, const std
         }
         gradientXYZ = m.rotated.data();
     }
+    if (m.deflateLevel == 0) {
+        writeHyperslab(m.gradient.get(), m.path, kGradient, box, 3, H5T_NATIVE_FLOAT, gradientXYZ);
+        writeHyperslab(m.reliable.get(), m.path, kReliable, box, 1, H5T_NATIVE_UINT8, reliable);
+        return;
+    }
     // Whole planes that continue the stored ones are stored now; anything else waits in the
     // scratch file until close().
     const bool wholePlanes = box.lo.x == 0 && box.lo.y == 0 && box.hi.x == g.dims.x &&
@@ -441,7 +511,7 @@ void GradientH5Writer::close() {
     silenceHdf5();
     Impl& m = *mImpl;
     try {
-        m.storeRest();
+        if (m.deflateLevel > 0) m.storeRest();
     } catch (...) {
         m.spill.reset();
         m.gradient.close();

@@ -26,10 +26,16 @@ using sharpct::Index;
 using sharpct::Index3;
 using sharpct::IoError;
 using sharpct::ValueError;
+using sharpct::io::GradientCompression;
 using sharpct::io::GradientH5Writer;
+using sharpct::io::parseGradientCompression;
 using sharpct::io::readGradientH5;
 
 namespace {
+
+// Both storages: what does not depend on the storage is tested for each.
+const GradientCompression kNone{0}, kDeflate{GradientCompression::kDefaultDeflateLevel};
+const std::vector<GradientCompression> kStorages = {kNone, kDeflate};
 
 class GradientH5Test : public sharpct_test::TempDirTest {
 protected:
@@ -162,43 +168,68 @@ bool sameObject(hid_t file, const char* a, const char* b) {
 
 }  // namespace
 
+TEST_F(GradientH5Test, CompressionIsNoneOrDeflateAtALevel) {
+    EXPECT_EQ(parseGradientCompression("none"), kNone);
+    EXPECT_EQ(parseGradientCompression("deflate"), kDeflate);
+    EXPECT_EQ(kDeflate.deflateLevel, 1);
+    for (int level = 1; level <= 9; ++level) {
+        const std::string text = "deflate:" + std::to_string(level);
+        EXPECT_EQ(parseGradientCompression(text).deflateLevel, level);
+        EXPECT_EQ(toString(parseGradientCompression(text)), text);
+    }
+    EXPECT_EQ(toString(kNone), "none");
+    EXPECT_EQ(toString(kDeflate), "deflate:1");
+    for (const char* bad : {"", "deflate:0", "deflate:10", "deflate:", "deflate:x", "gzip", "Deflate",
+                            "none:1", "deflate 1"})
+        expectMessage([&] { parseGradientCompression(bad); }, "--gradients-compression",
+                      "none, deflate or deflate:L");
+    EXPECT_THROW(GradientH5Writer(mDir / "level.h5", testGeometry(), GradientCompression{10}), ValueError);
+    EXPECT_THROW(GradientH5Writer(mDir / "level.h5", testGeometry(), GradientCompression{-1}), ValueError);
+}
+
 TEST_F(GradientH5Test, RoundTripOneBox) {
-    const GridGeometry g = testGeometry();
-    const fs::path p = mDir / "one.h5";
-    GradientH5Writer w(p, g);
-    writeBoxOfField(w, g.vertexBox());
-    w.close();
-    expectField(p, g);
+    for (const GradientCompression& c : kStorages) {
+        SCOPED_TRACE(toString(c));
+        const GridGeometry g = testGeometry();
+        const fs::path p = mDir / "one.h5";
+        GradientH5Writer w(p, g, c);
+        writeBoxOfField(w, g.vertexBox());
+        w.close();
+        expectField(p, g);
+    }
 }
 
 TEST_F(GradientH5Test, BytesDoNotDependOnTheBoxDecomposition) {
-    const GridGeometry g = testGeometry();
-    const fs::path one = mDir / "one.h5", eight = mDir / "eight.h5", slabs = mDir / "slabs.h5";
-    {
-        GradientH5Writer w(one, g);
-        writeBoxOfField(w, g.vertexBox());
-        w.close();
+    for (const GradientCompression& c : kStorages) {
+        SCOPED_TRACE(toString(c));
+        const GridGeometry g = testGeometry();
+        const fs::path one = mDir / "one.h5", eight = mDir / "eight.h5", slabs = mDir / "slabs.h5";
+        {
+            GradientH5Writer w(one, g, c);
+            writeBoxOfField(w, g.vertexBox());
+            w.close();
+        }
+        // Object time stamps have a resolution of one second; make sure one would differ.
+        std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+        {
+            GradientH5Writer w(eight, g, c);
+            std::vector<Box> boxes = eightBoxes(g, {13, 17, 21});
+            // Sizes 13/24, 17/17, 21/20: odd and unequal. Written in a scrambled order.
+            for (int i : {5, 2, 7, 0, 3, 6, 1, 4}) writeBoxOfField(w, boxes[i]);
+            w.close();
+        }
+        {
+            GradientH5Writer w(slabs, g, c);
+            for (Index z = g.dims.z; z > 0; z -= 3)  // z slabs of 3, top down
+                writeBoxOfField(w, {{0, 0, std::max<Index>(z - 3, 0)}, {g.dims.x, g.dims.y, z}});
+            w.close();
+        }
+        expectField(eight, g);
+        const std::string a = readBytes(one);
+        EXPECT_FALSE(a.empty());
+        EXPECT_TRUE(a == readBytes(eight)) << "one box vs 8 boxes: files differ";
+        EXPECT_TRUE(a == readBytes(slabs)) << "one box vs z slabs: files differ";
     }
-    // Object time stamps have a resolution of one second; make sure one would differ.
-    std::this_thread::sleep_for(std::chrono::milliseconds(1100));
-    {
-        GradientH5Writer w(eight, g);
-        std::vector<Box> boxes = eightBoxes(g, {13, 17, 21});
-        // Sizes 13/24, 17/17, 21/20: odd and unequal. Written in a scrambled order.
-        for (int i : {5, 2, 7, 0, 3, 6, 1, 4}) writeBoxOfField(w, boxes[i]);
-        w.close();
-    }
-    {
-        GradientH5Writer w(slabs, g);
-        for (Index z = g.dims.z; z > 0; z -= 3)  // z slabs of 3, top down
-            writeBoxOfField(w, {{0, 0, std::max<Index>(z - 3, 0)}, {g.dims.x, g.dims.y, z}});
-        w.close();
-    }
-    expectField(eight, g);
-    const std::string a = readBytes(one);
-    EXPECT_FALSE(a.empty());
-    EXPECT_TRUE(a == readBytes(eight)) << "one box vs 8 boxes: files differ";
-    EXPECT_TRUE(a == readBytes(slabs)) << "one box vs z slabs: files differ";
 }
 
 TEST_F(GradientH5Test, FileIsAlsoAVtkHdfImageDataWhosePointDataAreLinksToTheDatasets) {
@@ -282,34 +313,40 @@ TEST_F(GradientH5Test, FileIsAlsoAVtkHdfImageDataWhosePointDataAreLinksToTheData
 }
 
 TEST_F(GradientH5Test, UntouchedVerticesReadAsZero) {
-    GridGeometry g;
-    g.dims = {5, 4, 3};
-    const fs::path p = mDir / "partial.h5";
-    {
-        GradientH5Writer w(p, g);
-        writeBoxOfField(w, {{1, 1, 1}, {3, 2, 2}});
-        writeBoxOfField(w, Box{{2, 2, 2}, {2, 3, 3}});  // empty: writes nothing
-    }  // the destructor closes
-    const auto got = readGradientH5(p);
-    sharpct::forEach(g.vertexBox(), [&](const Index3& q) {
-        const auto i = static_cast<std::size_t>(g.linearVertex(q));
-        const bool inside = Box{{1, 1, 1}, {3, 2, 2}}.contains(q);
-        EXPECT_EQ(got.gradient[3 * i + 1], inside ? gradientValue(q, 1) : 0.0f);
-        EXPECT_EQ(got.reliable[i], inside ? reliableValue(q) : 0);
-    });
+    for (const GradientCompression& c : kStorages) {
+        SCOPED_TRACE(toString(c));
+        GridGeometry g;
+        g.dims = {5, 4, 3};
+        const fs::path p = mDir / "partial.h5";
+        {
+            GradientH5Writer w(p, g, c);
+            writeBoxOfField(w, {{1, 1, 1}, {3, 2, 2}});
+            writeBoxOfField(w, Box{{2, 2, 2}, {2, 3, 3}});  // empty: writes nothing
+        }  // the destructor closes
+        const auto got = readGradientH5(p);
+        sharpct::forEach(g.vertexBox(), [&](const Index3& q) {
+            const auto i = static_cast<std::size_t>(g.linearVertex(q));
+            const bool inside = Box{{1, 1, 1}, {3, 2, 2}}.contains(q);
+            EXPECT_EQ(got.gradient[3 * i + 1], inside ? gradientValue(q, 1) : 0.0f);
+            EXPECT_EQ(got.reliable[i], inside ? reliableValue(q) : 0);
+        });
+    }
 }
 
 TEST_F(GradientH5Test, ChunksAreBoundedBySmallDims) {
     // One vertex thick along z: the chunk must shrink to the grid, not fail.
-    GridGeometry g;
-    g.dims = {40, 3, 1};
-    const fs::path p = mDir / "thin.h5";
-    {
-        GradientH5Writer w(p, g);
-        writeBoxOfField(w, g.vertexBox());
-        w.close();
+    for (const GradientCompression& c : kStorages) {
+        SCOPED_TRACE(toString(c));
+        GridGeometry g;
+        g.dims = {40, 3, 1};
+        const fs::path p = mDir / "thin.h5";
+        {
+            GradientH5Writer w(p, g, c);
+            writeBoxOfField(w, g.vertexBox());
+            w.close();
+        }
+        expectField(p, g);
     }
-    expectField(p, g);
 }
 
 TEST_F(GradientH5Test, WriterRejectsBadInput) {
@@ -395,8 +432,9 @@ GridGeometry manyChunksGeometry() {
     return g;
 }
 
-void writeFile(const fs::path& p, const GridGeometry& g, const std::vector<Box>& boxes) {
-    GradientH5Writer w(p, g);
+void writeFile(const fs::path& p, const GridGeometry& g, const std::vector<Box>& boxes,
+               const GradientCompression& c) {
+    GradientH5Writer w(p, g, c);
     for (const Box& b : boxes) writeBoxOfField(w, b);
     w.close();
 }
@@ -420,8 +458,9 @@ std::vector<Box> columns(const std::vector<Index>& xs, const std::vector<Index>&
     return boxes;
 }
 
-// The filters of a dataset's pipeline, in order.
-std::vector<H5Z_filter_t> filtersOf(hid_t file, const char* name, std::vector<hsize_t>* chunk) {
+// The filters of a dataset's pipeline, in order, its chunk shape and, with deflate, its level.
+std::vector<H5Z_filter_t> filtersOf(hid_t file, const char* name, std::vector<hsize_t>* chunk,
+                                    unsigned* deflateLevel = nullptr) {
     H5Id ds(H5Dopen2(file, name, H5P_DEFAULT), H5Dclose);
     H5Id dcpl(H5Dget_create_plist(ds.id), H5Pclose);
     EXPECT_EQ(H5Pget_layout(dcpl.id), H5D_CHUNKED) << name;
@@ -429,10 +468,11 @@ std::vector<H5Z_filter_t> filtersOf(hid_t file, const char* name, std::vector<hs
     chunk->resize(static_cast<std::size_t>(H5Pget_chunk(dcpl.id, 4, chunk->data())));
     std::vector<H5Z_filter_t> filters;
     for (int i = 0; i < H5Pget_nfilters(dcpl.id); ++i) {
-        unsigned flags = 0;
-        std::size_t n = 0;
-        filters.push_back(H5Pget_filter2(dcpl.id, static_cast<unsigned>(i), &flags, &n, nullptr, 0,
+        unsigned flags = 0, values[4] = {};
+        std::size_t n = 4;
+        filters.push_back(H5Pget_filter2(dcpl.id, static_cast<unsigned>(i), &flags, &n, values, 0,
                                          nullptr, nullptr));
+        if (filters.back() == H5Z_FILTER_DEFLATE && deflateLevel) *deflateLevel = values[0];
     }
     return filters;
 }
@@ -440,25 +480,28 @@ std::vector<H5Z_filter_t> filtersOf(hid_t file, const char* name, std::vector<hs
 }  // namespace
 
 TEST_F(GradientH5Test, BytesDoNotDependOnPlanesColumnsOrBatches) {
-    const GridGeometry g = manyChunksGeometry();
-    const Index nx = g.dims.x, ny = g.dims.y, nz = g.dims.z;
-    const fs::path one = mDir / "one.h5";
-    writeFile(one, g, {g.vertexBox()});
-    expectField(one, g);
-    const std::string a = readBytes(one);
-    std::vector<Box> mixed = planes(g, 0, 11, 4);  // stored at once, then the rest at close
-    for (const Box& b : columns({0, 77, nx}, {0, 160, ny}, 11, nz, 5)) mixed.push_back(b);
-    const std::vector<std::pair<const char*, std::vector<Box>>> cases = {
-        {"single planes", planes(g, 0, nz, 1)},
-        {"slabs of 7 planes", planes(g, 0, nz, 7)},
-        {"columns 100 x 120 that split chunks", columns({0, 100, 200, nx}, {0, 120, ny}, 0, nz, 3)},
-        {"planes, then columns", mixed},
-    };
-    for (const auto& [name, boxes] : cases) {
-        SCOPED_TRACE(name);
-        const fs::path p = mDir / "case.h5";
-        writeFile(p, g, boxes);
-        EXPECT_TRUE(readBytes(p) == a) << "one box vs " << name << ": files differ";
+    for (const GradientCompression& c : kStorages) {
+        SCOPED_TRACE(toString(c));
+        const GridGeometry g = manyChunksGeometry();
+        const Index nx = g.dims.x, ny = g.dims.y, nz = g.dims.z;
+        const fs::path one = mDir / "one.h5";
+        writeFile(one, g, {g.vertexBox()}, c);
+        expectField(one, g);
+        const std::string a = readBytes(one);
+        std::vector<Box> mixed = planes(g, 0, 11, 4);  // stored at once, then the rest at close
+        for (const Box& b : columns({0, 77, nx}, {0, 160, ny}, 11, nz, 5)) mixed.push_back(b);
+        const std::vector<std::pair<const char*, std::vector<Box>>> cases = {
+            {"single planes", planes(g, 0, nz, 1)},
+            {"slabs of 7 planes", planes(g, 0, nz, 7)},
+            {"columns 100 x 120 that split chunks", columns({0, 100, 200, nx}, {0, 120, ny}, 0, nz, 3)},
+            {"planes, then columns", mixed},
+        };
+        for (const auto& [name, boxes] : cases) {
+            SCOPED_TRACE(name);
+            const fs::path p = mDir / "case.h5";
+            writeFile(p, g, boxes, c);
+            EXPECT_TRUE(readBytes(p) == a) << "one box vs " << name << ": files differ";
+        }
     }
 }
 
@@ -466,8 +509,8 @@ TEST_F(GradientH5Test, RowsWiderThanAChunkAreSplitAcrossX) {
     GridGeometry g;
     g.dims = {33000, 3, 2};  // two chunks a row (32768 + 232 columns), one row a chunk
     const fs::path one = mDir / "wide-one.h5", cols = mDir / "wide-columns.h5";
-    writeFile(one, g, {g.vertexBox()});
-    writeFile(cols, g, columns({0, 20000, 33000}, {0, 2, 3}, 0, 2, 1));
+    writeFile(one, g, {g.vertexBox()}, kDeflate);
+    writeFile(cols, g, columns({0, 20000, 33000}, {0, 2, 3}, 0, 2, 1), kDeflate);
     expectField(one, g);
     EXPECT_TRUE(readBytes(one) == readBytes(cols));
     H5Id file(H5Fopen(one.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
@@ -476,30 +519,30 @@ TEST_F(GradientH5Test, RowsWiderThanAChunkAreSplitAcrossX) {
     EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 1, 32768, 3}));
 }
 
-TEST_F(GradientH5Test, DatasetsAreShuffledAndDeflatedByStandardFiltersOrStoredPlain) {
+TEST_F(GradientH5Test, NoneStoresCubicChunksAsTheyAreDeflateShufflesAndDeflatesRowsOfAPlane) {
     const GridGeometry g = manyChunksGeometry();
-    const fs::path deflated = mDir / "deflated.h5", plain = mDir / "plain.h5";
-    writeFile(deflated, g, {g.vertexBox()});
-    {
-        GradientH5Writer w(plain, g, 0);
-        writeBoxOfField(w, g.vertexBox());
-        w.close();
-    }
+    const fs::path deflated = mDir / "deflated.h5", plain = mDir / "plain.h5", level6 = mDir / "level6.h5";
+    writeFile(deflated, g, {g.vertexBox()}, kDeflate);
+    writeFile(plain, g, {g.vertexBox()}, kNone);
+    writeFile(level6, g, {g.vertexBox()}, GradientCompression{6});
     expectField(plain, g);
+    expectField(level6, g);
     EXPECT_LT(fs::file_size(deflated), fs::file_size(plain) / 2);
     EXPECT_GE(fs::file_size(plain), static_cast<std::uintmax_t>(13 * g.vertexCount()));
-    for (const auto& [p, compressed] : {std::pair{deflated, true}, std::pair{plain, false}}) {
+    for (const auto& [p, level] : {std::pair{deflated, 1u}, std::pair{level6, 6u}, std::pair{plain, 0u}}) {
+        SCOPED_TRACE(p.filename().string());
         H5Id file(H5Fopen(p.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
         std::vector<hsize_t> chunk;
-        EXPECT_EQ(filtersOf(file.id, "/gradient", &chunk),
-                  compressed ? (std::vector<H5Z_filter_t>{H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE})
-                             : std::vector<H5Z_filter_t>{});
-        EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 108, 301, 3}));
+        unsigned stored = 0;
+        EXPECT_EQ(filtersOf(file.id, "/gradient", &chunk, &stored),
+                  level ? (std::vector<H5Z_filter_t>{H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE})
+                        : std::vector<H5Z_filter_t>{});
+        EXPECT_EQ(stored, level);
+        EXPECT_EQ(chunk, level ? (std::vector<hsize_t>{1, 108, 301, 3}) : (std::vector<hsize_t>{30, 32, 32, 3}));
         EXPECT_EQ(filtersOf(file.id, "/reliable", &chunk),
-                  compressed ? std::vector<H5Z_filter_t>{H5Z_FILTER_DEFLATE} : std::vector<H5Z_filter_t>{});
-        EXPECT_EQ(chunk, (std::vector<hsize_t>{1, 108, 301}));
+                  level ? std::vector<H5Z_filter_t>{H5Z_FILTER_DEFLATE} : std::vector<H5Z_filter_t>{});
+        EXPECT_EQ(chunk, level ? (std::vector<hsize_t>{1, 108, 301}) : (std::vector<hsize_t>{30, 32, 32}));
     }
-    EXPECT_THROW(GradientH5Writer(mDir / "level.h5", g, 10), ValueError);
 }
 
 TEST_F(GradientH5Test, ChunksThatDoNotShrinkAreStoredWithDeflateSkipped) {
@@ -523,7 +566,7 @@ TEST_F(GradientH5Test, ChunksThatDoNotShrinkAreStoredWithDeflateSkipped) {
     for (std::uint8_t& m : rel) m = static_cast<std::uint8_t>(next() >> 24);
     const fs::path p = mDir / "random.h5";
     {
-        GradientH5Writer w(p, g);
+        GradientH5Writer w(p, g, kDeflate);
         w.writeBox(g.vertexBox(), grad.data(), rel.data());
         w.close();
     }
@@ -543,12 +586,17 @@ TEST_F(GradientH5Test, ChunksThatDoNotShrinkAreStoredWithDeflateSkipped) {
     EXPECT_TRUE(std::equal(raw.begin(), raw.end(), rel.begin() + 64 * 64));
 }
 
-TEST_F(GradientH5Test, BoxesBelowTheStoredPlanesAreRejected) {
+TEST_F(GradientH5Test, CompressedBoxesBelowTheStoredPlanesAreRejected) {
     const GridGeometry g = testGeometry();
-    GradientH5Writer w(mDir / "order.h5", g);
+    GradientH5Writer w(mDir / "order.h5", g, kDeflate);
     writeBoxOfField(w, {{0, 0, 0}, {g.dims.x, g.dims.y, 5}});  // stored at once
     expectMessage([&] { writeBoxOfField(w, {{0, 0, 4}, {3, 3, 6}}); }, "order.h5",
                   "below plane 5");
     writeBoxOfField(w, {{0, 0, 5}, {3, 3, 6}});  // fine: waits for close()
     w.close();
+    // Uncompressed, any box may come at any time.
+    GradientH5Writer plain(mDir / "plain-order.h5", g, kNone);
+    writeBoxOfField(plain, {{0, 0, 0}, {g.dims.x, g.dims.y, 5}});
+    writeBoxOfField(plain, {{0, 0, 4}, {3, 3, 6}});
+    plain.close();
 }

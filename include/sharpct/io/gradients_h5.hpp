@@ -27,19 +27,26 @@
 ///   world axes either way. VTK 9.1's reader fails on a grid one vertex thick along y or z
 ///   (runs need at least 2 vertices per axis, so their files are read).
 ///
-/// Both datasets are chunked, a chunk being rows of one plane (about 32 Ki vertices: whole
-/// rows where a row fits), and by default compressed with HDF5's standard filters: shuffle
-/// then deflate for `/gradient`, deflate for `/reliable`, which every HDF5 reader (h5py,
-/// vtkHDFReader, ParaView) decodes. The writer compresses the chunks itself, on all threads
-/// (HDF5's filter pipeline runs on one), each byte plane of a shuffled chunk with deflate
-/// settings chosen from its bytes (io/chunk_codec.hpp), and stores them with H5Dwrite_chunk,
-/// every chunk once and in chunk order: each is placed where the file ends then, so with
-/// object time stamps off two files with the same content are byte for byte identical
-/// whatever boxes, in whatever order, wrote them (tested). Whole planes that continue the
-/// planes stored so far are compressed and stored at once; other boxes (columns, boxes out of
-/// plane order) wait in an unnamed scratch file beside the output, 13 bytes a vertex, until
-/// close() stores the rest of the planes. Vertices no box wrote read back as zeros.
-/// Memory: memoryBytes(dims), at most about 52 MiB plus 1 MiB a thread, whatever the grid.
+/// Storage (GradientCompression, `--gradients-compression`):
+/// - none (the default, the fastest): both datasets chunked in 32^3-vertex chunks (and the
+///   3 components), every chunk allocated when the file is created (so its place in the file
+///   follows from the chunk alone, not from the order boxes arrive in) and never filled; boxes
+///   go through HDF5's chunk cache (64 MiB a dataset) in any order. Vertices no box wrote read
+///   back as zeros.
+/// - deflate:L (zlib's level L, 1 ... 9): chunks of rows of one plane (about 32 Ki vertices:
+///   whole rows where a row fits), compressed with HDF5's standard filters: shuffle then
+///   deflate for `/gradient`, deflate for `/reliable`, which every HDF5 reader (h5py,
+///   vtkHDFReader, ParaView) decodes. The writer compresses the chunks itself, on all threads
+///   (HDF5's filter pipeline runs on one), each byte plane of a shuffled chunk with deflate
+///   settings chosen from its bytes (io/chunk_codec.hpp), and stores them with
+///   H5Dwrite_chunk, every chunk once and in chunk order: each is placed where the file ends
+///   then. Whole planes that continue the planes stored so far are compressed and stored at
+///   once; other boxes (columns, boxes out of plane order) wait in an unnamed scratch file
+///   beside the output, 13 bytes a vertex, until close() stores the rest of the planes.
+///   Vertices no box wrote read back as zeros. bench/README.md has what it saves and costs.
+/// Either way, with object time stamps off, two files with the same content and storage are
+/// byte for byte identical whatever boxes, in whatever order, wrote them (tested). Memory:
+/// memoryBytes(dims, compression).
 ///
 /// Threads: call one writer from one thread at a time (a serial I/O node); which thread may
 /// change between calls. The writer compresses in oneTBB tasks of the caller's arena (zlib
@@ -55,20 +62,34 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace sharpct::io {
 
+/// How gradients.h5 stores its datasets (see above).
+struct GradientCompression {
+    /// The level `deflate` alone means: zlib's fastest.
+    static constexpr int kDefaultDeflateLevel = 1;
+    /// 0: none; 1 ... 9: shuffle + deflate at zlib's level.
+    int deflateLevel = 0;
+    bool operator==(const GradientCompression& o) const { return deflateLevel == o.deflateLevel; }
+    bool operator!=(const GradientCompression& o) const { return !(*this == o); }
+};
+
+/// "none", "deflate" (level GradientCompression::kDefaultDeflateLevel) or "deflate:L" with
+/// L in 1 ... 9. Throws ValueError naming the text and the choices otherwise.
+GradientCompression parseGradientCompression(const std::string& text);
+/// The text that parseGradientCompression reads back: "none" or "deflate:L".
+std::string toString(const GradientCompression& compression);
+
 class GradientH5Writer {
 public:
-    static constexpr int kDefaultDeflateLevel = 1;
-
-    /// Creates (truncates) the file at path for a grid of geometry.dims vertices and writes
-    /// the attributes. deflateLevel: zlib's 1 (fastest, the default) ... 9, or 0 for chunks
-    /// stored as they are (no filters). Throws ValueError for non-positive dims or a level
-    /// outside 0 ... 9, IoError if the file or a dataset cannot be created.
+    /// Creates (truncates) the file at path for a grid of geometry.dims vertices, stored as
+    /// compression says, and writes the attributes. Throws ValueError for non-positive dims
+    /// or a deflate level outside 0 ... 9, IoError if the file or a dataset cannot be created.
     GradientH5Writer(const std::filesystem::path& path, const GridGeometry& geometry,
-                     int deflateLevel = kDefaultDeflateLevel);
+                     const GradientCompression& compression = {});
     /// Closes the file if close() was not called, swallowing errors.
     ~GradientH5Writer();
 
@@ -80,11 +101,12 @@ public:
     /// Writes the vertices of box (global vertex indices, half-open, inside dims):
     /// gradientXYZ holds box.count() * 3 floats, x fastest and the component fastest of all
     /// (gx, gy, gz of vertex lo, then of lo + (1,0,0), ...); reliable holds box.count() bytes
-    /// in the same order. An empty box writes nothing. Boxes come in any order; whole planes
-    /// in plane order from plane 0 are stored at once (the fast path of a streaming run),
-    /// anything else at close(). Boxes that overlap keep the last write, but a box may not
-    /// reach below the planes stored already. Throws ValueError for a box outside the grid or
-    /// below the stored planes, IoError on a write failure or after close().
+    /// in the same order. An empty box writes nothing. Boxes come in any order and boxes that
+    /// overlap keep the last write; compressed, whole planes in plane order from plane 0 are
+    /// stored at once (the fast path of a streaming run), anything else at close(), and a box
+    /// may not reach below the planes stored already. Throws ValueError for a box outside the
+    /// grid or (compressed) below the stored planes, IoError on a write failure or after
+    /// close().
     void writeBox(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
     /// As writeBox, for gradients already in world axes (read back from such a file).
     void writeBoxAsStored(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable);
@@ -94,9 +116,10 @@ public:
 
     const GridGeometry& geometry() const;
 
-    /// The most memory a writer of a grid of dims holds (compression batches and each
-    /// thread's chunk buffers), beside the boxes its caller passes.
-    static std::uint64_t memoryBytes(const Index3& dims);
+    /// The most memory a writer of a grid of dims holds beside the boxes its caller passes:
+    /// HDF5's chunk caches (none), or the compression batches and each thread's chunk buffers
+    /// (deflate).
+    static std::uint64_t memoryBytes(const Index3& dims, const GradientCompression& compression);
 
 private:
     void write(const Box& box, const float* gradientXYZ, const std::uint8_t* reliable, bool toWorld);
