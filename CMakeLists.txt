@@ -27,15 +27,6 @@ find_package(ZLIB REQUIRED)
 find_package(TIFF REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
-# libdeflate (libdeflate-dev) compresses gradients.h5's smooth chunks about 2.5x faster than
-# zlib, into the same zlib format; without it zlib does it all.
-find_path(LIBDEFLATE_INCLUDE_DIR libdeflate.h)
-find_library(LIBDEFLATE_LIBRARY deflate)
-if(LIBDEFLATE_INCLUDE_DIR AND LIBDEFLATE_LIBRARY)
-  set(LIBDEFLATE_FOUND TRUE)
-else()
-  set(LIBDEFLATE_FOUND FALSE)
-endif()
 
 set(SHARPCT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 if(SHARPCT_WERROR)
@@ -76,12 +67,6 @@ target_link_libraries(sharpct_lib
   PRIVATE TBB::tbb Threads::Threads $<BUILD_INTERFACE:Eigen3::Eigen> ${HDF5_C_LIBRARIES}
           ZLIB::ZLIB TIFF::TIFF)
 target_compile_options(sharpct_lib PRIVATE ${SHARPCT_WARNINGS})
-if(LIBDEFLATE_FOUND)
-  target_include_directories(sharpct_lib SYSTEM PRIVATE ${LIBDEFLATE_INCLUDE_DIR})
-  target_link_libraries(sharpct_lib PRIVATE ${LIBDEFLATE_LIBRARY})
-  target_compile_definitions(sharpct_lib PRIVATE SHARPCT_HAVE_LIBDEFLATE=1)
-endif()
-message(STATUS "sharpct: libdeflate for gradients.h5: ${LIBDEFLATE_FOUND}")
 set_source_files_properties(src/version.cpp PROPERTIES COMPILE_DEFINITIONS SHARPCT_VERSION="${PROJECT_VERSION}")
 # The normals kernel's square root vectorises only without errno (its argument is never
 # negative, so nothing else changes).

@@ -3,11 +3,7 @@
 #include "sharpct/error.hpp"
 
 #include <zlib.h>
-#if SHARPCT_HAVE_LIBDEFLATE
-#include <libdeflate.h>
-#endif
 
-#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
@@ -57,9 +53,6 @@ struct ChunkDeflater::Impl {
     z_stream stream{};
     int level = 1;
     std::vector<std::uint8_t> shuffled;
-#if SHARPCT_HAVE_LIBDEFLATE
-    libdeflate_compressor* lz = nullptr;
-#endif
 
     std::size_t deflatePlanes(const std::uint8_t* planes, std::size_t n, std::size_t elementBytes,
                               const std::vector<Coding>& codings, std::vector<std::uint8_t>& out);
@@ -92,17 +85,10 @@ ChunkDeflater::ChunkDeflater(int level) : mImpl(std::make_unique<Impl>()) {
     // own deflate filter, uses.
     if (deflateInit(&mImpl->stream, level) != Z_OK)
         throw IoError("cannot start a zlib compressor at level " + std::to_string(level));
-#if SHARPCT_HAVE_LIBDEFLATE
-    mImpl->lz = libdeflate_alloc_compressor(level);
-    if (!mImpl->lz) throw IoError("cannot start libdeflate at level " + std::to_string(level));
-#endif
 }
 
 ChunkDeflater::~ChunkDeflater() {
     deflateEnd(&mImpl->stream);
-#if SHARPCT_HAVE_LIBDEFLATE
-    libdeflate_free_compressor(mImpl->lz);
-#endif
 }
 
 bool ChunkDeflater::encode(const std::uint8_t* bytes, std::size_t n, std::size_t elementBytes,
@@ -120,16 +106,7 @@ bool ChunkDeflater::encode(const std::uint8_t* bytes, std::size_t n, std::size_t
     // Room for any plane stored (5 bytes a block of at most 16 KiB) plus the flushes
     // between planes; a stream that would not fit is not smaller than n anyway.
     out.resize(compressBound(static_cast<uLong>(n)) + 64 * elementBytes);
-    std::size_t size = 0;
-#if SHARPCT_HAVE_LIBDEFLATE
-    // Every plane through LZ77 (a smooth field): libdeflate makes the one stream of the
-    // whole chunk, about 2.5 times faster than zlib and a little smaller.
-    if (elementBytes > 1 && std::all_of(codings.begin(), codings.end(),
-                                        [](Coding c) { return c == Coding::Lz; }))
-        size = libdeflate_zlib_compress(mImpl->lz, planes, n, out.data(), n - 1);
-    else
-#endif
-        size = mImpl->deflatePlanes(planes, n, elementBytes, codings, out);
+    const std::size_t size = mImpl->deflatePlanes(planes, n, elementBytes, codings, out);
     if (size != 0 && size < n) {
         out.resize(size);
         return true;

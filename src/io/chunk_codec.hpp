@@ -9,11 +9,10 @@
 /// exponent), so each plane gets its own deflate settings inside the one stream (zlib's
 /// deflateParams): near-uniform bytes are stored, bytes that repeat at the element pattern
 /// (smooth fields: the same component of the next vertex, or runs) go through LZ77 at the
-/// chosen level, the rest through Huffman coding alone. A chunk whose every plane goes
-/// through LZ77 is compressed by libdeflate where the build has it (the same format, faster).
-/// The choices are functions of the bytes, so a chunk's encoding depends on its content (and
-/// the build) alone. Any zlib decoder reads it; bench/README.md has the sizes and speeds
-/// against plain deflate.
+/// chosen level, the rest through Huffman coding alone. zlib alone encodes, and the choices
+/// are functions of the bytes, so a chunk's encoding depends on its content and zlib's
+/// version alone. Any zlib decoder reads it; bench/README.md has the sizes and speeds against
+/// plain deflate.
 #pragma once
 
 #include <cstddef>

@@ -45,8 +45,9 @@
 ///   beside the output, 13 bytes a vertex, until close() stores the rest of the planes.
 ///   Vertices no box wrote read back as zeros. bench/README.md has what it saves and costs.
 /// Either way, with object time stamps off, two files with the same content and storage are
-/// byte for byte identical whatever boxes, in whatever order, wrote them (tested). Memory:
-/// memoryBytes(dims, compression).
+/// byte for byte identical whatever boxes, in whatever order, wrote them (tested); zlib alone
+/// compresses, so builds with the same zlib write the same bytes. Memory: memoryBytes(dims,
+/// compression).
 ///
 /// Threads: call one writer from one thread at a time (a serial I/O node); which thread may
 /// change between calls. The writer compresses in oneTBB tasks of the caller's arena (zlib
