@@ -6,6 +6,7 @@
 #include "sharpct/detail/engine_hooks.hpp"
 #include "sharpct/detail/row_scan.hpp"
 #include "sharpct/error.hpp"
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/plane_window.hpp"
 #include "sharpct/sparsify.hpp"
 #include "io/record_file.hpp"
@@ -703,17 +704,19 @@ private:
 }  // namespace
 
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients) {
-    return detail::streamingFootprint(geom, type, chunkPlanes, params, writesGradients, false);
+                                 const Parameters& params,
+                                 const std::optional<io::GradientCompression>& gradients) {
+    return detail::streamingFootprint(geom, type, chunkPlanes, params, gradients, false);
 }
 
 std::uint64_t detail::streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                         const Parameters& params, bool writesGradients, bool singlePass) {
+                                         const Parameters& params,
+                                         const std::optional<io::GradientCompression>& gradients,
+                                         bool singlePass) {
     const StageLayout layout(params, singlePass);
     const std::uint64_t plane = static_cast<std::uint64_t>(geom.dims.x * geom.dims.y);
-    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus the
-    // HDF5 chunk cache of gradients.h5 (one row of 32-plane chunks per dataset, at most
-    // 64 MiB each: see io/gradients_h5.cpp).
+    // Rings, plus one chunk of gradients and marks gathered for the gradients sink, plus
+    // what the gradients.h5 writer holds (chunk caches or compression batches).
     std::uint64_t bytes = layout.ringBytes(chunkPlanes, type, geom.dims.x, geom.dims.y);
     if (!singlePass) {  // the final marks as bits (MarkBits): 3 words per 64 vertices, a flag a row
         const int finalMarks = StageLayout::Marks0 + static_cast<int>(layout.marksArrays() - 1);
@@ -722,12 +725,9 @@ std::uint64_t detail::streamingFootprint(const GridGeometry& geom, ScalarType ty
         bytes += static_cast<std::uint64_t>(layout.ringPlanes(finalMarks, chunkPlanes)) *
                  static_cast<std::uint64_t>(geom.dims.y) * rowBytes;
     }
-    if (writesGradients && !singlePass) {
-        const std::uint64_t row = 32 * plane;
+    if (gradients && !singlePass)
         bytes += static_cast<std::uint64_t>(chunkPlanes) * plane * (sizeof(Vec3f) + 1) +
-                 std::min<std::uint64_t>(row * sizeof(Vec3f), 64ull << 20) +
-                 std::min<std::uint64_t>(row, 64ull << 20);
-    }
+                 io::GradientH5Writer::memoryBytes(geom.dims, *gradients);
     return bytes;
 }
 
@@ -929,13 +929,13 @@ Index3 detail::chooseBrick(const io::VolumeInfo& info, const Parameters& params,
         // few task spawns) and cost memory, so the default stays modest even with a large limit.
         for (Index bz = 128; bz >= 1 && brick.z <= 0; --bz)
             if (layout.largestRingPlanes(bz) <= kMaxAutoRingPlanes &&
-                streamingFootprint(geom, info.type, bz, params, options.writesGradients,
+                streamingFootprint(geom, info.type, bz, params, options.gradients,
                                    hooks.singlePass) <= limit)
                 brick.z = bz;
         if (brick.z <= 0) brick.z = 1;  // too small: reported below
     }
     const std::uint64_t need = streamingFootprint(geom, info.type, brick.z, params,
-                                                  options.writesGradients, hooks.singlePass);
+                                                  options.gradients, hooks.singlePass);
     if (need > limit) {
         const auto mib = [](std::uint64_t b) { return std::to_string((b + (1u << 20) - 1) >> 20); };
         throw ValueError(info.sourcePath + ": --memory-limit " + mib(total) + " MiB is too small for " +
@@ -966,7 +966,7 @@ StreamResult detail::runStreaming(io::VolumeReader& reader, const Parameters& pa
     const Index3 brick = chooseBrick(info, params, options, hooks);
     result.brick = brick;
     result.estimatedBytes = streamingFootprint(geom, info.type, brick.z, params,
-                                               options.writesGradients, hooks.singlePass);
+                                               options.gradients, hooks.singlePass);
     const Index fail = hooks.injectFailureAtChunk;
     visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);

@@ -29,6 +29,7 @@
 #pragma once
 
 #include "sharpct/interrupt.hpp"
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/io/reader.hpp"
 #include "sharpct/pipeline.hpp"
 
@@ -56,7 +57,8 @@ struct StreamOptions {
     /// Told the phases (main pass, sparsification) and asked after every chunk with the share
     /// of planes done; true stops the run with Cancelled. May be null.
     Interrupter* interrupter = nullptr;
-    bool writesGradients = false;        ///< gradients.h5 is written: count its chunk cache
+    /// gradients.h5 is written, stored so: count what its writer holds. Empty: not written.
+    std::optional<io::GradientCompression> gradients;
     /// Also find the samples' range (StreamResult::valueRange): for runs that skip the
     /// statistics pass.
     bool findValueRange = false;
@@ -114,7 +116,8 @@ public:
 
 /// Bytes the engine keeps resident for a chunk thickness (see the file comment).
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients = false);
+                                 const Parameters& params,
+                                 const std::optional<io::GradientCompression>& gradients = std::nullopt);
 
 /// Planes on either side of a shard's own planes (StreamOptions::ownedPlanes) whose samples
 /// its results depend on: every stage's reach added up (the feature stage's offset) and two

@@ -152,6 +152,9 @@ struct RunOptions {
              "comma list of outputs: features (always), vertices, mesh, gradients")
             ("mesh-format", po::value<std::string>()->default_value("ply"),
              "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
+            ("gradients-compression", po::value<std::string>()->default_value("none"),
+             "gradients.h5's storage: none (the fastest) or deflate[:L] (shuffle + deflate at zlib's "
+             "level L, 1 fastest ... 9; default 1): smaller files for more CPU time")
             ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
                     "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
                     "gradient_count)")
@@ -222,6 +225,7 @@ void readOutputOptions(const po::variables_map& vm, JobOptions& job) {
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
     else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
     else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
+    job.gradientsCompression = io::parseGradientCompression(vm["gradients-compression"].as<std::string>());
     job.writeVtp = vm.count("vtp") > 0;
 }
 

@@ -38,7 +38,8 @@ StreamResult runStreamingColumns(const std::function<std::unique_ptr<io::VolumeR
 Index3 chooseBrick(const io::VolumeInfo& info, const Parameters& params, const StreamOptions& options,
                    const EngineHooks& hooks);
 std::uint64_t streamingFootprint(const GridGeometry& geom, ScalarType type, Index chunkPlanes,
-                                 const Parameters& params, bool writesGradients, bool singlePass);
+                                 const Parameters& params,
+                                 const std::optional<io::GradientCompression>& gradients, bool singlePass);
 
 /// runJob (job.hpp) with the hooks: with singlePass the baseline's run (summary.json only).
 JobReport runJob(const JobOptions& options, const EngineHooks& hooks);
