@@ -5,7 +5,8 @@ packages=(
   cmake ninja-build g++ pkg-config
   libtbb-dev libeigen3-dev libhdf5-dev libboost-program-options-dev zlib1g-dev
   nlohmann-json3-dev libgtest-dev libbenchmark-dev libtiff-dev
-  python3 python3-dev python3-numpy python3-h5py python3-vtk9 python3-pytest pybind11-dev time
+  python3 python3-dev python3-numpy python3-h5py python3-vtk9 python3-pytest python3-matplotlib
+  pybind11-dev time
   libopenmpi-dev openmpi-bin
 )
 missing=()

@@ -452,7 +452,7 @@ private:
                 const auto w0 = Clock::now();
                 const Index3 shift{0, 0, mOwn.first};  // 0 for a whole run
                 gradients->writeBox({b.lo - shift, b.hi - shift}, g, m);
-                mWriteSeconds += since(w0);
+                mGradientWriteSeconds += since(w0);
             };
         std::unique_ptr<io::VolumeReader> reader;
         try {
@@ -590,7 +590,7 @@ private:
         engine["band_limited"] = params().bandLimited;
         j["engine"] = engine;
         nlohmann::json seconds = {
-            {"read", mPlan.readSeconds}, {"stats", mPlan.statsSeconds}, {"write", mWriteSeconds}};
+            {"read", mPlan.readSeconds}, {"stats", mPlan.statsSeconds}, {"write", mWriteSeconds + mGradientWriteSeconds}};
         for (const auto& [stage, sec] : mStageSeconds) seconds[stage] = sec;
         seconds["total"] = since(mStart);
         j["seconds"] = seconds;
@@ -697,6 +697,9 @@ private:
     std::string mStopMessage;
     std::uint64_t mBytesRead = 0;
     double mWriteSeconds = 0.0;
+    // The gradient sink runs in a stage node, the vertex sink in the collect node, at the same
+    // time: each keeps its own time.
+    double mGradientWriteSeconds = 0.0;
     std::map<std::string, double> mStageSeconds;
 };
 
