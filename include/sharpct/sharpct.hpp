@@ -71,8 +71,8 @@ VolumeView viewOf(const T* data, const Index3& dims, const Vec3d& spacingMm = {1
 struct Options {
     std::optional<double> isovalue;     ///< empty: ISO-50 (stats.hpp)
     std::optional<double> minGradient;  ///< empty: defaultMinGradient of the sample planes
-    /// Gaussian pre-smoothing, voxels per axis; empty: chooseSmoothing (0.6, 0.8 on a z-resampled grid, 0 where the
-    /// field is linear across its isosurface).
+    /// Gaussian pre-smoothing, voxels per axis; empty: chooseSmoothing (0.6, 0.8 on a
+    /// z-resampled grid, 0 where the field is linear across its isosurface).
     std::optional<Vec3d> smoothSigmaVoxels;
     /// The method: Parameters() (CT) or Parameters::paper(). Its isovalue and minGradient are
     /// ignored (see above); resampleZ = true lets chooseResampleZ decide; threads 0: all.
