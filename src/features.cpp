@@ -132,37 +132,27 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
     return false;
 }
 
-}  // namespace
-
-// The feature stage's kernel, long on purpose: it is the hottest loop after FINDRELIABLE,
-// and its per-cube work (vertexOf: q and the edge crossings, the selection, the planes and
-// their weights, the smooth shortcuts, the solve, the type and the mesh position) reuses
-// state that lives across the cubes of a tile — the slot table of scalar rows and their
-// cached samples, the selector's scratch, the plane vectors — which a split into functions
-// would have to pass around or rebuild per cube. The steps are marked in order below; the
-// pieces that stand alone (hasNormalGap, placeForMesh, solveVertex, smoothCone) are
-// functions of their own.
+/// The feature stage over one tile: the state that lives across its cubes — the slot table of
+/// scalar rows and their cached samples, the selector's scratch, the plane vectors, the
+/// parameters' derived bounds — and the steps of one cube's vertex (vertexOf), in order:
+/// crossings and centroid, selection (with the cone's smooth shortcut), planes and their
+/// weights, then either a settled smooth vertex at its mesh position or the solve, its edge
+/// and corner checks and the type, and the mesh's records (components, tube faces).
 template <class T>
-void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
-                       const Box& cubeBox, double isovalue, const FeatureParams& params,
-                       FeatureCounts& counts, std::vector<IsoVertex>& vertices,
-                       const BoxArray<std::uint8_t>* rowFlags) {
-    GradientSelector selector(marks, geom, params.select);
-    std::vector<GradientSelector::Selected> selected;
-    std::vector<PlaneSample> planes;
-    const Vec3d& sp = geom.spacingMm;
-    // Gradients are recomputed from the scalars (the streaming engine does not keep them).
-    // A grid row's ScalarRow is kept in a slot of a table indexed by (y, z) modulo a power
-    // of two at least the region's side: cubes along a row share their region's rows, and
-    // the next row of cubes shares all but a row or plane of them.
-    const Index r = params.select.regionRadius, side = 2 * r + 2;
-    Index tableSide = 1;
-    while (tableSide < side) tableSide *= 2;
-    const Index mask = tableSide - 1;
-    // Each slot also keeps the last samples it made, by x modulo kCachedSamples: a candidate
-    // is tested by the dozen or so cubes around it, which then skip its five row reads and
-    // three divisions (feature stage -5 % on (a)).
-    constexpr Index kCachedSamples = 16;
+class TileVertices {
+public:
+    TileVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom, double isovalue,
+                 const FeatureParams& params, FeatureCounts& counts, std::vector<IsoVertex>& vertices);
+
+    /// The vertex of active cube c (none for a smooth one where smooth vertices are not kept),
+    /// and its mesh-only records.
+    void vertexOf(const Index3& c);
+
+private:
+    /// A grid row's ScalarRow and the last samples it made, by x modulo kCachedSamples: a
+    /// candidate is tested by the dozen or so cubes around it, which then skip its five row
+    /// reads and three divisions.
+    static constexpr Index kCachedSamples = 16;
     struct Slot {
         ScalarRow<T> row;
         Index y = std::numeric_limits<Index>::min(), z = 0;
@@ -178,379 +168,533 @@ void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const G
         }
         double value(Index x) const { return row.value(x); }
     };
-    std::vector<Slot> sampleRows(static_cast<std::size_t>(tableSide * tableSide));
-    auto scalarRow = [&](Index y, Index z) -> Slot& {
-        Slot& slot = sampleRows[static_cast<std::size_t>((y & mask) + tableSide * (z & mask))];
-        if (slot.y != y || slot.z != z) {
-            slot.row = ScalarRow<T>(scalars, geom, y, z, isovalue, params.crossingAnchors);
-            slot.y = y;
-            slot.z = z;
-            std::fill_n(slot.cachedX, kCachedSamples, std::numeric_limits<Index>::min());
-        }
-        return slot;
-    };
 
-    const double weightRadius = params.planeWeightRadiusVoxels;
-    // A solution within farLimitCubes cube widths of q (inside the cube) is not far.
-    const Vec3d nearReachMm{params.farLimitCubes * sp[0], params.farLimitCubes * sp[1],
-                            params.farLimitCubes * sp[2]};
-    // Solve every vertex only where vertices.ply wants smooth ones' solved points; a mesh
-    // alone takes a smooth vertex's mesh position, which needs no solve.
-    const bool solveSmooth = params.smoothVertices && params.solveSmoothVertices;
-    const SmoothCone cone =
-        solveSmooth ? SmoothCone{} : smoothCone(params.eigenThreshold, nearReachMm);
-    const double maxDistance2 = cone.maxDistanceMm * cone.maxDistanceMm;
-    const Vec3d halfCubeMm{0.5 * sp[0], 0.5 * sp[1], 0.5 * sp[2]};
-    const double ownToleranceMm = kMeshOwnPlaneVoxels * std::min({sp[0], sp[1], sp[2]});
-    std::vector<PlaneSample> ownPlanes;
-    const bool meshComponents = params.smoothVertices && params.meshComponents;
-    auto vertexOf = [&](const Index3& c) {
-        ++counts.activeCubes;
-        const Index3 cg = c + geom.indexBase;  // the cube as reported (a window's: its grid's)
-        // q: centroid of the bipolar edges' linear-interpolation points, in mm relative to the
-        // cube centre (a local frame keeps the solve accurate far from the origin).
+    /// What one cube's steps share: q and the crossings (mm relative to the cube centre), the
+    /// corner values, the surface's components, the selected plane nearest q, the mesh position.
+    struct Cube {
+        Index3 c, cg;  // the cube, and as reported (a window's: its grid's)
         Vec3d q{0.0, 0.0, 0.0};
         Vec3d crossing[12];
         int crossingEdge[12];  // the cube edge of each crossing (detail::kCubeEdgeCorners)
         int crossings = 0;
         double value[8];
         unsigned belowCorners = 0;
-        for (int b = 0; b < 8; ++b) {
-            value[b] = scalarRow(c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)).value(c.x + (b & 1));
-            belowCorners |= (value[b] < isovalue ? 1u : 0u) << b;
-        }
-        for (int k = 0; k < 12; ++k) {
-            const int* e = detail::kCubeEdgeCorners[k];
-            const double s0 = value[e[0]], s1 = value[e[1]];
-            if ((s0 < isovalue) == (s1 < isovalue)) continue;
-            const double t = (isovalue - s0) / (s1 - s0);
-            for (int d = 0; d < 3; ++d) {
-                const double g0 = (e[0] >> d) & 1, g1 = (e[1] >> d) & 1;
-                crossing[crossings][d] = ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
-                q[d] += crossing[crossings][d];
-            }
-            crossingEdge[crossings++] = k;
-        }
-        for (int d = 0; d < 3; ++d) q[d] /= crossings;
         std::array<std::uint16_t, 4> componentEdges{};
-        const int components = meshComponents ? detail::surfaceComponents(belowCorners, detail::joinedFaces(value, isovalue),
-                                                                           componentEdges)
-                                              : 1;
-
-        selected.clear();
+        int components = 1;
         // The selected plane nearest q (the first of the nearest): its gradient, g.(q - p) + s -
-        // sigma and |g|^2. A smooth vertex's mesh position is q moved onto it (placeForMesh's
-        // smooth rule, here without the planes: a settled cube does not build them).
+        // sigma and |g|^2.
         Vec3d nearG{};
         double nearH = 0.0, nearGg = 0.0;
-        bool settled = false;  // certainly smooth and not far, unsolved (placed at its mesh position)
-        if (cone.usable || params.smoothVertices) {
-            // Without a smooth solve (features only, or a mesh alone) the selected planes' cone
-            // settles most smooth cubes.
-            bool inCone = true;
-            double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
-            selector.select(
-                c, scalarRow, selected, [&](double g0, double g1, double g2, double atCentre) {
-                    const double gg = g0 * g0 + g1 * g1 + g2 * g2;
-                    // atCentre + g.q: the plane's signed distance from q, times |g|.
-                    const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
-                    if (cone.usable) {
-                        if (mm < 0.0) {
-                            m0 = g0;
-                            m1 = g1;
-                            m2 = g2;
-                            mm = gg;
-                        }
-                        const double gm = g0 * m0 + g1 * m1 + g2 * m2;
-                        inCone = inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
-                    }
-                    if (params.smoothVertices && (nearGg == 0.0 || h * h * nearGg < nearH * nearH * gg)) {
-                        nearG = {g0, g1, g2};
-                        nearH = h;
-                        nearGg = gg;
-                    }
-                });
-            if (cone.usable && inCone && !selected.empty()) {
-                if (!params.smoothVertices) {
-                    ++counts.smooth;
-                    return;
-                }
-                settled = true;
-            }
-        } else {
-            selector.select(c, scalarRow, selected);
-        }
-        const auto ontoNearest = [&]() {
-            const double gl = std::sqrt(nearGg), t = nearH / nearGg;
-            return MeshPlacement{{q[0] - t * nearG[0], q[1] - t * nearG[1], q[2] - t * nearG[2]},
-                                 VertexType::Smooth,
-                                 {-nearG[0] / gl, -nearG[1] / gl, -nearG[2] / gl}};
-        };
-        planes.clear();
-        // A settled cube needs its planes only for the mesh's further components and tube faces.
-        const bool planesNeeded =
-            !settled || components > 1 || (meshComponents && (detail::ambiguousFaces(belowCorners) & 0x2au));
-        for (const GradientSelector::Selected& v : selected) {
-            if (!planesNeeded) break;
-            const Index3& w = v.w;
-            const Vec3f& g = v.gradient;
-            PlaneSample& p = planes.emplace_back();
-            p.pointMm = {(static_cast<double>(w.x - c.x) - 0.5) * sp[0],
-                         (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
-                         (static_cast<double>(w.z - c.z) - 0.5) * sp[2]};
-            p.gradient = {g[0], g[1], g[2]};
-            p.scalar = v.value;
-            if (weightRadius > 0.0) {
-                const double gx = p.pointMm[0] / sp[0], gy = p.pointMm[1] / sp[1], gz = p.pointMm[2] / sp[2];
-                p.weight = std::sqrt(gx * gx + gy * gy + gz * gz);  // grid units
-            }
-        }
-        if (weightRadius > 0.0 && !planes.empty() && !settled) {
-            // Distances (in weight) relative to the nearest plane's.
-            double nearest = planes[0].weight;
-            for (const PlaneSample& p : planes) nearest = std::min(nearest, p.weight);
-            for (PlaneSample& p : planes) {
-                const double d = (p.weight - nearest) / weightRadius;
-                p.weight = std::exp(-0.5 * d * d);
-            }
-        }
-        const auto setMeshPlacement = [&](IsoVertex& v, const MeshPlacement& m) {
-            v.meshType = m.type;
-            // The normal in the world frame, as the positions: the map's linear part applied
-            // to the physical normal's grid-unit steps.
-            const Vec3d o = geom.worldFromGrid({0.0, 0.0, 0.0});
-            const Vec3d n = geom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
-            for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
-            v.meshPositionMm = geom.worldFromGrid({static_cast<double>(cg.x) + 0.5 + m.x[0] / sp[0],
-                                                   static_cast<double>(cg.y) + 0.5 + m.x[1] / sp[1],
-                                                   static_cast<double>(cg.z) + 0.5 + m.x[2] / sp[2]});
-        };
         MeshPlacement placed;  // the cube's vertex's, of all its crossings
-        // The mesh's vertex of a surface component or segment from its crossings (the edges
-        // `edges`): their centroid moved onto the selection's plane nearest it (placeForMesh of
-        // a smooth vertex); a sharp vertex of the cube stays on the component whose crossings'
-        // centroid lies nearest it (`sharp`).
-        const auto meshRecord = [&](const IsoVertex& v, unsigned edges, int record, bool sharp) {
-            Vec3d own[12], centroid{0.0, 0.0, 0.0};
-            std::size_t n = 0;
-            for (int i = 0; i < crossings; ++i) {
-                if (!(edges >> crossingEdge[i] & 1u)) continue;
-                own[n++] = crossing[i];
-                for (int d = 0; d < 3; ++d) centroid[d] += crossing[i][d];
-            }
-            for (int d = 0; d < 3; ++d) centroid[d] /= static_cast<double>(n);
-            IsoVertex m;
-            if (record == 0) {
-                m = v;
-            } else {
-                m.cube = cg;
-                m.belowCorners = v.belowCorners;
-                m.selectedCount = v.selectedCount;
-                m.meshComponent = static_cast<std::uint8_t>(record);
-            }
-            m.meshEdges = static_cast<std::uint16_t>(edges);
-            const MeshPlacement p = sharp ? placed
-                                          : placeForMesh(planes.data(), planes.size(), isovalue, centroid, own, n,
-                                                         halfCubeMm, centroid, VertexType::Smooth, {},
-                                                         params.eigenThreshold, ownToleranceMm, ownPlanes);
-            setMeshPlacement(m, p);
-            if (record > 0) {
-                for (int d = 0; d < 3; ++d) m.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + p.x[d] / sp[d];
-                m.positionMm = m.meshPositionMm;
-            }
-            vertices.push_back(m);
-        };
-        // The cube's vertex v and, for the mesh (mesh.hpp), where its surface has several
-        // components one vertex each (v takes the first's mesh position, mesh-only records
-        // follow), then a vertex for each segment of a tube face on its upper faces.
-        const auto pushWithComponents = [&](IsoVertex& v) {
-            if (components <= 1) vertices.push_back(v);
-            int sharpComponent = -1;
-            if (components > 1 && placed.type != VertexType::Smooth) {
-                double nearest = 1e300;
-                for (int k = 0; k < components; ++k) {
-                    Vec3d centroid{0.0, 0.0, 0.0};
-                    int n = 0;
-                    for (int i = 0; i < crossings; ++i)
-                        if (componentEdges[static_cast<std::size_t>(k)] >> crossingEdge[i] & 1u) {
-                            for (int d = 0; d < 3; ++d) centroid[d] += crossing[i][d];
-                            ++n;
-                        }
-                    double d2 = 0.0;
-                    for (int d = 0; d < 3; ++d) d2 += (centroid[d] / n - placed.x[d]) * (centroid[d] / n - placed.x[d]);
-                    if (d2 < nearest) {
-                        nearest = d2;
-                        sharpComponent = k;
-                    }
-                }
-            }
-            for (int k = 0; k < components && components > 1; ++k)
-                meshRecord(v, componentEdges[static_cast<std::size_t>(k)], k, k == sharpComponent);
-            if (!meshComponents || !(detail::ambiguousFaces(belowCorners) & 0x2au)) return;
-            int record = detail::kFaceVertexRecord;
-            for (int axis = 0; axis < 3; ++axis) {
-                if (!(detail::ambiguousFaces(belowCorners) >> (2 * axis + 1) & 1u) || c[axis] + 2 >= geom.dims[axis])
-                    continue;
-                // The corners of the cube beyond: this one's upper face, and the samples past it.
-                double next[8];
-                for (int b = 0; b < 8; ++b) {
-                    if (!(b >> axis & 1)) {
-                        next[b] = value[b | 1 << axis];
-                        continue;
-                    }
-                    Index3 p{c.x + (b & 1), c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)};
-                    p[axis] += 1;
-                    next[b] = scalarRow(p.y, p.z).value(p.x);
-                }
-                std::array<std::uint16_t, 2> segments{};
-                if (!detail::tubeFace(value, next, isovalue, axis, segments)) continue;
-                for (const std::uint16_t edges : segments) meshRecord(v, edges, record++, false);
-            }
-        };
-        VertexSolve solved;
-        if (!settled) {
-            solved = solveSmooth ? solveVertex(planes.data(), planes.size(), isovalue, q, params.eigenThreshold)
-                                 : solveVertexUnlessSmooth(planes.data(), planes.size(), isovalue, q,
-                                                           params.eigenThreshold, nearReachMm);
-            if (!solved.solved && !params.smoothVertices) {  // certainly smooth and not far: counted, not placed
-                ++counts.smooth;
-                return;
-            }
-            settled = !solved.solved;
-        }
-        if (settled) {  // a mesh without vertices.ply: the smooth vertex at its mesh position
-            IsoVertex v;
-            v.cube = cg;
-            v.belowCorners = static_cast<std::uint8_t>(belowCorners);
-            v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
-            const MeshPlacement& m = placed =
-                nearGg > 0.0 ? ontoNearest()
-                             : placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                                               static_cast<std::size_t>(crossings), halfCubeMm, q, VertexType::Smooth,
-                                               {}, params.eigenThreshold, ownToleranceMm, ownPlanes);
-            setMeshPlacement(v, m);
-            for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + m.x[d] / sp[d];
-            v.positionMm = v.meshPositionMm;
-            ++counts.smooth;
-            pushWithComponents(v);
-            return;
-        }
-
-        VertexSolve solve = solved;
-        if (solve.solved && solve.largeValues == 3 && params.cornerThreshold > params.eigenThreshold &&
-            solve.singularValues[2] <= params.cornerThreshold * solve.singularValues[0])  // an edge
-            solve = solveVertex(planes.data(), planes.size(), isovalue, q,
-                                solve.singularValues[2] / solve.singularValues[0]);
-        if (params.edgeGapDeg > 0.0 && solve.solved && solve.largeValues == 2 &&
-            !hasNormalGap(planes, solve.edgeDirection, params.edgeGapDeg, params.edgeGapSpreadFactor))
-            solve = solveVertex(planes.data(), planes.size(), isovalue, q, 1.0 - 1e-12);
-        IsoVertex v;
-        v.cube = cg;
-        v.belowCorners = static_cast<std::uint8_t>(belowCorners);
-        v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(selected.size(), 255));
-        Vec3d x = solve.x;
-        int type = solve.largeValues;
-        if (planes.empty()) {
-            ++counts.fallbackNoGradient;
-            v.fallback = true;
-            x = q;
-            type = 1;
-        } else {
-            bool far = false;
-            for (int d = 0; d < 3; ++d) {
-                const double u = x[d] / sp[d] + 0.5;  // grid units from the cube's min corner
-                far = far || u < -params.farLimitCubes || u > 1.0 + params.farLimitCubes;
-            }
-            if (far) {
-                ++counts.fallbackFar;
-                v.fallback = true;
-                x = q;
-                type = 1;
-            }
-        }
-        v.type = static_cast<VertexType>(std::clamp(type, 1, 3));
-        if (v.type == VertexType::Edge) {
-            const Vec3d e = geom.worldVector(solve.edgeDirection);
-            v.direction = {static_cast<float>(e[0]), static_cast<float>(e[1]),
-                           static_cast<float>(e[2])};
-        }
-        for (int d = 0; d < 3; ++d)
-            v.positionGrid[d] = static_cast<double>(cg[d]) + 0.5 + x[d] / sp[d];
-        v.positionMm = geom.worldFromGrid(v.positionGrid);
-        if (params.smoothVertices) {
-            placed = v.type == VertexType::Smooth && nearGg > 0.0
-                         ? ontoNearest()
-                         : placeForMesh(planes.data(), planes.size(), isovalue, q, crossing,
-                                        static_cast<std::size_t>(crossings), halfCubeMm, x, v.type,
-                                        solve.edgeDirection, params.eigenThreshold, ownToleranceMm, ownPlanes);
-            setMeshPlacement(v, placed);
-        }
-        switch (v.type) {
-            case VertexType::Smooth: ++counts.smooth; break;
-            case VertexType::Edge: ++counts.edge; break;
-            case VertexType::Corner: ++counts.corner; break;
-        }
-        if (v.type != VertexType::Smooth || params.smoothVertices) pushWithComponents(v);
     };
 
-    // Active cubes, found a row of cubes at a time from the below-isovalue bits of its four
-    // vertex rows (MarkBits layout: vertex x is bit kPad + x): cube x is active unless its
-    // eight corners, bits x and x + 1 of each row, are all below or all above.
+    /// What the selection's cone decided: nothing, a smooth vertex to place at its mesh
+    /// position without a solve, or a smooth vertex counted and not kept.
+    enum class Shortcut { None, Settled, Dropped };
+
+    Slot& scalarRow(Index y, Index z);
+    void findCrossings(Cube& k);
+    Shortcut selectPlanes(Cube& k);
+    void buildPlanes(const Cube& k, bool settled);
+    void pushSettled(Cube& k);
+    VertexSolve checkEdgesAndCorners(const Cube& k, VertexSolve solve);
+    void pushSolved(Cube& k, const VertexSolve& solve);
+    MeshPlacement ontoNearest(const Cube& k) const;
+    MeshPlacement placeOnOwnPlanes(const Vec3d& q, const Vec3d* crossings, std::size_t n, const Vec3d& x,
+                                   VertexType type, const Vec3d& direction);
+    void setMeshPlacement(IsoVertex& v, const Index3& cg, const MeshPlacement& m) const;
+    void pushWithComponents(const Cube& k, const IsoVertex& v);
+    int sharpComponent(const Cube& k) const;
+    void meshRecord(const Cube& k, const IsoVertex& v, unsigned edges, int record, bool sharp);
+    void pushTubeFaces(const Cube& k, const IsoVertex& v);
+
+    const GridGeometry& mGeom;
+    const BoxView<T>& mScalars;
+    const double mIso;
+    const FeatureParams& mParams;
+    FeatureCounts& mCounts;
+    std::vector<IsoVertex>& mVertices;
+    GradientSelector mSelector;
+    std::vector<GradientSelector::Selected> mSelected;
+    std::vector<PlaneSample> mPlanes, mOwnPlanes;
+    // Gradients are recomputed from the scalars (the streaming engine does not keep them).
+    // A grid row's ScalarRow is kept in a slot of a table indexed by (y, z) modulo a power
+    // of two at least the region's side: cubes along a row share their region's rows, and
+    // the next row of cubes shares all but a row or plane of them.
+    Index mTableSide = 1, mMask = 0;
+    std::vector<Slot> mRows;
+    const Vec3d mNearReachMm;  // a solution within farLimitCubes cube widths of q (inside the cube) is not far
+    // Solve every vertex only where vertices.ply wants smooth ones' solved points; a mesh
+    // alone takes a smooth vertex's mesh position, which needs no solve.
+    const bool mSolveSmooth;
+    const SmoothCone mCone;
+    const double mMaxDistance2;
+    const Vec3d mHalfCubeMm;
+    const double mOwnToleranceMm;
+    const bool mMeshComponents;
+};
+
+template <class T>
+TileVertices<T>::TileVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
+                              double isovalue, const FeatureParams& params, FeatureCounts& counts,
+                              std::vector<IsoVertex>& vertices)
+    : mGeom(geom), mScalars(scalars), mIso(isovalue), mParams(params), mCounts(counts), mVertices(vertices),
+      mSelector(marks, geom, params.select),
+      mNearReachMm{params.farLimitCubes * geom.spacingMm[0], params.farLimitCubes * geom.spacingMm[1],
+                   params.farLimitCubes * geom.spacingMm[2]},
+      mSolveSmooth(params.smoothVertices && params.solveSmoothVertices),
+      mCone(mSolveSmooth ? SmoothCone{} : smoothCone(params.eigenThreshold, mNearReachMm)),
+      mMaxDistance2(mCone.maxDistanceMm * mCone.maxDistanceMm),
+      mHalfCubeMm{0.5 * geom.spacingMm[0], 0.5 * geom.spacingMm[1], 0.5 * geom.spacingMm[2]},
+      mOwnToleranceMm(kMeshOwnPlaneVoxels * std::min({geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]})),
+      mMeshComponents(params.smoothVertices && params.meshComponents) {
+    const Index side = 2 * params.select.regionRadius + 2;
+    while (mTableSide < side) mTableSide *= 2;
+    mMask = mTableSide - 1;
+    mRows.resize(static_cast<std::size_t>(mTableSide * mTableSide));
+}
+
+template <class T>
+inline typename TileVertices<T>::Slot& TileVertices<T>::scalarRow(Index y, Index z) {
+    Slot& slot = mRows[static_cast<std::size_t>((y & mMask) + mTableSide * (z & mMask))];
+    if (slot.y != y || slot.z != z) {
+        slot.row = ScalarRow<T>(mScalars, mGeom, y, z, mIso, mParams.crossingAnchors);
+        slot.y = y;
+        slot.z = z;
+        std::fill_n(slot.cachedX, kCachedSamples, std::numeric_limits<Index>::min());
+    }
+    return slot;
+}
+
+template <class T>
+void TileVertices<T>::vertexOf(const Index3& c) {
+    ++mCounts.activeCubes;
+    Cube k;
+    k.c = c;
+    k.cg = c + mGeom.indexBase;
+    findCrossings(k);
+    const Shortcut shortcut = selectPlanes(k);
+    if (shortcut == Shortcut::Dropped) {
+        ++mCounts.smooth;
+        return;
+    }
+    bool settled = shortcut == Shortcut::Settled;
+    buildPlanes(k, settled);
+    VertexSolve solved;
+    if (!settled) {
+        solved = mSolveSmooth ? solveVertex(mPlanes.data(), mPlanes.size(), mIso, k.q, mParams.eigenThreshold)
+                              : solveVertexUnlessSmooth(mPlanes.data(), mPlanes.size(), mIso, k.q,
+                                                        mParams.eigenThreshold, mNearReachMm);
+        if (!solved.solved && !mParams.smoothVertices) {  // certainly smooth and not far: counted, not placed
+            ++mCounts.smooth;
+            return;
+        }
+        settled = !solved.solved;
+    }
+    if (settled) pushSettled(k);
+    else pushSolved(k, checkEdgesAndCorners(k, solved));
+}
+
+/// q: the centroid of the bipolar edges' linear-interpolation points, in mm relative to the
+/// cube centre (a local frame keeps the solve accurate far from the origin); the surface's
+/// components where the mesh wants them.
+template <class T>
+inline void TileVertices<T>::findCrossings(Cube& k) {
+    const Index3& c = k.c;
+    const Vec3d& sp = mGeom.spacingMm;
+    for (int b = 0; b < 8; ++b) {
+        k.value[b] = scalarRow(c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)).value(c.x + (b & 1));
+        k.belowCorners |= (k.value[b] < mIso ? 1u : 0u) << b;
+    }
+    for (int e = 0; e < 12; ++e) {
+        const int* ends = detail::kCubeEdgeCorners[e];
+        const double s0 = k.value[ends[0]], s1 = k.value[ends[1]];
+        if ((s0 < mIso) == (s1 < mIso)) continue;
+        const double t = (mIso - s0) / (s1 - s0);
+        for (int d = 0; d < 3; ++d) {
+            const double g0 = (ends[0] >> d) & 1, g1 = (ends[1] >> d) & 1;
+            k.crossing[k.crossings][d] = ((1.0 - t) * g0 + t * g1 - 0.5) * sp[d];
+            k.q[d] += k.crossing[k.crossings][d];
+        }
+        k.crossingEdge[k.crossings++] = e;
+    }
+    for (int d = 0; d < 3; ++d) k.q[d] /= k.crossings;
+    if (mMeshComponents)
+        k.components = detail::surfaceComponents(k.belowCorners, detail::joinedFaces(k.value, mIso), k.componentEdges);
+}
+
+/// The selection, seeing each selected plane as it comes: without a smooth solve (features
+/// only, or a mesh alone) the planes' cone settles most smooth cubes; where smooth vertices
+/// are kept, the plane nearest q (a smooth vertex's mesh position is q moved onto it:
+/// placeForMesh's smooth rule without the planes, which a settled cube does not build).
+template <class T>
+inline typename TileVertices<T>::Shortcut TileVertices<T>::selectPlanes(Cube& k) {
+    mSelected.clear();
+    const auto rowAt = [this](Index y, Index z) -> Slot& { return scalarRow(y, z); };
+    const SmoothCone cone = mCone;
+    const bool smoothVertices = mParams.smoothVertices;
+    if (!cone.usable && !smoothVertices) {
+        mSelector.select(k.c, rowAt, mSelected);
+        return Shortcut::None;
+    }
+    const double maxDistance2 = mMaxDistance2;
+    const Vec3d q = k.q;
+    Vec3d nearG{};
+    double nearH = 0.0, nearGg = 0.0;
+    bool inCone = true;
+    double m0 = 0.0, m1 = 0.0, m2 = 0.0, mm = -1.0;  // m: the first plane's gradient
+    mSelector.select(k.c, rowAt, mSelected, [&](double g0, double g1, double g2, double atCentre) {
+        const double gg = g0 * g0 + g1 * g1 + g2 * g2;
+        // atCentre + g.q: the plane's signed distance from q, times |g|.
+        const double h = atCentre + g0 * q[0] + g1 * q[1] + g2 * q[2];
+        if (cone.usable) {
+            if (mm < 0.0) {
+                m0 = g0;
+                m1 = g1;
+                m2 = g2;
+                mm = gg;
+            }
+            const double gm = g0 * m0 + g1 * m1 + g2 * m2;
+            inCone = inCone & (gm * gm >= cone.minCos2 * gg * mm) & (h * h <= maxDistance2 * gg);
+        }
+        if (smoothVertices && (nearGg == 0.0 || h * h * nearGg < nearH * nearH * gg)) {
+            nearG = {g0, g1, g2};
+            nearH = h;
+            nearGg = gg;
+        }
+    });
+    k.nearG = nearG;
+    k.nearH = nearH;
+    k.nearGg = nearGg;
+    if (!cone.usable || !inCone || mSelected.empty()) return Shortcut::None;
+    return smoothVertices ? Shortcut::Settled : Shortcut::Dropped;
+}
+
+/// The selected vertices' planes, in mm relative to the cube centre (a settled cube needs them
+/// only for the mesh's further components and tube faces), and with a weight radius their
+/// weights: the distance from the cube centre relative to the nearest plane's.
+template <class T>
+inline void TileVertices<T>::buildPlanes(const Cube& k, bool settled) {
+    mPlanes.clear();
+    const bool needed = !settled || k.components > 1 ||
+                        (mMeshComponents && (detail::ambiguousFaces(k.belowCorners) & 0x2au));
+    if (!needed) return;
+    const Vec3d& sp = mGeom.spacingMm;
+    const Index3& c = k.c;
+    const double weightRadius = mParams.planeWeightRadiusVoxels;
+    for (const GradientSelector::Selected& v : mSelected) {
+        const Index3& w = v.w;
+        const Vec3f& g = v.gradient;
+        PlaneSample& p = mPlanes.emplace_back();
+        p.pointMm = {(static_cast<double>(w.x - c.x) - 0.5) * sp[0], (static_cast<double>(w.y - c.y) - 0.5) * sp[1],
+                     (static_cast<double>(w.z - c.z) - 0.5) * sp[2]};
+        p.gradient = {g[0], g[1], g[2]};
+        p.scalar = v.value;
+        if (weightRadius > 0.0) {
+            const double gx = p.pointMm[0] / sp[0], gy = p.pointMm[1] / sp[1], gz = p.pointMm[2] / sp[2];
+            p.weight = std::sqrt(gx * gx + gy * gy + gz * gz);  // grid units
+        }
+    }
+    if (weightRadius > 0.0 && !mPlanes.empty() && !settled) {
+        double nearest = mPlanes[0].weight;
+        for (const PlaneSample& p : mPlanes) nearest = std::min(nearest, p.weight);
+        for (PlaneSample& p : mPlanes) {
+            const double d = (p.weight - nearest) / weightRadius;
+            p.weight = std::exp(-0.5 * d * d);
+        }
+    }
+}
+
+/// A smooth vertex without a solve (a mesh without vertices.ply), at its mesh position.
+template <class T>
+void TileVertices<T>::pushSettled(Cube& k) {
+    const Vec3d& sp = mGeom.spacingMm;
+    IsoVertex v;
+    v.cube = k.cg;
+    v.belowCorners = static_cast<std::uint8_t>(k.belowCorners);
+    v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(mSelected.size(), 255));
+    k.placed = k.nearGg > 0.0 ? ontoNearest(k)
+                              : placeOnOwnPlanes(k.q, k.crossing, static_cast<std::size_t>(k.crossings), k.q,
+                                                 VertexType::Smooth, {});
+    const MeshPlacement& m = k.placed;
+    setMeshPlacement(v, k.cg, m);
+    for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(k.cg[d]) + 0.5 + m.x[d] / sp[d];
+    v.positionMm = v.meshPositionMm;
+    ++mCounts.smooth;
+    pushWithComponents(k, v);
+}
+
+/// The solve's type checked: an edge below the corner threshold re-solved as one, and with an
+/// edge gap an edge whose normals leave none re-solved as smooth.
+template <class T>
+VertexSolve TileVertices<T>::checkEdgesAndCorners(const Cube& k, VertexSolve solve) {
+    const FeatureParams& pr = mParams;
+    if (solve.solved && solve.largeValues == 3 && pr.cornerThreshold > pr.eigenThreshold &&
+        solve.singularValues[2] <= pr.cornerThreshold * solve.singularValues[0])  // an edge
+        solve = solveVertex(mPlanes.data(), mPlanes.size(), mIso, k.q,
+                            solve.singularValues[2] / solve.singularValues[0]);
+    if (pr.edgeGapDeg > 0.0 && solve.solved && solve.largeValues == 2 &&
+        !hasNormalGap(mPlanes, solve.edgeDirection, pr.edgeGapDeg, pr.edgeGapSpreadFactor))
+        solve = solveVertex(mPlanes.data(), mPlanes.size(), mIso, k.q, 1.0 - 1e-12);
+    return solve;
+}
+
+/// The solved vertex: q where there is no plane or the solution is far (fallbacks), its type,
+/// edge direction, position and mesh position, counted and kept.
+template <class T>
+void TileVertices<T>::pushSolved(Cube& k, const VertexSolve& solve) {
+    const Vec3d& sp = mGeom.spacingMm;
+    IsoVertex v;
+    v.cube = k.cg;
+    v.belowCorners = static_cast<std::uint8_t>(k.belowCorners);
+    v.selectedCount = static_cast<std::uint8_t>(std::min<std::size_t>(mSelected.size(), 255));
+    Vec3d x = solve.x;
+    int type = solve.largeValues;
+    bool far = false;
+    for (int d = 0; d < 3; ++d) {
+        const double u = x[d] / sp[d] + 0.5;  // grid units from the cube's min corner
+        far = far || u < -mParams.farLimitCubes || u > 1.0 + mParams.farLimitCubes;
+    }
+    if (mPlanes.empty() || far) {
+        ++(mPlanes.empty() ? mCounts.fallbackNoGradient : mCounts.fallbackFar);
+        v.fallback = true;
+        x = k.q;
+        type = 1;
+    }
+    v.type = static_cast<VertexType>(std::clamp(type, 1, 3));
+    if (v.type == VertexType::Edge) {
+        const Vec3d e = mGeom.worldVector(solve.edgeDirection);
+        v.direction = {static_cast<float>(e[0]), static_cast<float>(e[1]), static_cast<float>(e[2])};
+    }
+    for (int d = 0; d < 3; ++d) v.positionGrid[d] = static_cast<double>(k.cg[d]) + 0.5 + x[d] / sp[d];
+    v.positionMm = mGeom.worldFromGrid(v.positionGrid);
+    if (mParams.smoothVertices) {
+        k.placed = v.type == VertexType::Smooth && k.nearGg > 0.0
+                       ? ontoNearest(k)
+                       : placeOnOwnPlanes(k.q, k.crossing, static_cast<std::size_t>(k.crossings), x, v.type,
+                                          solve.edgeDirection);
+        setMeshPlacement(v, k.cg, k.placed);
+    }
+    switch (v.type) {
+        case VertexType::Smooth: ++mCounts.smooth; break;
+        case VertexType::Edge: ++mCounts.edge; break;
+        case VertexType::Corner: ++mCounts.corner; break;
+    }
+    if (v.type != VertexType::Smooth || mParams.smoothVertices) pushWithComponents(k, v);
+}
+
+/// q moved onto the selected plane nearest it, typed smooth with that plane's normal.
+template <class T>
+inline MeshPlacement TileVertices<T>::ontoNearest(const Cube& k) const {
+    const double gl = std::sqrt(k.nearGg), t = k.nearH / k.nearGg;
+    return MeshPlacement{{k.q[0] - t * k.nearG[0], k.q[1] - t * k.nearG[1], k.q[2] - t * k.nearG[2]},
+                         VertexType::Smooth,
+                         {-k.nearG[0] / gl, -k.nearG[1] / gl, -k.nearG[2] / gl}};
+}
+
+/// placeForMesh with the cube's planes and this tile's tolerances.
+template <class T>
+inline MeshPlacement TileVertices<T>::placeOnOwnPlanes(const Vec3d& q, const Vec3d* crossings, std::size_t n,
+                                                       const Vec3d& x, VertexType type, const Vec3d& direction) {
+    return placeForMesh(mPlanes.data(), mPlanes.size(), mIso, q, crossings, n, mHalfCubeMm, x, type, direction,
+                        mParams.eigenThreshold, mOwnToleranceMm, mOwnPlanes);
+}
+
+/// The mesh position and normal in the world frame, as the positions: the normal by the map's
+/// linear part applied to the physical normal's grid-unit steps.
+template <class T>
+inline void TileVertices<T>::setMeshPlacement(IsoVertex& v, const Index3& cg, const MeshPlacement& m) const {
+    const Vec3d& sp = mGeom.spacingMm;
+    v.meshType = m.type;
+    const Vec3d o = mGeom.worldFromGrid({0.0, 0.0, 0.0});
+    const Vec3d n = mGeom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
+    for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
+    v.meshPositionMm = mGeom.worldFromGrid({static_cast<double>(cg.x) + 0.5 + m.x[0] / sp[0],
+                                            static_cast<double>(cg.y) + 0.5 + m.x[1] / sp[1],
+                                            static_cast<double>(cg.z) + 0.5 + m.x[2] / sp[2]});
+}
+
+/// The cube's vertex v and, for the mesh (mesh.hpp), where its surface has several components
+/// one vertex each (v takes the first's mesh position, mesh-only records follow), then a
+/// vertex for each segment of a tube face on its upper faces.
+template <class T>
+void TileVertices<T>::pushWithComponents(const Cube& k, const IsoVertex& v) {
+    if (k.components <= 1) {
+        mVertices.push_back(v);
+    } else {
+        const int sharp = k.placed.type != VertexType::Smooth ? sharpComponent(k) : -1;
+        for (int i = 0; i < k.components; ++i)
+            meshRecord(k, v, k.componentEdges[static_cast<std::size_t>(i)], i, i == sharp);
+    }
+    if (mMeshComponents && (detail::ambiguousFaces(k.belowCorners) & 0x2au)) pushTubeFaces(k, v);
+}
+
+/// The component whose crossings' centroid lies nearest the cube's sharp vertex.
+template <class T>
+int TileVertices<T>::sharpComponent(const Cube& k) const {
+    int best = -1;
+    double nearest = 1e300;
+    for (int i = 0; i < k.components; ++i) {
+        Vec3d centroid{0.0, 0.0, 0.0};
+        int n = 0;
+        for (int j = 0; j < k.crossings; ++j)
+            if (k.componentEdges[static_cast<std::size_t>(i)] >> k.crossingEdge[j] & 1u) {
+                for (int d = 0; d < 3; ++d) centroid[d] += k.crossing[j][d];
+                ++n;
+            }
+        double d2 = 0.0;
+        for (int d = 0; d < 3; ++d) d2 += (centroid[d] / n - k.placed.x[d]) * (centroid[d] / n - k.placed.x[d]);
+        if (d2 < nearest) {
+            nearest = d2;
+            best = i;
+        }
+    }
+    return best;
+}
+
+/// The mesh's vertex of a surface component or segment from its crossings (the edges `edges`):
+/// their centroid moved onto the selection's plane nearest it (placeForMesh of a smooth vertex);
+/// a sharp vertex of the cube stays on its component (`sharp`). Record 0 is v itself.
+template <class T>
+void TileVertices<T>::meshRecord(const Cube& k, const IsoVertex& v, unsigned edges, int record, bool sharp) {
+    const Vec3d& sp = mGeom.spacingMm;
+    Vec3d own[12], centroid{0.0, 0.0, 0.0};
+    std::size_t n = 0;
+    for (int i = 0; i < k.crossings; ++i) {
+        if (!(edges >> k.crossingEdge[i] & 1u)) continue;
+        own[n++] = k.crossing[i];
+        for (int d = 0; d < 3; ++d) centroid[d] += k.crossing[i][d];
+    }
+    for (int d = 0; d < 3; ++d) centroid[d] /= static_cast<double>(n);
+    IsoVertex m;
+    if (record == 0) {
+        m = v;
+    } else {
+        m.cube = k.cg;
+        m.belowCorners = v.belowCorners;
+        m.selectedCount = v.selectedCount;
+        m.meshComponent = static_cast<std::uint8_t>(record);
+    }
+    m.meshEdges = static_cast<std::uint16_t>(edges);
+    const MeshPlacement p = sharp ? k.placed : placeOnOwnPlanes(centroid, own, n, centroid, VertexType::Smooth, {});
+    setMeshPlacement(m, k.cg, p);
+    if (record > 0) {
+        for (int d = 0; d < 3; ++d) m.positionGrid[d] = static_cast<double>(k.cg[d]) + 0.5 + p.x[d] / sp[d];
+        m.positionMm = m.meshPositionMm;
+    }
+    mVertices.push_back(m);
+}
+
+/// A mesh-only record for each segment of a tube face among the cube's upper faces.
+template <class T>
+void TileVertices<T>::pushTubeFaces(const Cube& k, const IsoVertex& v) {
+    const Index3& c = k.c;
+    int record = detail::kFaceVertexRecord;
+    for (int axis = 0; axis < 3; ++axis) {
+        if (!(detail::ambiguousFaces(k.belowCorners) >> (2 * axis + 1) & 1u) || c[axis] + 2 >= mGeom.dims[axis])
+            continue;
+        // The corners of the cube beyond: this one's upper face, and the samples past it.
+        double next[8];
+        for (int b = 0; b < 8; ++b) {
+            if (!(b >> axis & 1)) {
+                next[b] = k.value[b | 1 << axis];
+                continue;
+            }
+            Index3 p{c.x + (b & 1), c.y + ((b >> 1) & 1), c.z + ((b >> 2) & 1)};
+            p[axis] += 1;
+            next[b] = scalarRow(p.y, p.z).value(p.x);
+        }
+        std::array<std::uint16_t, 2> segments{};
+        if (!detail::tubeFace(k.value, next, mIso, axis, segments)) continue;
+        for (const std::uint16_t edges : segments) meshRecord(k, v, edges, record++, false);
+    }
+}
+
+/// Whether a row of cubes (y, z) may hold an active cube: one has bipolar-edge endpoints among
+/// its vertices, so one of its four vertex rows has kRowHasNear.
+bool rowMayBeActive(const BoxArray<std::uint8_t>& rf, Index y, Index z) {
+    const std::uint8_t any = rf({0, y, z}) | rf({0, y + 1, z}) | rf({0, y, z + 1}) | rf({0, y + 1, z + 1});
+    return any & kRowHasNear;
+}
+
+/// The active cubes of the row of cubes (y, z) within cubeBox, in x order, from the
+/// below-isovalue bits of its four vertex rows (MarkBits layout: vertex x is bit kPad + x):
+/// cube x is active unless its eight corners, bits x and x + 1 of each row, are all below or
+/// all above.
+void activeCubesInRow(const MarkBits& marks, const Box& cubeBox, Index y, Index z, std::vector<Index>& active) {
     static_assert(MarkBits::kPad == 64, "vertex x in word 1 + x / 64");
-    std::vector<Index> activeInRow;
-    const T* prefetchRows[36];  // rows y-2 .. y+3, z-2 .. z+3 of a row of cubes, at x = viewX0
-    const Index viewX0 = scalars.box().lo.x;
     const Index wordLo = (MarkBits::kPad + cubeBox.lo.x) / 64;
     const Index wordHi = (MarkBits::kPad + cubeBox.hi.x + 63) / 64;  // past the last cube's word
+    const BoxArray<std::uint64_t>& below = marks.below;
+    const std::uint64_t* rows[4] = {below.data() + below.offset({0, y, z}), below.data() + below.offset({0, y + 1, z}),
+                                    below.data() + below.offset({0, y, z + 1}),
+                                    below.data() + below.offset({0, y + 1, z + 1})};
+    active.clear();
+    for (Index w = wordLo; w < wordHi; ++w) {
+        std::uint64_t allBelow = ~std::uint64_t{0}, anyBelow = 0;
+        for (const std::uint64_t* bits : rows) {
+            const std::uint64_t atX = bits[w], atX1 = (bits[w] >> 1) | (bits[w + 1] << 63);
+            allBelow &= atX & atX1;
+            anyBelow |= atX | atX1;
+        }
+        std::uint64_t word = anyBelow & ~allBelow;
+        const Index bit0 = 64 * w - MarkBits::kPad;  // the cube x of bit 0
+        if (bit0 < cubeBox.lo.x) word &= ~std::uint64_t{0} << (cubeBox.lo.x - bit0);
+        if (bit0 + 64 > cubeBox.hi.x) word &= ~(~std::uint64_t{0} << (cubeBox.hi.x - bit0));
+        for (; word; word &= word - 1) active.push_back(bit0 + detail::lowestBit(word));
+    }
+}
+
+/// The samples of a cube's rows come from planes written long before (L3 or memory): the
+/// rows y-2 .. y+3, z-2 .. z+3 of a row of cubes (x = the view's lowest), so that those of
+/// the active cube two ahead are prefetched while this one is solved.
+template <class T>
+class RowPrefetch {
+public:
+    RowPrefetch(const BoxView<T>& scalars, const GridGeometry& geom) : mScalars(scalars), mGeom(geom) {}
+    void setRows(Index y, Index z) {
+        const Index x0 = mScalars.box().lo.x;
+        for (int dz = 0; dz < 6; ++dz)
+            for (int dy = 0; dy < 6; ++dy) {
+                const Index py = y - 2 + dy, pz = z - 2 + dz;
+                const bool corner = (dy == 0 || dy == 5) && (dz == 0 || dz == 5);
+                const bool inGrid = py >= 0 && py < mGeom.dims.y && pz >= 0 && pz < mGeom.dims.z;
+                mRows[dy + 6 * dz] = !corner && inGrid ? mScalars.data() + mScalars.offset({x0, py, pz}) : nullptr;
+            }
+    }
+    void fetch(Index x) const {
+        const Index px = x - mScalars.box().lo.x;
+        for (const T* row : mRows)
+            if (row) __builtin_prefetch(row + px);
+    }
+
+private:
+    const BoxView<T>& mScalars;
+    const GridGeometry& mGeom;
+    const T* mRows[36];
+};
+
+}  // namespace
+
+// The feature stage's kernel: the active cubes of each row of cubes, each placed by the
+// tile's TileVertices.
+template <class T>
+void appendIsoVertices(const BoxView<T>& scalars, const MarkBits& marks, const GridGeometry& geom,
+                       const Box& cubeBox, double isovalue, const FeatureParams& params,
+                       FeatureCounts& counts, std::vector<IsoVertex>& vertices,
+                       const BoxArray<std::uint8_t>* rowFlags) {
+    TileVertices<T> tile(scalars, marks, geom, isovalue, params, counts, vertices);
+    RowPrefetch<T> prefetch(scalars, geom);
+    std::vector<Index> active;
     for (Index z = cubeBox.lo.z; z < cubeBox.hi.z; ++z)
         for (Index y = cubeBox.lo.y; y < cubeBox.hi.y; ++y) {
-            if (rowFlags) {  // an active cube has bipolar-edge endpoints among its vertices
-                const BoxArray<std::uint8_t>& rf = *rowFlags;
-                const std::uint8_t any = rf({0, y, z}) | rf({0, y + 1, z}) | rf({0, y, z + 1}) |
-                                         rf({0, y + 1, z + 1});
-                if (!(any & kRowHasNear)) continue;
-            }
-            const BoxArray<std::uint64_t>& below = marks.below;
-            const std::uint64_t* rows[4] = {below.data() + below.offset({0, y, z}),
-                                            below.data() + below.offset({0, y + 1, z}),
-                                            below.data() + below.offset({0, y, z + 1}),
-                                            below.data() + below.offset({0, y + 1, z + 1})};
-            activeInRow.clear();
-            for (Index w = wordLo; w < wordHi; ++w) {
-                std::uint64_t allBelow = ~std::uint64_t{0}, anyBelow = 0;
-                for (const std::uint64_t* bits : rows) {
-                    const std::uint64_t atX = bits[w], atX1 = (bits[w] >> 1) | (bits[w + 1] << 63);
-                    allBelow &= atX & atX1;
-                    anyBelow |= atX | atX1;
-                }
-                std::uint64_t active = anyBelow & ~allBelow;
-                const Index bit0 = 64 * w - MarkBits::kPad;  // the cube x of bit 0
-                if (bit0 < cubeBox.lo.x) active &= ~std::uint64_t{0} << (cubeBox.lo.x - bit0);
-                if (bit0 + 64 > cubeBox.hi.x)
-                    active &= ~(~std::uint64_t{0} << (cubeBox.hi.x - bit0));
-                for (; active; active &= active - 1)
-                    activeInRow.push_back(bit0 + detail::lowestBit(active));
-            }
-            if (activeInRow.empty()) continue;
-            // The samples of a cube's rows come from planes written long before (L3 or
-            // memory): prefetch those of the active cube two ahead while this one is solved.
-            const std::size_t n = activeInRow.size();
-            for (int dz = 0; dz < 6 && n > 2; ++dz)
-                for (int dy = 0; dy < 6; ++dy) {
-                    const Index py = y - 2 + dy, pz = z - 2 + dz;
-                    const bool corner = (dy == 0 || dy == 5) && (dz == 0 || dz == 5);
-                    const bool inGrid = py >= 0 && py < geom.dims.y && pz >= 0 && pz < geom.dims.z;
-                    prefetchRows[dy + 6 * dz] =
-                        !corner && inGrid ? scalars.data() + scalars.offset({viewX0, py, pz})
-                                          : nullptr;
-                }
+            if (rowFlags && !rowMayBeActive(*rowFlags, y, z)) continue;
+            activeCubesInRow(marks, cubeBox, y, z, active);
+            const std::size_t n = active.size();
+            if (n > 2) prefetch.setRows(y, z);
             for (std::size_t k = 0; k < n; ++k) {
-                if (k + 2 < n) {
-                    const Index px = activeInRow[k + 2] - viewX0;
-                    for (const T* row : prefetchRows)
-                        if (row) __builtin_prefetch(row + px);
-                }
-                vertexOf({activeInRow[k], y, z});
+                if (k + 2 < n) prefetch.fetch(active[k + 2]);
+                tile.vertexOf({active[k], y, z});
             }
         }
 }
