@@ -97,7 +97,7 @@ Features run(const Opener& openInput, const Options& options, int threads, Inter
     Features f;
     StreamSinks sinks;
     if (options.vertices)
-        sinks.vertices = [&](const std::vector<IsoVertex>& v) { f.vertices.insert(f.vertices.end(), v.begin(), v.end()); };
+        sinks.vertices = [&](const IsoVertex* v, std::size_t n) { f.vertices.insert(f.vertices.end(), v, v + n); };
     StreamResult r = runStreaming(*reader, plan.params, stream, sinks);
     f.valueRange = plan.statsPass ? std::pair{plan.stats.minValue, plan.stats.maxValue} : r.valueRange.value();
     if (!plan.statsPass) plan.checkIsovalueInRange(f.valueRange);

@@ -440,11 +440,11 @@ private:
                                                                mOptions.gradientsCompression);
         StreamSinks sinks;
         if (vertices || mMesh)
-            sinks.vertices = [&](const std::vector<IsoVertex>& v) {
+            sinks.vertices = [&](const IsoVertex* v, std::size_t n) {
                 const auto w0 = Clock::now();
-                if (vertices) vertices->write(v.data(), v.size());
-                if (verticesVtp) verticesVtp->writePoints(v.data(), v.size());
-                if (mMesh) mMesh->write(v.data(), v.size());
+                if (vertices) vertices->write(v, n);
+                if (verticesVtp) verticesVtp->writePoints(v, n);
+                if (mMesh) mMesh->write(v, n);
                 mWriteSeconds += since(w0);
             };
         if (gradients)

@@ -260,7 +260,9 @@ public:
         mNearByPlane.assign(static_cast<std::size_t>(mGeom.dims.z), {});
         mChunkCounts.assign(static_cast<std::size_t>(chunks), {});
         mSeconds.assign(mLayout.stages.size() + 1, 0.0);
-        mVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
+        mTileVertices.assign(static_cast<std::size_t>(kChunksInFlight), {});
+        mFeatureTiles.assign(static_cast<std::size_t>(kChunksInFlight), {});
+        mFeatureChunks.assign(static_cast<std::size_t>(kChunksInFlight), {});
         runGraph(chunks, lastOffset);
         finishResults(chunks);
     }
@@ -610,55 +612,68 @@ private:
         mSinks.gradients({mine.lo + base, mine.hi + base}, g.data()->data(), r.data());
     }
 
+    /// The feature stage of chunk k: each tile's vertices into its own list of the chunk's
+    /// slot (kChunksInFlight slots, so the collect node reads chunk k's while the next chunk
+    /// fills the other). The lists keep their memory from chunk to chunk: it is not faulted
+    /// in again.
     void features(Index k) {
-        std::vector<IsoVertex>& out = mVertices[static_cast<std::size_t>(k % kChunksInFlight)];
-        out.clear();
+        const std::size_t slot = static_cast<std::size_t>(k % kChunksInFlight);
         const Box cubes = mGeom.cubeBox();
-        const Box chunk = owned(chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi));
-        const std::vector<Box> t = tiles(chunk, mBrick.x, mBrick.y);
-        // Per-tile vertex lists kept from chunk to chunk: their memory is reused, not faulted
-        // in again.
-        if (mTileVertices.size() < t.size()) mTileVertices.resize(t.size());
+        const Box chunk = mFeatureChunks[slot] = owned(chunkBox(k, mBrick.z, mLayout.featureOffset, cubes.hi.z, cubes.hi));
+        const std::vector<Box>& t = mFeatureTiles[slot] = tiles(chunk, mBrick.x, mBrick.y);
+        std::vector<std::vector<IsoVertex>>& lists = mTileVertices[slot];
+        if (lists.size() < t.size()) lists.resize(t.size());
         std::vector<FeatureCounts> counts(t.size());
         const BoxView<W> scalars = mScalars.view();
         oneapi::tbb::parallel_for(std::size_t(0), t.size(), [&](std::size_t i) {
             located("feature", t[i], mGeom.indexBase, [&] {
                 if (k == mInjectFailureAtChunk && i == 0)
                     throw IoError("injected failure (testing aid --inject-failure)");
-                mTileVertices[i].clear();
+                lists[i].clear();
                 appendIsoVertices(scalars, mMarkBits, mGeom, t[i], mParams.isovalue,
-                                  mParams.features, counts[i], mTileVertices[i], rowFlags());
+                                  mParams.features, counts[i], lists[i], rowFlags());
             });
         });
-        std::size_t total = 0;
-        for (std::size_t i = 0; i < t.size(); ++i) {
-            total += mTileVertices[i].size();
-            mChunkCounts[static_cast<std::size_t>(k)] += counts[i];
-        }
-        out.reserve(total);
-        mergeInCubeOrder(t, chunk, out);
+        for (std::size_t i = 0; i < t.size(); ++i) mChunkCounts[static_cast<std::size_t>(k)] += counts[i];
     }
 
-    /// Global output order is cube order (z, y, x), whatever the tiling. Each tile's vertices
-    /// are in that order and the tiles come in (y, x) order, so a row of cubes (z, y) is the
-    /// same row of each tile of its band of tiles, taken in x order.
-    void mergeInCubeOrder(const std::vector<Box>& t, const Box& chunk, std::vector<IsoVertex>& out) {
+    /// The vertices of the chunk in `slot` in global cube order (z, y, x), whatever the tiling,
+    /// as runs f(first, count) of the tiles' lists. Each tile's vertices are in that order and
+    /// the tiles come in (y, x) order, so a row of cubes (z, y) is the same row of each tile
+    /// of its band of tiles, taken in x order; runs that follow each other in memory are joined
+    /// (tiles of whole x rows: one run per tile and plane).
+    template <class F>
+    void inCubeOrder(std::size_t slot, F&& f) const {
+        const std::vector<Box>& t = mFeatureTiles[slot];
+        const std::vector<std::vector<IsoVertex>>& lists = mTileVertices[slot];
+        const Box& chunk = mFeatureChunks[slot];
         std::vector<std::size_t> next(t.size(), 0);
         const Index3& base = mGeom.indexBase;  // vertices carry the reported grid's cubes
+        const IsoVertex* run = nullptr;
+        std::size_t runSize = 0;
         for (Index z = chunk.lo.z; z < chunk.hi.z; ++z)
             for (std::size_t band = 0; band < t.size();) {
                 std::size_t bandEnd = band;
                 while (bandEnd < t.size() && t[bandEnd].lo.y == t[band].lo.y) ++bandEnd;
                 for (Index y = t[band].lo.y; y < t[band].hi.y; ++y)
                     for (std::size_t i = band; i < bandEnd; ++i) {
-                        const std::vector<IsoVertex>& v = mTileVertices[i];
-                        while (next[i] < v.size() && v[next[i]].cube.z == z + base.z &&
-                               v[next[i]].cube.y == y + base.y)
-                            out.push_back(v[next[i]++]);
+                        const std::vector<IsoVertex>& v = lists[i];
+                        const std::size_t from = next[i];
+                        while (next[i] < v.size() && v[next[i]].cube.z == z + base.z && v[next[i]].cube.y == y + base.y)
+                            ++next[i];
+                        if (next[i] == from) continue;
+                        if (run && run + runSize == v.data() + from) {
+                            runSize += next[i] - from;
+                            continue;
+                        }
+                        if (runSize > 0) f(run, runSize);
+                        run = v.data() + from;
+                        runSize = next[i] - from;
                     }
                 band = bandEnd;
             }
-        for (std::size_t i = 0; i < t.size(); ++i) SHARPCT_ASSERT(next[i] == mTileVertices[i].size());
+        if (runSize > 0) f(run, runSize);
+        for (std::size_t i = 0; i < t.size(); ++i) SHARPCT_ASSERT(next[i] == lists[i].size());
     }
 
     /// The per-chunk sparsify node: stream the vertices out and keep the sharp candidates for
@@ -666,10 +681,11 @@ private:
     /// depends on better candidates in neighbouring chunks.)
     void collect(Index k) {
         if (mLayout.singlePass) return;
-        const std::vector<IsoVertex>& vertices = mVertices[static_cast<std::size_t>(k % kChunksInFlight)];
-        if (mSinks.vertices) mSinks.vertices(vertices);
-        for (const IsoVertex& v : vertices)
-            if (v.type != VertexType::Smooth) mCandidates.push_back(v);
+        inCubeOrder(static_cast<std::size_t>(k % kChunksInFlight), [&](const IsoVertex* v, std::size_t n) {
+            if (mSinks.vertices) mSinks.vertices(v, n);
+            for (std::size_t i = 0; i < n; ++i)
+                if (v[i].type != VertexType::Smooth) mCandidates.push_back(v[i]);
+        });
     }
 
     io::VolumeReader& mReader;
@@ -691,8 +707,10 @@ private:
     MarkBits mMarkBits;                          // the final marks as bits, for the selection
     std::vector<BoxArray<std::uint8_t>> mMarks;  // FINDRELIABLE, then each EXTEND iteration
     BoxArray<Vec3f> mBaselineGradients;          // single-pass baseline only
-    std::vector<std::vector<IsoVertex>> mVertices;  // per chunk in flight: feature -> collect
-    std::vector<std::vector<IsoVertex>> mTileVertices;  // the feature stage's, per tile
+    // Per chunk in flight (feature -> collect): each tile's vertices, the tiles, the chunk's cubes.
+    std::vector<std::vector<std::vector<IsoVertex>>> mTileVertices;
+    std::vector<std::vector<Box>> mFeatureTiles;
+    std::vector<Box> mFeatureChunks;
     std::vector<IsoVertex> mCandidates;
     std::vector<NearIsosurfaceCounts> mNearByPlane;  // per vertex plane (a checkpoint takes a prefix)
     std::vector<FeatureCounts> mChunkCounts;         // per feature-stage chunk
@@ -784,8 +802,8 @@ public:
     ColumnVertices& operator=(const ColumnVertices&) = delete;
 
     const Box& own() const { return mOwn; }
-    void write(const std::vector<IsoVertex>& v) {
-        if (!v.empty() && std::fwrite(v.data(), sizeof(IsoVertex), v.size(), mFile) != v.size())
+    void write(const IsoVertex* v, std::size_t n) {
+        if (n > 0 && std::fwrite(v, sizeof(IsoVertex), n, mFile) != n)
             throw IoError("column scratch file: cannot write (disk full?)");
     }
     void rewind() {
@@ -851,7 +869,7 @@ StreamResult detail::runStreamingColumns(const std::function<std::unique_ptr<io:
             auto col = std::make_unique<ColumnVertices>(scratchDir, own);
             StreamSinks s;
             s.gradients = sinks.gradients;  // boxes in the reported grid's indices already
-            if (sinks.vertices) s.vertices = [&c = *col](const std::vector<IsoVertex>& v) { c.write(v); };
+            if (sinks.vertices) s.vertices = [&c = *col](const IsoVertex* v, std::size_t count) { c.write(v, count); };
             StreamResult r = runStreaming(*reader, params, o, s, hooks);
             candidates.insert(candidates.end(), r.features.begin(), r.features.end());
             total.counts += r.counts;
@@ -886,7 +904,7 @@ StreamResult detail::runStreamingColumns(const std::function<std::unique_ptr<io:
                 row.clear();
                 for (Index y = cols[band]->own().lo.y; y < cols[band]->own().hi.y; ++y)
                     for (std::size_t i = band; i < end; ++i) cols[i]->takeRow(y + base.y, z + base.z, row);
-                if (!row.empty()) sinks.vertices(row);
+                if (!row.empty()) sinks.vertices(row.data(), row.size());
                 band = end;
             }
         }

@@ -49,9 +49,7 @@ Streamed stream(const Volume& v, const Parameters& p, Index3 brick, int threads)
     s.reliable.assign(static_cast<std::size_t>(g.vertexCount()), 7);
     Index nextZ = 0;
     StreamSinks sinks;
-    sinks.vertices = [&](const std::vector<IsoVertex>& c) {
-        s.vertices.insert(s.vertices.end(), c.begin(), c.end());
-    };
+    sinks.vertices = [&](const IsoVertex* c, std::size_t n) { s.vertices.insert(s.vertices.end(), c, c + n); };
     sinks.gradients = [&](const Box& b, const float* grad, const std::uint8_t* rel) {
         EXPECT_EQ(b.lo.z, nextZ);  // z order, no gaps
         EXPECT_EQ(b.size().x, g.dims.x);
@@ -197,11 +195,19 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
     o.brick = {16, 16, 16};
     detail::EngineHooks hooks;
     hooks.injectFailureAtChunk = 2;
-    int delivered = 0;
+    // Chunks 0 and 1 hold cube planes below 2 * 16 (their planes less the feature stage's
+    // offset); the cube's surface reaches beyond (checked by a run without the failure).
+    Index highestPlane = -1;
     StreamSinks sinks;
-    sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
+    sinks.vertices = [&](const IsoVertex* v, std::size_t n) {
+        for (std::size_t i = 0; i < n; ++i) highestPlane = std::max(highestPlane, v[i].cube.z);
+    };
+    detail::runStreaming(reader, parametersFor(f), o, sinks, {});
+    EXPECT_GE(highestPlane, 32);
+    highestPlane = -1;
+    io::MemoryReader again(f.scalar);
     try {
-        detail::runStreaming(reader, parametersFor(f), o, sinks, hooks);
+        detail::runStreaming(again, parametersFor(f), o, sinks, hooks);
         FAIL() << "expected IoError";
     } catch (const IoError& e) {
         EXPECT_NE(std::string(e.what()).find("feature stage, brick x[0,16) y[0,16) z["),
@@ -209,7 +215,7 @@ TEST(Stream, InjectedFailureNamesTheBrick) {
             << e.what();
         EXPECT_NE(std::string(e.what()).find("injected failure"), std::string::npos);
     }
-    EXPECT_LE(delivered, 2);  // nothing after the failing chunk
+    EXPECT_LT(highestPlane, 32);  // nothing after the failing chunk
 }
 
 TEST(Stream, AnInterrupterStopsTheRunAfterTheChunkItAnswersTrue) {
@@ -217,23 +223,34 @@ TEST(Stream, AnInterrupterStopsTheRunAfterTheChunkItAnswersTrue) {
     spec.dims = {40, 40, 60};
     const SynthField f = synthesize(spec);
     io::MemoryReader reader(f.scalar);
-    struct StopAtThird final : Interrupter {
+    struct StopAtFifth final : Interrupter {  // the first chunks' planes lie before the cube
         std::vector<double> asked;
         bool wasInterrupted(double done) override {
             asked.push_back(done);
-            return asked.size() == 3;
+            return asked.size() == 5;
         }
     } stop;
     StreamOptions o;
     o.brick = {16, 16, 8};
     o.interrupter = &stop;
-    int delivered = 0;
+    std::vector<IsoVertex> delivered;
     StreamSinks sinks;
-    sinks.vertices = [&](const std::vector<IsoVertex>&) { ++delivered; };
+    sinks.vertices = [&](const IsoVertex* v, std::size_t n) { delivered.insert(delivered.end(), v, v + n); };
     EXPECT_THROW(runStreaming(reader, parametersFor(f), o, sinks), Cancelled);
-    ASSERT_EQ(stop.asked.size(), 3u);  // asked once per chunk, never again after true
-    EXPECT_LT(stop.asked[2], 1.0);
-    EXPECT_EQ(delivered, 3);
+    ASSERT_EQ(stop.asked.size(), 5u);  // asked once per chunk, never again after true
+    EXPECT_LT(stop.asked[4], 1.0);
+    // What the five chunks delivered: the whole run's vertices below a cube plane that lies
+    // within them (below 5 * 8), and nothing after.
+    const std::vector<IsoVertex> stopped = std::move(delivered);
+    delivered.clear();
+    o.interrupter = nullptr;
+    io::MemoryReader again(f.scalar);
+    runStreaming(again, parametersFor(f), o, sinks);
+    ASSERT_FALSE(stopped.empty());
+    ASSERT_LT(stopped.size(), delivered.size());
+    EXPECT_LT(stopped.back().cube.z, 40);
+    EXPECT_NE(delivered[stopped.size()].cube.z, stopped.back().cube.z);  // whole planes
+    for (std::size_t i = 0; i < stopped.size(); ++i) ASSERT_EQ(stopped[i].cube, delivered[i].cube) << i;
     // Never true: told the phases, every chunk asked with the share of planes the last stage
     // has finished (none after the first chunk, whose planes lie before the grid), the last at 1.
     struct Never final : Interrupter {

@@ -80,8 +80,9 @@ struct StreamOptions {
 
 /// Where results go as chunks complete (called from one thread at a time, in order).
 struct StreamSinks {
-    /// A chunk's isosurface vertices, in global cube order.
-    std::function<void(const std::vector<IsoVertex>&)> vertices;
+    /// A run of isosurface vertices (first, count), following the earlier runs in global cube
+    /// order; a chunk's vertices come in one or more runs (none where it has none).
+    std::function<void(const IsoVertex*, std::size_t)> vertices;
     /// Central-difference gradients (box.count()*3 floats) and RELIGRAD marks of a z-slab box
     /// (in the reported grid's indices: the reader's plus GridGeometry::indexBase).
     std::function<void(const Box&, const float*, const std::uint8_t*)> gradients;

@@ -7,6 +7,7 @@
 
 #include "record_file.hpp"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -30,6 +31,7 @@ namespace {
 
 constexpr std::size_t kPlyMeshVertexBytes = 13, kPlyFaceBytes = 13, kStlTriangleBytes = 50;
 constexpr std::size_t kStlHeaderBytes = 80;
+constexpr std::size_t kVerticesPerBlock = 1024;
 
 std::string countField() { return std::string(static_cast<std::size_t>(kPlyCountDigits), '0'); }
 
@@ -91,6 +93,13 @@ std::uint64_t MeshWriter::vertexCount() const { return mBuilder.vertexCount(); }
 
 void MeshWriter::write(const IsoVertex* vertices, std::size_t n) {
     if (!mOut && !mVtp) throw std::logic_error("MeshWriter::write after close() of '" + mPath.string() + "'");
+    // A block of vertices at a time: their triangles stay few (cache-resident, no vector
+    // growth into fresh pages however many vertices a chunk brings); the files' order is the
+    // same (vertices and triangles go to separate streams).
+    for (std::size_t i = 0; i < n; i += kVerticesPerBlock) writeBlock(vertices + i, std::min(kVerticesPerBlock, n - i));
+}
+
+void MeshWriter::writeBlock(const IsoVertex* vertices, std::size_t n) {
     mPending.clear();
     mBuilder.add(vertices, n, mPending);
     if (mVtp) {

@@ -85,6 +85,7 @@ public:
 
 private:
     using File = detail::RecordFile;
+    void writeBlock(const IsoVertex* vertices, std::size_t n);
     void writePlyVertices(const IsoVertex* vertices, std::size_t n);
     void writeTriangles();
     void finishPly();
