@@ -232,6 +232,7 @@ private:
     const Vec3d mHalfCubeMm;
     const double mOwnToleranceMm;
     const bool mMeshComponents;
+    const Vec3d mWorldOrigin;  // worldFromGrid of grid point 0 (the normals' world map subtracts it)
 };
 
 template <class T>
@@ -247,7 +248,8 @@ TileVertices<T>::TileVertices(const BoxView<T>& scalars, const MarkBits& marks, 
       mMaxDistance2(mCone.maxDistanceMm * mCone.maxDistanceMm),
       mHalfCubeMm{0.5 * geom.spacingMm[0], 0.5 * geom.spacingMm[1], 0.5 * geom.spacingMm[2]},
       mOwnToleranceMm(kMeshOwnPlaneVoxels * std::min({geom.spacingMm[0], geom.spacingMm[1], geom.spacingMm[2]})),
-      mMeshComponents(params.smoothVertices && params.meshComponents) {
+      mMeshComponents(params.smoothVertices && params.meshComponents),
+      mWorldOrigin(geom.worldFromGrid({0.0, 0.0, 0.0})) {
     const Index side = 2 * params.select.regionRadius + 2;
     while (mTableSide < side) mTableSide *= 2;
     mMask = mTableSide - 1;
@@ -506,9 +508,8 @@ template <class T>
 inline void TileVertices<T>::setMeshPlacement(IsoVertex& v, const Index3& cg, const MeshPlacement& m) const {
     const Vec3d& sp = mGeom.spacingMm;
     v.meshType = m.type;
-    const Vec3d o = mGeom.worldFromGrid({0.0, 0.0, 0.0});
     const Vec3d n = mGeom.worldFromGrid({m.normal[0] / sp[0], m.normal[1] / sp[1], m.normal[2] / sp[2]});
-    for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - o[d]);
+    for (int d = 0; d < 3; ++d) v.meshNormal[d] = static_cast<float>(n[d] - mWorldOrigin[d]);
     v.meshPositionMm = mGeom.worldFromGrid({static_cast<double>(cg.x) + 0.5 + m.x[0] / sp[0],
                                             static_cast<double>(cg.y) + 0.5 + m.x[1] / sp[1],
                                             static_cast<double>(cg.z) + 0.5 + m.x[2] / sp[2]});

@@ -74,6 +74,7 @@ const char* meshFileName(MeshFormat format) {
 MeshWriter::MeshWriter(const fs::path& path, MeshFormat format, const GridGeometry& geometry,
                        const std::string& comment)
     : mPath(path), mFormat(format), mBuilder(geometry) {
+    mPending.reserve(4 * kVerticesPerBlock);  // about two triangles a vertex (one quad), up to six
     if (format == MeshFormat::Vtp) {
         mVtp = std::make_unique<VtpWriter>(path, VtpWriter::Kind::Mesh);
         return;
