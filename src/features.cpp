@@ -458,7 +458,8 @@ void TileVertices<T>::pushSolved(Cube& k, const VertexSolve& solve) {
         far = far || u < -mParams.farLimitCubes || u > 1.0 + mParams.farLimitCubes;
     }
     if (mPlanes.empty() || far) {
-        ++(mPlanes.empty() ? mCounts.fallbackNoGradient : mCounts.fallbackFar);
+        if (mPlanes.empty()) ++mCounts.fallbackNoGradient;  // no gradient selected: q
+        else ++mCounts.fallbackFar;                         // the solution too far: q
         v.fallback = true;
         x = k.q;
         type = 1;
