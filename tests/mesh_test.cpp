@@ -132,16 +132,22 @@ Orientation orientationOf(const std::vector<MeshTriangle>& triangles, Gradient g
     return o;
 }
 
-Volume sphereVolume(Index n, double radius, const Vec3d& centre) {
+/// The float field f(x) on an n^3 grid of 1 mm (x the vertex's position).
+template <class Field>
+Volume fieldVolume(Index n, Field&& f) {
     GridGeometry g;
     g.dims = {n, n, n};
     Volume v(g, ScalarType::Float32);
     float* s = v.data<float>();
     forEach(g.vertexBox(), [&](const Index3& p) {
         const Vec3d x{static_cast<double>(p.x), static_cast<double>(p.y), static_cast<double>(p.z)};
-        s[g.linearVertex(p)] = static_cast<float>(norm(sub(x, centre)) - radius);
+        s[g.linearVertex(p)] = static_cast<float>(f(x));
     });
     return v;
+}
+
+Volume sphereVolume(Index n, double radius, const Vec3d& centre) {
+    return fieldVolume(n, [&](const Vec3d& x) { return norm(sub(x, centre)) - radius; });
 }
 
 // ------------------------------------------------------------------------------------------
@@ -359,15 +365,7 @@ TEST(Mesh, ASphereIsClosedManifoldGenusZeroAndFacesOutward) {
 
 /// Two balls of radius r (a distance field, min over the two), on an n^3 grid of 1 mm.
 Volume twoBallsVolume(Index n, const Vec3d& c0, const Vec3d& c1, double r) {
-    GridGeometry g;
-    g.dims = {n, n, n};
-    Volume v(g, ScalarType::Float32);
-    float* s = v.data<float>();
-    forEach(g.vertexBox(), [&](const Index3& p) {
-        const Vec3d x{static_cast<double>(p.x), static_cast<double>(p.y), static_cast<double>(p.z)};
-        s[g.linearVertex(p)] = static_cast<float>(std::min(norm(sub(x, c0)), norm(sub(x, c1))) - r);
-    });
-    return v;
+    return fieldVolume(n, [&](const Vec3d& x) { return std::min(norm(sub(x, c0)), norm(sub(x, c1))) - r; });
 }
 
 /// The mesh of hand-made configurations, unsmoothed (smoothing would change their samples).
