@@ -56,7 +56,8 @@ double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample
 
 Vec3d chooseSmoothing(const SampledPlanes& sample, double resampleZFactor) {
     if (linearProfile(sample)) return {0.0, 0.0, 0.0};
-    if (resampleZFactor > 1.0) return {kSmoothingResampledVoxels, kSmoothingResampledVoxels, kSmoothingResampledVoxels};
+    constexpr double r = kSmoothingResampledVoxels;
+    if (resampleZFactor > 1.0) return {r, r, r};
     return Parameters().smoothSigmaVoxels;
 }
 
