@@ -54,19 +54,23 @@ struct Mesh {
     GridGeometry geometry;
 };
 
-/// The in-core pipeline's vertices (every active cube's) and their mesh, with the job's
-/// default smoothing for the volume.
-Mesh meshOf(const Volume& volume, double isovalue) {
+/// The in-core pipeline's vertices (every active cube's) and their mesh, smoothed so.
+Mesh meshWithSmoothing(const Volume& volume, double isovalue, const Vec3d& smoothing) {
     Parameters p;
     p.isovalue = isovalue;
     p.minGradient = 1e-3;
-    p.smoothSigmaVoxels = chooseSmoothing(samplePlanes(volume, isovalue));
+    p.smoothSigmaVoxels = smoothing;
     p.features.meshComponents = true;
     Mesh m;
     m.vertices = runInCore(volume, p).vertices;
     m.geometry = volume.geometry();
     m.triangles = buildMesh(m.vertices, m.geometry);
     return m;
+}
+
+/// ... with the job's default smoothing for the volume.
+Mesh meshOf(const Volume& volume, double isovalue) {
+    return meshWithSmoothing(volume, isovalue, chooseSmoothing(samplePlanes(volume, isovalue)));
 }
 
 /// Edges and their use: each undirected edge's triangle count, and whether its two uses run
@@ -369,18 +373,7 @@ Volume twoBallsVolume(Index n, const Vec3d& c0, const Vec3d& c1, double r) {
 }
 
 /// The mesh of hand-made configurations, unsmoothed (smoothing would change their samples).
-Mesh rawMeshOf(const Volume& volume) {
-    Parameters p;
-    p.isovalue = 0.0;
-    p.minGradient = 1e-3;
-    p.smoothSigmaVoxels = {0.0, 0.0, 0.0};
-    p.features.meshComponents = true;
-    Mesh m;
-    m.vertices = runInCore(volume, p).vertices;
-    m.geometry = volume.geometry();
-    m.triangles = buildMesh(m.vertices, m.geometry);
-    return m;
-}
+Mesh rawMeshOf(const Volume& volume) { return meshWithSmoothing(volume, 0.0, {0.0, 0.0, 0.0}); }
 
 Index meshOnlyRecords(const std::vector<IsoVertex>& vertices) {
     return std::count_if(vertices.begin(), vertices.end(), [](const IsoVertex& v) { return v.meshOnly(); });
