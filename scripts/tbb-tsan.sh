@@ -21,13 +21,16 @@ mkdir -p "$root"
 cd "$root"
 rm -rf src
 if ! apt-get source --download-only "$package=$version" >/dev/null 2>&1; then
-  # No deb-src entry: add one for the suites the binary entries name, then fetch again.
+  # No deb-src entry: add one beside the first binary entry, for the same mirror and suites.
   echo "sharpct: adding a deb-src entry to fetch $package $version" >&2
-  sources=/etc/apt/sources.list.d/sharpct-deb-src.sources
-  suites="$(grep -h '^Suites:' /etc/apt/sources.list.d/*.sources 2>/dev/null | head -1 | cut -d: -f2 || true)"
-  [ -n "$suites" ] || suites=" $(. /etc/os-release && echo "$VERSION_CODENAME")"
-  printf 'Types: deb-src\nURIs: http://deb.debian.org/debian\nSuites:%s\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
-    "$suites" | $SUDO tee "$sources" >/dev/null
+  first="$(awk 'BEGIN { RS = "" } /(^|\n)Types:[^\n]*deb/ { print; exit }' /etc/apt/sources.list.d/*.sources 2>/dev/null || true)"
+  if [ -n "$first" ]; then
+    printf '%s\n' "$first" | grep -v '^#' | sed 's/^Types:.*/Types: deb-src/' \
+      | $SUDO tee /etc/apt/sources.list.d/sharpct-deb-src.sources >/dev/null
+  else
+    grep -h '^deb ' /etc/apt/sources.list | head -1 | sed 's/^deb /deb-src /' \
+      | $SUDO tee /etc/apt/sources.list.d/sharpct-deb-src.list >/dev/null
+  fi
   $SUDO apt-get update -qq
   apt-get source --download-only "$package=$version" >/dev/null
 fi
