@@ -533,6 +533,10 @@ private:
             j["smoothing"]["profile_curvature"] = sample->profileCurvature;
             j["smoothing"]["profile_points"] = sample->profilePoints;
         }
+        if (sample && sample->blurPoints > 0)  // what the z sharpening's amount came from
+            j["slice_blur"] = {{"sigma_xy_mm", sample->blurSigmaXY},
+                               {"sigma_z_mm", sample->blurSigmaZ},
+                               {"points", sample->blurPoints}};
         if (sample && !mOptions.minGradient)  // where the default minimum gradient came from
             j["min_gradient_sample"] = {{"planes", rangeSamplePlanes(geom().dims.z).size()},
                                         {"range", {sample->minValue, sample->maxValue}}};

@@ -46,7 +46,7 @@ Parameters::Parameters() {
     smoothSigmaVoxels = {0.6, 0.6, 0.6};
     resampleZ = true;
     sharpenZSigma = 0.8;
-    sharpenZAmount = 0.6;
+    sharpenZAmount = kSharpenZFromData;
     reliable.model = ReliabilityModel::Curvature;
     reliable.curvatureRadiusVoxels = 10.0;
     reliable.alpha0Deg = 2.0;

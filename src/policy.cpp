@@ -61,6 +61,14 @@ Vec3d chooseSmoothing(const SampledPlanes& sample, double resampleZFactor) {
     return Parameters().smoothSigmaVoxels;
 }
 
+double chooseSharpenZAmount(const SampledPlanes& sample, const GridGeometry& geometry, double sigmaSlices) {
+    if (sample.blurPoints == 0 || !(sigmaSlices > 0.0)) return kSharpenZUnmeasured;
+    const double extra = sample.blurSigmaZ * sample.blurSigmaZ - sample.blurSigmaXY * sample.blurSigmaXY;
+    if (!(extra > 0.0)) return 0.0;
+    const double slices = std::sqrt(extra) / (geometry.spacingMm[2] * sigmaSlices);
+    return std::min(kSharpenZMaxAmount, slices * slices);
+}
+
 void validateParameters(const Parameters& p) {
     auto angle = [](const char* name, double v) {
         if (!(v > 0.0 && v < 90.0))
@@ -94,7 +102,9 @@ void validateParameters(const Parameters& p) {
         throw ValueError("--edge-gap-spread must be in [0, 100]");
     if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
         throw ValueError("--corner-threshold must be in [0, 1)");
-    if (!(p.sharpenZSigma >= 0.0 && p.sharpenZSigma <= 5.0) || !(p.sharpenZAmount >= 0.0 && p.sharpenZAmount <= 3.0))
+    const bool fromData = p.sharpenZAmount == kSharpenZFromData;
+    if (!(p.sharpenZSigma >= 0.0 && p.sharpenZSigma <= 5.0) ||
+        !(fromData || (p.sharpenZAmount >= 0.0 && p.sharpenZAmount <= 3.0)))
         throw ValueError("--sharpen-z: SIGMA must be in [0, 5] slices and AMOUNT in [0, 3]");
     if (!(p.sparsify.minDistanceVoxels >= 0.0) || !std::isfinite(p.sparsify.minDistanceVoxels))
         throw ValueError("--sparsify-distance must be >= 0");
@@ -160,20 +170,24 @@ void readStatistics(RunPlan& p, io::VolumeReader& header, const VolumeOpener& op
     stopIfInterrupted(rq, "the statistics pass");
 }
 
-/// Steps 4 and 5: the sample planes where a default needs them, and the z resampling.
-void sampleAndResample(RunPlan& p, const VolumeOpener& openInput, const RunRequest& rq, const io::ZSharpen& sharpen) {
+/// Steps 4 and 5: the sample planes where a default needs them (with the slices' blur where
+/// z may be resampled and sharpened by it), and the z resampling.
+void sampleAndResample(RunPlan& p, const VolumeOpener& openInput, const RunRequest& rq, io::ZSharpen& sharpen) {
     const bool mayResample = rq.params.resampleZ && io::isotropicZFactor(p.info.geometry) > 1.0;
+    const bool blur = mayResample && sharpen.amount == kSharpenZFromData;
     if (!rq.minGradient || !rq.smoothSigmaVoxels || mayResample) {
         if (rq.inCore) {
-            p.sample = samplePlanes(p.volume, p.isovalue.value);
+            p.sample = samplePlanes(p.volume, p.isovalue.value, blur);
         } else {
             std::uint64_t bytes = 0;
-            p.sample = samplePlanes(openInput, readByOffset(p.input) && rq.threads > 1, p.isovalue.value, bytes);
+            p.sample = samplePlanes(openInput, readByOffset(p.input) && rq.threads > 1, p.isovalue.value, bytes, blur);
             p.bytesRead += bytes;
         }
     }
     stopIfInterrupted(rq, "the sample planes");
     const double factor = mayResample ? chooseResampleZ(p.info.geometry, *p.sample) : 1.0;
+    if (sharpen.amount == kSharpenZFromData)
+        sharpen.amount = factor > 1.0 ? chooseSharpenZAmount(*p.sample, p.info.geometry, sharpen.sigma) : 0.0;
     if (factor <= 1.0) return;
     p.resampleZFactor = factor;  // later readers read the resampled planes
     if (rq.inCore)
@@ -182,13 +196,14 @@ void sampleAndResample(RunPlan& p, const VolumeOpener& openInput, const RunReque
 }
 
 /// Step 6: the parameters on the grid worked on, checked.
-void resolveParameters(RunPlan& p, const RunRequest& rq) {
+void resolveParameters(RunPlan& p, const RunRequest& rq, const io::ZSharpen& sharpen) {
     Parameters& params = p.params;
     params = rq.params;
     params.isovalue = p.isovalue.value;
     params.minGradient = rq.minGradient ? *rq.minGradient
                                         : defaultMinGradient(p.sample->minValue, p.sample->maxValue, p.info.geometry);
     params.smoothSigmaVoxels = rq.smoothSigmaVoxels ? *rq.smoothSigmaVoxels : chooseSmoothing(*p.sample, p.resampleZFactor);
+    params.sharpenZAmount = sharpen.amount;
     params.threads = rq.threads;
     validateParameters(params);
 }
@@ -213,7 +228,7 @@ RunPlan prepareRun(const VolumeOpener& openInput, const RunRequest& rq) {
                                               p.stats.maxValue, p.stats.iso50)
                              : chooseIsovalue(name, p.input.isovalueHint, rq.isovalue, -kInf, kInf, 0.0);
     sampleAndResample(p, openInput, rq, p.mSharpen);
-    resolveParameters(p, rq);
+    resolveParameters(p, rq, p.mSharpen);
     p.statsSeconds = since(t0);
     return p;
 }

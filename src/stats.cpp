@@ -11,6 +11,7 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -565,6 +566,86 @@ void profiles(const T* plane, Index nx, Index ny, double iso, PlaneProfiles& out
     }
 }
 
+/// What one plane pair gives SampledPlanes' axis blur: n_z^2 and sigma_n^2 (mm^2) of its
+/// samples (see the field's comment).
+struct BlurSamples {
+    std::vector<float> nz2, sigma2;
+    void append(const BlurSamples& o) {
+        nz2.insert(nz2.end(), o.nz2.begin(), o.nz2.end());
+        sigma2.insert(sigma2.end(), o.sigma2.begin(), o.sigma2.end());
+    }
+};
+
+/// Phi^-1(u) for u in [0.04, 0.96] (|t| < 1.76) by Newton's method from 0: Phi is concave
+/// on the root's side, so the steps approach it monotonically; eight reach double precision.
+double inverseNormal(double u) {
+    double t = 0.0;
+    for (int k = 0; k < 8; ++k)
+        t -= (0.5 * std::erfc(-t * 0.7071067811865476) - u) / (0.3989422804014327 * std::exp(-0.5 * t * t));
+    return t;
+}
+
+/// t = Phi^-1(u) of one row's samples between the levels lo and hi, NaN outside [0.04, 0.96].
+template <class T>
+void rowOfT(const T* f, Index nx, double lo, double hi, std::vector<double>& t) {
+    for (Index x = 0; x < nx; ++x) {
+        const double u = (static_cast<double>(f[x]) - lo) / (hi - lo);
+        t[static_cast<std::size_t>(x)] = u >= 0.04 && u <= 0.96 ? inverseNormal(u) : std::nan("");
+    }
+}
+
+/// The blur samples of `plane` (every kProfileLineStep-th row) with its next row and the
+/// same row of `next`, the plane after it; levels from some 16 384 samples of the plane.
+template <class T>
+void blurSamples(const T* plane, const T* next, Index nx, Index ny, const Vec3d& h, double iso, BlurSamples& out) {
+    std::vector<float> below, above;
+    const auto size = static_cast<std::size_t>(nx * ny);
+    for (std::size_t i = 0; i < size; i += std::max<std::size_t>(1, size / 16384))
+        (static_cast<double>(plane[i]) < iso ? below : above).push_back(static_cast<float>(plane[i]));
+    if (below.size() < 64 || above.size() < 64) return;
+    const double lo = medianOf(below), hi = medianOf(above);
+    if (!(hi > lo)) return;
+    std::vector<double> t0(static_cast<std::size_t>(nx)), t1(t0.size()), tz(t0.size());
+    for (Index y = 0; y + 1 < ny; y += kProfileLineStep) {
+        rowOfT(plane + y * nx, nx, lo, hi, t0);
+        rowOfT(plane + (y + 1) * nx, nx, lo, hi, t1);
+        rowOfT(next + y * nx, nx, lo, hi, tz);
+        for (std::size_t x = 0; x + 1 < t0.size(); ++x) {
+            const double sx = (t0[x + 1] - t0[x]) / h[0], sy = (t1[x] - t0[x]) / h[1], sz = (tz[x] - t0[x]) / h[2];
+            const double s2 = sx * sx + sy * sy + sz * sz;
+            if (!(s2 > 0.0)) continue;  // NaN: a sample out of the levels' range
+            out.nz2.push_back(static_cast<float>(sz * sz / s2));
+            out.sigma2.push_back(static_cast<float>(1.0 / s2));
+        }
+    }
+}
+
+/// Fits sigma_n^2 = (1 - n_z^2) sigma_xy^2 + n_z^2 sigma_z^2 through the medians of five
+/// bins of n_z^2 (bins of at least 64 samples, weighted by their counts), where the bins
+/// used span at least 0.4 of n_z^2 and both sigmas come out positive.
+void fitAxisBlur(BlurSamples& b, SampledPlanes& s) {
+    std::array<std::vector<float>, 5> nz2, sigma2;
+    for (std::size_t i = 0; i < b.nz2.size(); ++i) {
+        const std::size_t k = std::min<std::size_t>(4, static_cast<std::size_t>(b.nz2[i] * 5.0f));
+        nz2[k].push_back(b.nz2[i]);
+        sigma2[k].push_back(b.sigma2[i]);
+    }
+    double w = 0, wx = 0, wy = 0, wxx = 0, wxy = 0, xlo = 1, xhi = 0;
+    for (std::size_t k = 0; k < 5; ++k) {
+        if (nz2[k].size() < 64) continue;
+        const double n = static_cast<double>(nz2[k].size()), x = medianOf(nz2[k]), y = medianOf(sigma2[k]);
+        w += n, wx += n * x, wy += n * y, wxx += n * x * x, wxy += n * x * y;
+        xlo = std::min(xlo, x), xhi = std::max(xhi, x);
+    }
+    if (!(xhi - xlo >= 0.4)) return;
+    const double slope = (w * wxy - wx * wy) / (w * wxx - wx * wx);
+    const double xy = (wy - slope * wx) / w, z = xy + slope;
+    if (!(xy > 0.0 && z > 0.0)) return;
+    s.blurSigmaXY = std::sqrt(xy);
+    s.blurSigmaZ = std::sqrt(z);
+    s.blurPoints = static_cast<Index>(b.nz2.size());
+}
+
 /// Fill the profile fields of `s` from the planes' profiles.
 void summarise(PlaneProfiles& p, SampledPlanes& s) {
     s.profilePoints = static_cast<Index>(p.ratios.size());
@@ -576,40 +657,51 @@ void summarise(PlaneProfiles& p, SampledPlanes& s) {
 }  // namespace
 
 SampledPlanes samplePlanes(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
-                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead) {
+                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead,
+                         bool axisBlur) {
     std::unique_ptr<io::VolumeReader> first = open();
     const io::VolumeInfo info = first->info();
     const Index3 n = info.geometry.dims;
     if (info.geometry.vertexCount() <= 0) throw ValueError("samplePlanes: the volume is empty");
+    axisBlur = axisBlur && isovalue.has_value();
+    // With the axis blur each plane is read with the next one (the last plane alone).
     std::vector<Box> boxes;
-    for (const Index z : rangeSamplePlanes(n.z)) boxes.push_back({{0, 0, z}, {n.x, n.y, z + 1}});
+    for (const Index z : rangeSamplePlanes(n.z))
+        boxes.push_back({{0, 0, z}, {n.x, n.y, axisBlur ? std::min(z + 2, n.z) : z + 1}});
+    const auto planeSize = static_cast<std::size_t>(n.x * n.y);
     bytesRead = 0;
     return visitScalarType(info.type, [&](auto tag) {
         using T = decltype(tag);
         std::mutex guard;
         SampleRange total;
         PlaneProfiles all;
+        BlurSamples blur;
         readBoxesOnThreads<T>(
             std::move(first), open, boxes, parallel,
             [&](const T* p, std::size_t count) {
-                const SampleRange r = sampleMinMax(p, count);
+                const SampleRange r = sampleMinMax(p, planeSize);
                 PlaneProfiles mine;
+                BlurSamples myBlur;
                 if (isovalue) profiles(p, n.x, n.y, *isovalue, mine);
+                if (axisBlur && count == 2 * planeSize)
+                    blurSamples(p, p + planeSize, n.x, n.y, info.geometry.spacingMm, *isovalue, myBlur);
                 const std::lock_guard<std::mutex> lock(guard);
                 total.lo = std::min(total.lo, r.lo);
                 total.hi = std::max(total.hi, r.hi);
                 all.append(mine);
+                blur.append(myBlur);
             },
             bytesRead);
         SampledPlanes s;
         s.minValue = total.lo;
         s.maxValue = total.hi;
         summarise(all, s);
+        fitAxisBlur(blur, s);
         return s;
     });
 }
 
-SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue) {
+SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue, bool axisBlur) {
     if (volume.components() != 1) throw ValueError("samplePlanes: needs a scalar volume");
     if (volume.geometry().vertexCount() <= 0) throw ValueError("samplePlanes: the volume is empty");
     const Index3 n = volume.dims();
@@ -617,6 +709,7 @@ SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue)
         using T = decltype(tag);
         SampleRange total;
         PlaneProfiles all;
+        BlurSamples blur;
         const auto planeSize = static_cast<std::size_t>(n.x * n.y);
         for (const Index z : rangeSamplePlanes(n.z)) {
             const T* plane = volume.data<T>() + static_cast<std::size_t>(z) * planeSize;
@@ -626,12 +719,16 @@ SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue)
                                  "' holds NaN or infinite samples");
             total.lo = std::min(total.lo, r.lo);
             total.hi = std::max(total.hi, r.hi);
-            if (isovalue) profiles(plane, n.x, n.y, *isovalue, all);
+            if (!isovalue) continue;
+            profiles(plane, n.x, n.y, *isovalue, all);
+            if (axisBlur && z + 1 < n.z)
+                blurSamples(plane, plane + planeSize, n.x, n.y, volume.geometry().spacingMm, *isovalue, blur);
         }
         SampledPlanes s;
         s.minValue = total.lo;
         s.maxValue = total.hi;
         summarise(all, s);
+        fitAxisBlur(blur, s);
         return s;
     });
 }

@@ -6,6 +6,7 @@
 
 #include "sharpct/error.hpp"
 #include "sharpct/io/memory_reader.hpp"
+#include "sharpct/policy.hpp"
 
 #include <gtest/gtest.h>
 
@@ -430,4 +431,54 @@ TEST(Stats, SamplePlanesMeasureTheProfileAcrossTheIsosurfaceAndTheNoise) {
     }
     // Without an isovalue only the range.
     EXPECT_EQ(samplePlanes(noisy, std::nullopt).profilePoints, 0);
+}
+
+TEST(Stats, SamplePlanesMeasureTheBlurAcrossPixelsAndAcrossSlices) {
+    // Slices 2.5 times the pixels; two planar steps through the middle, one steep (n_z^2 0.09)
+    // for x < 3.2 mm, one flat (n_z^2 0.8) beyond, each blurred as a PSF of 0.09 mm across
+    // the pixels and 0.21 mm across the slices blurs it: sigma_n^2 = (1 - n_z^2) 0.09^2 +
+    // n_z^2 0.21^2 mm^2.
+    const GridGeometry g{{64, 64, 26}, {0.1, 0.1, 0.25}, {0.0, 0.0, 0.0}};
+    constexpr double sxy = 0.09, sz = 0.21;
+    const std::array<Vec3d, 2> normals{{{0.9, 0.3, 0.3}, {0.3, 0.4, 1.0}}};
+    Volume clean(g, ScalarType::Float32), noisy(g, ScalarType::Float32);
+    std::mt19937 rng(3);
+    std::normal_distribution<double> noise(0.0, 0.015);
+    forEach(g.vertexBox(), [&](const Index3& p) {
+        const Vec3d& m = normals[p.x < 32 ? 0 : 1];
+        const double length = std::sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2]), nz = m[2] / length;
+        const double d = (m[0] * (0.1 * p.x - 3.2) + m[1] * (0.1 * p.y - 3.2) + m[2] * (0.25 * p.z - 3.1)) / length;
+        const double sigma = std::sqrt((1.0 - nz * nz) * sxy * sxy + nz * nz * sz * sz);
+        const double f = 0.5 * std::erfc(-d / (sigma * std::sqrt(2.0)));
+        clean.setValueAt(p, f);
+        noisy.setValueAt(p, f + noise(rng));
+    });
+    const SampledPlanes s = samplePlanes(clean, 0.5, true);
+    EXPECT_GT(s.blurPoints, 1000);
+    EXPECT_NEAR(s.blurSigmaXY, sxy, 0.05 * sxy);
+    EXPECT_NEAR(s.blurSigmaZ, sz, 0.05 * sz);
+    const SampledPlanes n = samplePlanes(noisy, 0.5, true);
+    EXPECT_NEAR(n.blurSigmaXY, sxy, 0.15 * sxy);
+    EXPECT_NEAR(n.blurSigmaZ, sz, 0.15 * sz);
+    // Without the flag nothing is measured; the reader passes measure the same.
+    EXPECT_EQ(samplePlanes(clean, 0.5).blurPoints, 0);
+    for (const bool parallel : {false, true}) {
+        std::uint64_t bytes = 0;
+        const SampledPlanes m =
+            samplePlanes([&] { return std::make_unique<io::MemoryReader>(noisy); }, parallel, 0.5, bytes, true);
+        EXPECT_EQ(m.blurPoints, n.blurPoints);
+        EXPECT_DOUBLE_EQ(m.blurSigmaXY, n.blurSigmaXY);
+        EXPECT_DOUBLE_EQ(m.blurSigmaZ, n.blurSigmaZ);
+    }
+    // The sharpening that undoes the slices' extra blur, b^2 = 0.21^2 - 0.09^2 mm^2: (b / (h_z
+    // sigma))^2 with a mask of sigma 0.8 slice; none for slices no blurrier; the fixed amount
+    // where nothing was measured.
+    SampledPlanes exact;
+    exact.blurPoints = 1000;
+    exact.blurSigmaXY = sxy;
+    exact.blurSigmaZ = sz;
+    EXPECT_NEAR(chooseSharpenZAmount(exact, g, 0.8), (sz * sz - sxy * sxy) / (0.25 * 0.25 * 0.64), 1e-12);
+    exact.blurSigmaZ = 0.08;
+    EXPECT_EQ(chooseSharpenZAmount(exact, g, 0.8), 0.0);
+    EXPECT_EQ(chooseSharpenZAmount(SampledPlanes{}, g, 0.8), kSharpenZUnmeasured);
 }

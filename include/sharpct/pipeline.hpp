@@ -23,6 +23,9 @@ namespace sharpct {
 /// Every parameter of a run. Default-constructed: the method for CT (what measured best on
 /// the phantoms of phantom.hpp, see ARCHITECTURE.md and docs/ct-accuracy.md); paper(): the
 /// paper's exact algorithm with its Section 7 values.
+/// Parameters::sharpenZAmount: chosen by the run from the data.
+constexpr double kSharpenZFromData = -1.0;
+
 struct Parameters {
     /// The CT method: slices coarser than the pixels resampled along z, sharpened along z
     /// first (unsharp mask of 0.8 slices, amount 0.6); Gaussian pre-smoothing of 0.6 voxel
@@ -48,7 +51,9 @@ struct Parameters {
     /// runInCore and runStreaming work on the grid they are given.
     bool resampleZ = false;
     /// With the z resampling, sharpen the slices along z first: an unsharp mask of this
-    /// sigma (slices) and amount (io/resample_z.hpp's ZSharpen; amount 0: off).
+    /// sigma (slices) and amount (io/resample_z.hpp's ZSharpen; amount 0: off;
+    /// kSharpenZFromData: the amount that the slices' measured blur wants, policy.hpp's
+    /// chooseSharpenZAmount).
     double sharpenZSigma = 0.0, sharpenZAmount = 0.0;
     ReliableParams reliable;
     FeatureParams features;

@@ -42,6 +42,16 @@ Vec3d chooseSmoothing(const SampledPlanes& sample, double resampleZFactor = 1.0)
 /// creases).
 double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample);
 
+/// The z sharpening's amount where it is chosen from the data (kSharpenZFromData): the
+/// unsharp mask of `sigmaSlices` that undoes, to first order, the blur the slices carry beyond
+/// the pixels', b^2 = sigma_z^2 - sigma_xy^2 as the sample planes measured it
+/// (SampledPlanes::blurSigmaZ): (b / (h_z sigmaSlices))^2 on the grid as read, at most
+/// kSharpenZMaxAmount, 0 where the slices are no blurrier; kSharpenZUnmeasured where the
+/// blur was not measured (docs/ct-accuracy.md, step 15).
+constexpr double kSharpenZMaxAmount = 2.0;
+constexpr double kSharpenZUnmeasured = 0.6;
+double chooseSharpenZAmount(const SampledPlanes& sample, const GridGeometry& geometry, double sigmaSlices);
+
 /// Check parameter ranges before any work; throws ValueError naming the parameter (by its
 /// command-line option).
 void validateParameters(const Parameters& params);

@@ -129,10 +129,22 @@ struct SampledPlanes {
     /// ratio is how far the noise moves the isosurface, in voxels.
     double noiseSigma = 0.0;
     double isosurfaceStep = 0.0;
+    /// With `axisBlur` (each sample plane is read with the plane after it): how wide the edges
+    /// are across x, y and across z, in mm, as Gaussian sigmas of the scanner's PSF and the
+    /// voxels' partial volume together, sigma_xy for the pixels and sigma_z for the slices
+    /// (0 where not measured; blurPoints samples). A blurred planar step between levels L and
+    /// H samples u = (f - L) / (H - L) = Phi(d / sigma_n) at signed distance d, so
+    /// t = Phi^-1(u) steps by h_a n_a / sigma_n along each axis a: the forward steps of t give
+    /// n / sigma_n without derivatives of the blur. sigma_n^2 = (1 - n_z^2) sigma_xy^2 +
+    /// n_z^2 sigma_z^2 is then fitted to the medians of sigma_n^2 in five bins of n_z^2 (L and
+    /// H: each plane's median below and above the isovalue; samples with u in [0.04, 0.96]).
+    double blurSigmaXY = 0.0, blurSigmaZ = 0.0;
+    Index blurPoints = 0;
 };
 SampledPlanes samplePlanes(const std::function<std::unique_ptr<io::VolumeReader>()>& open,
-                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead);
-SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue);
+                         bool parallel, std::optional<double> isovalue, std::uint64_t& bytesRead,
+                         bool axisBlur = false);
+SampledPlanes samplePlanes(const Volume& volume, std::optional<double> isovalue, bool axisBlur = false);
 
 /// Smallest and largest sample of the rangeSamplePlanes of a volume read through readers from
 /// `open` (one per thread, several threads when `parallel`; readers reject NaN/Inf), or of an

@@ -14,6 +14,7 @@ namespace sharpct::cli {
 
 /// --sharpen-z's text for the parameters' values.
 std::string sharpenText(const Parameters& p) {
+    if (p.sharpenZAmount == kSharpenZFromData) return "auto";
     if (!(p.sharpenZAmount > 0.0)) return "off";
     char text[64];
     char* end = std::to_chars(text, text + 30, p.sharpenZSigma).ptr;
@@ -56,8 +57,9 @@ po::options_description algorithmOptions(const Parameters& p) {
          "auto: where z is coarser than x and y and the field is not linear across its isovalue "
          "(a scan), work on planes resampled to their spacing; off")
         ("sharpen-z", po::value<std::string>()->default_value(sharpenText(p)),
-         "SIGMA,AMOUNT: with --resample-z, sharpen the slices along z first (unsharp mask of "
-         "SIGMA slices, AMOUNT times); off")
+         "with --resample-z, sharpen the slices along z first by an unsharp mask; auto: of "
+         "0.8 slice, as much as the slices' measured blur beyond the pixels' wants; "
+         "SIGMA,AMOUNT: of SIGMA slices, AMOUNT times; off")
         ("edge-gap-spread", realValue(p.features.edgeGapSpreadFactor),
          "an edge's normal gap must also be this many times the spread on either side")
         ("smooth", po::value<std::string>()->default_value("auto"),
@@ -103,9 +105,12 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     const std::string sharpen = vm["sharpen-z"].as<std::string>();
     if (sharpen == "off") {
         p.sharpenZSigma = p.sharpenZAmount = 0.0;
+    } else if (sharpen == "auto") {
+        p.sharpenZSigma = Parameters().sharpenZSigma;
+        p.sharpenZAmount = kSharpenZFromData;
     } else {
         const std::size_t comma = sharpen.find(',');
-        if (comma == std::string::npos) throw ValueError("--sharpen-z must be SIGMA,AMOUNT or off, got '" + sharpen + "'");
+        if (comma == std::string::npos) throw ValueError("--sharpen-z must be auto, off or SIGMA,AMOUNT, got '" + sharpen + "'");
         const Vec3d v = parseTriple(sharpen + ",0", "--sharpen-z");
         p.sharpenZSigma = v[0];
         p.sharpenZAmount = v[1];
