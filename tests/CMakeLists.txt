@@ -43,6 +43,11 @@ foreach(src IN LISTS SHARPCT_TEST_SOURCES)
   endif()
 endforeach()
 
+# The deflate writer's tests decode with zlib's own uncompress.
+if(TARGET deflate_writer_test)
+  target_link_libraries(deflate_writer_test PRIVATE ZLIB::ZLIB)
+endif()
+
 # Bounded memory: stream a volume 4x larger than --memory-limit (label "memory"; CI runs it).
 if(TARGET sharpct)
   add_test(NAME memory.StreamingStaysUnderTheLimit

@@ -1,5 +1,7 @@
 #include "chunk_codec.hpp"
 
+#include "deflate_writer.hpp"
+
 #include "sharpct/error.hpp"
 
 #include <zlib.h>
@@ -13,30 +15,48 @@ namespace sharpct::io::detail {
 
 namespace {
 
-enum class Coding { Stored, Huffman, Lz };
+// A byte plane's histogram and whether LZ77 pays on it. Order-0 entropy of 7.8 bits or more
+// leaves nothing for LZ77 either. Repeats of the previous byte or of the byte one record back
+// (LZ77's matches) beyond what independent bytes of that histogram would give (at most twice
+// the sum of squared frequencies), or an entropy under 1.5 bits (runs), pay for LZ77;
+// otherwise Huffman coding alone compresses as well and several times faster.
+struct PlaneCensus {
+    ByteHistogram histogram{};
+    bool lz = false;
+};
 
-// The deflate settings of one byte plane, from its byte histogram and its repeats. Order-0
-// entropy of 7.8 bits or more leaves Huffman codes under 2.5 % to gain: stored. Repeats of the
-// previous byte or of the byte one record back (LZ77's matches) beyond what independent bytes
-// of that histogram would give (at most twice the sum of squared frequencies), or an entropy
-// under 1.5 bits (runs), pay for LZ77; otherwise Huffman coding alone compresses as well and
-// several times faster.
-Coding chooseCoding(const std::uint8_t* p, std::size_t n, std::size_t period) {
-    std::array<std::uint32_t, 256> histogram{};
-    std::size_t repeats = 0;
-    for (std::size_t i = 0; i < n; ++i) ++histogram[p[i]];
-    for (std::size_t i = period; i < n; ++i) repeats += (p[i] == p[i - 1]) | (p[i] == p[i - period]);
+// Four tables summed at the end: a run of one byte value would otherwise make every
+// increment wait for the one before.
+void countBytes(const std::uint8_t* p, std::size_t n, ByteHistogram& histogram) {
+    std::array<ByteHistogram, 4> tables{};
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+        ++tables[0][p[i]];
+        ++tables[1][p[i + 1]];
+        ++tables[2][p[i + 2]];
+        ++tables[3][p[i + 3]];
+    }
+    for (; i < n; ++i) ++tables[0][p[i]];
+    for (std::size_t v = 0; v < 256; ++v)
+        histogram[v] = tables[0][v] + tables[1][v] + tables[2][v] + tables[3][v];
+}
+
+PlaneCensus census(const std::uint8_t* p, std::size_t n, std::size_t period) {
+    PlaneCensus c;
+    countBytes(p, n, c.histogram);
     double entropy = 0.0, collision = 0.0;
-    for (const std::uint32_t count : histogram) {
+    for (const std::uint32_t count : c.histogram) {
         if (count == 0) continue;
         const double q = static_cast<double>(count) / static_cast<double>(n);
         entropy -= q * std::log2(q);
         collision += q * q;
     }
-    if (entropy >= 7.8) return Coding::Stored;
+    if (entropy >= 7.8) return c;
+    std::size_t repeats = 0;
+    for (std::size_t i = period; i < n; ++i) repeats += (p[i] == p[i - 1]) | (p[i] == p[i - period]);
     const double repeatRate = static_cast<double>(repeats) / static_cast<double>(n);
-    if (entropy < 1.5 || repeatRate > 2.0 * collision + 0.05) return Coding::Lz;
-    return Coding::Huffman;
+    c.lz = entropy < 1.5 || repeatRate > 2.0 * collision + 0.05;
+    return c;
 }
 
 void shuffle(const std::uint8_t* in, std::size_t n, std::size_t elementBytes, std::uint8_t* out) {
@@ -47,48 +67,56 @@ void shuffle(const std::uint8_t* in, std::size_t n, std::size_t elementBytes, st
     }
 }
 
+// RFC 1950's header: deflate with a 32 KiB window, the level's class as zlib writes it.
+std::uint16_t zlibHeader(int level) {
+    const unsigned levelClass = level < 2 ? 0 : level < 6 ? 1 : level == 6 ? 2 : 3;
+    const unsigned header = (0x78u << 8) | levelClass << 6;
+    return static_cast<std::uint16_t>(header + 31 - header % 31);
+}
+
 }  // namespace
 
 struct ChunkDeflater::Impl {
-    z_stream stream{};
+    z_stream lz{};  // raw deflate (no zlib wrapper): the LZ77 planes' blocks
     int level = 1;
     std::vector<std::uint8_t> shuffled;
+    std::vector<PlaneCensus> planes;
+    std::vector<PlaneCoding> codings;
 
-    std::size_t deflatePlanes(const std::uint8_t* planes, std::size_t n, std::size_t elementBytes,
-                              const std::vector<Coding>& codings, std::vector<std::uint8_t>& out);
+    void lzBlocks(DeflateWriter& writer, const std::uint8_t* p, std::size_t n, bool last);
 };
 
-// One zlib stream of the byte planes, each with its own settings; 0 if it does not fit out.
-std::size_t ChunkDeflater::Impl::deflatePlanes(const std::uint8_t* planes, std::size_t n,
-                                               std::size_t elementBytes,
-                                               const std::vector<Coding>& codings,
-                                               std::vector<std::uint8_t>& out) {
-    const std::size_t planeBytes = n / elementBytes;
-    deflateReset(&stream);
-    stream.next_out = out.data();
-    stream.avail_out = static_cast<uInt>(out.size());
-    int rc = Z_OK;
-    for (std::size_t b = 0; b < elementBytes && rc == Z_OK; ++b) {
-        rc = deflateParams(&stream, codings[b] == Coding::Stored ? 0 : level,
-                           codings[b] == Coding::Huffman ? Z_HUFFMAN_ONLY : Z_DEFAULT_STRATEGY);
-        if (rc != Z_OK) break;
-        stream.next_in = const_cast<Bytef*>(planes + b * planeBytes);
-        stream.avail_in = static_cast<uInt>(planeBytes);
-        rc = deflate(&stream, b + 1 == elementBytes ? Z_FINISH : Z_NO_FLUSH);
-    }
-    return rc == Z_STREAM_END ? out.size() - stream.avail_out : 0;
+// n bytes through zlib's LZ77 at the level, continuing the writer's stream: zlib takes the
+// writer's last bits (deflatePrime) and, unless its blocks end the stream, ends them with an
+// empty stored block (Z_SYNC_FLUSH), so the writer goes on at a byte boundary.
+void ChunkDeflater::Impl::lzBlocks(DeflateWriter& writer, const std::uint8_t* p, std::size_t n,
+                                   bool last) {
+    deflateReset(&lz);
+    const PendingBits pending = writer.takePending();
+    if (pending.count != 0 &&
+        deflatePrime(&lz, pending.count, static_cast<int>(pending.value)) != Z_OK)
+        throw IoError("zlib could not continue a chunk's deflate stream");
+    const std::size_t room = deflateBound(&lz, static_cast<uLong>(n)) + 16;
+    lz.next_in = const_cast<Bytef*>(p);
+    lz.avail_in = static_cast<uInt>(n);
+    lz.next_out = writer.reserve(room);
+    lz.avail_out = static_cast<uInt>(room);
+    const int rc = deflate(&lz, last ? Z_FINISH : Z_SYNC_FLUSH);
+    if (last ? rc != Z_STREAM_END : rc != Z_OK || lz.avail_in != 0 || lz.avail_out == 0)
+        throw IoError("zlib could not compress a chunk (deflate returned " + std::to_string(rc) + ")");
+    writer.advance(room - lz.avail_out);
 }
 
 ChunkDeflater::ChunkDeflater(int level) : mImpl(std::make_unique<Impl>()) {
     mImpl->level = level;
     // zlib's defaults otherwise (32 KiB window, memLevel 8): what compress2, and so HDF5's
     // own deflate filter, uses.
-    if (deflateInit(&mImpl->stream, level) != Z_OK)
+    if (deflateInit2(&mImpl->lz, level, Z_DEFLATED, -15, 8, Z_DEFAULT_STRATEGY) != Z_OK)
         throw IoError("cannot start a zlib compressor at level " + std::to_string(level));
 }
 
 ChunkDeflater::~ChunkDeflater() {
-    deflateEnd(&mImpl->stream);
+    deflateEnd(&mImpl->lz);
 }
 
 bool ChunkDeflater::encode(const std::uint8_t* bytes, std::size_t n, std::size_t elementBytes,
@@ -100,19 +128,44 @@ bool ChunkDeflater::encode(const std::uint8_t* bytes, std::size_t n, std::size_t
         planes = mImpl->shuffled.data();
     }
     const std::size_t planeBytes = n / elementBytes;
-    std::vector<Coding> codings(elementBytes);
+    mImpl->planes.resize(elementBytes);
+    mImpl->codings.assign(elementBytes, PlaneCoding::Lz);
     for (std::size_t b = 0; b < elementBytes; ++b)
-        codings[b] = chooseCoding(planes + b * planeBytes, planeBytes, period);
-    // Room for any plane stored (5 bytes a block of at most 16 KiB) plus the flushes
-    // between planes; a stream that would not fit is not smaller than n anyway.
-    out.resize(compressBound(static_cast<uLong>(n)) + 64 * elementBytes);
-    const std::size_t size = mImpl->deflatePlanes(planes, n, elementBytes, codings, out);
-    if (size != 0 && size < n) {
-        out.resize(size);
-        return true;
+        mImpl->planes[b] = census(planes + b * planeBytes, planeBytes, period);
+
+    out.clear();
+    DeflateWriter writer(out);
+    writer.bits(zlibHeader(mImpl->level) >> 8, 8);
+    writer.bits(zlibHeader(mImpl->level) & 0xFF, 8);
+    for (std::size_t b = 0; b < elementBytes;) {
+        const std::uint8_t* p = planes + b * planeBytes;
+        std::size_t e = b + 1;
+        if (mImpl->planes[b].lz) {
+            while (e < elementBytes && mImpl->planes[e].lz) ++e;
+            mImpl->lzBlocks(writer, p, (e - b) * planeBytes, e == elementBytes);
+        } else {
+            // The smaller of the two by their exact sizes; stored when they are equal.
+            const LiteralCode code(mImpl->planes[b].histogram);
+            const bool literals = code.blockBits() < writer.storedBits(planeBytes);
+            if (literals)
+                writer.literals(p, planeBytes, code, e == elementBytes);
+            else
+                writer.stored(p, planeBytes, e == elementBytes);
+            mImpl->codings[b] = literals ? PlaneCoding::Literals : PlaneCoding::Stored;
+        }
+        b = e;
     }
+    writer.finish();
+    const uLong adler = adler32_z(adler32_z(0, nullptr, 0), planes, n);
+    for (int shift = 24; shift >= 0; shift -= 8)
+        out.push_back(static_cast<std::uint8_t>(adler >> shift));
+    if (out.size() < n) return true;
     out.assign(planes, planes + n);
     return false;
+}
+
+const std::vector<PlaneCoding>& ChunkDeflater::planeCodings() const {
+    return mImpl->codings;
 }
 
 }  // namespace sharpct::io::detail

@@ -6,13 +6,15 @@
 /// HDF5's shuffle filter (elements wider than a byte) stores byte 0 of every element, then
 /// byte 1, ...; its deflate filter then stores one zlib stream. Gradients of noisy scans have
 /// byte planes of near-uniform bytes (the low mantissa) beside very redundant ones (sign and
-/// exponent), so each plane gets its own deflate settings inside the one stream (zlib's
-/// deflateParams): near-uniform bytes are stored, bytes that repeat at the element pattern
-/// (smooth fields: the same component of the next vertex, or runs) go through LZ77 at the
-/// chosen level, the rest through Huffman coding alone. zlib alone encodes, and the choices
-/// are functions of the bytes, so a chunk's encoding depends on its content and zlib's
-/// version alone. Any zlib decoder reads it; bench/README.md has the sizes and speeds against
-/// plain deflate.
+/// exponent), so each plane is coded on its own inside the one stream: planes whose bytes
+/// repeat at the element pattern (smooth fields: the same component of the next vertex, or
+/// runs) go through zlib's LZ77 at the chosen level, the others become stored blocks or one
+/// block of literals under a Huffman code of the plane's histogram (io/deflate_writer.hpp),
+/// whichever is smaller by their exact sizes. Consecutive LZ77 planes are one zlib pass, so a
+/// chunk whose every plane wants LZ77 is what zlib's compress2 writes at the level. The
+/// choices are functions of the bytes, so a chunk's encoding depends on its content and
+/// zlib's version alone. Any zlib decoder reads it; bench/README.md has the sizes and speeds
+/// against plain deflate.
 #pragma once
 
 #include <cstddef>
@@ -21,6 +23,9 @@
 #include <vector>
 
 namespace sharpct::io::detail {
+
+/// How a byte plane of a chunk was coded.
+enum class PlaneCoding { Stored, Literals, Lz };
 
 /// One thread's chunk compressor (holds a zlib stream and its buffers; not thread-safe).
 class ChunkDeflater {
@@ -39,6 +44,8 @@ public:
     /// itself stores then, deflate being an optional filter.
     bool encode(const std::uint8_t* bytes, std::size_t n, std::size_t elementBytes,
                 std::size_t period, std::vector<std::uint8_t>& out);
+    /// The codings of the last chunk's byte planes (whether or not it shrank).
+    const std::vector<PlaneCoding>& planeCodings() const;
 
 private:
     struct Impl;
