@@ -16,3 +16,9 @@ add_executable(surface_distance surface_distance.cpp)
 # It reads the phantom parts of src/phantom_csg.hpp, which use Eigen.
 target_link_libraries(surface_distance PRIVATE sharpct::sharpct Eigen3::Eigen)
 target_compile_options(surface_distance PRIVATE ${SHARPCT_WARNINGS})
+
+# gradients.h5's chunk codec against zlib, one thread (bench/README.md, "gradients.h5 chunked
+# and compressed"):   build/bench/chunk_codec_bench GRADIENTS.h5 [PLANES=32] [REPEATS=5]
+add_executable(chunk_codec_bench chunk_codec_bench.cpp)
+target_link_libraries(chunk_codec_bench PRIVATE sharpct::sharpct ZLIB::ZLIB)
+target_compile_options(chunk_codec_bench PRIVATE ${SHARPCT_WARNINGS})

@@ -19,25 +19,6 @@ constexpr int kEndOfBlock = 256;
 constexpr std::array<std::uint8_t, 19> kLengthCodeOrder = {16, 17, 18, 0, 8,  7, 9,  6, 10, 5,
                                                            11, 4,  12, 3, 13, 2, 14, 1, 15};
 
-struct MergeItem {
-    std::uint64_t weight;
-    int symbol;  // a leaf's symbol, or -1 for a package of the previous list's items first, first + 1
-    int first;
-};
-
-// Adds one to the length of every leaf in item i of list l (the item's own leaf, or those of
-// the two items of list l - 1 it packages).
-void countLeaves(const std::vector<std::vector<MergeItem>>& lists, int l, int i,
-                 std::uint8_t* lengths) {
-    const MergeItem& item = lists[l][i];
-    if (item.symbol >= 0) {
-        ++lengths[item.symbol];
-        return;
-    }
-    countLeaves(lists, l - 1, item.first, lengths);
-    countLeaves(lists, l - 1, item.first + 1, lengths);
-}
-
 // Codes in symbol order within each length (RFC 1951, 3.2.2), bit-reversed because deflate
 // packs bits from the lowest up but sends Huffman codes from their highest bit.
 template <std::size_t N>
@@ -92,14 +73,80 @@ void runLengths(const std::uint8_t* lengths, int n, std::vector<Symbol>& out) {
     }
 }
 
-}  // namespace
+// Huffman's construction on the sorted leaves with two queues (leaves, and the packages
+// made so far, which come out in order of weight): O(m), the depths through parent links.
+// Returns the deepest length.
+int huffmanLengths(const std::uint32_t* weights, const std::vector<int>& leaves,
+                   std::uint8_t* lengths) {
+    const int m = static_cast<int>(leaves.size());
+    std::vector<std::uint64_t> weight(static_cast<std::size_t>(2 * m - 1));
+    std::vector<int> parent(weight.size()), depth(weight.size());
+    for (int i = 0; i < m; ++i) weight[i] = weights[leaves[i]];
+    int leaf = 0, package = m;
+    const auto take = [&](int made) {  // the lighter of the queues' heads; a leaf on a tie
+        const bool useLeaf = leaf < m && (package == made || weight[leaf] <= weight[package]);
+        return useLeaf ? leaf++ : package++;
+    };
+    for (int k = m; k < 2 * m - 1; ++k) {
+        const int a = take(k), b = take(k);
+        weight[k] = weight[a] + weight[b];
+        parent[a] = parent[b] = k;
+    }
+    int deepest = 0;
+    for (int k = 2 * m - 3; k >= 0; --k) {
+        depth[k] = depth[parent[k]] + 1;
+        if (k < m) deepest = std::max(deepest, depth[k]);
+    }
+    for (int i = 0; i < m; ++i) lengths[leaves[i]] = static_cast<std::uint8_t>(depth[i]);
+    return deepest;
+}
 
 // Package-merge (Larmore and Hirschberg): list 0 holds the leaves by weight; list l merges
-// them with the pairs of list l - 1 (packages); the first 2m - 2 items of the last list
-// contain each leaf as many times as its optimal code, limited to the lists' count, is long.
-// It gives the optimal limited code, where halving the counts and rebuilding (or zlib's
-// moving of overflowing leaves) gives one that is only close to it, and it costs a few
-// microseconds for 257 symbols, nothing beside coding a plane.
+// them with the pairs of list l - 1 (packages; a leaf first on a tie); the first 2m - 2 items
+// of the last list contain each leaf as many times as its optimal code, limited to the lists'
+// count, is long. Leaves enter a list in order, so the first t items of a list hold its
+// first t - p leaves and p packages, which hold the first 2p items of the list before.
+void packageMerge(const std::uint32_t* weights, const std::vector<int>& leaves, int maxLength,
+                  std::uint8_t* lengths) {
+    const std::size_t m = leaves.size(), width = 2 * m;
+    std::vector<std::uint64_t> leafWeights(m), prev, list;
+    for (std::size_t i = 0; i < m; ++i) leafWeights[i] = weights[leaves[i]];
+    std::vector<std::uint8_t> isPackage(static_cast<std::size_t>(maxLength) * width, 0);
+    prev = leafWeights;
+    for (int l = 1; l < maxLength; ++l) {
+        std::uint8_t* types = isPackage.data() + static_cast<std::size_t>(l) * width;
+        list.clear();
+        std::size_t leaf = 0, pair = 0;
+        while (leaf < m || pair + 1 < prev.size()) {
+            const bool package = pair + 1 < prev.size() &&
+                                 (leaf == m || prev[pair] + prev[pair + 1] < leafWeights[leaf]);
+            types[list.size()] = package;
+            if (package) {
+                list.push_back(prev[pair] + prev[pair + 1]);
+                pair += 2;
+            } else {
+                list.push_back(leafWeights[leaf++]);
+            }
+        }
+        std::swap(prev, list);
+    }
+    for (const int s : leaves) lengths[s] = 0;
+    std::size_t taken = 2 * m - 2;
+    for (int l = maxLength - 1; l >= 0; --l) {
+        const std::uint8_t* types = isPackage.data() + static_cast<std::size_t>(l) * width;
+        const auto packages = static_cast<std::size_t>(std::count(types, types + taken, 1));
+        for (std::size_t i = 0; i < taken - packages; ++i) ++lengths[leaves[i]];
+        taken = 2 * packages;
+    }
+}
+
+}  // namespace
+
+// Huffman's code where it is no deeper than the limit (the usual case: it costs a sort of
+// the symbols), package-merge where it is deeper. Package-merge gives the optimal limited
+// code, where halving the counts and rebuilding (or zlib's moving of overflowing leaves)
+// gives one only close to it; it costs some 30 microseconds for 257 symbols, which the
+// planes that need it (long tails of rare bytes) pay.
 void limitedCodeLengths(const std::uint32_t* weights, int n, int maxLength, std::uint8_t* lengths) {
     std::fill(lengths, lengths + n, std::uint8_t(0));
     std::vector<int> leaves;
@@ -113,27 +160,8 @@ void limitedCodeLengths(const std::uint32_t* weights, int n, int maxLength, std:
     }
     std::stable_sort(leaves.begin(), leaves.end(),
                      [&](int a, int b) { return weights[a] < weights[b]; });
-    std::vector<std::vector<MergeItem>> lists(static_cast<std::size_t>(maxLength));
-    for (const int s : leaves) lists[0].push_back({weights[s], s, 0});
-    for (int l = 1; l < maxLength; ++l) {
-        const std::vector<MergeItem>& prev = lists[l - 1];
-        std::vector<MergeItem>& list = lists[l];
-        std::size_t leaf = 0, pair = 0;
-        while (leaf < leaves.size() || pair + 1 < prev.size()) {
-            const bool takePackage =
-                pair + 1 < prev.size() &&
-                (leaf == leaves.size() ||
-                 prev[pair].weight + prev[pair + 1].weight < lists[0][leaf].weight);
-            if (takePackage) {
-                list.push_back({prev[pair].weight + prev[pair + 1].weight, -1, int(pair)});
-                pair += 2;
-            } else {
-                list.push_back(lists[0][leaf++]);
-            }
-        }
-    }
-    const int selected = 2 * static_cast<int>(leaves.size()) - 2;
-    for (int i = 0; i < selected; ++i) countLeaves(lists, maxLength - 1, i, lengths);
+    if (huffmanLengths(weights, leaves, lengths) > maxLength)
+        packageMerge(weights, leaves, maxLength, lengths);
 }
 
 LiteralCode::LiteralCode(const ByteHistogram& histogram) {

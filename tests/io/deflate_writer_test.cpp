@@ -199,6 +199,32 @@ TEST(LimitedCodeLengths, ObeyTheLimitOnFibonacciWeightsAndAreOptimalThere) {
     EXPECT_EQ(lengthsOf({1, 1, 2, 4, 8}, 4), (std::vector<std::uint8_t>{4, 4, 3, 2, 1}));
 }
 
+// The cheapest lengths within the limit whose Kraft sum is at most 1, by trying them all.
+std::uint64_t bruteForceCost(const std::vector<std::uint32_t>& w, int maxLength) {
+    std::vector<std::uint8_t> lengths(w.size(), 1);
+    std::uint64_t best = ~std::uint64_t(0);
+    for (;;) {
+        if (kraftSum(lengths) <= 1.0) best = std::min(best, costOf(w, lengths));
+        std::size_t i = 0;
+        while (i < lengths.size() && lengths[i] == maxLength) lengths[i++] = 1;
+        if (i == lengths.size()) return best;
+        ++lengths[i];
+    }
+}
+
+TEST(LimitedCodeLengths, CostWhatTheBestCodeWithinTheLimitCosts) {
+    Random r;
+    for (int trial = 0; trial < 60; ++trial) {
+        std::vector<std::uint32_t> w(5 + trial % 3);
+        for (auto& x : w) x = 1 + r.next() % (1u << (r.next() % 10));
+        for (const int limit : {3, 4, 5}) {
+            const auto lengths = lengthsOf(w, limit);
+            EXPECT_LE(*std::max_element(lengths.begin(), lengths.end()), limit);
+            EXPECT_EQ(costOf(w, lengths), bruteForceCost(w, limit)) << "trial " << trial << " limit " << limit;
+        }
+    }
+}
+
 TEST(LimitedCodeLengths, FewerThanTwoSymbolsStillGetTwoCodesOfOneBit) {
     EXPECT_EQ(lengthsOf({0, 0, 5, 0}, 15), (std::vector<std::uint8_t>{1, 0, 1, 0}));
     EXPECT_EQ(lengthsOf({5, 0, 0}, 15), (std::vector<std::uint8_t>{1, 1, 0}));
