@@ -56,7 +56,8 @@ public:
         for (std::size_t b = 0; b < 4; ++b) {
             const std::uint8_t* p = planes.data() + b * planeBytes;
             const int coding = choose(p, planeBytes);
-            deflateParams(&mStream, coding == 0 ? 0 : 1, coding == 1 ? Z_HUFFMAN_ONLY : Z_DEFAULT_STRATEGY);
+            deflateParams(&mStream, coding == 0 ? 0 : 1,
+                          coding == 1 ? Z_HUFFMAN_ONLY : Z_DEFAULT_STRATEGY);
             mStream.next_in = const_cast<Bytef*>(p);
             mStream.avail_in = static_cast<uInt>(planeBytes);
             deflate(&mStream, b == 3 ? Z_FINISH : Z_NO_FLUSH);
@@ -99,13 +100,15 @@ Result timeCodec(const std::vector<Bytes>& chunks, int repeats,
     for (int r = 0; r < repeats; ++r) {
         const auto t0 = std::chrono::steady_clock::now();
         for (std::size_t c = 0; c < chunks.size(); ++c) encode(c, outputs[c]);
-        seconds.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+        seconds.push_back(
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     }
     for (std::size_t c = 0; c < chunks.size(); ++c) {
         const Bytes want = expected(chunks[c]);
         Bytes got(want.size());
         uLongf size = got.size();
-        if (uncompress(got.data(), &size, outputs[c].data(), outputs[c].size()) != Z_OK || got != want) {
+        if (uncompress(got.data(), &size, outputs[c].data(), outputs[c].size()) != Z_OK ||
+            got != want) {
             std::fprintf(stderr, "chunk %zu does not decode\n", c);
             std::exit(1);
         }
@@ -179,12 +182,60 @@ int main(int argc, char** argv) {
             for (const PlaneCoding p : deflater.planeCodings()) ++codings[static_cast<int>(p)];
         },
         asShuffled);
-    std::printf("%-46s ratio %5.2f  %6.1f MB/s\n", "zlib compress2 level 1 (shuffled)", plain.ratio, plain.mbPerS);
-    std::printf("%-46s ratio %5.2f  %6.1f MB/s\n", "per plane, all zlib (deflateParams)", zlibPlanes.ratio, zlibPlanes.mbPerS);
-    std::printf("%-46s ratio %5.2f  %6.1f MB/s\n", "per plane, block writer + zlib LZ77 (ChunkDeflater)", writer.ratio, writer.mbPerS);
+    // The byte planes the codec coded as literals, each on its own: zlib's Huffman-only
+    // strategy against the block writer (both with the census, header and Adler-32).
+    std::vector<Bytes> literalPlanes;
+    for (const Bytes& chunk : chunks) {
+        Bytes out;
+        deflater.encode(chunk.data(), chunk.size(), 4, 3, out);
+        shuffle(chunk, s);
+        const std::size_t planeBytes = s.size() / 4;
+        for (std::size_t b = 0; b < 4; ++b)
+            if (deflater.planeCodings()[b] == PlaneCoding::Literals)
+                literalPlanes.emplace_back(s.begin() + b * planeBytes,
+                                           s.begin() + (b + 1) * planeBytes);
+    }
+    const auto same = [](const Bytes& p) { return p; };
+    z_stream huffman{};
+    deflateInit2(&huffman, 1, Z_DEFLATED, 15, 8, Z_HUFFMAN_ONLY);
+    Result zlibLiterals{0, 0}, writerLiterals{0, 0};
+    if (!literalPlanes.empty()) {
+        zlibLiterals = timeCodec(
+            literalPlanes, repeats,
+            [&](std::size_t c, Bytes& out) {
+                out.resize(compressBound(static_cast<uLong>(literalPlanes[c].size())));
+                deflateReset(&huffman);
+                huffman.next_in = literalPlanes[c].data();
+                huffman.avail_in = static_cast<uInt>(literalPlanes[c].size());
+                huffman.next_out = out.data();
+                huffman.avail_out = static_cast<uInt>(out.size());
+                deflate(&huffman, Z_FINISH);
+                out.resize(out.size() - huffman.avail_out);
+            },
+            same);
+        writerLiterals = timeCodec(
+            literalPlanes, repeats,
+            [&](std::size_t c, Bytes& out) {
+                deflater.encode(literalPlanes[c].data(), literalPlanes[c].size(), 1, 3, out);
+            },
+            same);
+    }
+    deflateEnd(&huffman);
+
+    const auto row = [](const char* what, const Result& r) {
+        std::printf("%-54s ratio %6.3f  %7.1f MB/s\n", what, r.ratio, r.mbPerS);
+    };
+    row("chunks: zlib compress2 level 1 (shuffled)", plain);
+    row("chunks: per plane, all zlib (deflateParams)", zlibPlanes);
+    row("chunks: per plane, block writer + zlib LZ77", writer);
     const double total = static_cast<double>(codings[0] + codings[1] + codings[2]);
     std::printf("byte planes: %.1f %% stored, %.1f %% literals, %.1f %% LZ77\n",
                 100.0 * static_cast<double>(codings[0]) / total,
                 100.0 * static_cast<double>(codings[1]) / total,
                 100.0 * static_cast<double>(codings[2]) / total);
+    if (!literalPlanes.empty()) {
+        std::printf("the %zu planes coded as literals, alone:\n", literalPlanes.size());
+        row("  zlib, Huffman only (Z_HUFFMAN_ONLY)", zlibLiterals);
+        row("  block writer (census, code, literals, Adler-32)", writerLiterals);
+    }
 }

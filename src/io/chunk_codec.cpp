@@ -53,7 +53,8 @@ PlaneCensus census(const std::uint8_t* p, std::size_t n, std::size_t period) {
     }
     if (entropy >= 7.8) return c;
     std::size_t repeats = 0;
-    for (std::size_t i = period; i < n; ++i) repeats += (p[i] == p[i - 1]) | (p[i] == p[i - period]);
+    for (std::size_t i = period; i < n; ++i)
+        repeats += (p[i] == p[i - 1]) | (p[i] == p[i - period]);
     const double repeatRate = static_cast<double>(repeats) / static_cast<double>(n);
     c.lz = entropy < 1.5 || repeatRate > 2.0 * collision + 0.05;
     return c;
@@ -103,7 +104,8 @@ void ChunkDeflater::Impl::lzBlocks(DeflateWriter& writer, const std::uint8_t* p,
     lz.avail_out = static_cast<uInt>(room);
     const int rc = deflate(&lz, last ? Z_FINISH : Z_SYNC_FLUSH);
     if (last ? rc != Z_STREAM_END : rc != Z_OK || lz.avail_in != 0 || lz.avail_out == 0)
-        throw IoError("zlib could not compress a chunk (deflate returned " + std::to_string(rc) + ")");
+        throw IoError("zlib could not compress a chunk (deflate returned " + std::to_string(rc) +
+                      ")");
     writer.advance(room - lz.avail_out);
 }
 

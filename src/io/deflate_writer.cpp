@@ -11,8 +11,8 @@ namespace sharpct::io::detail {
 
 namespace {
 
-constexpr int kMaxCodeBits = 15;        // deflate's literal/length and distance codes
-constexpr int kMaxLengthCodeBits = 7;   // its code-length code
+constexpr int kMaxCodeBits = 15;           // deflate's literal/length and distance codes
+constexpr int kMaxLengthCodeBits = 7;      // its code-length code
 constexpr std::size_t kMaxStored = 65535;  // bytes in one stored block (LEN is 16 bits)
 constexpr int kEndOfBlock = 256;
 // The order in which a dynamic block's header sends the code-length code's lengths.

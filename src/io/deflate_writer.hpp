@@ -97,9 +97,9 @@ private:
     void blockHeader(const LiteralCode& code, bool last);
 
     std::vector<std::uint8_t>& mOut;
-    std::size_t mPos;          // bytes complete in mOut
+    std::size_t mPos;           // bytes complete in mOut
     std::uint64_t mBuffer = 0;  // bits not yet in mOut, first bit lowest
-    int mCount = 0;            // how many
+    int mCount = 0;             // how many
 };
 
 }  // namespace sharpct::io::detail

@@ -46,7 +46,8 @@ Bytes skewedBytes(std::size_t n, Random& r) {
     Bytes b(n);
     for (auto& v : b) {
         const std::uint32_t x = r.next();
-        v = static_cast<std::uint8_t>(std::min(31u, static_cast<std::uint32_t>(__builtin_ctz(x | 1u << 30)) * 4 + (x >> 28)));
+        v = static_cast<std::uint8_t>(
+            std::min(31u, static_cast<std::uint32_t>(__builtin_ctz(x | 1u << 30)) * 4 + (x >> 28)));
     }
     return b;
 }
@@ -54,7 +55,8 @@ Bytes skewedBytes(std::size_t n, Random& r) {
 // Runs and a repeating pattern: LZ77's case.
 Bytes repetitiveBytes(std::size_t n, Random& r) {
     Bytes b(n);
-    for (std::size_t i = 0; i < n; ++i) b[i] = static_cast<std::uint8_t>((i / 64) % 7 * 3 + (r.next() % 50 == 0));
+    for (std::size_t i = 0; i < n; ++i)
+        b[i] = static_cast<std::uint8_t>((i / 64) % 7 * 3 + (r.next() % 50 == 0));
     return b;
 }
 
@@ -113,7 +115,8 @@ Bytes zlibStream(const std::vector<Bytes>& planes, const std::vector<Block>& blo
     }
     w.finish();
     const uLong adler = adler32_z(adler32(0, nullptr, 0), all.data(), all.size());
-    for (int shift = 24; shift >= 0; shift -= 8) out.push_back(static_cast<std::uint8_t>(adler >> shift));
+    for (int shift = 24; shift >= 0; shift -= 8)
+        out.push_back(static_cast<std::uint8_t>(adler >> shift));
     return out;
 }
 
@@ -132,7 +135,8 @@ double kraftSum(const std::vector<std::uint8_t>& lengths) {
     return sum;
 }
 
-std::uint64_t costOf(const std::vector<std::uint32_t>& w, const std::vector<std::uint8_t>& lengths) {
+std::uint64_t costOf(const std::vector<std::uint32_t>& w,
+                     const std::vector<std::uint8_t>& lengths) {
     std::uint64_t c = 0;
     for (std::size_t s = 0; s < w.size(); ++s) c += std::uint64_t(w[s]) * lengths[s];
     return c;
@@ -220,7 +224,8 @@ TEST(LimitedCodeLengths, CostWhatTheBestCodeWithinTheLimitCosts) {
         for (const int limit : {3, 4, 5}) {
             const auto lengths = lengthsOf(w, limit);
             EXPECT_LE(*std::max_element(lengths.begin(), lengths.end()), limit);
-            EXPECT_EQ(costOf(w, lengths), bruteForceCost(w, limit)) << "trial " << trial << " limit " << limit;
+            EXPECT_EQ(costOf(w, lengths), bruteForceCost(w, limit))
+                << "trial " << trial << " limit " << limit;
         }
     }
 }
@@ -248,12 +253,14 @@ TEST(DeflateWriter, RoundTripsEveryKindOfPlaneAsStoredAndAsLiterals) {
         {"random", uniformBytes(100000, r)},
         {"constant", Bytes(5000, 42)},
         {"constant zeros", Bytes(70000, 0)},
-        {"two symbols", [&] {
+        {"two symbols",
+         [&] {
              Bytes b(30000);
              for (auto& v : b) v = r.next() % 5 == 0 ? 200 : 17;
              return b;
          }()},
-        {"two symbols, 0 and 255", [&] {
+        {"two symbols, 0 and 255",
+         [&] {
              Bytes b(3000);
              for (auto& v : b) v = r.next() % 2 ? 255 : 0;
              return b;
@@ -270,7 +277,8 @@ TEST(DeflateWriter, RoundTripsEveryKindOfPlaneAsStoredAndAsLiterals) {
 
 TEST(DeflateWriter, StoredBlocksSplitAt65535Bytes) {
     Random r;
-    for (const std::size_t n : {0u, 1u, 65534u, 65535u, 65536u, 65537u, 131070u, 131071u, 200000u}) {
+    for (const std::size_t n :
+         {0u, 1u, 65534u, 65535u, 65536u, 65537u, 131070u, 131071u, 200000u}) {
         const Bytes p = uniformBytes(n, r);
         expectRoundTrip({p}, {Block::Stored}, "stored " + std::to_string(n));
         expectRoundTrip({p}, {Block::Literals}, "literals " + std::to_string(n));
@@ -283,12 +291,14 @@ TEST(DeflateWriter, StoredBlocksSplitAt65535Bytes) {
 
 TEST(DeflateWriter, MixedBlocksInOneStream) {
     Random r;
-    const std::vector<Bytes> planes = {uniformBytes(70000, r), skewedBytes(65537, r), Bytes(3, 9),
-                                       fibonacciBytes(20, r), Bytes{1}, uniformBytes(65535, r)};
+    const std::vector<Bytes> planes = {
+        uniformBytes(70000, r), skewedBytes(65537, r), Bytes(3, 9), fibonacciBytes(20, r), Bytes{1},
+        uniformBytes(65535, r)};
     // Every assignment of the two kinds to the six planes.
     for (unsigned mask = 0; mask < 64; ++mask) {
         std::vector<Block> blocks;
-        for (int i = 0; i < 6; ++i) blocks.push_back(mask >> i & 1 ? Block::Literals : Block::Stored);
+        for (int i = 0; i < 6; ++i)
+            blocks.push_back(mask >> i & 1 ? Block::Literals : Block::Stored);
         expectRoundTrip(planes, blocks, "mask " + std::to_string(mask));
     }
 }
@@ -299,7 +309,8 @@ namespace {
 Bytes interleave(const std::vector<Bytes>& planes) {
     Bytes bytes(planes.size() * planes[0].size());
     for (std::size_t b = 0; b < planes.size(); ++b)
-        for (std::size_t i = 0; i < planes[b].size(); ++i) bytes[i * planes.size() + b] = planes[b][i];
+        for (std::size_t i = 0; i < planes[b].size(); ++i)
+            bytes[i * planes.size() + b] = planes[b][i];
     return bytes;
 }
 
@@ -310,16 +321,17 @@ TEST(ChunkDeflater, EveryCombinationOfPlaneCodingsDecodes) {
     // (repetitive): all 81 combinations, through zlib's uncompress.
     Random r;
     const std::size_t n = 24576;  // vertices x 3 components
-    const std::vector<PlaneCoding> kinds = {PlaneCoding::Stored, PlaneCoding::Literals, PlaneCoding::Lz};
+    const std::vector<PlaneCoding> kinds = {PlaneCoding::Stored, PlaneCoding::Literals,
+                                            PlaneCoding::Lz};
     ChunkDeflater deflater(1);
     for (int combo = 0; combo < 81; ++combo) {
         std::vector<Bytes> planes;
         std::vector<PlaneCoding> want;
         for (int b = 0, c = combo; b < 4; ++b, c /= 3) {
             want.push_back(kinds[c % 3]);
-            planes.push_back(want.back() == PlaneCoding::Stored   ? uniformBytes(n, r)
-                             : want.back() == PlaneCoding::Lz     ? repetitiveBytes(n, r)
-                                                                   : skewedBytes(n, r));
+            planes.push_back(want.back() == PlaneCoding::Stored ? uniformBytes(n, r)
+                             : want.back() == PlaneCoding::Lz   ? repetitiveBytes(n, r)
+                                                                : skewedBytes(n, r));
         }
         const Bytes bytes = interleave(planes);
         Bytes out;

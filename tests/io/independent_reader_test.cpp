@@ -6,12 +6,17 @@
 #include "sharpct/io/output_set.hpp"
 #include "sharpct/io/ply.hpp"
 
+#include "../../src/io/chunk_codec.hpp"
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <string>
 #include <vector>
@@ -197,6 +202,64 @@ TEST_F(IndependentReaderTest, VtkHdfReaderReadsARotatedGridAsH5pyDoes) {
     ASSERT_EQ(runChecker("--h5 " + h5.string() + " --expect-json " + expect.string(), &report),
               0);
     EXPECT_EQ(report["h5"]["directions"].size(), 9u) << report.dump(1);
+    EXPECT_EQ(report["h5"]["vtk"]["point_arrays"],
+              (std::vector<std::string>{"gradient", "reliable"}));
+}
+
+// Noisy gradients (planes 0, 1), a linear field (plane 2) and zeros (plane 3), one chunk a
+// plane, written with deflate: chunks whose byte planes are stored blocks, Huffman-coded
+// literals (sharpct's deflate writer) and zlib's LZ77, which h5py and vtkHDFReader decode.
+TEST_F(IndependentReaderTest, VtkAndH5pyDecodeEveryPlaneCodingOfADeflatedFile) {
+    GridGeometry g;
+    g.dims = {48, 40, 4};
+    g.spacingMm = {0.5, 0.5, 1.0};
+    std::uint64_t state = 12345;
+    const auto noise = [&state] {
+        state = state * 6364136223846793005ull + 1442695040888963407ull;
+        const double u = static_cast<double>(state >> 11) / 9007199254740992.0;
+        return static_cast<float>(std::ldexp(u - 0.5, static_cast<int>(state >> 60) % 6 + 4));
+    };
+    std::vector<float> grad;
+    std::vector<std::uint8_t> rel;
+    sharpct::forEach(g.vertexBox(), [&](const Index3& p) {
+        for (int c = 0; c < 3; ++c)
+            grad.push_back(p.z < 2    ? noise()
+                           : p.z == 2 ? 0.25f * float(p.x + c) - 0.5f * float(p.y)
+                                      : 0.0f);
+        rel.push_back(p.z < 2 ? static_cast<std::uint8_t>(state >> 63) : 0);
+    });
+    // The chunk codec's choices for the planes' gradient bytes.
+    const std::size_t plane = 3 * 48 * 40;
+    std::vector<sharpct::io::detail::PlaneCoding> codings;
+    sharpct::io::detail::ChunkDeflater deflater(1);
+    for (int z = 0; z < 4; ++z) {
+        std::vector<std::uint8_t> bytes(plane * sizeof(float)), out;
+        std::memcpy(bytes.data(), grad.data() + z * plane, bytes.size());
+        ASSERT_TRUE(deflater.encode(bytes.data(), bytes.size(), 4, 3, out));
+        const auto& chosen = deflater.planeCodings();
+        codings.insert(codings.end(), chosen.begin(), chosen.end());
+    }
+    for (const auto kind : {sharpct::io::detail::PlaneCoding::Stored,
+                            sharpct::io::detail::PlaneCoding::Literals,
+                            sharpct::io::detail::PlaneCoding::Lz})
+        EXPECT_NE(std::count(codings.begin(), codings.end(), kind), 0) << int(kind);
+
+    const fs::path h5 = mDir / "gradients.h5", expect = mDir / "expect.json";
+    {
+        sharpct::io::GradientH5Writer w(h5, g, sharpct::io::GradientCompression{1});
+        w.writeBox(g.vertexBox(), grad.data(), rel.data());
+        w.close();
+    }
+    nlohmann::json e;
+    e["tolerance"] = 0.0;
+    e["h5"] = {{"dims", {g.dims.x, g.dims.y, g.dims.z}}, {"spacing", g.spacingMm},
+               {"origin", g.originMm}, {"gradient", std::vector<double>(grad.begin(), grad.end())},
+               {"reliable", std::vector<int>(rel.begin(), rel.end())}};
+    writeJson(expect, e);
+    nlohmann::json report;
+    ASSERT_EQ(runChecker("--h5 " + h5.string() + " --expect-json " + expect.string(), &report), 0);
+    EXPECT_EQ(report["h5"]["gradient_compression"], "gzip") << report.dump(1);
+    EXPECT_EQ(report["h5"]["vtk"]["read"], "whole grid") << report.dump(1);
     EXPECT_EQ(report["h5"]["vtk"]["point_arrays"],
               (std::vector<std::string>{"gradient", "reliable"}));
 }

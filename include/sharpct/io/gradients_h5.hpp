@@ -37,21 +37,22 @@
 ///   whole rows where a row fits), compressed with HDF5's standard filters: shuffle then
 ///   deflate for `/gradient`, deflate for `/reliable`, which every HDF5 reader (h5py,
 ///   vtkHDFReader, ParaView) decodes. The writer compresses the chunks itself, on all threads
-///   (HDF5's filter pipeline runs on one), each byte plane of a shuffled chunk with deflate
-///   settings chosen from its bytes (io/chunk_codec.hpp), and stores them with
+///   (HDF5's filter pipeline runs on one), each byte plane of a shuffled chunk as stored
+///   blocks, Huffman-coded literals or zlib's LZ77, chosen from its bytes (io/chunk_codec.hpp:
+///   the first two by sharpct's own deflate block writer), and stores them with
 ///   H5Dwrite_chunk, every chunk once and in chunk order: each is placed where the file ends
 ///   then. Whole planes that continue the planes stored so far are compressed and stored at
 ///   once; other boxes (columns, boxes out of plane order) wait in an unnamed scratch file
 ///   beside the output, 13 bytes a vertex, until close() stores the rest of the planes.
 ///   Vertices no box wrote read back as zeros. bench/README.md has what it saves and costs.
 /// Either way, with object time stamps off, two files with the same content and storage are
-/// byte for byte identical whatever boxes, in whatever order, wrote them (tested); zlib alone
-/// compresses, so builds with the same zlib write the same bytes. Memory: memoryBytes(dims,
-/// compression).
+/// byte for byte identical whatever boxes, in whatever order, wrote them (tested); zlib is the
+/// only library that compresses, so builds with the same zlib write the same bytes. Memory:
+/// memoryBytes(dims, compression).
 ///
 /// Threads: call one writer from one thread at a time (a serial I/O node); which thread may
-/// change between calls. The writer compresses in oneTBB tasks of the caller's arena (zlib
-/// alone: HDF5 is called from the calling thread only). With a thread-safe HDF5 build (Debian's libhdf5 is one) HDF5 holds
+/// change between calls. The writer compresses in oneTBB tasks of the caller's arena (without
+/// HDF5: HDF5 is called from the calling thread only). With a thread-safe HDF5 build (Debian's libhdf5 is one) HDF5 holds
 /// a global lock, so HDF5 calls elsewhere in the process are safe but never run in parallel
 /// with these; with a build that is not thread-safe no other thread may use HDF5 meanwhile.
 /// These functions turn off HDF5's automatic error printing to stderr for the calling thread;
