@@ -1,5 +1,7 @@
 #include "deflate_writer.hpp"
 
+#include "sharpct/detail/assert.hpp"
+
 #include <algorithm>
 #include <cstring>
 
@@ -174,6 +176,7 @@ LiteralCode::LiteralCode(const ByteHistogram& histogram) {
         mEntries[s] = codes[s] | std::uint32_t(mLengths[s]) << 16;
         mDataBits += std::uint64_t(weights[s]) * mLengths[s];
     }
+    for (const std::uint32_t count : histogram) mBytes += count;
 
     // The header: the literal lengths, then two distance codes of length 1 (no distance is
     // ever sent, but inflaters expect a complete distance code, as zlib writes one).
@@ -260,6 +263,7 @@ void DeflateWriter::blockHeader(const LiteralCode& code, bool last) {
 // three bytes with no branch; reserve() leaves room for the store beyond the block's end.
 void DeflateWriter::literals(const std::uint8_t* p, std::size_t n, const LiteralCode& code,
                              bool last) {
+    SHARPCT_ASSERT(n == code.mBytes);
     blockHeader(code, last);
     flushBytes();
     std::uint8_t* o = reserve(code.mDataBits / 8 + 16);

@@ -54,6 +54,7 @@ private:
     std::vector<LengthSymbol> mLengthSymbols;
     int mLengthCodesSent = 4;  // HCLEN + 4
     std::uint64_t mHeaderBits = 0, mDataBits = 0;
+    std::uint64_t mBytes = 0;  // the histogram's total: literals() reserves room for these
 };
 
 /// Bits that a writer had not completed to a byte (fewer than 8), for the next encoder.
@@ -78,7 +79,8 @@ public:
     void bits(std::uint32_t value, int count);
     /// Bytes as stored blocks; last: the last one ends the stream (BFINAL).
     void stored(const std::uint8_t* p, std::size_t n, bool last);
-    /// Bytes as one block of literals under code (built from these bytes' histogram).
+    /// Bytes as one block of literals under code, which must be built from these bytes'
+    /// histogram (its exact size is the room the writer makes).
     void literals(const std::uint8_t* p, std::size_t n, const LiteralCode& code, bool last);
 
     /// Hands the bits not completed to a byte to another encoder (zlib's deflatePrime), which
