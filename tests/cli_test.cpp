@@ -132,8 +132,8 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
     std::ofstream(mDir / "deflate3.ini") << "gradients-compression = deflate:3\n";
     const std::string common = "run " + in.string() + " --write features,gradients -q --brick 16 -o ";
     const std::vector<std::pair<std::string, std::string>> runs = {
-        {"none", ""},
-        {"deflate:1", " --gradients-compression deflate"},
+        {"deflate:1", ""},  // the default
+        {"none", " --gradients-compression none"},
         {"deflate:6", " --gradients-compression deflate:6"},
         {"deflate:3", " --config " + (mDir / "deflate3.ini").string()},
         {"none", " --gradients-compression none --in-core"},
@@ -150,8 +150,8 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
         dirs += " " + out.string();
     }
     // Streaming in bricks and in-core (one box) give the same bytes for each storage.
-    expectSameFiles(mDir / "g0", {mDir / "g4"}, {"gradients.h5"});
-    expectSameFiles(mDir / "g1", {mDir / "g5"}, {"gradients.h5"});
+    expectSameFiles(mDir / "g1", {mDir / "g4"}, {"gradients.h5"});
+    expectSameFiles(mDir / "g0", {mDir / "g5"}, {"gradients.h5"});
     // Anything else is refused by name before any output exists.
     for (const char* bad : {"deflate:0", "deflate:10", "gzip", "lz4"}) {
         const fs::path out = mDir / "bad";
@@ -163,7 +163,7 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
     // h5py sees each storage's filters and the same values in all of them.
     const std::string script =
         "import sys, h5py, numpy as np\n"
-        "expected = [(None, None, False), ('gzip', 1, True), ('gzip', 6, True), ('gzip', 3, True),\n"
+        "expected = [('gzip', 1, True), (None, None, False), ('gzip', 6, True), ('gzip', 3, True),\n"
         "            (None, None, False), ('gzip', 1, True)]\n"
         "ref = None\n"
         "for d, (comp, level, shuffle) in zip(sys.argv[1:], expected):\n"

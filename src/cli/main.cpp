@@ -152,9 +152,10 @@ struct RunOptions {
              "comma list of outputs: features (always), vertices, mesh, gradients")
             ("mesh-format", po::value<std::string>()->default_value("ply"),
              "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
-            ("gradients-compression", po::value<std::string>()->default_value("none"),
-             "gradients.h5's storage: none (the fastest) or deflate[:L] (shuffle + deflate at zlib's "
-             "level L, 1 fastest ... 9; default 1): smaller files for more CPU time")
+            ("gradients-compression", po::value<std::string>()->default_value("deflate"),
+             "gradients.h5's storage: deflate[:L] (shuffle + deflate at zlib's level L, 1 fastest "
+             "... 9; default 1: on a noisy scan as fast as none, 1.45x smaller; on a smooth field "
+             "5x smaller for 1.7x the time) or none")
             ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
                     "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
                     "gradient_count)")

@@ -16,10 +16,13 @@ namespace sharpct::io::detail {
 namespace {
 
 // A byte plane's histogram and whether LZ77 pays on it. Order-0 entropy of 7.8 bits or more
-// leaves nothing for LZ77 either. Repeats of the previous byte or of the byte one record back
-// (LZ77's matches) beyond what independent bytes of that histogram would give (at most twice
-// the sum of squared frequencies), or an entropy under 1.5 bits (runs), pay for LZ77;
-// otherwise Huffman coding alone compresses as well and several times faster.
+// leaves nothing for LZ77 either. A match costs LZ77 some 15-20 bits, more than a few
+// literals of a skewed plane: single repeated bytes do not pay (the sign and exponent bytes
+// of a noisy scan's gradients repeat often and lose a fifth with LZ77), strings of 4 bytes
+// of one value or equal to those one record back do. LZ77 when more than 6 % of the
+// bytes start such a string (noisy CT scans: at most 5.1 %; a distance field: 8.7 % and up,
+// bench/README.md) or the entropy is under 1.5 bits (runs); otherwise Huffman coding alone
+// compresses better and several times faster.
 struct PlaneCensus {
     ByteHistogram histogram{};
     bool lz = false;
@@ -44,19 +47,25 @@ void countBytes(const std::uint8_t* p, std::size_t n, ByteHistogram& histogram) 
 PlaneCensus census(const std::uint8_t* p, std::size_t n, std::size_t period) {
     PlaneCensus c;
     countBytes(p, n, c.histogram);
-    double entropy = 0.0, collision = 0.0;
+    double entropy = 0.0;
     for (const std::uint32_t count : c.histogram) {
         if (count == 0) continue;
         const double q = static_cast<double>(count) / static_cast<double>(n);
         entropy -= q * std::log2(q);
-        collision += q * q;
     }
     if (entropy >= 7.8) return c;
     std::size_t repeats = 0;
-    for (std::size_t i = period; i < n; ++i)
-        repeats += (p[i] == p[i - 1]) | (p[i] == p[i - period]);
-    const double repeatRate = static_cast<double>(repeats) / static_cast<double>(n);
-    c.lz = entropy < 1.5 || repeatRate > 2.0 * collision + 0.05;
+    const auto word = [p](std::size_t i) {
+        std::uint32_t w;
+        std::memcpy(&w, p + i, sizeof w);
+        return w;
+    };
+    // Bytes i ... i + 3: one value four times, or the 4 bytes one record back.
+    for (std::size_t i = period; i + 4 <= n; ++i) {
+        const std::uint32_t w = word(i);
+        repeats += (w == (w & 0xFFu) * 0x01010101u) | (w == word(i - period));
+    }
+    c.lz = entropy < 1.5 || static_cast<double>(repeats) > 0.06 * static_cast<double>(n);
     return c;
 }
 
