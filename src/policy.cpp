@@ -174,20 +174,28 @@ void readStatistics(RunPlan& p, io::VolumeReader& header, const VolumeOpener& op
 /// z may be resampled and sharpened by it), and the z resampling.
 void sampleAndResample(RunPlan& p, const VolumeOpener& openInput, const RunRequest& rq, io::ZSharpen& sharpen) {
     const bool mayResample = rq.params.resampleZ && io::isotropicZFactor(p.info.geometry) > 1.0;
-    const bool blur = mayResample && sharpen.amount == kSharpenZFromData;
-    if (!rq.minGradient || !rq.smoothSigmaVoxels || mayResample) {
-        if (rq.inCore) {
-            p.sample = samplePlanes(p.volume, p.isovalue.value, blur);
-        } else {
-            std::uint64_t bytes = 0;
-            p.sample = samplePlanes(openInput, readByOffset(p.input) && rq.threads > 1, p.isovalue.value, bytes, blur);
-            p.bytesRead += bytes;
-        }
-    }
+    const bool parallel = !rq.inCore && readByOffset(p.input) && rq.threads > 1;
+    // The sample planes, each read with the plane after it for the slices' blur (axisBlur).
+    auto sample = [&](bool axisBlur) {
+        if (rq.inCore) return samplePlanes(p.volume, p.isovalue.value, axisBlur);
+        std::uint64_t bytes = 0;
+        SampledPlanes s = samplePlanes(openInput, parallel, p.isovalue.value, bytes, axisBlur);
+        p.bytesRead += bytes;
+        return s;
+    };
+    if (!rq.minGradient || !rq.smoothSigmaVoxels || mayResample) p.sample = sample(false);
     stopIfInterrupted(rq, "the sample planes");
     const double factor = mayResample ? chooseResampleZ(p.info.geometry, *p.sample) : 1.0;
-    if (sharpen.amount == kSharpenZFromData)
+    if (sharpen.amount == kSharpenZFromData) {
+        // Only a volume resampled along z is sharpened: only then are its slices' blur measured.
+        if (factor > 1.0) {
+            const SampledPlanes blur = sample(true);
+            p.sample->blurSigmaXY = blur.blurSigmaXY;
+            p.sample->blurSigmaZ = blur.blurSigmaZ;
+            p.sample->blurPoints = blur.blurPoints;
+        }
         sharpen.amount = factor > 1.0 ? chooseSharpenZAmount(*p.sample, p.info.geometry, sharpen.sigma) : 0.0;
+    }
     if (factor <= 1.0) return;
     p.resampleZFactor = factor;  // later readers read the resampled planes
     if (rq.inCore)

@@ -576,13 +576,14 @@ struct BlurSamples {
     }
 };
 
-/// Phi^-1(u) for u in [0.04, 0.96] (|t| < 1.76) by Newton's method from 0: Phi is concave
-/// on the root's side, so the steps approach it monotonically; eight reach double precision.
+/// Phi^-1(u) for u in [0.04, 0.96]: the central rational function of Acklam's approximation
+/// (relative error below 1.2e-9 for u in [0.02425, 0.97575]).
 double inverseNormal(double u) {
-    double t = 0.0;
-    for (int k = 0; k < 8; ++k)
-        t -= (0.5 * std::erfc(-t * 0.7071067811865476) - u) / (0.3989422804014327 * std::exp(-0.5 * t * t));
-    return t;
+    const double q = u - 0.5, r = q * q;
+    return (((((-3.969683028665376e+01 * r + 2.209460984245205e+02) * r - 2.759285104469687e+02) * r +
+              1.383577518672690e+02) * r - 3.066479806614716e+01) * r + 2.506628277459239e+00) * q /
+           (((((-5.447609879822406e+01 * r + 1.615858368580409e+02) * r - 1.556989798598866e+02) * r +
+              6.680131188771972e+01) * r - 1.328068155288572e+01) * r + 1.0);
 }
 
 /// t = Phi^-1(u) of one row's samples between the levels lo and hi, NaN outside [0.04, 0.96].
@@ -594,7 +595,7 @@ void rowOfT(const T* f, Index nx, double lo, double hi, std::vector<double>& t) 
     }
 }
 
-/// The blur samples of `plane` (every kProfileLineStep-th row) with its next row and the
+/// The blur samples of `plane` (every kProfileLineStep-th row, or fewer) with its next row and the
 /// same row of `next`, the plane after it; levels from some 16 384 samples of the plane.
 template <class T>
 void blurSamples(const T* plane, const T* next, Index nx, Index ny, const Vec3d& h, double iso, BlurSamples& out) {
@@ -606,7 +607,9 @@ void blurSamples(const T* plane, const T* next, Index nx, Index ny, const Vec3d&
     const double lo = medianOf(below), hi = medianOf(above);
     if (!(hi > lo)) return;
     std::vector<double> t0(static_cast<std::size_t>(nx)), t1(t0.size()), tz(t0.size());
-    for (Index y = 0; y + 1 < ny; y += kProfileLineStep) {
+    // At most some 64 rows a plane: a distance field puts most of a plane between the levels.
+    const Index rowStep = std::max(kProfileLineStep, ny / 64);
+    for (Index y = 0; y + 1 < ny; y += rowStep) {
         rowOfT(plane + y * nx, nx, lo, hi, t0);
         rowOfT(plane + (y + 1) * nx, nx, lo, hi, t1);
         rowOfT(next + y * nx, nx, lo, hi, tz);

@@ -7,6 +7,8 @@
 #include "sharpct/io/writer.hpp"
 #include "sharpct/io/ply.hpp"
 #include "sharpct/phantom.hpp"
+#include "sharpct/policy.hpp"
+#include "sharpct/score.hpp"
 
 #include "support/slurp.hpp"
 #include "support/expect_throw.hpp"
@@ -271,4 +273,37 @@ TEST_F(SharpctApi, AFileIsStreamedWithTheToolsChoicesInEveryFormat) {
     const Features g = findFeatures([&] { return io::openVolume(nrrd.string()); });
     EXPECT_TRUE(featuresPly(g) == toolPly);
     EXPECT_THROW(findFeatures((mDir / "missing.nrrd").string()), IoError);
+}
+
+TEST_F(SharpctApi, SlicesBlurrierThanThePixelsAreSharpenedAsMuchAsTheirBlurWants) {
+    // bench/ct_suite.py's held-out h-block-psfz-corr-z20: slices twice the pixels and a PSF
+    // along z 2.7 times as wide in mm (0.2 against 0.075), correlated noise, a non-zero origin.
+    PhantomSpec spec;
+    spec.part = "block";
+    spec.rotationAxis = {-1.0, 1.0, 3.0};
+    spec.rotationDeg = 61.0;
+    spec.dims = {160, 160, 80};
+    spec.spacingMm = {0.1, 0.1, 0.2};
+    spec.psfSigmaVoxels = {0.75, 0.75, 1.0};
+    spec.noise = 0.012;
+    spec.noiseCorrelationVoxels = 0.5;
+    spec.originMm = {-5.0, 3.0, 10.0};
+    spec.seed = 11;
+    const Volume scan = makePhantom(spec);
+    const PhantomTruth truth = phantomTruth(spec);
+    const Features sized = findFeatures(viewOfVolume(scan));
+    const FeatureScore s = scoreFeatures(truth, sized.features);
+    EXPECT_NEAR(sized.resampleZFactor, 2.0, 1e-12);
+    EXPECT_GE(s.edgePrecision, 0.95);
+    EXPECT_GE(s.edgeRecall, 0.95);
+    EXPECT_GE(s.cornerRecall, 0.90);
+    EXPECT_EQ(s.filletFeatures, 0);
+    // The fixed mask (what the sample planes give when they cannot measure the blur) undoes
+    // less of it: the chamfer along the coarse axis stays blurred and recall is lower.
+    Options fixed;
+    fixed.method.sharpenZAmount = kSharpenZUnmeasured;
+    const FeatureScore f = scoreFeatures(truth, findFeatures(viewOfVolume(scan), fixed).features);
+    std::printf("sized: edge P %.3f R %.3f; fixed 0.6: edge P %.3f R %.3f\n", s.edgePrecision, s.edgeRecall,
+                f.edgePrecision, f.edgeRecall);
+    EXPECT_GT(s.edgeRecall, f.edgeRecall + 0.01);
 }
