@@ -200,15 +200,16 @@ nlohmann::json partOutputs(const JobOptions& options) {
 }
 
 /// How a run's gradients.h5 is stored, as summary.json and part.json record it; null without one.
-nlohmann::json gradientsRecord(const JobOptions& options) {
+nlohmann::json gradientsRecord(const JobOptions& options, const io::GradientCompression& compression) {
     if (!options.writeGradients) return nullptr;
-    return {{"compression", io::toString(options.gradientsCompression)}};
+    return {{"compression", io::toString(compression)}};
 }
 
 /// A resumed run is the run of its checkpoint: same input file, version, grid, parameters and
 /// outputs. Throws ValueError naming the checkpoint and what differs, before any work.
 void checkSameRunAs(const nlohmann::json& checkpoint, const std::string& input, const nlohmann::json& identity,
-                    const GridGeometry& grid, const nlohmann::json& parameters, const JobOptions& options) {
+                    const GridGeometry& grid, const nlohmann::json& parameters, const JobOptions& options,
+                    const io::GradientCompression& compression) {
     const auto same = [&](const nlohmann::json& theirs, const nlohmann::json& ours, const char* what) {
         if (theirs != ours)
             throw ValueError(checkpointDir(options.outputDir).string() + ": a checkpoint of another " + what + " (" +
@@ -221,7 +222,7 @@ void checkSameRunAs(const nlohmann::json& checkpoint, const std::string& input, 
     same(checkpoint["grid"]["dims"], toJson(grid.dims), "grid");
     same(checkpoint["parameters"], parameters, "parameter set");
     same(checkpoint["outputs"], partOutputs(options), "set of outputs");
-    same(checkpoint.value("gradients", nlohmann::json()), gradientsRecord(options), "gradients.h5 storage");
+    same(checkpoint.value("gradients", nlohmann::json()), gradientsRecord(options, compression), "gradients.h5 storage");
 }
 
 /// A stopped whole run's files so far (closed, under temporary names in `outputs`) become the
@@ -351,6 +352,8 @@ private:
         rq.inCore = mOptions.inCore;
         rq.interrupter = mOptions.stream.interrupter;
         mPlan = detail::prepareRun([this] { return mSource.open(); }, rq);
+        mCompression = mOptions.gradientsCompression ? *mOptions.gradientsCompression
+                                                     : chooseGradientCompression(mPlan.sample);
         mValueRange = {mPlan.stats.minValue, mPlan.stats.maxValue};
         mBytesRead = mPlan.bytesRead;
         std::ostringstream s;
@@ -368,7 +371,7 @@ private:
     /// limit (or as asked), a part's planes read with the halo their results depend on.
     void plan() {
         mStream = mOptions.stream;
-        if (mOptions.writeGradients) mStream.gradients = mOptions.gradientsCompression;
+        if (mOptions.writeGradients) mStream.gradients = mCompression;
         mStream.findValueRange = !mPlan.statsPass;
         mColumns = mOptions.columns;
         if (!mOptions.inCore && mColumns.x <= 0) mColumns = chooseColumns(mPlan.info, params(), mStream);
@@ -386,7 +389,7 @@ private:
                             !mOptions.writeVtp && mColumns.x <= 0;
         if (mPartRun)
             checkSameRunAs(mPartRun->checkpoint, mInputName, detail::inputIdentity(mOptions.input), geom(),
-                           parametersJson(params(), params().minGradient), mOptions);
+                           parametersJson(params(), params().minGradient), mOptions, mCompression);
     }
 
     void passInCore() {
@@ -408,7 +411,7 @@ private:
         }
         if (mMesh) mMesh->write(v.data(), v.size());
         if (mOptions.writeGradients) {
-            io::GradientH5Writer h5(mOutputs.add("gradients.h5"), geom(), mOptions.gradientsCompression);
+            io::GradientH5Writer h5(mOutputs.add("gradients.h5"), geom(), mCompression);
             h5.writeBox(geom().vertexBox(), mResult.gradients.gradient.data()->data(), mResult.reliable.data());
             h5.close();
         }
@@ -437,7 +440,7 @@ private:
         partGeom.directions = GridGeometry().directions;
         if (mOptions.writeGradients)
             gradients = std::make_unique<io::GradientH5Writer>(mOutputs.add("gradients.h5"), isPart() ? partGeom : geom(),
-                                                               mOptions.gradientsCompression);
+                                                               mCompression);
         StreamSinks sinks;
         if (vertices || mMesh)
             sinks.vertices = [&](const IsoVertex* v, std::size_t n) {
@@ -609,7 +612,7 @@ private:
         }
         if (mOptions.writeGradients) {
             j["outputs"].push_back("gradients.h5");
-            j["gradients"] = gradientsRecord(mOptions);
+            j["gradients"] = gradientsRecord(mOptions, mCompression);
         }
         j["peak_rss_bytes"] = peakRssBytes();
     }
@@ -689,6 +692,7 @@ private:
     Source mSource;
     const std::string mInputName;
     detail::RunPlan mPlan;
+    io::GradientCompression mCompression;  // gradients.h5's storage: the option's or the plan's choice
     std::pair<double, double> mValueRange;  // the statistics pass's, else the main pass's
     StreamOptions mStream;
     Index3 mColumns{0, 0, 0};

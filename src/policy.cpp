@@ -69,6 +69,11 @@ double chooseSharpenZAmount(const SampledPlanes& sample, const GridGeometry& geo
     return std::min(kSharpenZMaxAmount, slices * slices);
 }
 
+io::GradientCompression chooseGradientCompression(const std::optional<SampledPlanes>& sample) {
+    if (!sample || sample->profilePoints == 0 || linearProfile(*sample)) return {};
+    return {io::GradientCompression::kDefaultDeflateLevel};
+}
+
 void validateParameters(const Parameters& p) {
     auto angle = [](const char* name, double v) {
         if (!(v > 0.0 && v < 90.0))

@@ -132,8 +132,8 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
     std::ofstream(mDir / "deflate3.ini") << "gradients-compression = deflate:3\n";
     const std::string common = "run " + in.string() + " --write features,gradients -q --brick 16 -o ";
     const std::vector<std::pair<std::string, std::string>> runs = {
-        {"deflate:1", ""},  // the default
-        {"none", " --gradients-compression none"},
+        {"none", ""},  // auto: a distance field (its planes want LZ77, which costs time)
+        {"deflate:1", " --gradients-compression deflate"},
         {"deflate:6", " --gradients-compression deflate:6"},
         {"deflate:3", " --config " + (mDir / "deflate3.ini").string()},
         {"none", " --gradients-compression none --in-core"},
@@ -150,8 +150,13 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
         dirs += " " + out.string();
     }
     // Streaming in bricks and in-core (one box) give the same bytes for each storage.
-    expectSameFiles(mDir / "g1", {mDir / "g4"}, {"gradients.h5"});
-    expectSameFiles(mDir / "g0", {mDir / "g5"}, {"gradients.h5"});
+    expectSameFiles(mDir / "g0", {mDir / "g4"}, {"gradients.h5"});
+    expectSameFiles(mDir / "g1", {mDir / "g5"}, {"gradients.h5"});
+    // auto on a scan (a blurred, noisy phantom): deflate, as fast as none there.
+    const fs::path scan = mDir / "scan.nrrd";
+    ASSERT_EQ(run("phantom box -o " + scan.string() + " --dims 40,40,40 --psf 0.8 --noise 0.01").exitCode, 0);
+    ASSERT_EQ(run("run " + scan.string() + " --write features,gradients -q -o " + (mDir / "scan").string()).exitCode, 0);
+    EXPECT_EQ(nlohmann::json::parse(slurp(mDir / "scan" / "summary.json"))["gradients"]["compression"], "deflate:1");
     // Anything else is refused by name before any output exists.
     for (const char* bad : {"deflate:0", "deflate:10", "gzip", "lz4"}) {
         const fs::path out = mDir / "bad";
@@ -163,7 +168,7 @@ TEST_F(Cli, GradientsCompressionIsRecordedAndEveryStorageReadsBackTheSameValues)
     // h5py sees each storage's filters and the same values in all of them.
     const std::string script =
         "import sys, h5py, numpy as np\n"
-        "expected = [('gzip', 1, True), (None, None, False), ('gzip', 6, True), ('gzip', 3, True),\n"
+        "expected = [(None, None, False), ('gzip', 1, True), ('gzip', 6, True), ('gzip', 3, True),\n"
         "            (None, None, False), ('gzip', 1, True)]\n"
         "ref = None\n"
         "for d, (comp, level, shuffle) in zip(sys.argv[1:], expected):\n"

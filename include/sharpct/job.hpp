@@ -49,8 +49,8 @@ struct JobOptions {
     bool writeVertices = false, writeGradients = false;  ///< features.ply is always written
     /// How gradients.h5 stores its datasets (io/gradients_h5.hpp); recorded in summary.json
     /// (`gradients.compression`) and part.json, and the merge of a shard's parts writes it.
-    /// Deflate by default: on a noisy scan as fast as none (bench/README.md).
-    io::GradientCompression gradientsCompression{io::GradientCompression::kDefaultDeflateLevel};
+    /// Empty: chooseGradientCompression (policy.hpp) of the sample planes.
+    std::optional<io::GradientCompression> gradientsCompression;
     /// The surface mesh (mesh.hpp) as meshFormat's file (mesh.ply, mesh.stl or mesh.vtp); like
     /// writeVertices it places every active cube's vertex.
     bool writeMesh = false;

@@ -6,6 +6,7 @@
 #pragma once
 
 #include "sharpct/grid.hpp"
+#include "sharpct/io/gradients_h5.hpp"
 #include "sharpct/pipeline.hpp"
 #include "sharpct/stats.hpp"
 
@@ -51,6 +52,12 @@ double chooseResampleZ(const GridGeometry& geometry, const SampledPlanes& sample
 constexpr double kSharpenZMaxAmount = 2.0;
 constexpr double kSharpenZUnmeasured = 0.6;
 double chooseSharpenZAmount(const SampledPlanes& sample, const GridGeometry& geometry, double sigmaSlices);
+
+/// gradients.h5's storage by default: deflate at level 1 on a scan (on a noisy scan as fast as
+/// none: the writer's literal-only blocks), none where the sample planes show a field linear
+/// across its isovalue (a distance field, whose byte planes want LZ77: 5x smaller for 1.7x the
+/// run's time) or there are none (bench/README.md).
+io::GradientCompression chooseGradientCompression(const std::optional<SampledPlanes>& sample);
 
 /// Check parameter ranges before any work; throws ValueError naming the parameter (by its
 /// command-line option).

@@ -152,10 +152,11 @@ struct RunOptions {
              "comma list of outputs: features (always), vertices, mesh, gradients")
             ("mesh-format", po::value<std::string>()->default_value("ply"),
              "the mesh's file (--write mesh): ply (mesh.ply), stl (mesh.stl) or vtp (mesh.vtp)")
-            ("gradients-compression", po::value<std::string>()->default_value("deflate"),
-             "gradients.h5's storage: deflate[:L] (shuffle + deflate at zlib's level L, 1 fastest "
-             "... 9; default 1: on a noisy scan as fast as none, 1.45x smaller; on a smooth field "
-             "5x smaller for 1.7x the time) or none")
+            ("gradients-compression", po::value<std::string>()->default_value("auto"),
+             "gradients.h5's storage: auto (deflate on a scan, none on a distance field: no slower "
+             "either way), deflate[:L] (shuffle + deflate at zlib's level L, 1 fastest ... 9; "
+             "default 1: on a noisy scan as fast as none, 1.45x smaller; on a distance field 5x "
+             "smaller for 1.7x the time) or none")
             ("vtp", "also write the point sets as VTK PolyData for ParaView: features.vtp, and "
                     "vertices.vtp with --write vertices (vertex cells; arrays type, direction, cube, "
                     "gradient_count)")
@@ -226,7 +227,8 @@ void readOutputOptions(const po::variables_map& vm, JobOptions& job) {
     if (const std::string f = vm["mesh-format"].as<std::string>(); f == "stl") job.meshFormat = io::MeshFormat::Stl;
     else if (f == "vtp") job.meshFormat = io::MeshFormat::Vtp;
     else if (f != "ply") throw ValueError("--mesh-format: unknown format '" + f + "' (ply, stl, vtp)");
-    job.gradientsCompression = io::parseGradientCompression(vm["gradients-compression"].as<std::string>());
+    if (const std::string c = vm["gradients-compression"].as<std::string>(); c != "auto")
+        job.gradientsCompression = io::parseGradientCompression(c);
     job.writeVtp = vm.count("vtp") > 0;
 }
 
