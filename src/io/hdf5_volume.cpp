@@ -419,6 +419,7 @@ public:
 private:
     void openFile();
     void checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl, const std::vector<hsize_t>& shape) const;
+    void checkUnfilteredSizes(hid_t ds, hid_t dcpl, int nFilters, long double samples, long double stored) const;
     std::string chooseDataset(const std::string& requested);
     void readGeometry();
 
@@ -508,6 +509,29 @@ Hdf5VolumeReader::Hdf5VolumeReader(const std::string& path, const std::string& d
     mInfo.keyValues = stringAttributes(mData.get());
 }
 
+void Hdf5VolumeReader::checkUnfilteredSizes(hid_t ds, hid_t dcpl, int nFilters, long double samples,
+                                            long double stored) const {
+    // Unfiltered data has one size: libhdf5 copies a whole chunk (or the compact data) out of
+    // what it read of the stored size, past its buffer where a corrupt file stores fewer bytes.
+    const H5D_layout_t layout = H5Pget_layout(dcpl);
+    if (layout == H5D_COMPACT && stored != samples)
+        formatFail(mWho, "holds " + std::to_string(static_cast<std::uint64_t>(stored)) +
+                             " bytes of compact data for " + std::to_string(static_cast<std::uint64_t>(samples)) +
+                             " bytes of samples: the file is corrupt");
+    if (layout != H5D_CHUNKED || nFilters != 0) return;
+    hsize_t chunk[3] = {0, 0, 0}, chunks = 0;
+    const Handle space = check(H5Dget_space(ds), H5Sclose, mWho, "cannot get the dataspace");
+    if (H5Pget_chunk(dcpl, 3, chunk) != 3 || H5Dget_num_chunks(ds, space.get(), &chunks) < 0)
+        ioFail(mWho, "cannot read the chunk layout");
+    const long double chunkBytes = static_cast<long double>(chunk[0]) * chunk[1] * chunk[2] *
+                                   static_cast<long double>(mFileSampleBytes);
+    if (stored != chunkBytes * static_cast<long double>(chunks))
+        formatFail(mWho, "stores " + std::to_string(static_cast<std::uint64_t>(stored)) + " bytes in " +
+                             std::to_string(chunks) + " unfiltered chunks of " +
+                             std::to_string(static_cast<std::uint64_t>(chunkBytes)) +
+                             " bytes: a chunk's size is corrupt");
+}
+
 void Hdf5VolumeReader::checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl,
                                                    const std::vector<hsize_t>& shape) const {
     // What the stored bytes can expand to: 1 without filters, 1032 with deflate (zlib's
@@ -525,6 +549,7 @@ void Hdf5VolumeReader::checkStorageHoldsTheSamples(hid_t ds, hid_t dcpl,
     const long double samples = static_cast<long double>(shape[0]) * shape[1] * shape[2] *
                                 static_cast<long double>(mFileSampleBytes);
     const auto stored = static_cast<long double>(H5Dget_storage_size(ds));
+    checkUnfilteredSizes(ds, dcpl, nFilters, samples, stored);
     // A dataset whose chunks were never written reads as its fill value everywhere: a 1 KB
     // file of "3000^3 samples" would be streamed for minutes to find nothing.
     if (samples > ratio * stored + 65536.0L) {

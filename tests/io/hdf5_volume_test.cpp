@@ -545,6 +545,23 @@ TEST_F(Hdf5VolumeTest, ADatasetNeverWrittenIsRefusedAtOpenAndAConstantOneIsRead)
     EXPECT_EQ(*std::max_element(plane.begin(), plane.end()), 0.0f);
 }
 
+TEST_F(Hdf5VolumeTest, AnUnfilteredChunkStoredShortIsRefusedAtOpen) {
+    // A chunk of 4 x 5 x 6 floats (480 bytes) stored as 416 bytes, no filter: libhdf5 would
+    // copy the whole chunk out of its 416-byte read, past its buffer (heap garbage in the
+    // samples; an ASan report in a sanitized build). The fuzzer's find, rebuilt here.
+    const std::string path = file("short-chunk.h5");
+    {
+        H5 f{createFile(path), H5Fclose};
+        writeDataset(f, "/volume", H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, {4, 5, 6}, nullptr, {{4, 5, 6}, false});
+        H5 ds{H5Dopen2(f, "/volume", H5P_DEFAULT), H5Dclose};
+        const std::vector<float> part(104, 1.0f);
+        const hsize_t origin[3] = {0, 0, 0};
+        ASSERT_GE(H5Dwrite_chunk(ds, H5P_DEFAULT, 0, origin, part.size() * sizeof(float), part.data()), 0);
+    }
+    expectThrows<FormatError>([&] { openHdf5Volume(path, ""); },
+                              {path, "stores 416 bytes in 1 unfiltered chunks of 480 bytes", "corrupt"});
+}
+
 TEST_F(Hdf5VolumeTest, BoxOutsideTheGrid) {
     writeField<std::uint8_t>(file("v.h5"), makeInfo({4, 3, 2}, ScalarType::UInt8));
     auto r = openHdf5Volume(file("v.h5"), "");
