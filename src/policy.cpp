@@ -175,8 +175,8 @@ void readStatistics(RunPlan& p, io::VolumeReader& header, const VolumeOpener& op
     stopIfInterrupted(rq, "the statistics pass");
 }
 
-/// Steps 4 and 5: the sample planes where a default needs them (with the slices' blur where
-/// z may be resampled and sharpened by it), and the z resampling.
+/// Steps 4 and 5: the sample planes where a default needs them (and again with the slices'
+/// blur where z is resampled and sharpened by it), and the z resampling.
 void sampleAndResample(RunPlan& p, const VolumeOpener& openInput, const RunRequest& rq, io::ZSharpen& sharpen) {
     const bool mayResample = rq.params.resampleZ && io::isotropicZFactor(p.info.geometry) > 1.0;
     const bool parallel = !rq.inCore && readByOffset(p.input) && rq.threads > 1;
