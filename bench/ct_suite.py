@@ -9,6 +9,7 @@ no feature on a fillet).
 
     bench/ct_suite.py [--sharpct build/sharpct] [--work /tmp/sharpct-ct] [--set tuning|heldout|all]
                       [--variant NAME=ARGS ...] [--cases REGEX] [--seed N] [--json out.json]
+                      [--phantom-sharpct BINARY]
 
 `--seed N` makes every phantom with noise seed N instead of its own (each seed its own work
 folder is best: the cache is keyed by case name): how much of a margin is the noise draw.
@@ -106,6 +107,9 @@ def main():
     here = os.path.dirname(os.path.abspath(__file__))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sharpct", default=os.path.join(here, "..", "build", "sharpct"))
+    ap.add_argument("--phantom-sharpct",
+                    help="the binary that makes the phantoms (default: --sharpct); one whose "
+                         "phantom code is the same keeps the cache when only the method changed")
     ap.add_argument("--work", default="/tmp/sharpct-ct")
     ap.add_argument("--set", default="all", choices=["tuning", "heldout", "all"])
     ap.add_argument("--variant", action="append", default=[],
@@ -130,7 +134,7 @@ def main():
     for variant, extra in variants:
         results = {}
         for name, args in cases.items():
-            volume, truth = phantom(a.sharpct, a.work, name, args)
+            volume, truth = phantom(a.phantom_sharpct or a.sharpct, a.work, name, args)
             results[name] = score_case(a.sharpct, a.work, name, volume, truth, variant, extra)
         everything[variant] = results
         print(f"\n### {variant}: `sharpct run {extra}`\n")

@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <tuple>
 
 namespace sharpct {
 
@@ -81,10 +82,61 @@ private:
     double mDen[3] = {1.0, 1.0, 1.0};
 };
 
-/// Whether the planes' unit normals, as angles about `edge`, leave a gap of at least gapDeg
-/// between two of them (sorted around the circle the normals lie on).
-bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, double gapDeg,
-                  double spreadFactor) {
+/// FeatureParams' edge gap test: edgeGapDeg, edgeGapSpreadFactor, edgeTurnRatio.
+struct EdgeGapTest {
+    double degrees, spreadFactor, turnRatio;
+};
+
+/// A plane's normal as an angle about an edge direction, its weight, and where its point on
+/// the isosurface lies across the edge (along e2, mm).
+struct NormalAngle {
+    double angle, weight, across;
+    bool operator<(const NormalAngle& o) const {  // a total order: sums in one order everywhere
+        return std::tie(angle, weight, across) < std::tie(o.angle, o.weight, o.across);
+    }
+};
+
+/// Whether normals sorted by angle, split after index `split` into two sides, fit one steady
+/// turn with position (angle = a + b across, one curved surface: a cylinder split by a band of
+/// unreliable vertices) better than two constant angles (two flat faces): the weighted
+/// residual of the line under `ratio` times that of the two sides' means. A flat face's
+/// normals do not turn along it; a cylinder's turn with their position at 1/R everywhere,
+/// across the gap as within each side.
+bool turnsSteadily(const std::vector<NormalAngle>& n, std::size_t split, double ratio) {
+    auto meanAngle = [&](std::size_t from, std::size_t to) {
+        double sum = 0.0, w = 0.0;
+        for (std::size_t k = from; k < to; ++k) {
+            sum += n[k].weight * n[k].angle;
+            w += n[k].weight;
+        }
+        return sum / w;
+    };
+    const double mA = meanAngle(0, split + 1), mB = meanAngle(split + 1, n.size());
+    double w = 0.0, a = 0.0, s = 0.0;
+    for (const NormalAngle& x : n) {
+        w += x.weight;
+        a += x.weight * x.angle;
+        s += x.weight * x.across;
+    }
+    a /= w;
+    s /= w;
+    double sides = 0.0, ss = 0.0, sa = 0.0, aa = 0.0;
+    for (std::size_t k = 0; k < n.size(); ++k) {
+        const double m = k <= split ? mA : mB, da = n[k].angle - a, ds = n[k].across - s;
+        sides += n[k].weight * (n[k].angle - m) * (n[k].angle - m);
+        ss += n[k].weight * ds * ds;
+        sa += n[k].weight * ds * da;
+        aa += n[k].weight * da * da;
+    }
+    const double line = ss > 0.0 ? aa - sa * sa / ss : aa;
+    return line < ratio * sides;
+}
+
+/// Whether the planes' unit normals, as angles about `edge`, leave a gap of at least
+/// test.degrees between two of them (sorted around the circle the normals lie on), wide
+/// against either side's spread, and not as one steady turn (turnsSteadily).
+bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, double isovalue,
+                  const EdgeGapTest& test) {
     const Eigen::Vector3d t(edge[0], edge[1], edge[2]);
     // Angles from the mean normal, so that the normals (all within a half-turn of it) never
     // straddle the cut of atan2.
@@ -95,12 +147,15 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
     if (e1.norm() == 0.0) return false;
     e1.normalize();
     const Eigen::Vector3d e2 = t.cross(e1);
-    std::vector<std::pair<double, double>> angles;  // angle, weight
+    std::vector<NormalAngle> angles;
     angles.reserve(planes.size());
     double total = 0.0;
     for (const PlaneSample& p : planes) {
         const Eigen::Vector3d g(p.gradient[0], p.gradient[1], p.gradient[2]);
-        angles.emplace_back(std::atan2(g.dot(e2), g.dot(e1)), p.weight);
+        // The plane's point on the isosurface: p moved along g to where g.(x - p) + s = sigma.
+        const Eigen::Vector3d onSurface =
+            Eigen::Vector3d(p.pointMm[0], p.pointMm[1], p.pointMm[2]) + g * ((isovalue - p.scalar) / g.squaredNorm());
+        angles.push_back({std::atan2(g.dot(e2), g.dot(e1)), p.weight, onSurface.dot(e2)});
         total += p.weight;
     }
     std::sort(angles.begin(), angles.end());
@@ -109,24 +164,25 @@ bool hasNormalGap(const std::vector<PlaneSample>& planes, const Vec3d& edge, dou
     // planes (of a tenth of the largest weight or more) on either side, times spreadFactor:
     // two faces rather than one curved surface sampled at grid rows or split by a band of
     // unreliable vertices, which leaves gaps too.
-    const double gap = gapDeg * M_PI / 180.0, minSide = 0.1 * total;
+    const double gap = test.degrees * M_PI / 180.0, minSide = 0.1 * total;
     double maxWeight = 0.0;
-    for (const auto& a : angles) maxWeight = std::max(maxWeight, a.second);
+    for (const NormalAngle& a : angles) maxWeight = std::max(maxWeight, a.weight);
     auto spread = [&](std::size_t from, std::size_t to) {  // of planes [from, to)
         double lo = 1e9, hi = -1e9;
         for (std::size_t k = from; k < to; ++k)
-            if (angles[k].second >= 0.1 * maxWeight) {
-                lo = std::min(lo, angles[k].first);
-                hi = std::max(hi, angles[k].first);
+            if (angles[k].weight >= 0.1 * maxWeight) {
+                lo = std::min(lo, angles[k].angle);
+                hi = std::max(hi, angles[k].angle);
             }
         return hi >= lo ? hi - lo : 0.0;
     };
     double below = 0.0;
     for (std::size_t i = 0; i + 1 < angles.size(); ++i) {
-        below += angles[i].second;
-        const double width = angles[i + 1].first - angles[i].first;
+        below += angles[i].weight;
+        const double width = angles[i + 1].angle - angles[i].angle;
         if (width >= gap && below >= minSide && total - below >= minSide &&
-            width >= spreadFactor * std::max(spread(0, i + 1), spread(i + 1, angles.size())))
+            width >= test.spreadFactor * std::max(spread(0, i + 1), spread(i + 1, angles.size())) &&
+            !(test.turnRatio > 0.0 && turnsSteadily(angles, i, test.turnRatio)))
             return true;
     }
     return false;
@@ -436,7 +492,8 @@ VertexSolve TileVertices<T>::checkEdgesAndCorners(const Cube& k, VertexSolve sol
         solve = solveVertex(mPlanes.data(), mPlanes.size(), mIso, k.q,
                             solve.singularValues[2] / solve.singularValues[0]);
     if (pr.edgeGapDeg > 0.0 && solve.solved && solve.largeValues == 2 &&
-        !hasNormalGap(mPlanes, solve.edgeDirection, pr.edgeGapDeg, pr.edgeGapSpreadFactor))
+        !hasNormalGap(mPlanes, solve.edgeDirection, mIso,
+                      {pr.edgeGapDeg, pr.edgeGapSpreadFactor, pr.edgeTurnRatio}))
         solve = solveVertex(mPlanes.data(), mPlanes.size(), mIso, k.q, 1.0 - 1e-12);
     return solve;
 }

@@ -54,6 +54,7 @@ nlohmann::json parametersJson(const Parameters& p, double minGradient) {
             {"plane_weight_radius_voxels", p.features.planeWeightRadiusVoxels},
             {"edge_gap_deg", p.features.edgeGapDeg},
             {"edge_gap_spread", p.features.edgeGapSpreadFactor},
+            {"edge_turn_ratio", p.features.edgeTurnRatio},
             {"corner_threshold", p.features.cornerThreshold},
             {"sparsify_distance_voxels", p.sparsify.minDistanceVoxels}};
 }

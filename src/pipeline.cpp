@@ -56,7 +56,8 @@ Parameters::Parameters() {
     features.farLimitCubes = 2.0;
     features.planeWeightRadiusVoxels = 1.5;
     features.edgeGapDeg = 15.0;
-    features.edgeGapSpreadFactor = 2.5;
+    features.edgeGapSpreadFactor = 1.0;
+    features.edgeTurnRatio = 1.25;
     sparsify.minDistanceVoxels = 1.25;
 }
 

@@ -105,6 +105,8 @@ void validateParameters(const Parameters& p) {
         throw ValueError("--edge-gap must be in [0, 180) degrees");
     if (!(p.features.edgeGapSpreadFactor >= 0.0 && p.features.edgeGapSpreadFactor <= 100.0))
         throw ValueError("--edge-gap-spread must be in [0, 100]");
+    if (!(p.features.edgeTurnRatio >= 0.0 && p.features.edgeTurnRatio <= 10.0))
+        throw ValueError("--edge-turn-ratio must be in [0, 10]");
     if (!(p.features.cornerThreshold >= 0.0 && p.features.cornerThreshold < 1.0))
         throw ValueError("--corner-threshold must be in [0, 1)");
     const bool fromData = p.sharpenZAmount == kSharpenZFromData;

@@ -304,6 +304,10 @@ TEST_F(Cli, ConfigFileSetsParametersAndCommandLineWins) {
     }
     ASSERT_EQ(run("run " + in.string() + " --write features,vertices -q -o " + (mDir / "none").string()).exitCode, 0);
     expectSameFiles(mDir / "none", {mDir / "default.ini"}, {"features.ply", "vertices.ply"});
+    // Every parameter, not only those this cube's output depends on.
+    const nlohmann::json byDefault = nlohmann::json::parse(slurp(mDir / "none" / "summary.json"))["parameters"];
+    const nlohmann::json byFile = nlohmann::json::parse(slurp(mDir / "default.ini" / "summary.json"))["parameters"];
+    EXPECT_EQ(byDefault, byFile) << "configs/default.ini is not the defaults: " << nlohmann::json::diff(byDefault, byFile);
     const std::string paper = slurp(mDir / "paper.ini" / "summary.json");
     EXPECT_NE(paper.find("\"reliability\": \"paper\""), std::string::npos) << paper;
     EXPECT_NE(paper.find("\"extend_iterations\": 2"), std::string::npos) << paper;

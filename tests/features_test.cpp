@@ -1,5 +1,6 @@
 // Tests of features.hpp: per-cube vertices, classification and the documented fallbacks.
 #include "sharpct/features.hpp"
+#include "sharpct/pipeline.hpp"
 
 #include "sharpct/reliable.hpp"
 #include "sharpct/synth.hpp"
@@ -289,6 +290,39 @@ TEST(Features, TheGapTestTellsACurvedSurfaceFromAnEdge) {
     cyl.vertices(p, c1);
     wedge.vertices(p, w1);
     EXPECT_GT(c0.edge, 50);  // without the test the continuum passes for edges
+    EXPECT_EQ(c1.edge + c1.corner, 0);
+    EXPECT_GT(w0.edge, 20);
+    EXPECT_EQ(w1.edge, w0.edge);
+}
+
+TEST(Features, TheTurnTestTellsASplitCylinderFromAnEdge) {
+    // A cylinder of radius 8 whose vertices within 25 degrees of one side are unreliable (as
+    // where its curvature sits at the reliability bound): its normals leave a gap of about
+    // 50 degrees, wider than either side's spread, so the gap test alone takes the band's
+    // cubes for edges. Its normals turn with their position at the same rate across the gap
+    // as within each side; a 135-degree wedge with an unreliable band of the same width
+    // around its crease keeps constant normals on each side and keeps its edges.
+    const Vec3d c{13.6, 14.2, 13.9};
+    auto around = [&](const Vec3d& x) { return std::atan2(x[1] - c[1], x[0] - c[0]); };
+    Analytic cyl(28, [&](const Vec3d& x) { return 0.5 + 8.0 - std::hypot(x[0] - c[0], x[1] - c[1]); });
+    Analytic wedge(28, [&](const Vec3d& x) {
+        const double a = std::cos(M_PI / 8), b = std::sin(M_PI / 8);  // normals 45 degrees apart
+        return 0.5 - std::max(a * (x[0] - c[0]) + b * (x[1] - c[1]), a * (x[0] - c[0]) - b * (x[1] - c[1]));
+    });
+    forEach(cyl.geom.vertexBox(), [&](const Index3& p) {
+        const Vec3d x{double(p.x), double(p.y), double(p.z)};
+        if (std::fabs(around(x)) < 25.0 * M_PI / 180.0) cyl.reliable(p) = 0;
+        if (std::fabs(x[1] - c[1]) < 3.5) wedge.reliable(p) = 0;
+    });
+    FeatureParams p = Parameters().features;  // the CT defaults: selection, weights, gap
+    p.edgeTurnRatio = 0.0;
+    FeatureCounts c0, c1, w0, w1;
+    cyl.vertices(p, c0);
+    wedge.vertices(p, w0);
+    p.edgeTurnRatio = 1.25;
+    cyl.vertices(p, c1);
+    wedge.vertices(p, w1);
+    EXPECT_GT(c0.edge, 20);  // the gap alone: the band's cubes pass for edges
     EXPECT_EQ(c1.edge + c1.corner, 0);
     EXPECT_GT(w0.edge, 20);
     EXPECT_EQ(w1.edge, w0.edge);

@@ -52,6 +52,10 @@ struct FeatureParams {
     /// unreliable band (curvature near the bound) splits its normals leaves one no wider than
     /// the arc on each side.
     double edgeGapSpreadFactor = 1.0;
+    /// > 0: nor may the normals on the two sides of the gap turn steadily with their position
+    /// across the edge, as one cylinder's do (the residual of one line, angle against
+    /// position, under this many times that of the two sides' constant angles).
+    double edgeTurnRatio = 0.0;
     /// Beyond the paper: > eigenThreshold, the bound the third singular value must pass for a
     /// corner (a vertex below it is an edge). 0: eigenThreshold, as in the paper.
     double cornerThreshold = 0.0;

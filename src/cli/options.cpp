@@ -62,6 +62,9 @@ po::options_description algorithmOptions(const Parameters& p) {
          "SIGMA,AMOUNT: of SIGMA slices, AMOUNT times; off")
         ("edge-gap-spread", realValue(p.features.edgeGapSpreadFactor),
          "an edge's normal gap must also be this many times the spread on either side")
+        ("edge-turn-ratio", realValue(p.features.edgeTurnRatio),
+         "nor may its normals turn steadily with position, as a cylinder's do: one line's "
+         "residual under this many times two faces' (0: off)")
         ("smooth", po::value<std::string>()->default_value("auto"),
          "Gaussian pre-smoothing sigma in voxels: S or sx,sy,sz (0: off); auto: 0.6 (0.8 where z is "
          "resampled) unless the field is linear across its isosurface (a distance field)")
@@ -124,6 +127,7 @@ void readAlgorithmOptions(const po::variables_map& vm, Parameters& p) {
     p.features.crossingAnchors = vm["crossing-anchors"].as<bool>();
     p.features.edgeGapDeg = vm["edge-gap"].as<double>();
     p.features.edgeGapSpreadFactor = vm["edge-gap-spread"].as<double>();
+    p.features.edgeTurnRatio = vm["edge-turn-ratio"].as<double>();
     p.features.cornerThreshold = vm["corner-threshold"].as<double>();
     p.sparsify.minDistanceVoxels = vm["sparsify-distance"].as<double>();
     p.features.planeWeightRadiusVoxels = vm["plane-weight-radius"].as<double>();
