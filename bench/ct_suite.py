@@ -9,7 +9,7 @@ no feature on a fillet).
 
     bench/ct_suite.py [--sharpct build/sharpct] [--work /tmp/sharpct-ct] [--set tuning|heldout|all]
                       [--variant NAME=ARGS ...] [--cases REGEX] [--seed N] [--json out.json]
-                      [--phantom-sharpct BINARY]
+                      [--phantom-sharpct BINARY] [--random N [--random-seed S]]
 
 `--seed N` makes every phantom with noise seed N instead of its own (each seed its own work
 folder is best: the cache is keyed by case name): how much of a margin is the noise draw.
@@ -50,6 +50,54 @@ HELDOUT = {
     "h-bracket-r111-z125": "bracket --axis 1,1,1 --angle 120 --dims 160,160,128 --spacing 0.1,0.1,0.125 --psf 0.65 --noise 0.008 --seed 3",
 }
 TARGETS = {"edge_precision": 0.95, "edge_recall": 0.95, "corner_recall": 0.90}
+
+
+def random_cases(n, seed):
+    """n phantoms drawn over the issue's ranges, independently of the suite above: any part
+    (box 1/5, block 2/5, bracket 2/5), any rotation axis and angle 10-80 degrees, any sub-voxel
+    offset, PSF 0.6-1.2 voxel, noise 0.5-3 %, z 1x (1/3), 1.25x, 1.5x, 2x, 2.5x (1/6 each),
+    cupping (2/5), rings (3/10), correlated noise (3/10), float samples (3/10). Named
+    r<seed>-<i>; the same seed gives the same cases."""
+    import random
+    rng = random.Random(seed)
+    cases = {}
+    for i in range(n):
+        part = rng.choice(["box", "block", "block", "bracket", "bracket"])
+        axis = ",".join("%.3f" % rng.uniform(-1, 1) for _ in range(3))
+        angle = rng.uniform(10, 80)
+        offset = ",".join("%.2f" % rng.random() for _ in range(3))
+        psf, noise = rng.uniform(0.6, 1.2), rng.uniform(0.005, 0.03)
+        zf = rng.choice([1, 1, 1.25, 1.5, 2, 2.5])
+        args = (f"{part} --axis {axis} --angle {angle:.1f} --offset {offset} --psf {psf:.2f}"
+                f" --noise {noise:.4f} --seed {1000 + i}")
+        if zf != 1:
+            args += f" --dims 160,160,{round(160 / zf)} --spacing 0.1,0.1,{0.1 * zf:.3f}"
+        if rng.random() < 0.4:
+            args += " --cupping %.2f" % rng.uniform(0.05, 0.2)
+        if rng.random() < 0.3:
+            args += " --rings %.3f" % rng.uniform(0.005, 0.02)
+        if rng.random() < 0.3:
+            args += " --noise-correlation %.2f" % rng.uniform(0.3, 0.8)
+        if rng.random() < 0.3:
+            args += " --dtype float"
+        cases[f"r{seed}-{i}"] = args
+    return cases
+
+
+def passes(s):
+    return all(s[k] >= v for k, v in TARGETS.items()) and s["fillet_features"] == 0
+
+
+def groups(results, cases):
+    """Cases meeting every target, by part and by how much coarser z is."""
+    by = {}
+    for name, args in cases.items():
+        m = re.search(r"--spacing [\d.]+,[\d.]+,([\d.]+)", args)
+        z = "z %gx" % round(float(m.group(1)) / 0.1, 2) if m else "z 1x"
+        for key in (args.split()[0], z):
+            ok, n = by.get(key, (0, 0))
+            by[key] = (ok + passes(results[name]), n + 1)
+    return ", ".join(f"{k} {ok}/{n}" for k, (ok, n) in sorted(by.items()))
 
 
 def run(cmd):
@@ -117,6 +165,9 @@ def main():
     ap.add_argument("--cases", help="only the cases whose name matches this regex")
     ap.add_argument("--seed", type=int, help="every phantom's noise seed (default: the case's own)")
     ap.add_argument("--json", help="write every score here")
+    ap.add_argument("--random", type=int, metavar="N",
+                    help="instead of the suite, N phantoms drawn over the issue's ranges (random_cases)")
+    ap.add_argument("--random-seed", type=int, default=1)
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
     cases = {}
@@ -124,6 +175,8 @@ def main():
         cases.update(TUNING)
     if a.set in ("heldout", "all"):
         cases.update(HELDOUT)
+    if a.random:
+        cases = random_cases(a.random, a.random_seed)
     if a.cases:
         cases = {n: args for n, args in cases.items() if re.search(a.cases, n)}
     if a.seed is not None:
@@ -139,10 +192,9 @@ def main():
         everything[variant] = results
         print(f"\n### {variant}: `sharpct run {extra}`\n")
         print(table(results, cases))
-        passed = [n for n in cases if all(results[n][k] >= v for k, v in TARGETS.items())
-                  and results[n]["fillet_features"] == 0]
+        passed = [n for n in cases if passes(results[n])]
         print(f"\n{len(passed)} of {len(cases)} cases meet every target"
-              f" (edge P, R >= 0.95, corner R >= 0.90, no fillet feature).")
+              f" (edge P, R >= 0.95, corner R >= 0.90, no fillet feature): {groups(results, cases)}.")
         sys.stdout.flush()
     if a.json:
         with open(a.json, "w") as f:
