@@ -268,6 +268,22 @@ TEST(Features, CrossingAnchorsPutPlanesOnABlurredStep) {
     EXPECT_LT(crossing, 0.005);
 }
 
+/// A test that tells a curved surface from an edge: without it (`off`) more than
+/// `cylinderEdges` of the cylinder's cubes pass for edges; with it (`on`) none does, and the
+/// wedge keeps every edge it had.
+void expectDropsTheCylinderOnly(const Analytic& cyl, const Analytic& wedge, const FeatureParams& off,
+                                const FeatureParams& on, Index cylinderEdges) {
+    FeatureCounts c0, c1, w0, w1;
+    cyl.vertices(off, c0);
+    wedge.vertices(off, w0);
+    cyl.vertices(on, c1);
+    wedge.vertices(on, w1);
+    EXPECT_GT(c0.edge, cylinderEdges);
+    EXPECT_EQ(c1.edge + c1.corner, 0);
+    EXPECT_GT(w0.edge, 20);
+    EXPECT_EQ(w1.edge, w0.edge);
+}
+
 TEST(Features, TheGapTestTellsACurvedSurfaceFromAnEdge) {
     // A cylinder of radius 7 (every vertex reliable, so its planes turn continuously around
     // it) and a 90-degree wedge (two planes). At a low eigen threshold the cylinder's cubes
@@ -281,18 +297,11 @@ TEST(Features, TheGapTestTellsACurvedSurfaceFromAnEdge) {
     const Analytic wedge(28, [&](const Vec3d& x) {
         return 0.5 - std::max(0.8 * (x[0] - 13.3) + 0.6 * (x[1] - 14.1), -0.6 * (x[0] - 13.3) + 0.8 * (x[1] - 14.1));
     });
-    FeatureParams p;
-    p.eigenThreshold = 0.02;
-    FeatureCounts c0, c1, w0, w1;
-    cyl.vertices(p, c0);
-    wedge.vertices(p, w0);
-    p.edgeGapDeg = 15.0;
-    cyl.vertices(p, c1);
-    wedge.vertices(p, w1);
-    EXPECT_GT(c0.edge, 50);  // without the test the continuum passes for edges
-    EXPECT_EQ(c1.edge + c1.corner, 0);
-    EXPECT_GT(w0.edge, 20);
-    EXPECT_EQ(w1.edge, w0.edge);
+    FeatureParams off;
+    off.eigenThreshold = 0.02;
+    FeatureParams on = off;
+    on.edgeGapDeg = 15.0;
+    expectDropsTheCylinderOnly(cyl, wedge, off, on, 50);  // without the test the continuum passes
 }
 
 TEST(Features, TheTurnTestTellsASplitCylinderFromAnEdge) {
@@ -314,18 +323,11 @@ TEST(Features, TheTurnTestTellsASplitCylinderFromAnEdge) {
         if (std::fabs(around(x)) < 25.0 * M_PI / 180.0) cyl.reliable(p) = 0;
         if (std::fabs(x[1] - c[1]) < 3.5) wedge.reliable(p) = 0;
     });
-    FeatureParams p = Parameters().features;  // the CT defaults: selection, weights, gap
-    p.edgeTurnRatio = 0.0;
-    FeatureCounts c0, c1, w0, w1;
-    cyl.vertices(p, c0);
-    wedge.vertices(p, w0);
-    p.edgeTurnRatio = 1.25;
-    cyl.vertices(p, c1);
-    wedge.vertices(p, w1);
-    EXPECT_GT(c0.edge, 20);  // the gap alone: the band's cubes pass for edges
-    EXPECT_EQ(c1.edge + c1.corner, 0);
-    EXPECT_GT(w0.edge, 20);
-    EXPECT_EQ(w1.edge, w0.edge);
+    FeatureParams on = Parameters().features;  // the CT defaults: selection, weights, gap
+    on.edgeTurnRatio = 1.25;
+    FeatureParams off = on;
+    off.edgeTurnRatio = 0.0;
+    expectDropsTheCylinderOnly(cyl, wedge, off, on, 20);  // the gap alone: the band passes
 }
 
 TEST(Features, TheCornerThresholdTurnsWeakCornersIntoEdges) {
