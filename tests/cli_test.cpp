@@ -444,6 +444,8 @@ TEST_F(Cli, OptionsOutOfTheirRangeFailByNameWithOneErrorLine) {
         {"--spacing 1e-308,1,1", "out of range"},
         {"--spacing 1e-12,1,1", "--spacing must be in 1e-9 .. 1e9 mm"},
         {"--spacing 1,1,inf", "--spacing"},
+        {"--edge-turn-ratio -1", "--edge-turn-ratio must be in [0, 10]"},
+        {"--edge-turn-ratio 11", "--edge-turn-ratio must be in [0, 10]"},
         {"--threads abc", "run: the argument ('abc') for option '--threads' is invalid"},
         {"--no-such-option", "run: unrecognised option '--no-such-option'"},
         {"--keep-going", "--keep-going: only for a batch"},
