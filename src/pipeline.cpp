@@ -58,7 +58,7 @@ Parameters::Parameters() {
     features.edgeGapDeg = 15.0;
     features.edgeGapSpreadFactor = 1.0;
     features.edgeTurnRatio = 1.25;
-    sparsify.minDistanceVoxels = 1.25;
+    sparsify.minDistanceVoxels = 0.75;
 }
 
 Parameters Parameters::paper() {

@@ -106,9 +106,12 @@ TEST(Pipeline, TiltedCubeWithTheDefaultsHasEightExactCornersAndEdgesOnTheTrueEdg
     EXPECT_EQ(corners, 8);
     EXPECT_LT(worstCorner, 0.01);
     EXPECT_LT(worstEdge, 0.05);
-    expectFeaturesApart(r.features, 1.25);
-    // Kept points lie within 1.25 of each other's neighbours along an edge (sparsify.hpp), and
-    // a fraction of a voxel off it: every point of the edge has one within 1.75.
+    const double apart = Parameters().sparsify.minDistanceVoxels;
+    expectFeaturesApart(r.features, apart);
+    // Kept points lie within `apart` of each other's neighbours along an edge (sparsify.hpp),
+    // and a fraction of a voxel off it: every point of the edges has one within 1.75 voxels
+    // (1.50 measured, the same at apart 1.25 and 0.75: the vertices found, not the
+    // sparsification, leave the largest gap).
     EXPECT_LT(largestGapAlongTrueEdges(spec, r.features, 0.25), 1.75);
     EXPECT_EQ(r.counts.fallbackNoGradient, 0);
 }
