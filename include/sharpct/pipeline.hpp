@@ -20,22 +20,23 @@
 
 namespace sharpct {
 
-/// Every parameter of a run. Default-constructed: the method for CT (what measured best on
-/// the phantoms of phantom.hpp, see ARCHITECTURE.md and docs/ct-accuracy.md); paper(): the
-/// paper's exact algorithm with its Section 7 values.
 /// Parameters::sharpenZAmount: chosen by the run from the data.
 constexpr double kSharpenZFromData = -1.0;
 
+/// Every parameter of a run. Default-constructed: the method for CT (what measured best on
+/// the phantoms of phantom.hpp, see ARCHITECTURE.md and docs/ct-accuracy.md); paper(): the
+/// paper's exact algorithm with its Section 7 values.
 struct Parameters {
     /// The CT method: slices coarser than the pixels resampled along z, sharpened along z
-    /// first (unsharp mask of 0.8 slices, amount 0.6); Gaussian pre-smoothing of 0.6 voxel
-    /// (0.8 on a resampled grid, chooseSmoothing);
-    /// reliability by a curvature bound
-    /// (radius 10 voxels, 2 degrees for noise, two steps) without EXTENDRELIABLE; planes
-    /// weighted by distance (1.5 voxels beyond the nearest); edges with a 15-degree gap in
-    /// their normals, 2.5 times either side's spread; cube scale 3, far limit 2; sharp
-    /// points kept 1.25 voxels apart. The rest is the paper's (region radius 4, eigen
-    /// threshold 0.1, first-order planes, G' through every unreliable vertex).
+    /// first (unsharp mask of 0.8 slices, its amount from the slices' measured blur,
+    /// chooseSharpenZAmount); Gaussian pre-smoothing of 0.6 voxel (0.8 on a resampled grid,
+    /// chooseSmoothing); reliability by a curvature bound (radius 10 voxels, 2 degrees for
+    /// noise, two steps) without EXTENDRELIABLE; planes weighted by distance (1.5 voxels
+    /// beyond the nearest); edges with a 15-degree gap in their normals, wider than either
+    /// side's spread, whose normals do not turn steadily with position (turn ratio 1.25);
+    /// cube scale 3, far limit 2; sharp points kept 0.75 voxel apart. The rest is the
+    /// paper's (region radius 4, eigen threshold 0.1, first-order planes, G' through every
+    /// unreliable vertex).
     Parameters();
     /// The paper's algorithm, exactly: central differences, FINDRELIABLE and two EXTEND
     /// passes with alpha1 5, alpha2 20, tangent angle 20, region radius 4, cube scale 1.5,
